@@ -24,8 +24,8 @@
 use crate::error::{CoreError, Result};
 use crate::kernel::{self, Projected};
 use crate::minimize::Objective;
-use faer::{Accum, Mat, MatRef, Par};
-use pp_linalg::Transitions;
+use faer::{Accum, Mat, MatRef};
+use pp_linalg::{Transitions, matmul};
 use serde::{Deserialize, Serialize};
 
 /// The fraction of each row's probability mass the sums keep by default (the paper's 99.9%).
@@ -158,15 +158,8 @@ impl<'a> PpObjective<'a> {
         // Project everything once (n x d), sequentially so the sums never depend on threads.
         let mut z_all = Mat::<f64>::zeros(n, d);
         let mut w_all = Mat::<f64>::zeros(n, d);
-        faer::linalg::matmul::matmul(z_all.as_mut(), Accum::Replace, self.data.states(), a.transpose(), 1.0, Par::Seq);
-        faer::linalg::matmul::matmul(
-            w_all.as_mut(),
-            Accum::Replace,
-            self.data.next_states(),
-            a.transpose(),
-            1.0,
-            Par::Seq,
-        );
+        matmul(z_all.as_mut(), Accum::Replace, self.data.states(), a.transpose(), 1.0);
+        matmul(w_all.as_mut(), Accum::Replace, self.data.next_states(), a.transpose(), 1.0);
         let mut gz_all = Mat::<f64>::zeros(n, d);
         let mut gw_all = Mat::<f64>::zeros(n, d);
         let (mut u, mut pairs, mut truncated_partitions) = (0.0, 0, 0);
@@ -193,22 +186,8 @@ impl<'a> PpObjective<'a> {
         }
         // dU/dA = Gz^T S + Gw^T S'.
         let mut grad = Mat::<f64>::zeros(d, self.data.dim());
-        faer::linalg::matmul::matmul(
-            grad.as_mut(),
-            Accum::Replace,
-            gz_all.transpose(),
-            self.data.states(),
-            1.0,
-            Par::Seq,
-        );
-        faer::linalg::matmul::matmul(
-            grad.as_mut(),
-            Accum::Add,
-            gw_all.transpose(),
-            self.data.next_states(),
-            1.0,
-            Par::Seq,
-        );
+        matmul(grad.as_mut(), Accum::Replace, gz_all.transpose(), self.data.states(), 1.0);
+        matmul(grad.as_mut(), Accum::Add, gw_all.transpose(), self.data.next_states(), 1.0);
         let gradient = Mat::from_fn(d, self.data.dim(), |i, j| grad[(i, j)] / f - 2.0 * u * a[(i, j)] / (f * f));
         Ok(Evaluation { value: u / f, gradient, pairs, truncated_partitions })
     }

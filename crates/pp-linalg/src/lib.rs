@@ -24,11 +24,36 @@ pub mod transitions;
 pub mod whiten;
 
 pub use error::{LinalgError, Result};
-pub use faer::{Mat, MatMut, MatRef};
+use faer::Par;
+pub use faer::{Accum, Mat, MatMut, MatRef};
 pub use orthonormal::gram_schmidt_rows;
 pub use scale::UnitBox;
 pub use transitions::{Transitions, TransitionsBuilder};
 pub use whiten::{Pca, Whitening};
+
+/// `dst = alpha * lhs * rhs` (or `dst += ...` with [`Accum::Add`]) on the calling thread, so
+/// the sums never depend on a thread count, followed by [`clear_upper_registers`].
+pub fn matmul(dst: MatMut<'_, f64>, accum: Accum, lhs: MatRef<'_, f64>, rhs: MatRef<'_, f64>, alpha: f64) {
+    faer::linalg::matmul::matmul(dst, accum, lhs, rhs, alpha, Par::Seq);
+    clear_upper_registers();
+}
+
+/// Marks the upper halves of the AVX registers clean (`vzeroupper`) where the CPU has AVX.
+///
+/// faer's vectorised routines can return with those halves in use; until they are cleared,
+/// every scalar floating-point instruction that follows on the same thread carries a false
+/// dependency and runs several times slower (measured here: scalar `exp`/`ln` loops 20-30x,
+/// the whole objective 30%). Call it after faer's products, factorisations and
+/// decompositions, before scalar work; it costs a few cycles.
+#[inline]
+pub fn clear_upper_registers() {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx") {
+        // SAFETY: the CPU has AVX, which is all `vzeroupper` needs; it changes no values that
+        // compiled code holds (the compiler keeps nothing in upper halves across this call).
+        unsafe { std::arch::x86_64::_mm256_zeroupper() }
+    }
+}
 
 /// Copies the rows of a column-major faer matrix into one row-major `Vec` (`n * ncols` values).
 pub fn to_row_major(m: MatRef<'_, f64>) -> Vec<f64> {

@@ -45,7 +45,9 @@ impl Pca {
         let centred = Mat::from_fn(n, dim, |i, j| x[(i, j)] - mean[j]);
         let denom = (n.max(2) - 1) as f64;
         let cov = Mat::from_fn(dim, dim, |_, _| 0.0) + centred.transpose() * &centred * faer::Scale(1.0 / denom);
-        let evd = cov.self_adjoint_eigen(Side::Lower).map_err(|_| LinalgError::NoVariance { n })?;
+        let evd = cov.self_adjoint_eigen(Side::Lower).map_err(|_| LinalgError::NoVariance { n });
+        crate::clear_upper_registers();
+        let evd = evd?;
         let (u, s) = (evd.U(), evd.S());
         let mut order: Vec<usize> = (0..dim).collect();
         let lambda = |c: usize| s[c].max(0.0);

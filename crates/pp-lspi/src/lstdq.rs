@@ -49,11 +49,10 @@ use crate::policy::greedy_action;
 use faer::diag::Diag;
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::lu::partial_pivoting::{factor as lu_factor, solve as lu_solve};
-use faer::linalg::matmul::matmul;
 use faer::linalg::svd::{self, ComputeSvdVectors};
 use faer::reborrow::ReborrowMut;
 use faer::{Accum, Mat, MatMut, MatRef, Par};
-use pp_linalg::Transitions;
+use pp_linalg::{Transitions, clear_upper_registers, matmul};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::ops::Range;
@@ -138,7 +137,7 @@ pub struct LstdqSolution {
 ///
 /// ```
 /// use pp_lspi::{lstdq, LstdqParams, TabularBasis};
-/// use pp_linalg::Transitions;
+/// use pp_linalg::{Transitions, clear_upper_registers, matmul};
 /// // One state, one action, reward 1 forever: Q = 1 / (1 - gamma).
 /// let mut b = Transitions::builder(1, 1);
 /// b.push(&[0.0], 0, 1.0, &[0.0], false).unwrap();
@@ -326,7 +325,7 @@ fn add_cross_blocks(
         let x = MatRef::from_row_major_slice(&x, rows.len(), k);
         let y = MatRef::from_row_major_slice(&y, rows.len(), k);
         let (p, q) = (g / n_actions, g % n_actions);
-        matmul(out.rb_mut().submatrix_mut(p * k, q * k, k, k), Accum::Add, x.transpose(), y, 1.0, Par::Seq);
+        matmul(out.rb_mut().submatrix_mut(p * k, q * k, k, k), Accum::Add, x.transpose(), y, 1.0);
     }
 }
 
@@ -353,6 +352,7 @@ fn solve_lu(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Option<Vec<f64>> {
     ]));
     let (_, p) =
         lu_factor::lu_in_place(lu.as_mut(), &mut perm, &mut perm_inv, par, MemStack::new(&mut mem), Default::default());
+    clear_upper_registers();
     let pivots = (0..n).map(|i| lu[(i, i)].abs());
     let largest = pivots.clone().fold(0.0, f64::max);
     if !pivots.into_iter().all(|v| v > PIVOT_TOLERANCE * largest) {
@@ -360,6 +360,7 @@ fn solve_lu(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Option<Vec<f64>> {
     }
     let mut x = b.to_owned();
     lu_solve::solve_in_place(lu.as_ref(), lu.as_ref(), p, x.as_mut(), par, MemStack::new(&mut mem));
+    clear_upper_registers();
     let x: Vec<f64> = (0..n).map(|i| x[(i, 0)]).collect();
     x.iter().all(|v| v.is_finite()).then_some(x)
 }
@@ -379,6 +380,7 @@ fn solve_min_norm(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Result<(Vec<f64>, u
     ));
     svd::svd(a, s.as_mut(), Some(u.as_mut()), Some(v.as_mut()), par, MemStack::new(&mut mem), Default::default())
         .map_err(|_| LspiError::SolveFailed("the SVD did not converge"))?;
+    clear_upper_registers();
     let s = s.column_vector();
     let largest = (0..n).map(|i| s[i]).fold(0.0, f64::max);
     let mut w = vec![0.0f64; n];

@@ -1,22 +1,57 @@
-//! The exact kernel: every pair, eight at a time.
+//! The exact kernel: every pair, each unordered pair visited once, eight at a time.
 //!
-//! The points are copied into coordinate arrays padded to a multiple of [`BLOCK`]
-//! with far-away sentinels (their kernel weight is exactly 0), so the inner loops have no
-//! tail and compile to straight SIMD code. Each row keeps [`LANES`] partial sums that are added
-//! in a fixed order at the end, so the result is the same with or without AVX2 and for any
-//! number of threads.
-use super::exp::exp_nonpos;
-use super::{Projected, ROWS_PER_TASK, Sums};
+//! The points are copied into coordinate arrays padded to a multiple of [`B`] with far-away
+//! sentinels (their kernel weight is exactly 0), so the inner loops have no tail. The loops are
+//! written once over eight-lane vectors ([`Simd`]) and compiled for AVX-512, AVX2 and plain
+//! scalar code; the run picks the best the CPU has.
+//!
+//! # Three passes
+//! 0. each row's log-sum-exp shift (DESIGN §1.2): 0 when its own block holds a point within
+//!    [`NEAR`] (then its largest weight `exp(-d)` is still a normal number), else its smallest
+//!    squared distance over all points (outliers, or `A` scaled far up);
+//! 1. each row's `Z_i` and `mu_i`;
+//! 2. each row's gradient terms.
+//!
+//! # Each pair once
+//! The pair terms are symmetric (`|z_k - z_l|`, `|w_k - w_l|`) or antisymmetric (`z_k - z_l`), so
+//! a pair `{k, l}` serves both rows with one `exp` if both rows' weights can be written in one
+//! frame. Row `k`'s weights are `exp(shift_k - d_kl)`; for a block of rows `R` against a block of
+//! columns `C` with `s = min shift` over both, `exp(shift_k - d_kl) = exp(shift_k - s) exp(s - d_kl)`
+//! and the second factor is shared. It is at most 1, and it cannot underflow while it matters as
+//! long as the shifts in `R` and `C` lie within [`SPREAD`] of each other; block pairs with a wider
+//! spread (outliers far from everything) fall back to one `exp` per row side, in each row's own
+//! frame. Both ways agree to rounding (tested against the plain [`reference`](super::reference)).
+//!
+//! # Determinism
+//! Block pairs `(r, c)`, `c >= r`, are dealt to a fixed set of groups by row block, chosen from
+//! `n` alone (row block `r` is paired with `nb - 1 - r` so groups carry equal work). A group adds
+//! its row-side sums in column-block order and its column-side sums into a buffer of its own; the
+//! buffers are added in group order at the end. Nothing depends on which thread ran which group,
+//! so the result is the same for any number of threads; every instruction-set path uses the same
+//! operations (fused multiply-adds everywhere), so the bits agree across them too.
+use super::simd::{self, Scalar, Simd, W, at, at_mut};
+use super::{Projected, Sums};
 use rayon::prelude::*;
 
-const LANES: usize = 8;
+/// Points per block: the unit of the pair schedule and of the shared frames.
+const B: usize = 64;
+/// Widest spread of shifts (squared distances) for which a block pair shares one `exp`:
+/// `exp(s - d)` must not underflow for any pair that matters (`d - shift_k < 40`), and
+/// `exp(-(512 + 40))` is far above the smallest normal double.
+const SPREAD: f64 = 512.0;
+/// A row with a point this close (squared distance) in its own block takes shift 0.
+const NEAR: f64 = 500.0;
+/// At most this many groups (see the module docs); more only add buffers.
+const MAX_GROUPS: usize = 16;
 /// Sentinel coordinate for padding: its squared distance to any real point (about 1e300 per
 /// coordinate) makes every kernel weight 0 while staying finite.
 const FAR: f64 = 1e150;
+const INF: f64 = f64::INFINITY;
 
 struct Padded<const D: usize> {
     n: usize,
     len: usize,
+    nb: usize,
     z: [Vec<f64>; D],
     w: [Vec<f64>; D],
 }
@@ -24,257 +59,467 @@ struct Padded<const D: usize> {
 impl<const D: usize> Padded<D> {
     fn new(p: &Projected) -> Self {
         let n = p.n;
-        let len = n.div_ceil(BLOCK) * BLOCK;
+        let nb = n.div_ceil(B);
+        let len = nb * B;
         let pad = |src: &[f64], fill: f64| {
             let mut v = src.to_vec();
             v.resize(len, fill);
             v
         };
-        Self { n, len, z: std::array::from_fn(|c| pad(p.zc(c), FAR)), w: std::array::from_fn(|c| pad(p.wc(c), 0.0)) }
-    }
-}
-
-#[inline(always)]
-fn sum_lanes(a: &[f64; LANES]) -> f64 {
-    ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]))
-}
-
-/// Columns handled per block: the block's distances and weights live in stack buffers, so
-/// each step is a plain element-wise loop that the compiler vectorises at full width.
-const BLOCK: usize = 256;
-
-/// `out[j] = |q - x_j|^2` over the block starting at `j0`.
-#[inline(always)]
-fn sq_dist<const D: usize>(q: &[f64; D], x: &[Vec<f64>; D], j0: usize, out: &mut [f64; BLOCK]) {
-    out.iter_mut().for_each(|v| *v = 0.0);
-    for c in 0..D {
-        let xs: &[f64; BLOCK] = x[c][j0..j0 + BLOCK].try_into().expect("padded to whole blocks");
-        for (o, &v) in out.iter_mut().zip(xs) {
-            let t = q[c] - v;
-            *o = t.mul_add(t, *o);
+        Self {
+            n,
+            len,
+            nb,
+            z: std::array::from_fn(|c| pad(p.zc(c), FAR)),
+            w: std::array::from_fn(|c| pad(p.wc(c), 0.0)),
         }
     }
+    /// The real rows of block `r`.
+    fn rows(&self, r: usize) -> std::ops::Range<usize> {
+        r * B..((r + 1) * B).min(self.n)
+    }
+    #[inline(always)]
+    fn zk(&self, k: usize) -> [f64; D] {
+        std::array::from_fn(|c| self.z[c][k])
+    }
+    #[inline(always)]
+    fn wk(&self, k: usize) -> [f64; D] {
+        std::array::from_fn(|c| self.w[c][k])
+    }
 }
 
-/// `sum_j a_j` with [`LANES`] partial sums added in a fixed order.
 #[inline(always)]
-fn sum(a: &[f64; BLOCK]) -> [f64; LANES] {
-    let mut acc = [0.0; LANES];
-    for ch in a.chunks_exact(LANES) {
-        for l in 0..LANES {
-            acc[l] += ch[l];
+fn min2(a: f64, b: f64) -> f64 {
+    if b < a { b } else { a }
+}
+
+/// How a block pair is evaluated.
+#[derive(Clone, Copy)]
+enum Pair {
+    /// One `exp` per row side and one per column side, each in its own frame.
+    Apart,
+    /// One shared `exp(s - d)`; `fr = exp(lo_r - s)`, `fc = exp(lo_c - s)` carry the blocks'
+    /// smallest shifts to `s`.
+    Shared { s: f64, fr: f64, fc: f64 },
+}
+
+/// The smallest and largest shift over each block's real points.
+struct Spread {
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+}
+
+impl Spread {
+    fn new(shift: &[f64], nb: usize, n: usize) -> Self {
+        let blocks = (0..nb).map(|r| &shift[r * B..((r + 1) * B).min(n)]);
+        let lo = blocks.clone().map(|b| b.iter().copied().fold(INF, min2)).collect();
+        let hi = blocks.map(|b| b.iter().copied().fold(f64::NEG_INFINITY, f64::max)).collect();
+        Self { lo, hi }
+    }
+    /// Whether block `r`'s own shifts are close enough to share a frame.
+    fn tight(&self, r: usize) -> bool {
+        self.hi[r] - self.lo[r] <= SPREAD
+    }
+    /// How the block pair `(r, c)`, `r < c`, is evaluated.
+    fn pair(&self, r: usize, c: usize) -> Pair {
+        let s = min2(self.lo[r], self.lo[c]);
+        if self.hi[r].max(self.hi[c]) - s <= SPREAD {
+            Pair::Shared { s, fr: (self.lo[r] - s).exp(), fc: (self.lo[c] - s).exp() }
+        } else {
+            Pair::Apart
         }
     }
-    acc
-}
-
-/// `sum_j a_j b_j` with [`LANES`] partial sums.
-#[inline(always)]
-fn dot(a: &[f64; BLOCK], b: &[f64; BLOCK]) -> [f64; LANES] {
-    let mut acc = [0.0; LANES];
-    for (x, y) in a.chunks_exact(LANES).zip(b.chunks_exact(LANES)) {
-        for l in 0..LANES {
-            acc[l] = x[l].mul_add(y[l], acc[l]);
+    /// `exp(v_i - lo(block of i))` where the block is tight (0 elsewhere, never used there).
+    fn factors(&self, v: &[f64], n: usize, len: usize) -> Vec<f64> {
+        let mut f = vec![0.0; len];
+        for (i, fi) in f.iter_mut().enumerate().take(n) {
+            let r = i / B;
+            if self.tight(r) {
+                *fi = (v[i] - self.lo[r]).exp();
+            }
         }
+        f
     }
-    acc
 }
 
-/// `sum_j a_j (q - x_j)` with [`LANES`] partial sums.
+/// Which row blocks each group evaluates (against themselves and every later block).
+fn groups(nb: usize, values: usize) -> Vec<Vec<usize>> {
+    let folds: Vec<Vec<usize>> =
+        (0..nb.div_ceil(2)).map(|r| if nb - 1 - r == r { vec![r] } else { vec![r, nb - 1 - r] }).collect();
+    // Each group holds a column buffer of `values * nb * B` doubles: keep them to ~256 MiB.
+    let by_memory = ((1usize << 25) / (values * nb * B).max(1)).max(1);
+    let g = folds.len().min(MAX_GROUPS).min(by_memory).max(1);
+    (0..g).map(|i| folds.iter().skip(i).step_by(g).flatten().copied().collect()).collect()
+}
+
+/// One group's result: `values` per row of its blocks (in group order, `B` rows per block,
+/// value-major: `rows[v * nr + g * B + i]`) and `values` column buffers of the padded length.
+struct Part {
+    rows: Vec<f64>,
+    cols: Vec<f64>,
+}
+
+/// Broadcasts a point's coordinates.
 #[inline(always)]
-fn weighted_diff(a: &[f64; BLOCK], q: f64, x: &[f64]) -> [f64; LANES] {
-    let mut acc = [0.0; LANES];
-    for (w, v) in a.chunks_exact(LANES).zip(x.chunks_exact(LANES)) {
-        for l in 0..LANES {
-            acc[l] = w[l].mul_add(q - v[l], acc[l]);
+fn splat<S: Simd, const D: usize>(s: S, x: [f64; D]) -> [S::V; D] {
+    x.map(|v| s.splat(v))
+}
+
+/// `|q - x_j|^2` for the eight points at `j`, and the differences `q - x_j` per coordinate.
+#[inline(always)]
+fn diffs<S: Simd, const D: usize>(s: S, q: &[S::V; D], x: &[Vec<f64>; D], j: usize) -> (S::V, [S::V; D]) {
+    let t: [S::V; D] = std::array::from_fn(|c| s.sub(q[c], s.load(at(&x[c], j))));
+    let mut d2 = s.splat(0.0);
+    for tc in &t {
+        d2 = s.fma(*tc, *tc, d2);
+    }
+    (d2, t)
+}
+
+/// Marks the point itself as infinitely far away if it is one of the eight at `j`.
+#[inline(always)]
+fn exclude_self<S: Simd>(s: S, v: S::V, k: usize, j: usize) -> S::V {
+    if (j..j + W).contains(&k) { s.with_lane(v, k - j, INF) } else { v }
+}
+
+/// Pass 0 for the rows `rows`: each row's shift. Any shift at most [`NEAR`] below the row's
+/// smallest squared distance keeps its largest weight a normal number and none above 1, so a
+/// row whose own block holds a point within `NEAR` gets 0 (one block's scan); only the others
+/// need the smallest distance over every point.
+#[inline(always)]
+fn shift_rows<S: Simd, const D: usize>(s: S, p: &Padded<D>, rows: std::ops::Range<usize>) -> Vec<f64> {
+    let mut out = Vec::with_capacity(rows.len());
+    for k in rows {
+        let r = k / B;
+        let near = nearest(s, p, k, r * B..(r + 1) * B);
+        out.push(if near <= NEAR { 0.0 } else { nearest(s, p, k, 0..p.len) });
+    }
+    out
+}
+
+/// The smallest squared distance from point `k` to the points `cols` other than itself.
+#[inline(always)]
+fn nearest<S: Simd, const D: usize>(s: S, p: &Padded<D>, k: usize, cols: std::ops::Range<usize>) -> f64 {
+    let zk = splat(s, p.zk(k));
+    let mut low = s.splat(INF);
+    for j in cols.step_by(W) {
+        let (d2, _) = diffs(s, &zk, &p.z, j);
+        low = s.min(low, exclude_self(s, d2, k, j));
+    }
+    s.hmin(low)
+}
+
+/// Pass 1 for one group: each row's `Z_i` and `sum_j K_ij u_ij` in the row's own frame
+/// (`K_ij = exp(shift_i - d_ij)`).
+#[inline(always)]
+fn stats_group<S: Simd, const D: usize>(
+    s: S,
+    p: &Padded<D>,
+    shift: &[f64],
+    fac: &[f64],
+    spread: &Spread,
+    group: &[usize],
+) -> Part {
+    let (len, nr) = (p.len, group.len() * B);
+    let mut rows = vec![0.0; 2 * nr];
+    let mut cols = vec![0.0; 2 * len];
+    // This row block's column sums, before they are carried to each column's frame.
+    let mut tmp = vec![0.0; 2 * len];
+    for (g, &r) in group.iter().enumerate() {
+        let pairs: Vec<Pair> = (0..p.nb).map(|c| if c > r { spread.pair(r, c) } else { Pair::Apart }).collect();
+        tmp.iter_mut().for_each(|v| *v = 0.0);
+        for k in p.rows(r) {
+            let (rz, rm) = stats_row(s, p, shift, fac, &pairs, r, k, &mut tmp);
+            let i = g * B + k - r * B;
+            rows[i] = s.hsum(rz);
+            rows[nr + i] = s.hsum(rm);
         }
-    }
-    acc
-}
-
-fn add_lanes(total: &mut [f64; LANES], part: [f64; LANES]) {
-    for l in 0..LANES {
-        total[l] += part[l];
-    }
-}
-
-/// Marks the point itself (if it lies in this block) as infinitely far away.
-#[inline(always)]
-fn exclude_self(i: usize, j0: usize, dz: &mut [f64; BLOCK]) {
-    if (j0..j0 + BLOCK).contains(&i) {
-        dz[i - j0] = f64::INFINITY;
-    }
-}
-
-/// Pass 1 for row `i`: returns `(c_i, mu_i)` with `c_i = shift_i - ln Z_i`, so that
-/// `p_ij = exp(c_i - |z_i - z_j|^2)`.
-#[inline(always)]
-fn row_stats<const D: usize>(p: &Padded<D>, i: usize) -> (f64, f64) {
-    let zi: [f64; D] = std::array::from_fn(|c| p.z[c][i]);
-    let wi: [f64; D] = std::array::from_fn(|c| p.w[c][i]);
-    let mut dz = [0.0; BLOCK];
-    let mut u = [0.0; BLOCK];
-    let mut low = [f64::INFINITY; LANES];
-    for j0 in (0..p.len).step_by(BLOCK) {
-        sq_dist(&zi, &p.z, j0, &mut dz);
-        exclude_self(i, j0, &mut dz);
-        for ch in dz.chunks_exact(LANES) {
-            for l in 0..LANES {
-                low[l] = if ch[l] < low[l] { ch[l] } else { low[l] };
+        // Carry this row block's column sums to each column's own frame.
+        let (tz, tm) = tmp.split_at(len);
+        let (oz, om) = cols.split_at_mut(len);
+        for (c, pair) in pairs.iter().enumerate().skip(r + 1) {
+            for l in c * B..(c + 1) * B {
+                let beta = match *pair {
+                    Pair::Shared { fc, .. } => fac[l] * fc,
+                    Pair::Apart => 1.0,
+                };
+                oz[l] = beta.mul_add(tz[l], oz[l]);
+                om[l] = beta.mul_add(tm[l], om[l]);
             }
         }
     }
-    let shift = low.iter().fold(f64::INFINITY, |m, &v| if v < m { v } else { m });
-    let (mut zsum, mut msum) = ([0.0; LANES], [0.0; LANES]);
-    for j0 in (0..p.len).step_by(BLOCK) {
-        sq_dist(&zi, &p.z, j0, &mut dz);
-        exclude_self(i, j0, &mut dz);
-        sq_dist(&wi, &p.w, j0, &mut u);
-        for v in dz.iter_mut() {
-            *v = exp_nonpos(shift - *v);
-        }
-        add_lanes(&mut zsum, sum(&dz));
-        add_lanes(&mut msum, dot(&dz, &u));
-    }
-    let z = sum_lanes(&zsum);
-    (shift - z.ln(), sum_lanes(&msum) / z)
+    Part { rows, cols }
 }
 
-/// Pass 2 for row `k`: writes `gz_k` and `gw_k`.
+/// Pass 1 for row `k` of block `r`: its own block, then every later block, whose column sums
+/// go to `tmp` (`Z` then `sum K u`, in each block pair's frame).
 #[inline(always)]
-fn row_gradient<const D: usize>(
+#[allow(clippy::too_many_arguments)]
+fn stats_row<S: Simd, const D: usize>(
+    s: S,
     p: &Padded<D>,
-    stats_c: &[f64],
-    stats_mu: &[f64],
+    shift: &[f64],
+    fac: &[f64],
+    pairs: &[Pair],
+    r: usize,
     k: usize,
-    gz: &mut [f64],
-    gw: &mut [f64],
-) {
-    let zk: [f64; D] = std::array::from_fn(|c| p.z[c][k]);
-    let wk: [f64; D] = std::array::from_fn(|c| p.w[c][k]);
-    let (ck, muk) = (stats_c[k], stats_mu[k]);
-    let mut az = [[0.0; LANES]; D];
-    let mut aw = [[0.0; LANES]; D];
-    let mut dz = [0.0; BLOCK];
-    let mut u = [0.0; BLOCK];
-    let mut a = [0.0; BLOCK];
-    for j0 in (0..p.len).step_by(BLOCK) {
-        sq_dist(&zk, &p.z, j0, &mut dz);
-        exclude_self(k, j0, &mut dz);
-        sq_dist(&wk, &p.w, j0, &mut u);
-        let cl: &[f64; BLOCK] = stats_c[j0..j0 + BLOCK].try_into().expect("padded");
-        let mul: &[f64; BLOCK] = stats_mu[j0..j0 + BLOCK].try_into().expect("padded");
-        // dz becomes b = p_kl + p_lk, a = p_kl (mu_k - u) + p_lk (mu_l - u).
-        for j in 0..BLOCK {
-            let pkl = exp_nonpos(ck - dz[j]);
-            let plk = exp_nonpos(cl[j] - dz[j]);
-            a[j] = pkl.mul_add(muk - u[j], plk * (mul[j] - u[j]));
-            dz[j] = pkl + plk;
+    tmp: &mut [f64],
+) -> (S::V, S::V) {
+    let (zk, wk, shk) = (splat(s, p.zk(k)), splat(s, p.wk(k)), s.splat(shift[k]));
+    let (mut rz, mut rm) = (s.splat(0.0), s.splat(0.0));
+    for j in (r * B..(r + 1) * B).step_by(W) {
+        let (d2, _) = diffs(s, &zk, &p.z, j);
+        let (u, _) = diffs(s, &wk, &p.w, j);
+        let e = s.exp(s.sub(shk, exclude_self(s, d2, k, j)));
+        rz = s.add(rz, e);
+        rm = s.fma(e, u, rm);
+    }
+    let (tz, tm) = tmp.split_at_mut(p.len);
+    for (c, pair) in pairs.iter().enumerate().skip(r + 1) {
+        match *pair {
+            Pair::Shared { s: sh, fr, .. } => {
+                let (sv, alpha) = (s.splat(sh), s.splat(fac[k] * fr));
+                for j in (c * B..(c + 1) * B).step_by(W) {
+                    let (d2, _) = diffs(s, &zk, &p.z, j);
+                    let (u, _) = diffs(s, &wk, &p.w, j);
+                    let e = s.exp(s.sub(sv, d2));
+                    let ea = s.mul(e, alpha);
+                    rz = s.add(rz, ea);
+                    rm = s.fma(ea, u, rm);
+                    let (cz, cm) = (at_mut(tz, j), at_mut(tm, j));
+                    s.store(s.add(s.load(cz), e), cz);
+                    s.store(s.fma(e, u, s.load(cm)), cm);
+                }
+            }
+            Pair::Apart => {
+                for j in (c * B..(c + 1) * B).step_by(W) {
+                    let (d2, _) = diffs(s, &zk, &p.z, j);
+                    let (u, _) = diffs(s, &wk, &p.w, j);
+                    let e = s.exp(s.sub(shk, d2));
+                    let e2 = s.exp(s.sub(s.load(at(shift, j)), d2));
+                    rz = s.add(rz, e);
+                    rm = s.fma(e, u, rm);
+                    let (cz, cm) = (at_mut(tz, j), at_mut(tm, j));
+                    s.store(s.add(s.load(cz), e2), cz);
+                    s.store(s.fma(e2, u, s.load(cm)), cm);
+                }
+            }
         }
+    }
+    (rz, rm)
+}
+
+/// Pass 2 for one group: each row's `gz` and `gw` (halved), given each point's
+/// `c_i = shift_i - ln Z_i`, `mu_i` and `rho_i = exp(c_i - lo(block of i))`.
+#[inline(always)]
+fn gradient_group<S: Simd, const D: usize>(
+    s: S,
+    p: &Padded<D>,
+    cl: &[f64],
+    mu: &[f64],
+    rho: &[f64],
+    spread: &Spread,
+    group: &[usize],
+) -> Part {
+    let (len, nr) = (p.len, group.len() * B);
+    let mut rows = vec![0.0; 2 * D * nr];
+    let mut cols = vec![0.0; 2 * D * len];
+    // rho of the columns, carried to each block pair's shared frame.
+    let mut rl = vec![0.0; len];
+    for (g, &r) in group.iter().enumerate() {
+        let pairs: Vec<Pair> = (0..p.nb).map(|c| if c > r { spread.pair(r, c) } else { Pair::Apart }).collect();
+        for (c, pair) in pairs.iter().enumerate().skip(r + 1) {
+            if let Pair::Shared { fc, .. } = *pair {
+                for l in c * B..(c + 1) * B {
+                    rl[l] = rho[l] * fc;
+                }
+            }
+        }
+        let q = Grad { cl, mu, rho, rl: &rl, pairs: &pairs };
+        for k in p.rows(r) {
+            let (gz, gw) = gradient_row(s, p, &q, r, k, &mut cols);
+            let i = g * B + k - r * B;
+            for c in 0..D {
+                rows[c * nr + i] = s.hsum(gz[c]);
+                rows[(D + c) * nr + i] = s.hsum(gw[c]);
+            }
+        }
+    }
+    Part { rows, cols }
+}
+
+/// Pass 2's per-point inputs.
+struct Grad<'a> {
+    cl: &'a [f64],
+    mu: &'a [f64],
+    rho: &'a [f64],
+    /// `rho` carried to the current row block's shared frames.
+    rl: &'a [f64],
+    pairs: &'a [Pair],
+}
+
+/// `a = p_kl (mu_k - u) + p_lk (mu_l - u)` and `b = p_kl + p_lk`.
+#[inline(always)]
+fn ab<S: Simd>(s: S, pkl: S::V, plk: S::V, u: S::V, muk: S::V, mul: S::V) -> (S::V, S::V) {
+    (s.fma(pkl, s.sub(muk, u), s.mul(plk, s.sub(mul, u))), s.add(pkl, plk))
+}
+
+/// Pass 2 for row `k` of block `r`; the column sides go to `cols` (`gz` then `gw`).
+#[inline(always)]
+fn gradient_row<S: Simd, const D: usize>(
+    s: S,
+    p: &Padded<D>,
+    q: &Grad,
+    r: usize,
+    k: usize,
+    cols: &mut [f64],
+) -> ([S::V; D], [S::V; D]) {
+    let len = p.len;
+    let (zk, wk) = (splat(s, p.zk(k)), splat(s, p.wk(k)));
+    let (ck, muk) = (s.splat(q.cl[k]), s.splat(q.mu[k]));
+    let mut gz = [s.splat(0.0); D];
+    let mut gw = [s.splat(0.0); D];
+    for j in (r * B..(r + 1) * B).step_by(W) {
+        let (d2, tz) = diffs(s, &zk, &p.z, j);
+        let (u, tw) = diffs(s, &wk, &p.w, j);
+        let d2 = exclude_self(s, d2, k, j);
+        let pkl = s.exp(s.sub(ck, d2));
+        let plk = s.exp(s.sub(s.load(at(q.cl, j)), d2));
+        let (a, b) = ab(s, pkl, plk, u, muk, s.load(at(q.mu, j)));
         for c in 0..D {
-            add_lanes(&mut az[c], weighted_diff(&a, zk[c], &p.z[c][j0..j0 + BLOCK]));
-            add_lanes(&mut aw[c], weighted_diff(&dz, wk[c], &p.w[c][j0..j0 + BLOCK]));
+            gz[c] = s.fma(a, tz[c], gz[c]);
+            gw[c] = s.fma(b, tw[c], gw[c]);
         }
     }
-    for c in 0..D {
-        gz[c] = 2.0 * sum_lanes(&az[c]);
-        gw[c] = 2.0 * sum_lanes(&aw[c]);
+    for (c, pair) in q.pairs.iter().enumerate().skip(r + 1) {
+        let shared = match *pair {
+            Pair::Shared { s: sh, fr, .. } => Some((s.splat(sh), s.splat(q.rho[k] * fr))),
+            Pair::Apart => None,
+        };
+        for j in (c * B..(c + 1) * B).step_by(W) {
+            let (d2, tz) = diffs(s, &zk, &p.z, j);
+            let (u, tw) = diffs(s, &wk, &p.w, j);
+            let (pkl, plk) = match shared {
+                Some((sv, rk)) => {
+                    let e = s.exp(s.sub(sv, d2));
+                    (s.mul(rk, e), s.mul(s.load(at(q.rl, j)), e))
+                }
+                None => (s.exp(s.sub(ck, d2)), s.exp(s.sub(s.load(at(q.cl, j)), d2))),
+            };
+            let (a, b) = ab(s, pkl, plk, u, muk, s.load(at(q.mu, j)));
+            for c in 0..D {
+                gz[c] = s.fma(a, tz[c], gz[c]);
+                gw[c] = s.fma(b, tw[c], gw[c]);
+                let oz = at_mut(&mut cols[c * len..], j);
+                s.store(s.fnma(a, tz[c], s.load(oz)), oz);
+                let ow = at_mut(&mut cols[(D + c) * len..], j);
+                s.store(s.fnma(b, tw[c], s.load(ow)), ow);
+            }
+        }
     }
+    (gz, gw)
 }
 
-#[inline(always)]
-fn pass1_rows<const D: usize>(p: &Padded<D>, first: usize, out: &mut [(f64, f64)]) {
-    for (r, o) in out.iter_mut().enumerate() {
-        *o = row_stats(p, first + r);
+/// Adds the groups' parts into `values` totals per padded point: row sides first, then the
+/// column buffers in group order.
+fn merge(parts: &[Part], groups: &[Vec<usize>], len: usize, values: usize) -> Vec<f64> {
+    let mut total = vec![0.0; values * len];
+    for (part, group) in parts.iter().zip(groups) {
+        let nr = group.len() * B;
+        for (g, &r) in group.iter().enumerate() {
+            for v in 0..values {
+                let src = &part.rows[v * nr + g * B..v * nr + (g + 1) * B];
+                total[v * len + r * B..v * len + (r + 1) * B].copy_from_slice(src);
+            }
+        }
     }
+    for part in parts {
+        for (t, &x) in total.iter_mut().zip(&part.cols) {
+            *t += x;
+        }
+    }
+    total
 }
 
-#[inline(always)]
-fn pass2_rows<const D: usize>(p: &Padded<D>, c: &[f64], mu: &[f64], first: usize, gz: &mut [f64], gw: &mut [f64]) {
-    for (r, (gz, gw)) in gz.chunks_mut(D).zip(gw.chunks_mut(D)).enumerate() {
-        row_gradient(p, c, mu, first + r, gz, gw);
-    }
-}
-
-/// The instruction sets the kernel has fast paths for, best first.
-#[derive(Clone, Copy, PartialEq, Eq)]
+/// The back end a run uses.
+#[derive(Clone, Copy)]
 enum Isa {
     #[cfg(target_arch = "x86_64")]
-    Avx512,
+    Avx512(simd::Avx512),
     #[cfg(target_arch = "x86_64")]
-    Avx2,
+    Avx2(simd::Avx2),
     Generic,
 }
 
 fn isa() -> Isa {
     #[cfg(target_arch = "x86_64")]
     {
-        if std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("fma") {
-            return Isa::Avx512;
+        if let Some(t) = simd::Avx512::detect() {
+            return Isa::Avx512(t);
         }
-        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-            return Isa::Avx2;
+        if let Some(t) = simd::Avx2::detect() {
+            return Isa::Avx2(t);
         }
     }
     Isa::Generic
 }
 
-/// The same code compiled for each instruction set; every path gives the same bits (no
-/// reassociation, fused multiply-adds everywhere), only faster.
+/// Each pass compiled for each back end: the generic code with the back end's features enabled.
 #[cfg(target_arch = "x86_64")]
 mod fast {
-    use super::Padded;
+    use super::simd::{Avx2, Avx512};
+    use super::{Padded, Part, Spread};
 
     macro_rules! paths {
-        ($name1:ident, $name2:ident, $features:literal) => {
-            /// # Safety
-            /// The CPU must support the enabled features.
+        ($token:ty, $shift:ident, $stats:ident, $grad:ident, $features:literal) => {
             #[target_feature(enable = $features)]
-            pub unsafe fn $name1<const D: usize>(p: &Padded<D>, first: usize, out: &mut [(f64, f64)]) {
-                super::pass1_rows(p, first, out)
+            pub fn $shift<const D: usize>(s: $token, p: &Padded<D>, rows: std::ops::Range<usize>) -> Vec<f64> {
+                super::shift_rows(s, p, rows)
             }
 
-            /// # Safety
-            /// The CPU must support the enabled features.
             #[target_feature(enable = $features)]
-            pub unsafe fn $name2<const D: usize>(
+            pub fn $stats<const D: usize>(
+                s: $token,
+                p: &Padded<D>,
+                shift: &[f64],
+                fac: &[f64],
+                spread: &Spread,
+                group: &[usize],
+            ) -> Part {
+                super::stats_group(s, p, shift, fac, spread, group)
+            }
+
+            #[target_feature(enable = $features)]
+            pub fn $grad<const D: usize>(
+                s: $token,
                 p: &Padded<D>,
                 c: &[f64],
                 mu: &[f64],
-                first: usize,
-                gz: &mut [f64],
-                gw: &mut [f64],
-            ) {
-                super::pass2_rows(p, c, mu, first, gz, gw)
+                rho: &[f64],
+                spread: &Spread,
+                group: &[usize],
+            ) -> Part {
+                super::gradient_group(s, p, c, mu, rho, spread, group)
             }
         };
     }
-    paths!(pass1_avx512, pass2_avx512, "avx512f,fma");
-    paths!(pass1_avx2, pass2_avx2, "avx2,fma");
+    paths!(Avx512, shift_avx512, stats_avx512, grad_avx512, "avx512f,fma");
+    paths!(Avx2, shift_avx2, stats_avx2, grad_avx2, "avx2,fma");
 }
 
-fn pass1<const D: usize>(isa: Isa, p: &Padded<D>, first: usize, out: &mut [(f64, f64)]) {
-    match isa {
-        // SAFETY: the features were detected at run time.
-        #[cfg(target_arch = "x86_64")]
-        Isa::Avx512 => unsafe { fast::pass1_avx512(p, first, out) },
-        // SAFETY: the features were detected at run time.
-        #[cfg(target_arch = "x86_64")]
-        Isa::Avx2 => unsafe { fast::pass1_avx2(p, first, out) },
-        Isa::Generic => pass1_rows(p, first, out),
-    }
-}
-
-fn pass2<const D: usize>(isa: Isa, p: &Padded<D>, c: &[f64], mu: &[f64], first: usize, gz: &mut [f64], gw: &mut [f64]) {
-    match isa {
-        // SAFETY: the features were detected at run time.
-        #[cfg(target_arch = "x86_64")]
-        Isa::Avx512 => unsafe { fast::pass2_avx512(p, c, mu, first, gz, gw) },
-        // SAFETY: the features were detected at run time.
-        #[cfg(target_arch = "x86_64")]
-        Isa::Avx2 => unsafe { fast::pass2_avx2(p, c, mu, first, gz, gw) },
-        Isa::Generic => pass2_rows(p, c, mu, first, gz, gw),
-    }
+/// Runs one pass on the run's back end.
+macro_rules! dispatch {
+    ($isa:expr, $generic:ident, $avx512:ident, $avx2:ident, ($($arg:expr),*)) => {
+        match $isa {
+            // SAFETY: the token proves the CPU has the features.
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512(t) => unsafe { fast::$avx512(t, $($arg),*) },
+            // SAFETY: the token proves the CPU has the features.
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2(t) => unsafe { fast::$avx2(t, $($arg),*) },
+            Isa::Generic => $generic(Scalar, $($arg),*),
+        }
+    };
 }
 
 fn run<const D: usize>(p: &Projected) -> Sums {
@@ -283,21 +528,48 @@ fn run<const D: usize>(p: &Projected) -> Sums {
 
 fn run_with<const D: usize>(p: &Projected, isa: Isa) -> Sums {
     let pad = Padded::<D>::new(p);
-    let n = pad.n;
-    let mut stats = vec![(0.0, 0.0); n];
-    stats.par_chunks_mut(ROWS_PER_TASK).enumerate().for_each(|(t, out)| pass1(isa, &pad, t * ROWS_PER_TASK, out));
-    // Padding rows get c = -inf (weight 0 from their side) and mu = 0.
-    let mut c: Vec<f64> = stats.iter().map(|s| s.0).collect();
-    let mut mu: Vec<f64> = stats.iter().map(|s| s.1).collect();
-    let u = mu.iter().sum();
-    c.resize(pad.len, f64::NEG_INFINITY);
-    mu.resize(pad.len, 0.0);
+    let (n, len) = (pad.n, pad.len);
+
+    // Padding gets shift 0: its weights are 0 through its distance alone.
+    let mut shift: Vec<f64> = (0..pad.nb)
+        .into_par_iter()
+        .flat_map_iter(|r| dispatch!(isa, shift_rows, shift_avx512, shift_avx2, (&pad, pad.rows(r))))
+        .collect();
+    shift.resize(len, 0.0);
+    let spread = Spread::new(&shift, pad.nb, n);
+
+    let fac = spread.factors(&shift, n, len);
+    let plan = groups(pad.nb, 2);
+    let parts: Vec<Part> = plan
+        .par_iter()
+        .map(|g| dispatch!(isa, stats_group, stats_avx512, stats_avx2, (&pad, &shift, &fac, &spread, g)))
+        .collect();
+    let stats = merge(&parts, &plan, len, 2);
+    let (zs, ms) = stats.split_at(len);
+    // Padding gets c = -inf (weight 0 from its side), mu = 0 and rho = 0.
+    let mut c = vec![f64::NEG_INFINITY; len];
+    let mut mu = vec![0.0; len];
+    for i in 0..n {
+        c[i] = shift[i] - zs[i].ln();
+        mu[i] = ms[i] / zs[i];
+    }
+    let u = mu[..n].iter().sum();
+    let rho = spread.factors(&c, n, len);
+
+    let plan = groups(pad.nb, 2 * D);
+    let parts: Vec<Part> = plan
+        .par_iter()
+        .map(|g| dispatch!(isa, gradient_group, grad_avx512, grad_avx2, (&pad, &c, &mu, &rho, &spread, g)))
+        .collect();
+    let g = merge(&parts, &plan, len, 2 * D);
     let mut gz = vec![0.0; n * D];
     let mut gw = vec![0.0; n * D];
-    gz.par_chunks_mut(ROWS_PER_TASK * D)
-        .zip(gw.par_chunks_mut(ROWS_PER_TASK * D))
-        .enumerate()
-        .for_each(|(t, (gz, gw))| pass2(isa, &pad, &c, &mu, t * ROWS_PER_TASK, gz, gw));
+    for i in 0..n {
+        for d in 0..D {
+            gz[i * D + d] = 2.0 * g[d * len + i];
+            gw[i * D + d] = 2.0 * g[(D + d) * len + i];
+        }
+    }
     Sums { u, gz, gw, pairs: n * n.saturating_sub(1) }
 }
 
@@ -322,12 +594,70 @@ mod tests {
 
     #[test]
     fn every_instruction_set_gives_the_same_bits() {
-        let p = crate::kernel::tests::random_projected(157, 2, 3.0, 21);
+        let p = clustered(157, 2);
         let generic = run_with::<2>(&p, Isa::Generic);
         assert_eq!(run_with::<2>(&p, isa()), generic);
         #[cfg(target_arch = "x86_64")]
-        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-            assert_eq!(run_with::<2>(&p, Isa::Avx2), generic);
+        {
+            if let Some(t) = simd::Avx512::detect() {
+                assert_eq!(run_with::<2>(&p, Isa::Avx512(t)), generic);
+            }
+            if let Some(t) = simd::Avx2::detect() {
+                assert_eq!(run_with::<2>(&p, Isa::Avx2(t)), generic);
+            }
+        }
+    }
+
+    /// Points in three groups: a dense cloud (shared frames), a cluster far away and isolated
+    /// outliers (wide spreads, so their block pairs take one `exp` per side).
+    fn clustered(n: usize, d: usize) -> Projected {
+        let mut p = crate::kernel::tests::random_projected(n, d, 2.0, 5);
+        for i in 0..n {
+            let off = match i % 9 {
+                0 | 4 => 40.0,
+                7 if i >= n - n / 5 => 15.0 * i as f64,
+                _ => 0.0,
+            };
+            p.z[i] += off;
+        }
+        p
+    }
+
+    #[test]
+    fn shared_and_separate_frames_match_the_reference() {
+        for (n, d) in [(300, 2), (129, 1), (200, 3), (150, 4)] {
+            let p = clustered(n, d);
+            assert!(n > B);
+            let (a, b) = (exact(&p), crate::kernel::reference(&p));
+            assert!((a.u - b.u).abs() <= 1e-12 * b.u.abs(), "n={n} d={d}: {} vs {}", a.u, b.u);
+            let gmax = b.gz.iter().chain(&b.gw).fold(0.0f64, |m, v| m.max(v.abs()));
+            for (x, y) in a.gz.iter().zip(&b.gz).chain(a.gw.iter().zip(&b.gw)) {
+                assert!((x - y).abs() <= 1e-11 * gmax, "n={n} d={d}: {x} vs {y}");
+            }
+        }
+        // Both kinds of block pair occur in the d = 2 case.
+        let p = clustered(300, 2);
+        let pad = Padded::<2>::new(&p);
+        let mut shift: Vec<f64> = (0..pad.nb).flat_map(|r| shift_rows(Scalar, &pad, pad.rows(r))).collect();
+        shift.resize(pad.len, 0.0);
+        let spread = Spread::new(&shift, pad.nb, pad.n);
+        let kinds: Vec<bool> = (0..pad.nb)
+            .flat_map(|r| (r + 1..pad.nb).map(move |c| (r, c)))
+            .map(|(r, c)| matches!(spread.pair(r, c), Pair::Shared { .. }))
+            .collect();
+        assert!(kinds.contains(&true) && kinds.contains(&false), "{kinds:?}");
+    }
+
+    #[test]
+    fn groups_cover_every_row_block_once_with_equal_work() {
+        for nb in [1, 2, 3, 7, 23, 100, 1000] {
+            let plan = groups(nb, 4);
+            let mut seen: Vec<usize> = plan.iter().flatten().copied().collect();
+            seen.sort_unstable();
+            assert_eq!(seen, (0..nb).collect::<Vec<_>>());
+            let work: Vec<usize> = plan.iter().map(|g| g.iter().map(|r| nb - r).sum()).collect();
+            let (lo, hi) = (work.iter().min().unwrap(), work.iter().max().unwrap());
+            assert!(hi - lo <= nb + 1, "nb={nb}: {work:?}");
         }
     }
 }

@@ -7,12 +7,32 @@
 //! the exponent bits. Arguments below -708 return 0 (the value would be subnormal, and it is
 //! at least 1e-300 times smaller than the largest term of the same sum, which is 1).
 
-const LOG2E: f64 = std::f64::consts::LOG2_E;
+pub(crate) const LOG2E: f64 = std::f64::consts::LOG2_E;
 // ln 2 split so that `n * LN2_HI` is exact for |n| < 2^11.
-const LN2_HI: f64 = 6.931_471_803_691_238e-1;
-const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
+pub(crate) const LN2_HI: f64 = 6.931_471_803_691_238e-1;
+pub(crate) const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
 /// 1.5 * 2^52: adding it rounds to the nearest integer, held in the low mantissa bits.
-const ROUND: f64 = 6_755_399_441_055_744.0;
+pub(crate) const ROUND: f64 = 6_755_399_441_055_744.0;
+/// Horner coefficients of `1 + r + r^2/2! + ... + r^10/10!`, highest degree first.
+const POLY: [f64; 11] = [
+    1.0 / 3_628_800.0,
+    1.0 / 362_880.0,
+    1.0 / 40_320.0,
+    1.0 / 5_040.0,
+    1.0 / 720.0,
+    1.0 / 120.0,
+    1.0 / 24.0,
+    1.0 / 6.0,
+    0.5,
+    1.0,
+    1.0,
+];
+
+/// The polynomial's coefficients, for the vector back ends (the same steps, lane by lane).
+#[inline(always)]
+pub(crate) fn exp_poly_coefficients() -> &'static [f64; 11] {
+    &POLY
+}
 /// Arguments below this give 0.
 pub const UNDERFLOW: f64 = -708.0;
 
@@ -45,17 +65,10 @@ fn exp_impl<const FMA: bool>(x: f64) -> f64 {
     let r = madd::<FMA>(-n, LN2_LO, madd::<FMA>(-n, LN2_HI, xc));
     // Horner on 1 + r + r^2/2! + ... + r^10/10! (fused multiply-adds: exactly rounded, so
     // every code path gives the same bits).
-    let mut p: f64 = 1.0 / 3_628_800.0;
-    p = madd::<FMA>(p, r, 1.0 / 362_880.0);
-    p = madd::<FMA>(p, r, 1.0 / 40_320.0);
-    p = madd::<FMA>(p, r, 1.0 / 5_040.0);
-    p = madd::<FMA>(p, r, 1.0 / 720.0);
-    p = madd::<FMA>(p, r, 1.0 / 120.0);
-    p = madd::<FMA>(p, r, 1.0 / 24.0);
-    p = madd::<FMA>(p, r, 1.0 / 6.0);
-    p = madd::<FMA>(p, r, 0.5);
-    p = madd::<FMA>(p, r, 1.0);
-    p = madd::<FMA>(p, r, 1.0);
+    let mut p = POLY[0];
+    for &c in &POLY[1..] {
+        p = madd::<FMA>(p, r, c);
+    }
     // The low bits of `t` hold n + 2^51 (two's complement for negative n after the offset).
     let ni = (t.to_bits() as i64).wrapping_sub(ROUND.to_bits() as i64);
     let scale = f64::from_bits(((ni + 1023) << 52) as u64);

@@ -9,18 +9,20 @@
 //! gw_k = 2 sum_l [p_kl + p_lk] (w_k - w_l)
 //! ```
 //!
-//! Two gather passes over rows (pass 1: the shift, `Z_i` and `mu_i` of each row; pass 2: the
-//! gradient of each row), so rows are independent: they run in parallel with no write
-//! conflicts, no `n x n` matrix is ever formed (memory `O(n d)`) and the result does not
-//! depend on the number of threads (each row's sums run in a fixed order).
+//! Two passes (pass 1: the shift, `Z_i` and `mu_i` of each row; pass 2: the gradient of each
+//! row); no `n x n` matrix is ever formed (memory `O(n d)`) and the result does not depend on
+//! the number of threads (every sum runs in a fixed order).
 //!
-//! * [`exact`]: every pair, vectorised over eight pairs at a time (AVX2 when the CPU has it);
+//! * [`exact`]: every pair; each unordered pair visited once and eight at a time (AVX-512 or
+//!   AVX2 with FMA where the CPU has them, the same bits either way);
 //! * [`truncated`]: only the neighbours that carry a fraction `mass` of each row's
-//!   probability (DESIGN §1.3), found through a sparse grid in the projected space.
+//!   probability (DESIGN §1.3), found through a sparse grid in the projected space; rows are
+//!   gathered independently.
 pub mod exp;
 
 mod exact;
 mod grid;
+mod simd;
 mod truncated;
 
 pub use exact::exact;
@@ -142,7 +144,16 @@ mod tests {
 
     #[test]
     fn exact_matches_reference() {
-        for (n, d, scale) in [(2, 1, 1.0), (9, 2, 1.5), (37, 3, 0.7), (20, 4, 2.0), (13, 6, 1.0), (64, 2, 10.0)] {
+        for (n, d, scale) in [
+            (2, 1, 1.0),
+            (9, 2, 1.5),
+            (37, 3, 0.7),
+            (20, 4, 2.0),
+            (13, 6, 1.0),
+            (64, 2, 10.0),
+            (65, 2, 1.0),
+            (250, 2, 3.0),
+        ] {
             let p = random_projected(n, d, scale, n as u64);
             let (a, b) = (exact(&p), reference(&p));
             assert!(rel(a.u, b.u) < 1e-12, "n={n} d={d}: {} vs {}", a.u, b.u);
