@@ -267,9 +267,9 @@ fn main() -> Result<(), Box<dyn Error>> {
 
     // 4. Predictive projection: 2 x 25 from [I 0], orthonormalised, unit square.
     let t = Instant::now();
-    // Explicit budget and stopping rule: 150 evaluations, or until the direction of A moves by
-    // less than 1e-3 over three line searches (a looser rule stops too early here).
-    let params = FitParams::new(2).orthonormalize(true).whiten(false).max_evals(150).direction_tol(Some(1e-3));
+    // 150 evaluations, or until the direction of A moves by less than the default 1e-3 over
+    // three line searches (1e-2 stops too early here).
+    let params = FitParams::new(2).orthonormalize(true).whiten(false).max_evals(150);
     let fit_bar = bar(150, "PP fit");
     let pp_map = fit_with_progress(&white, &params, &mut |p| fit_bar.set_position(p.evaluations as u64))?;
     fit_bar.finish();

@@ -28,9 +28,11 @@ use std::time::Instant;
 /// Measured on the noisy-mixed pendulum (n about 4400, D = 8, d = 2): the smallest canonical
 /// correlation between the projection and the true `(theta, theta')` passes 0.999 after about
 /// 25 evaluations, while the direction of `A` keeps moving by 1e-2 to 1e-3 per line search for
-/// hundreds more as `A` grows; at this tolerance fits stop after about 60 evaluations with the
-/// correlation above 0.9995.
-pub const DEFAULT_DIRECTION_TOL: f64 = 1e-2;
+/// hundreds more as `A` grows. At 1e-2 fits stop after about 70 evaluations; at this
+/// tolerance after about 130 (0.25-0.3 s against 0.5-0.6 s on two cores), and the grown `A`
+/// is worth it downstream: LSPI on the pendulum reproduction balances 2841 steps on average
+/// against 2614 at 1e-2, and the robot task needs it too.
+pub const DEFAULT_DIRECTION_TOL: f64 = 1e-3;
 
 /// The initial projection.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -68,7 +70,7 @@ pub struct FitParams {
 pub struct WarmStart {
     /// Size of the subsample (default 5000).
     pub samples: usize,
-    /// Evaluations on all the data after the subsample's fit (default 10).
+    /// Evaluations on all the data after the subsample's fit (default 5).
     pub refine_evals: usize,
     /// Seed of the subsample (default 0).
     pub seed: u64,
@@ -76,7 +78,7 @@ pub struct WarmStart {
 
 impl Default for WarmStart {
     fn default() -> Self {
-        Self { samples: 5000, refine_evals: 10, seed: 0 }
+        Self { samples: 5000, refine_evals: 5, seed: 0 }
     }
 }
 
@@ -101,8 +103,12 @@ impl FitParams {
     /// transitions, minimise first on a seeded subsample of `samples` (where every evaluation
     /// is cheap and the direction of `A` settles), then scale `A` by `(n / samples)^(1/d)` (so
     /// each point keeps about as many effective neighbours as in the subsample) and refine on
-    /// all the data for at most `refine_evals` evaluations, where the truncated kernel keeps
-    /// few neighbours per point. `None` always fits on all the data from the start.
+    /// all the data for at most `refine_evals` evaluations (by then the direction has long
+    /// settled; on a million pendulum transitions the refinement takes the smaller canonical
+    /// correlation with the true state from 0.99988 to 0.9999, and each of its evaluations
+    /// costs about 5 s, because one sample in nine is the trials' common start state and
+    /// those points are all one another's neighbours). `None` always fits on all the data from
+    /// the start.
     #[must_use]
     pub fn warm_start(mut self, warm_start: Option<WarmStart>) -> Self {
         self.warm_start = warm_start;

@@ -31,18 +31,15 @@ use serde::{Deserialize, Serialize};
 /// The fraction of each row's probability mass the sums keep by default (the paper's 99.9%).
 pub const DEFAULT_MASS: f64 = 0.999;
 
-/// [`Method::Auto`] truncates a partition when the truncated kernel would keep less than this
-/// fraction of its pairs (estimated on 64 probe rows).
-pub const AUTO_KEPT_FRACTION: f64 = 0.02;
-
 /// How the neighbour sums are evaluated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Method {
-    /// Exact when `mass = 1`; otherwise, per partition and per evaluation, truncated when the
-    /// kept neighbourhoods hold less than [`AUTO_KEPT_FRACTION`] of the pairs (estimated
-    /// deterministically on probe rows), exact when truncation would keep more (where the
-    /// exact kernel's vectorised stream is faster than the truncated kernel's gathers).
+    /// Exact when `mass = 1` or a partition fits in one block of 64 points; otherwise
+    /// truncated. The truncated kernel finds its block pairs from the current projection, so
+    /// while `A` is small (the start of a fit) it keeps every pair and costs about what the
+    /// exact kernel does (within 10% at the pendulum's size), and once `A` has grown it
+    /// drops most of them. [`Evaluation::pairs`] says how many it kept.
     #[default]
     Auto,
     /// Every pair, whatever `mass` says.
@@ -140,11 +137,8 @@ impl<'a> PpObjective<'a> {
             Method::Exact => false,
             _ if self.mass >= 1.0 => false,
             Method::Truncated => true,
-            Method::Auto => {
-                // The truncated kernel's per-pair work is a gather, the exact kernel's a
-                // stream: truncation pays once it keeps under about 2% of the pairs.
-                p.len() >= 512 && kernel::kept_fraction(p, self.mass, 64) < AUTO_KEPT_FRACTION
-            }
+            // One block of points: the truncated kernel would keep every pair anyway.
+            Method::Auto => p.len() > 64,
         }
     }
 
@@ -345,14 +339,21 @@ mod tests {
     }
 
     #[test]
-    fn auto_truncates_only_when_it_pays() {
+    fn auto_truncates_as_far_as_the_scale_of_a_allows() {
         let data = random_data(&[600, 600], 3, 5);
         let obj = PpObjective::new(&data, 0.999).unwrap();
+        let all = 2 * 600 * 599;
+        // At the scale where fits start, truncation keeps every pair; grown, it drops many.
         let small = Mat::from_fn(2, 3, |i, j| if i == j { 1.0 } else { 0.0 });
-        assert_eq!(obj.evaluate(small.as_ref()).unwrap().truncated_partitions, 0);
+        let e = obj.evaluate(small.as_ref()).unwrap();
+        assert_eq!((e.truncated_partitions, e.pairs), (2, all));
         let large = Mat::from_fn(2, 3, |i, j| if i == j { 60.0 } else { 0.0 });
         let e = obj.evaluate(large.as_ref()).unwrap();
         assert_eq!(e.truncated_partitions, 2);
+        assert!(e.pairs < all * 3 / 4, "{} of {all}", e.pairs);
+        // A partition of one block is always exact.
+        let tiny = random_data(&[60, 60], 3, 5);
+        assert_eq!(PpObjective::new(&tiny, 0.999).unwrap().evaluate(large.as_ref()).unwrap().truncated_partitions, 0);
         let exact = PpObjective::new(&data, 1.0).unwrap().evaluate(large.as_ref()).unwrap();
         assert!((e.value - exact.value).abs() <= 1e-2 * exact.value);
     }

@@ -43,7 +43,8 @@ pub fn angular_acceleration(theta: f64, theta_dot: f64, force: f64) -> f64 {
     let (sin, cos) = theta.sin_cos();
     let m_l = PENDULUM_MASS * LENGTH;
     let numerator =
-        GRAVITY * sin - ALPHA * m_l * theta_dot * theta_dot * (2.0 * theta).sin() / 2.0 - ALPHA * cos * force;
+        // sin(2 theta) / 2 = sin(theta) cos(theta): one transcendental call, not two.
+        GRAVITY * sin - ALPHA * m_l * theta_dot * theta_dot * (sin * cos) - ALPHA * cos * force;
     numerator / (4.0 * LENGTH / 3.0 - ALPHA * m_l * cos * cos)
 }
 

@@ -34,7 +34,7 @@ use super::{Projected, Sums};
 use rayon::prelude::*;
 
 /// Points per block: the unit of the pair schedule and of the shared frames.
-const B: usize = 64;
+pub(super) const B: usize = 64;
 /// Widest spread of shifts (squared distances) for which a block pair shares one `exp`:
 /// `exp(s - d)` must not underflow for any pair that matters (`d - shift_k < 40`), and
 /// `exp(-(512 + 40))` is far above the smallest normal double.
@@ -142,18 +142,82 @@ impl Spread {
     }
 }
 
-/// Which row blocks each group evaluates (against themselves and every later block).
-fn groups(nb: usize, values: usize) -> Vec<Vec<usize>> {
-    let folds: Vec<Vec<usize>> =
-        (0..nb.div_ceil(2)).map(|r| if nb - 1 - r == r { vec![r] } else { vec![r, nb - 1 - r] }).collect();
-    // Each group holds a column buffer of `values * nb * B` doubles: keep them to ~256 MiB.
-    let by_memory = ((1usize << 25) / (values * nb * B).max(1)).max(1);
-    let g = folds.len().min(MAX_GROUPS).min(by_memory).max(1);
-    (0..g).map(|i| folds.iter().skip(i).step_by(g).flatten().copied().collect()).collect()
+/// Which block pairs the sums visit: block `r` always meets itself, and the later blocks
+/// [`later`](Visit::later) lists.
+pub(super) enum Visit {
+    /// Every block pair (the exact kernel).
+    All,
+    /// Only these (the truncated kernel): `later[r]` holds the blocks `c > r` that block `r`
+    /// meets, ascending; `near[r]` every block it meets in either direction, itself included,
+    /// ascending.
+    Some { later: Vec<Vec<u32>>, near: Vec<Vec<u32>> },
 }
 
-/// One group's result: `values` per row of its blocks (in group order, `B` rows per block,
-/// value-major: `rows[v * nr + g * B + i]`) and `values` column buffers of the padded length.
+impl Visit {
+    fn later(&self, r: usize, nb: usize) -> Vec<usize> {
+        match self {
+            Visit::All => (r + 1..nb).collect(),
+            Visit::Some { later, .. } => later[r].iter().map(|&c| c as usize).collect(),
+        }
+    }
+    /// The columns a far row of block `r` searches for its nearest point.
+    fn near(&self, r: usize, len: usize) -> Vec<std::ops::Range<usize>> {
+        match self {
+            Visit::All => std::iter::once(0..len).collect(),
+            Visit::Some { near, .. } => near[r].iter().map(|&c| c as usize * B..(c as usize + 1) * B).collect(),
+        }
+    }
+}
+
+/// A contiguous range of row blocks evaluated by one task, and the column blocks it writes.
+struct Group {
+    rows: std::ops::Range<usize>,
+    /// `slot[c]`: where column block `c` lives in the group's column buffer (`u32::MAX`: never).
+    slot: Vec<u32>,
+    /// The column blocks it writes, ascending.
+    touched: Vec<u32>,
+}
+
+/// Deals the row blocks to at most [`MAX_GROUPS`] contiguous ranges of about equal work, chosen
+/// from the schedule alone (so never from the number of threads).
+fn plan(visit: &Visit, nb: usize) -> Vec<Group> {
+    let work: Vec<usize> = (0..nb)
+        .map(|r| {
+            1 + match visit {
+                Visit::All => nb - 1 - r,
+                Visit::Some { later, .. } => later[r].len(),
+            }
+        })
+        .collect();
+    let total: usize = work.iter().sum();
+    let g = nb.clamp(1, MAX_GROUPS);
+    let mut groups = Vec::with_capacity(g);
+    let (mut start, mut acc) = (0, 0);
+    for (r, w) in work.iter().enumerate() {
+        acc += w;
+        if acc * g >= (groups.len() + 1) * total || r + 1 == nb {
+            groups.push(start..r + 1);
+            start = r + 1;
+        }
+    }
+    groups
+        .into_iter()
+        .map(|rows| {
+            let mut touched: Vec<u32> = rows.clone().flat_map(|r| visit.later(r, nb)).map(|c| c as u32).collect();
+            touched.sort_unstable();
+            touched.dedup();
+            let mut slot = vec![u32::MAX; nb];
+            for (i, &c) in touched.iter().enumerate() {
+                slot[c as usize] = i as u32;
+            }
+            Group { rows, slot, touched }
+        })
+        .collect()
+}
+
+/// One group's result: `values` per row of its blocks (value-major:
+/// `rows[v * nr + i]` for the `i`-th row of the range, `nr = B * blocks`) and `values` column
+/// buffers over its touched blocks (`cols[v * nt + slot * B + lane]`, `nt = B * touched`).
 struct Part {
     rows: Vec<f64>,
     cols: Vec<f64>,
@@ -162,13 +226,22 @@ struct Part {
 /// Broadcasts a point's coordinates.
 #[inline(always)]
 fn splat<S: Simd, const D: usize>(s: S, x: [f64; D]) -> [S::V; D] {
-    x.map(|v| s.splat(v))
+    // Loops, not closures, in the vector code: a closure may be compiled without the
+    // caller's target features, and its intrinsics then become calls.
+    let mut out = [s.splat(0.0); D];
+    for c in 0..D {
+        out[c] = s.splat(x[c]);
+    }
+    out
 }
 
 /// `|q - x_j|^2` for the eight points at `j`, and the differences `q - x_j` per coordinate.
 #[inline(always)]
 fn diffs<S: Simd, const D: usize>(s: S, q: &[S::V; D], x: &[Vec<f64>; D], j: usize) -> (S::V, [S::V; D]) {
-    let t: [S::V; D] = std::array::from_fn(|c| s.sub(q[c], s.load(at(&x[c], j))));
+    let mut t = [s.splat(0.0); D];
+    for c in 0..D {
+        t[c] = s.sub(q[c], s.load(at(&x[c], j)));
+    }
     let mut d2 = s.splat(0.0);
     for tc in &t {
         d2 = s.fma(*tc, *tc, d2);
@@ -187,12 +260,32 @@ fn exclude_self<S: Simd>(s: S, v: S::V, k: usize, j: usize) -> S::V {
 /// row whose own block holds a point within `NEAR` gets 0 (one block's scan); only the others
 /// need the smallest distance over every point.
 #[inline(always)]
-fn shift_rows<S: Simd, const D: usize>(s: S, p: &Padded<D>, rows: std::ops::Range<usize>) -> Vec<f64> {
-    let mut out = Vec::with_capacity(rows.len());
-    for k in rows {
-        let r = k / B;
-        let near = nearest(s, p, k, r * B..(r + 1) * B);
-        out.push(if near <= NEAR { 0.0 } else { nearest(s, p, k, 0..p.len) });
+fn shift_rows<S: Simd, const D: usize>(s: S, p: &Padded<D>, visit: &Visit, r: usize) -> Vec<f64> {
+    let mut out = Vec::with_capacity(B);
+    let mut far: Option<Vec<std::ops::Range<usize>>> = None;
+    for k in p.rows(r) {
+        let own = nearest(s, p, k, r * B..(r + 1) * B);
+        out.push(if own <= NEAR {
+            0.0
+        } else {
+            let cols = far.get_or_insert_with(|| visit.near(r, p.len));
+            let mut best = INF;
+            for c in cols.iter() {
+                best = min2(best, nearest(s, p, k, c.clone()));
+            }
+            best
+        });
+    }
+    out
+}
+
+/// Each real row of block `r`: its smallest squared distance to another point of the block
+/// (infinite for a block of one).
+#[inline(always)]
+fn own_rows<S: Simd, const D: usize>(s: S, p: &Padded<D>, r: usize) -> Vec<f64> {
+    let mut out = Vec::with_capacity(B);
+    for k in p.rows(r) {
+        out.push(nearest(s, p, k, r * B..(r + 1) * B));
     }
     out
 }
@@ -209,50 +302,62 @@ fn nearest<S: Simd, const D: usize>(s: S, p: &Padded<D>, k: usize, cols: std::op
     s.hmin(low)
 }
 
+/// The block pairs row block `r` evaluates beyond itself: each later column block, how its
+/// pair is evaluated, and where its column sums go in the group's buffer (in lanes).
+fn pairs_of(visit: &Visit, spread: &Spread, group: &Group, r: usize) -> Vec<(usize, Pair, usize)> {
+    let nb = group.slot.len();
+    visit.later(r, nb).into_iter().map(|c| (c, spread.pair(r, c), group.slot[c] as usize * B)).collect()
+}
+
 /// Pass 1 for one group: each row's `Z_i` and `sum_j K_ij u_ij` in the row's own frame
 /// (`K_ij = exp(shift_i - d_ij)`).
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 fn stats_group<S: Simd, const D: usize>(
     s: S,
     p: &Padded<D>,
     shift: &[f64],
     fac: &[f64],
     spread: &Spread,
-    group: &[usize],
+    visit: &Visit,
+    group: &Group,
 ) -> Part {
-    let (len, nr) = (p.len, group.len() * B);
+    let (nr, nt) = (group.rows.len() * B, group.touched.len() * B);
     let mut rows = vec![0.0; 2 * nr];
-    let mut cols = vec![0.0; 2 * len];
-    // This row block's column sums, before they are carried to each column's frame.
-    let mut tmp = vec![0.0; 2 * len];
-    for (g, &r) in group.iter().enumerate() {
-        let pairs: Vec<Pair> = (0..p.nb).map(|c| if c > r { spread.pair(r, c) } else { Pair::Apart }).collect();
-        tmp.iter_mut().for_each(|v| *v = 0.0);
+    let mut cols = vec![0.0; 2 * nt];
+    let mut tmp = Vec::new();
+    for r in group.rows.clone() {
+        let pairs = pairs_of(visit, spread, group, r);
+        // This row block's column sums, pair by pair, before they are carried to each
+        // column's own frame.
+        let np = pairs.len() * B;
+        tmp.clear();
+        tmp.resize(2 * np, 0.0);
         for k in p.rows(r) {
             let (rz, rm) = stats_row(s, p, shift, fac, &pairs, r, k, &mut tmp);
-            let i = g * B + k - r * B;
+            let i = k - group.rows.start * B;
             rows[i] = s.hsum(rz);
             rows[nr + i] = s.hsum(rm);
         }
-        // Carry this row block's column sums to each column's own frame.
-        let (tz, tm) = tmp.split_at(len);
-        let (oz, om) = cols.split_at_mut(len);
-        for (c, pair) in pairs.iter().enumerate().skip(r + 1) {
-            for l in c * B..(c + 1) * B {
-                let beta = match *pair {
-                    Pair::Shared { fc, .. } => fac[l] * fc,
+        let (tz, tm) = tmp.split_at(np);
+        let (oz, om) = cols.split_at_mut(nt);
+        for (e, &(c, pair, off)) in pairs.iter().enumerate() {
+            for lane in 0..B {
+                let beta = match pair {
+                    Pair::Shared { fc, .. } => fac[c * B + lane] * fc,
                     Pair::Apart => 1.0,
                 };
-                oz[l] = beta.mul_add(tz[l], oz[l]);
-                om[l] = beta.mul_add(tm[l], om[l]);
+                let (t, o) = (e * B + lane, off + lane);
+                oz[o] = beta.mul_add(tz[t], oz[o]);
+                om[o] = beta.mul_add(tm[t], om[o]);
             }
         }
     }
     Part { rows, cols }
 }
 
-/// Pass 1 for row `k` of block `r`: its own block, then every later block, whose column sums
-/// go to `tmp` (`Z` then `sum K u`, in each block pair's frame).
+/// Pass 1 for row `k` of block `r`: its own block, then each of `pairs`, whose column sums go
+/// to `tmp` (`Z` then `sum K u`, pair by pair, in each block pair's frame).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn stats_row<S: Simd, const D: usize>(
@@ -260,7 +365,7 @@ fn stats_row<S: Simd, const D: usize>(
     p: &Padded<D>,
     shift: &[f64],
     fac: &[f64],
-    pairs: &[Pair],
+    pairs: &[(usize, Pair, usize)],
     r: usize,
     k: usize,
     tmp: &mut [f64],
@@ -274,32 +379,34 @@ fn stats_row<S: Simd, const D: usize>(
         rz = s.add(rz, e);
         rm = s.fma(e, u, rm);
     }
-    let (tz, tm) = tmp.split_at_mut(p.len);
-    for (c, pair) in pairs.iter().enumerate().skip(r + 1) {
-        match *pair {
+    let (tz, tm) = tmp.split_at_mut(pairs.len() * B);
+    for (e, &(c, pair, _)) in pairs.iter().enumerate() {
+        match pair {
             Pair::Shared { s: sh, fr, .. } => {
                 let (sv, alpha) = (s.splat(sh), s.splat(fac[k] * fr));
-                for j in (c * B..(c + 1) * B).step_by(W) {
+                for lane in (0..B).step_by(W) {
+                    let j = c * B + lane;
                     let (d2, _) = diffs(s, &zk, &p.z, j);
                     let (u, _) = diffs(s, &wk, &p.w, j);
-                    let e = s.exp(s.sub(sv, d2));
-                    let ea = s.mul(e, alpha);
+                    let ex = s.exp(s.sub(sv, d2));
+                    let ea = s.mul(ex, alpha);
                     rz = s.add(rz, ea);
                     rm = s.fma(ea, u, rm);
-                    let (cz, cm) = (at_mut(tz, j), at_mut(tm, j));
-                    s.store(s.add(s.load(cz), e), cz);
-                    s.store(s.fma(e, u, s.load(cm)), cm);
+                    let (cz, cm) = (at_mut(tz, e * B + lane), at_mut(tm, e * B + lane));
+                    s.store(s.add(s.load(cz), ex), cz);
+                    s.store(s.fma(ex, u, s.load(cm)), cm);
                 }
             }
             Pair::Apart => {
-                for j in (c * B..(c + 1) * B).step_by(W) {
+                for lane in (0..B).step_by(W) {
+                    let j = c * B + lane;
                     let (d2, _) = diffs(s, &zk, &p.z, j);
                     let (u, _) = diffs(s, &wk, &p.w, j);
-                    let e = s.exp(s.sub(shk, d2));
+                    let ex = s.exp(s.sub(shk, d2));
                     let e2 = s.exp(s.sub(s.load(at(shift, j)), d2));
-                    rz = s.add(rz, e);
-                    rm = s.fma(e, u, rm);
-                    let (cz, cm) = (at_mut(tz, j), at_mut(tm, j));
+                    rz = s.add(rz, ex);
+                    rm = s.fma(ex, u, rm);
+                    let (cz, cm) = (at_mut(tz, e * B + lane), at_mut(tm, e * B + lane));
                     s.store(s.add(s.load(cz), e2), cz);
                     s.store(s.fma(e2, u, s.load(cm)), cm);
                 }
@@ -312,6 +419,7 @@ fn stats_row<S: Simd, const D: usize>(
 /// Pass 2 for one group: each row's `gz` and `gw` (halved), given each point's
 /// `c_i = shift_i - ln Z_i`, `mu_i` and `rho_i = exp(c_i - lo(block of i))`.
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 fn gradient_group<S: Simd, const D: usize>(
     s: S,
     p: &Padded<D>,
@@ -319,26 +427,29 @@ fn gradient_group<S: Simd, const D: usize>(
     mu: &[f64],
     rho: &[f64],
     spread: &Spread,
-    group: &[usize],
+    visit: &Visit,
+    group: &Group,
 ) -> Part {
-    let (len, nr) = (p.len, group.len() * B);
+    let (nr, nt) = (group.rows.len() * B, group.touched.len() * B);
     let mut rows = vec![0.0; 2 * D * nr];
-    let mut cols = vec![0.0; 2 * D * len];
-    // rho of the columns, carried to each block pair's shared frame.
-    let mut rl = vec![0.0; len];
-    for (g, &r) in group.iter().enumerate() {
-        let pairs: Vec<Pair> = (0..p.nb).map(|c| if c > r { spread.pair(r, c) } else { Pair::Apart }).collect();
-        for (c, pair) in pairs.iter().enumerate().skip(r + 1) {
-            if let Pair::Shared { fc, .. } = *pair {
-                for l in c * B..(c + 1) * B {
-                    rl[l] = rho[l] * fc;
+    let mut cols = vec![0.0; 2 * D * nt];
+    // rho of the columns, carried to each block pair's shared frame, pair by pair.
+    let mut rl = Vec::new();
+    for r in group.rows.clone() {
+        let pairs = pairs_of(visit, spread, group, r);
+        rl.clear();
+        rl.resize(pairs.len() * B, 0.0);
+        for (e, &(c, pair, _)) in pairs.iter().enumerate() {
+            if let Pair::Shared { fc, .. } = pair {
+                for lane in 0..B {
+                    rl[e * B + lane] = rho[c * B + lane] * fc;
                 }
             }
         }
         let q = Grad { cl, mu, rho, rl: &rl, pairs: &pairs };
         for k in p.rows(r) {
-            let (gz, gw) = gradient_row(s, p, &q, r, k, &mut cols);
-            let i = g * B + k - r * B;
+            let (gz, gw) = gradient_row(s, p, &q, r, k, nt, &mut cols);
+            let i = k - group.rows.start * B;
             for c in 0..D {
                 rows[c * nr + i] = s.hsum(gz[c]);
                 rows[(D + c) * nr + i] = s.hsum(gw[c]);
@@ -353,9 +464,9 @@ struct Grad<'a> {
     cl: &'a [f64],
     mu: &'a [f64],
     rho: &'a [f64],
-    /// `rho` carried to the current row block's shared frames.
+    /// `rho` carried to the current row block's shared frames, pair by pair.
     rl: &'a [f64],
-    pairs: &'a [Pair],
+    pairs: &'a [(usize, Pair, usize)],
 }
 
 /// `a = p_kl (mu_k - u) + p_lk (mu_l - u)` and `b = p_kl + p_lk`.
@@ -364,7 +475,8 @@ fn ab<S: Simd>(s: S, pkl: S::V, plk: S::V, u: S::V, muk: S::V, mul: S::V) -> (S:
     (s.fma(pkl, s.sub(muk, u), s.mul(plk, s.sub(mul, u))), s.add(pkl, plk))
 }
 
-/// Pass 2 for row `k` of block `r`; the column sides go to `cols` (`gz` then `gw`).
+/// Pass 2 for row `k` of block `r`; the column sides go to `cols` (`gz` then `gw`, `nt`
+/// values each).
 #[inline(always)]
 fn gradient_row<S: Simd, const D: usize>(
     s: S,
@@ -372,9 +484,9 @@ fn gradient_row<S: Simd, const D: usize>(
     q: &Grad,
     r: usize,
     k: usize,
+    nt: usize,
     cols: &mut [f64],
 ) -> ([S::V; D], [S::V; D]) {
-    let len = p.len;
     let (zk, wk) = (splat(s, p.zk(k)), splat(s, p.wk(k)));
     let (ck, muk) = (s.splat(q.cl[k]), s.splat(q.mu[k]));
     let mut gz = [s.splat(0.0); D];
@@ -391,28 +503,30 @@ fn gradient_row<S: Simd, const D: usize>(
             gw[c] = s.fma(b, tw[c], gw[c]);
         }
     }
-    for (c, pair) in q.pairs.iter().enumerate().skip(r + 1) {
-        let shared = match *pair {
+    for (e, &(c, pair, off)) in q.pairs.iter().enumerate() {
+        let shared = match pair {
             Pair::Shared { s: sh, fr, .. } => Some((s.splat(sh), s.splat(q.rho[k] * fr))),
             Pair::Apart => None,
         };
-        for j in (c * B..(c + 1) * B).step_by(W) {
+        for lane in (0..B).step_by(W) {
+            let j = c * B + lane;
             let (d2, tz) = diffs(s, &zk, &p.z, j);
             let (u, tw) = diffs(s, &wk, &p.w, j);
             let (pkl, plk) = match shared {
                 Some((sv, rk)) => {
-                    let e = s.exp(s.sub(sv, d2));
-                    (s.mul(rk, e), s.mul(s.load(at(q.rl, j)), e))
+                    let ex = s.exp(s.sub(sv, d2));
+                    (s.mul(rk, ex), s.mul(s.load(at(q.rl, e * B + lane)), ex))
                 }
                 None => (s.exp(s.sub(ck, d2)), s.exp(s.sub(s.load(at(q.cl, j)), d2))),
             };
             let (a, b) = ab(s, pkl, plk, u, muk, s.load(at(q.mu, j)));
+            let o = off + lane;
             for c in 0..D {
                 gz[c] = s.fma(a, tz[c], gz[c]);
                 gw[c] = s.fma(b, tw[c], gw[c]);
-                let oz = at_mut(&mut cols[c * len..], j);
+                let oz = at_mut(&mut cols[c * nt..], o);
                 s.store(s.fnma(a, tz[c], s.load(oz)), oz);
-                let ow = at_mut(&mut cols[(D + c) * len..], j);
+                let ow = at_mut(&mut cols[(D + c) * nt..], o);
                 s.store(s.fnma(b, tw[c], s.load(ow)), ow);
             }
         }
@@ -422,20 +536,23 @@ fn gradient_row<S: Simd, const D: usize>(
 
 /// Adds the groups' parts into `values` totals per padded point: row sides first, then the
 /// column buffers in group order.
-fn merge(parts: &[Part], groups: &[Vec<usize>], len: usize, values: usize) -> Vec<f64> {
+fn merge(parts: &[Part], groups: &[Group], len: usize, values: usize) -> Vec<f64> {
     let mut total = vec![0.0; values * len];
     for (part, group) in parts.iter().zip(groups) {
-        let nr = group.len() * B;
-        for (g, &r) in group.iter().enumerate() {
-            for v in 0..values {
-                let src = &part.rows[v * nr + g * B..v * nr + (g + 1) * B];
-                total[v * len + r * B..v * len + (r + 1) * B].copy_from_slice(src);
-            }
+        let (nr, r0) = (group.rows.len() * B, group.rows.start * B);
+        for v in 0..values {
+            total[v * len + r0..v * len + r0 + nr].copy_from_slice(&part.rows[v * nr..(v + 1) * nr]);
         }
     }
-    for part in parts {
-        for (t, &x) in total.iter_mut().zip(&part.cols) {
-            *t += x;
+    for (part, group) in parts.iter().zip(groups) {
+        let nt = group.touched.len() * B;
+        for v in 0..values {
+            for (i, &c) in group.touched.iter().enumerate() {
+                let dst = &mut total[v * len + c as usize * B..v * len + (c as usize + 1) * B];
+                for (t, &x) in dst.iter_mut().zip(&part.cols[v * nt + i * B..v * nt + (i + 1) * B]) {
+                    *t += x;
+                }
+            }
         }
     }
     total
@@ -468,28 +585,36 @@ fn isa() -> Isa {
 #[cfg(target_arch = "x86_64")]
 mod fast {
     use super::simd::{Avx2, Avx512};
-    use super::{Padded, Part, Spread};
+    use super::{Group, Padded, Part, Spread, Visit};
 
     macro_rules! paths {
-        ($token:ty, $shift:ident, $stats:ident, $grad:ident, $features:literal) => {
+        ($token:ty, $own:ident, $shift:ident, $stats:ident, $grad:ident, $features:literal) => {
             #[target_feature(enable = $features)]
-            pub fn $shift<const D: usize>(s: $token, p: &Padded<D>, rows: std::ops::Range<usize>) -> Vec<f64> {
-                super::shift_rows(s, p, rows)
+            pub fn $own<const D: usize>(s: $token, p: &Padded<D>, r: usize) -> Vec<f64> {
+                super::own_rows(s, p, r)
             }
 
             #[target_feature(enable = $features)]
+            pub fn $shift<const D: usize>(s: $token, p: &Padded<D>, visit: &Visit, r: usize) -> Vec<f64> {
+                super::shift_rows(s, p, visit, r)
+            }
+
+            #[target_feature(enable = $features)]
+            #[allow(clippy::too_many_arguments)]
             pub fn $stats<const D: usize>(
                 s: $token,
                 p: &Padded<D>,
                 shift: &[f64],
                 fac: &[f64],
                 spread: &Spread,
-                group: &[usize],
+                visit: &Visit,
+                group: &Group,
             ) -> Part {
-                super::stats_group(s, p, shift, fac, spread, group)
+                super::stats_group(s, p, shift, fac, spread, visit, group)
             }
 
             #[target_feature(enable = $features)]
+            #[allow(clippy::too_many_arguments)]
             pub fn $grad<const D: usize>(
                 s: $token,
                 p: &Padded<D>,
@@ -497,14 +622,15 @@ mod fast {
                 mu: &[f64],
                 rho: &[f64],
                 spread: &Spread,
-                group: &[usize],
+                visit: &Visit,
+                group: &Group,
             ) -> Part {
-                super::gradient_group(s, p, c, mu, rho, spread, group)
+                super::gradient_group(s, p, c, mu, rho, spread, visit, group)
             }
         };
     }
-    paths!(Avx512, shift_avx512, stats_avx512, grad_avx512, "avx512f,fma");
-    paths!(Avx2, shift_avx2, stats_avx2, grad_avx2, "avx2,fma");
+    paths!(Avx512, own_avx512, shift_avx512, stats_avx512, grad_avx512, "avx512f,fma");
+    paths!(Avx2, own_avx2, shift_avx2, stats_avx2, grad_avx2, "avx2,fma");
 }
 
 /// Runs one pass on the run's back end.
@@ -522,27 +648,53 @@ macro_rules! dispatch {
     };
 }
 
-fn run<const D: usize>(p: &Projected) -> Sums {
-    run_with::<D>(p, isa())
+/// Each point's smallest squared distance to another point of its block of [`B`]
+/// (consecutive points; infinite for a block of one).
+pub(super) fn block_nearest(p: &Projected) -> Vec<f64> {
+    fn run<const D: usize>(p: &Projected, isa: Isa) -> Vec<f64> {
+        let pad = Padded::<D>::new(p);
+        (0..pad.nb)
+            .into_par_iter()
+            .flat_map_iter(|r| dispatch!(isa, own_rows, own_avx512, own_avx2, (&pad, r)))
+            .collect()
+    }
+    match p.d {
+        1 => run::<1>(p, isa()),
+        2 => run::<2>(p, isa()),
+        3 => run::<3>(p, isa()),
+        4 => run::<4>(p, isa()),
+        _ => unreachable!("the block kernels handle d <= 4"),
+    }
 }
 
-fn run_with<const D: usize>(p: &Projected, isa: Isa) -> Sums {
+/// The sums over the block pairs `visit` lists, for points already in block order.
+pub(super) fn run_visit(p: &Projected, visit: &Visit) -> Sums {
+    match p.d {
+        1 => run_with::<1>(p, visit, isa()),
+        2 => run_with::<2>(p, visit, isa()),
+        3 => run_with::<3>(p, visit, isa()),
+        4 => run_with::<4>(p, visit, isa()),
+        _ => unreachable!("the block kernels handle d <= 4"),
+    }
+}
+
+fn run_with<const D: usize>(p: &Projected, visit: &Visit, isa: Isa) -> Sums {
     let pad = Padded::<D>::new(p);
-    let (n, len) = (pad.n, pad.len);
+    let (n, len, nb) = (pad.n, pad.len, pad.nb);
 
     // Padding gets shift 0: its weights are 0 through its distance alone.
-    let mut shift: Vec<f64> = (0..pad.nb)
+    let mut shift: Vec<f64> = (0..nb)
         .into_par_iter()
-        .flat_map_iter(|r| dispatch!(isa, shift_rows, shift_avx512, shift_avx2, (&pad, pad.rows(r))))
+        .flat_map_iter(|r| dispatch!(isa, shift_rows, shift_avx512, shift_avx2, (&pad, visit, r)))
         .collect();
     shift.resize(len, 0.0);
-    let spread = Spread::new(&shift, pad.nb, n);
+    let spread = Spread::new(&shift, nb, n);
+    let plan = plan(visit, nb);
 
     let fac = spread.factors(&shift, n, len);
-    let plan = groups(pad.nb, 2);
     let parts: Vec<Part> = plan
         .par_iter()
-        .map(|g| dispatch!(isa, stats_group, stats_avx512, stats_avx2, (&pad, &shift, &fac, &spread, g)))
+        .map(|g| dispatch!(isa, stats_group, stats_avx512, stats_avx2, (&pad, &shift, &fac, &spread, visit, g)))
         .collect();
     let stats = merge(&parts, &plan, len, 2);
     let (zs, ms) = stats.split_at(len);
@@ -556,10 +708,9 @@ fn run_with<const D: usize>(p: &Projected, isa: Isa) -> Sums {
     let u = mu[..n].iter().sum();
     let rho = spread.factors(&c, n, len);
 
-    let plan = groups(pad.nb, 2 * D);
     let parts: Vec<Part> = plan
         .par_iter()
-        .map(|g| dispatch!(isa, gradient_group, grad_avx512, grad_avx2, (&pad, &c, &mu, &rho, &spread, g)))
+        .map(|g| dispatch!(isa, gradient_group, grad_avx512, grad_avx2, (&pad, &c, &mu, &rho, &spread, visit, g)))
         .collect();
     let g = merge(&parts, &plan, len, 2 * D);
     let mut gz = vec![0.0; n * D];
@@ -570,7 +721,18 @@ fn run_with<const D: usize>(p: &Projected, isa: Isa) -> Sums {
             gw[i * D + d] = 2.0 * g[(D + d) * len + i];
         }
     }
-    Sums { u, gz, gw, pairs: n * n.saturating_sub(1) }
+    let pairs = match visit {
+        Visit::All => n * n.saturating_sub(1),
+        Visit::Some { later, .. } => {
+            let real = |r: usize| pad.rows(r).len();
+            (0..nb)
+                .map(|r| {
+                    real(r) * (real(r) - 1) + 2 * later[r].iter().map(|&c| real(r) * real(c as usize)).sum::<usize>()
+                })
+                .sum()
+        }
+    };
+    Sums { u, gz, gw, pairs }
 }
 
 /// The exact kernel (`mass = 1`): all `n (n - 1)` ordered pairs.
@@ -580,10 +742,7 @@ fn run_with<const D: usize>(p: &Projected, isa: Isa) -> Sums {
 /// A partition with fewer than two points has no neighbours: the caller rejects it.
 pub fn exact(p: &Projected) -> Sums {
     match p.d {
-        1 => run::<1>(p),
-        2 => run::<2>(p),
-        3 => run::<3>(p),
-        4 => run::<4>(p),
+        1..=4 => run_visit(p, &Visit::All),
         _ => super::reference(p),
     }
 }
@@ -595,15 +754,15 @@ mod tests {
     #[test]
     fn every_instruction_set_gives_the_same_bits() {
         let p = clustered(157, 2);
-        let generic = run_with::<2>(&p, Isa::Generic);
-        assert_eq!(run_with::<2>(&p, isa()), generic);
+        let generic = run_with::<2>(&p, &Visit::All, Isa::Generic);
+        assert_eq!(run_with::<2>(&p, &Visit::All, isa()), generic);
         #[cfg(target_arch = "x86_64")]
         {
             if let Some(t) = simd::Avx512::detect() {
-                assert_eq!(run_with::<2>(&p, Isa::Avx512(t)), generic);
+                assert_eq!(run_with::<2>(&p, &Visit::All, Isa::Avx512(t)), generic);
             }
             if let Some(t) = simd::Avx2::detect() {
-                assert_eq!(run_with::<2>(&p, Isa::Avx2(t)), generic);
+                assert_eq!(run_with::<2>(&p, &Visit::All, Isa::Avx2(t)), generic);
             }
         }
     }
@@ -638,7 +797,7 @@ mod tests {
         // Both kinds of block pair occur in the d = 2 case.
         let p = clustered(300, 2);
         let pad = Padded::<2>::new(&p);
-        let mut shift: Vec<f64> = (0..pad.nb).flat_map(|r| shift_rows(Scalar, &pad, pad.rows(r))).collect();
+        let mut shift: Vec<f64> = (0..pad.nb).flat_map(|r| shift_rows(Scalar, &pad, &Visit::All, r)).collect();
         shift.resize(pad.len, 0.0);
         let spread = Spread::new(&shift, pad.nb, pad.n);
         let kinds: Vec<bool> = (0..pad.nb)
@@ -649,15 +808,19 @@ mod tests {
     }
 
     #[test]
-    fn groups_cover_every_row_block_once_with_equal_work() {
+    fn plans_cover_every_row_block_once_with_equal_work() {
         for nb in [1, 2, 3, 7, 23, 100, 1000] {
-            let plan = groups(nb, 4);
-            let mut seen: Vec<usize> = plan.iter().flatten().copied().collect();
-            seen.sort_unstable();
-            assert_eq!(seen, (0..nb).collect::<Vec<_>>());
-            let work: Vec<usize> = plan.iter().map(|g| g.iter().map(|r| nb - r).sum()).collect();
+            let groups = plan(&Visit::All, nb);
+            assert!(groups.len() <= MAX_GROUPS);
+            let rows: Vec<usize> = groups.iter().flat_map(|g| g.rows.clone()).collect();
+            assert_eq!(rows, (0..nb).collect::<Vec<_>>());
+            let work: Vec<usize> = groups.iter().map(|g| g.rows.clone().map(|r| nb - r).sum()).collect();
             let (lo, hi) = (work.iter().min().unwrap(), work.iter().max().unwrap());
-            assert!(hi - lo <= nb + 1, "nb={nb}: {work:?}");
+            assert!(hi - lo <= 2 * nb, "nb={nb}: {work:?}");
+            for g in &groups {
+                assert!(g.touched.windows(2).all(|t| t[0] < t[1]));
+                assert!(g.rows.clone().all(|r| (r + 1..nb).all(|c| g.slot[c] != u32::MAX)));
+            }
         }
     }
 }

@@ -15,18 +15,17 @@
 //!
 //! * [`exact`]: every pair; each unordered pair visited once and eight at a time (AVX-512 or
 //!   AVX2 with FMA where the CPU has them, the same bits either way);
-//! * [`truncated`]: only the neighbours that carry a fraction `mass` of each row's
-//!   probability (DESIGN §1.3), found through a sparse grid in the projected space; rows are
-//!   gathered independently.
+//! * [`truncated`]: only the block pairs that hold the neighbours carrying a fraction `mass` of
+//!   each row's probability (DESIGN §1.3), found through a k-d tree in the projected space, and
+//!   evaluated by the exact kernel's code.
 pub mod exp;
 
 mod exact;
-mod grid;
 mod simd;
 mod truncated;
 
 pub use exact::exact;
-pub use truncated::{kept_fraction, truncated};
+pub use truncated::truncated;
 
 /// The projected points of one partition, coordinate-major (`z[c * n + i]` is coordinate `c`
 /// of point `i`).
@@ -87,9 +86,6 @@ pub struct Sums {
     /// Ordered pairs `(i, j)` that entered the sums (`n (n - 1)` for the exact kernel).
     pub pairs: usize,
 }
-
-/// Rows handed to one parallel task: small enough to balance, large enough to amortise.
-const ROWS_PER_TASK: usize = 16;
 
 /// The plain scalar form of the exact kernel: the reference the fast paths are tested against.
 pub fn reference(p: &Projected) -> Sums {
@@ -181,8 +177,8 @@ mod tests {
 
     #[test]
     fn truncated_error_is_bounded_by_dropped_mass() {
-        for (d, scale, seed) in [(1, 20.0, 1), (2, 8.0, 2), (2, 30.0, 3), (3, 6.0, 4)] {
-            let p = random_projected(300, d, scale, seed);
+        for (d, scale, seed) in [(1, 45.0, 1), (2, 18.0, 2), (2, 67.0, 3), (3, 30.0, 4), (4, 40.0, 5)] {
+            let p = random_projected(1500, d, scale, seed);
             let e = exact(&p);
             for mass in [0.9, 0.99, 0.999] {
                 let t = truncated(&p, mass);
@@ -195,17 +191,22 @@ mod tests {
                 assert!(t.pairs <= e.pairs);
             }
             // At this scale the truncation drops most pairs.
-            assert!(truncated(&p, 0.999).pairs < e.pairs / 2, "d={d}");
+            let kept = truncated(&p, 0.999).pairs;
+            assert!(d == 4 || kept < e.pairs / 2, "d={d}: {kept} of {}", e.pairs);
         }
     }
 
     #[test]
     fn truncated_gradient_matches_its_finite_differences() {
         // With the neighbour sets held fixed the truncated value is smooth; a tiny step keeps them.
-        let p = random_projected(60, 2, 6.0, 9);
+        // Spread-out states (so truncation drops most block pairs), next states on the unit scale
+        // (so the value, and the finite differences' rounding, stay small).
+        let mut p = random_projected(1000, 2, 100.0, 9);
+        p.w.iter_mut().for_each(|v| *v *= 0.01);
         let t = truncated(&p, 0.99);
+        assert!(t.pairs < exact(&p).pairs / 2);
         let h = 1e-6;
-        for idx in [0, 17, 59] {
+        for idx in [0, 17, 999] {
             for c in 0..2 {
                 let mut zp = p.z.clone();
                 let mut zm = p.z.clone();

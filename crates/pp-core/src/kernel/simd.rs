@@ -8,6 +8,8 @@
 //!
 //! The kernel functions are generic over the token and `#[inline(always)]`; each back end's
 //! entry point carries `#[target_feature]`, so the intrinsics inline into code compiled for them.
+//! Vector code uses loops and functions, never closures: a closure may be compiled apart from
+//! its caller, without the features, and its intrinsics then become calls.
 use super::exp;
 
 /// Lanes per vector.
@@ -212,9 +214,27 @@ mod x86 {
         }
     }
 
+    /// [`Simd::exp`] on one 256-bit half (a function, not a closure, so that it inlines
+    /// into code compiled for AVX2).
     #[inline(always)]
-    fn both(a: [__m256d; 2], b: [__m256d; 2], f: impl Fn(__m256d, __m256d) -> __m256d) -> [__m256d; 2] {
-        [f(a[0], b[0]), f(a[1], b[1])]
+    fn exp4(x: __m256d) -> __m256d {
+        // SAFETY: only reached through an `Avx2` token.
+        unsafe {
+            let under = _mm256_cmp_pd::<_CMP_LT_OQ>(x, _mm256_set1_pd(UNDERFLOW));
+            let xc = _mm256_blendv_pd(x, _mm256_set1_pd(UNDERFLOW), under);
+            let t = _mm256_add_pd(_mm256_mul_pd(xc, _mm256_set1_pd(LOG2E)), _mm256_set1_pd(ROUND));
+            let n = _mm256_sub_pd(t, _mm256_set1_pd(ROUND));
+            let r = _mm256_fnmadd_pd(n, _mm256_set1_pd(LN2_HI), xc);
+            let r = _mm256_fnmadd_pd(n, _mm256_set1_pd(LN2_LO), r);
+            let c = exp_poly_coefficients();
+            let mut p = _mm256_set1_pd(c[0]);
+            for &ci in &c[1..] {
+                p = _mm256_fmadd_pd(p, r, _mm256_set1_pd(ci));
+            }
+            let ni = _mm256_sub_epi64(_mm256_castpd_si256(t), _mm256_set1_epi64x(ROUND.to_bits() as i64));
+            let scale = _mm256_castsi256_pd(_mm256_slli_epi64::<52>(_mm256_add_epi64(ni, _mm256_set1_epi64x(1023))));
+            _mm256_andnot_pd(under, _mm256_mul_pd(p, scale))
+        }
     }
 
     // SAFETY (every `unsafe` block below): an `Avx2` exists only where `detect` found the
@@ -238,15 +258,15 @@ mod x86 {
         }
         #[inline(always)]
         fn add(self, a: Self::V, b: Self::V) -> Self::V {
-            both(a, b, |x, y| unsafe { _mm256_add_pd(x, y) })
+            unsafe { [_mm256_add_pd(a[0], b[0]), _mm256_add_pd(a[1], b[1])] }
         }
         #[inline(always)]
         fn sub(self, a: Self::V, b: Self::V) -> Self::V {
-            both(a, b, |x, y| unsafe { _mm256_sub_pd(x, y) })
+            unsafe { [_mm256_sub_pd(a[0], b[0]), _mm256_sub_pd(a[1], b[1])] }
         }
         #[inline(always)]
         fn mul(self, a: Self::V, b: Self::V) -> Self::V {
-            both(a, b, |x, y| unsafe { _mm256_mul_pd(x, y) })
+            unsafe { [_mm256_mul_pd(a[0], b[0]), _mm256_mul_pd(a[1], b[1])] }
         }
         #[inline(always)]
         fn fma(self, a: Self::V, b: Self::V, c: Self::V) -> Self::V {
@@ -258,28 +278,16 @@ mod x86 {
         }
         #[inline(always)]
         fn min(self, a: Self::V, b: Self::V) -> Self::V {
-            both(a, b, |x, y| unsafe { _mm256_blendv_pd(x, y, _mm256_cmp_pd::<_CMP_LT_OQ>(y, x)) })
+            unsafe {
+                [
+                    _mm256_blendv_pd(a[0], b[0], _mm256_cmp_pd::<_CMP_LT_OQ>(b[0], a[0])),
+                    _mm256_blendv_pd(a[1], b[1], _mm256_cmp_pd::<_CMP_LT_OQ>(b[1], a[1])),
+                ]
+            }
         }
         #[inline(always)]
         fn exp(self, x: Self::V) -> Self::V {
-            let one = |x: __m256d| unsafe {
-                let under = _mm256_cmp_pd::<_CMP_LT_OQ>(x, _mm256_set1_pd(UNDERFLOW));
-                let xc = _mm256_blendv_pd(x, _mm256_set1_pd(UNDERFLOW), under);
-                let t = _mm256_add_pd(_mm256_mul_pd(xc, _mm256_set1_pd(LOG2E)), _mm256_set1_pd(ROUND));
-                let n = _mm256_sub_pd(t, _mm256_set1_pd(ROUND));
-                let r = _mm256_fnmadd_pd(n, _mm256_set1_pd(LN2_HI), xc);
-                let r = _mm256_fnmadd_pd(n, _mm256_set1_pd(LN2_LO), r);
-                let c = exp_poly_coefficients();
-                let mut p = _mm256_set1_pd(c[0]);
-                for &ci in &c[1..] {
-                    p = _mm256_fmadd_pd(p, r, _mm256_set1_pd(ci));
-                }
-                let ni = _mm256_sub_epi64(_mm256_castpd_si256(t), _mm256_set1_epi64x(ROUND.to_bits() as i64));
-                let scale =
-                    _mm256_castsi256_pd(_mm256_slli_epi64::<52>(_mm256_add_epi64(ni, _mm256_set1_epi64x(1023))));
-                _mm256_andnot_pd(under, _mm256_mul_pd(p, scale))
-            };
-            [one(x[0]), one(x[1])]
+            [exp4(x[0]), exp4(x[1])]
         }
     }
 }

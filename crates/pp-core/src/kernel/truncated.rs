@@ -1,204 +1,193 @@
-//! The truncated kernel (DESIGN §1.3): each row sums only over the neighbours that carry at
-//! least a fraction `mass` of its probability.
+//! The truncated kernel (DESIGN §1.3): each row sums over (at least) the neighbours that carry
+//! a fraction `mass` of its probability.
 //!
 //! For row `i` with nearest squared distance `s_i`, every point farther than
 //! `R_i = s_i + ln((n - 1) / (1 - mass))` has weight `exp(-(d - s_i)) < (1 - mass) / (n - 1)`,
 //! so all of them together carry less than `1 - mass` of the kept mass (which is at least 1,
-//! the nearest neighbour's weight). The kept set `N_i = {j : |z_i - z_j|^2 <= R_i}` is found
-//! through a sparse uniform grid over the first two projected coordinates (cells of side
-//! `sqrt(ln((n - 1) / (1 - mass)))`), so only the cells that can hold a kept point are touched.
+//! the nearest neighbour's weight). Keeping any superset of `N_i = {j : d_ij <= R_i}` keeps the
+//! bound `|mu_i - mu_i^exact| <= (1 - mass) max_j u_ij`.
 //!
-//! The same sets serve the value and the gradient. They are not symmetric, so the gradient of
-//! row `k` gathers over `N_k` (its own terms) and over `{i : k in N_i}` (the terms of rows
-//! that keep `k`), from a transposed index built by a stable counting sort. Pass 1 keeps each
-//! kept pair's probability (memory `O(kept pairs)`), so pass 2 evaluates no `exp`. Everything runs
-//! in a fixed order per row, so the result does not depend on the number of threads.
-use super::exp::exp_nonpos_unfused as exp_nonpos;
-use super::grid::Grid;
-use super::{Projected, ROWS_PER_TASK, Sums};
-use rayon::prelude::*;
+//! The points are ordered by a k-d split into blocks of 64 (each split at a multiple of 64
+//! along the wider axis, so every block but the last is full and spatially compact). Block `r`
+//! meets block `c` when their bounding boxes come within `max_{i in r} R_i` or
+//! `max_{j in c} R_j` (with `R_i` computed from an upper bound of `s_i`: the nearest point in
+//! `i`'s own block); the pairs are found through the k-d tree. The kept pairs are then whole,
+//! symmetric block pairs, which the exact kernel's code evaluates as it evaluates every pair:
+//! each unordered pair once, vectorised, in a fixed order (so the result does not depend on the
+//! number of threads), with the same sets for the value and the gradient.
+use super::exact::{B, Visit, block_nearest, run_visit};
+use super::{Projected, Sums};
 
-/// Neighbour lists in compressed-row form.
-struct Csr {
-    start: Vec<usize>,
-    idx: Vec<u32>,
-}
-
-impl Csr {
-    fn row(&self, i: usize) -> &[u32] {
-        &self.idx[self.start[i]..self.start[i + 1]]
-    }
-    fn from_rows(rows: Vec<Vec<u32>>) -> Self {
-        let mut start = Vec::with_capacity(rows.len() + 1);
-        start.push(0);
-        for r in &rows {
-            start.push(start.last().copied().unwrap_or(0) + r.len());
-        }
-        Self { start, idx: rows.concat() }
-    }
-    /// The transposed lists: `t.row(j)` holds every `i` with `j` in `self.row(i)`, increasing,
-    /// and `pos[e]` the position of edge `e` of the transpose in `self.idx`.
-    fn transpose(&self, n: usize) -> (Self, Vec<usize>) {
-        let mut count = vec![0usize; n + 1];
-        for &j in &self.idx {
-            count[j as usize + 1] += 1;
-        }
-        for j in 0..n {
-            count[j + 1] += count[j];
-        }
-        let start = count.clone();
-        let mut idx = vec![0u32; self.idx.len()];
-        let mut pos = vec![0usize; self.idx.len()];
-        for i in 0..n {
-            for (e, &j) in self.row(i).iter().enumerate() {
-                let slot = &mut count[j as usize];
-                idx[*slot] = i as u32;
-                pos[*slot] = self.start[i] + e;
-                *slot += 1;
-            }
-        }
-        (Self { start, idx }, pos)
-    }
-}
-
-/// Finds `N_i` for every row through the grid: first the nearest squared distance `s_i`
-/// (rings outwards until the next ring cannot hold a closer point), then every point within
-/// `R_i = s_i + margin` (the rings that can reach it). Returns the lists and every `s_i`. A row whose search would visit more
-/// cells than there are occupied cells scans the points directly instead.
-fn neighbours(p: &Projected, mass: f64) -> (Csr, Vec<f64>) {
-    let n = p.n;
-    let margin = ((n - 1) as f64 / (1.0 - mass)).ln();
-    let grid = Grid::new(p, margin.sqrt());
-    let h = grid.side();
-    let budget = grid.occupied().max(16);
-    let rows: Vec<(f64, Vec<u32>)> = (0..n)
-        .into_par_iter()
-        .with_min_len(ROWS_PER_TASK)
-        .map(|i| {
-            let c = grid.cell(p, i);
-            let q = [p.zc(0)[i], if p.d > 1 { p.zc(1)[i] } else { 0.0 }];
-            let mut best = f64::INFINITY;
-            let mut cells = 0;
-            let mut k = 0;
-            loop {
-                grid.ring(c, k, q, best, |j| {
-                    if j != i {
-                        best = best.min(p.z_dist(i, j));
-                    }
-                });
-                cells += grid.ring_cells(k);
-                // Points beyond ring k are at least k h away.
-                let reach = k as f64 * h;
-                if best <= reach * reach || cells > budget {
-                    break;
-                }
-                k += 1;
-            }
-            if best > (k as f64 * h).powi(2) {
-                best = (0..n).filter(|&j| j != i).map(|j| p.z_dist(i, j)).fold(f64::INFINITY, f64::min);
-            }
-            let radius = best + margin;
-            // A point within sqrt(radius) lies at most ceil(sqrt(radius) / h) cells away.
-            let rings = (radius.sqrt() / h).ceil() as i64;
-            let mut kept = Vec::new();
-            let ring_total: usize = (0..=rings).map(|k| grid.ring_cells(k)).sum();
-            if ring_total > budget {
-                kept.extend((0..n).filter(|&j| j != i && p.z_dist(i, j) <= radius).map(|j| j as u32));
-            } else {
-                for k in 0..=rings {
-                    grid.ring(c, k, q, radius, |j| {
-                        if j != i && p.z_dist(i, j) <= radius {
-                            kept.push(j as u32);
-                        }
-                    });
-                }
-                kept.sort_unstable();
-            }
-            (best, kept)
-        })
-        .collect();
-    let shift = rows.iter().map(|r| r.0).collect();
-    (Csr::from_rows(rows.into_iter().map(|r| r.1).collect()), shift)
-}
+/// Points above which the k-d split runs its halves in parallel.
+const PARALLEL_SPLIT: usize = 1 << 15;
 
 /// The truncated kernel with probability mass `mass` in (0, 1]; `mass = 1` keeps every pair.
 ///
 /// Per row, the relative change of `mu_i` is bounded by the dropped mass:
-/// `|mu_i - mu_i^exact| <= (1 - mass) max_j |w_i - w_j|^2`.
+/// `|mu_i - mu_i^exact| <= (1 - mass) max_j |w_i - w_j|^2`. Projected dimensions above 4 keep
+/// every pair.
 pub fn truncated(p: &Projected, mass: f64) -> Sums {
     let (n, d) = (p.n, p.d);
-    if mass >= 1.0 || n < 2 {
+    if mass >= 1.0 || n < 2 || d > 4 {
         return super::exact(p);
     }
-    let (fwd, nearest) = neighbours(p, mass);
-    let (rev, rev_pos) = fwd.transpose(n);
-    // Pass 1: p_ij over N_i (kept per edge, so pass 2 needs no exp), Z_i and mu_i.
-    let mut prob = vec![0.0; fwd.idx.len()];
-    let mut rows: Vec<&mut [f64]> = Vec::with_capacity(n);
-    let mut rest = prob.as_mut_slice();
-    for i in 0..n {
-        let (row, tail) = rest.split_at_mut(fwd.start[i + 1] - fwd.start[i]);
-        rows.push(row);
-        rest = tail;
-    }
-    let mu: Vec<f64> = rows
-        .into_par_iter()
-        .enumerate()
-        .with_min_len(ROWS_PER_TASK)
-        .map(|(i, probs)| {
-            let shift = nearest[i];
-            let (mut z, mut m) = (0.0, 0.0);
-            for (e, &j) in probs.iter_mut().zip(fwd.row(i)) {
-                let k = exp_nonpos(shift - p.z_dist(i, j as usize));
-                *e = k;
-                z += k;
-                m += k * p.w_dist(i, j as usize);
-            }
-            probs.iter_mut().for_each(|e| *e /= z);
-            m / z
-        })
-        .collect();
-    let u = mu.iter().sum();
+    let margin = ((n - 1) as f64 / (1.0 - mass)).ln();
+    let mut perm: Vec<u32> = (0..n as u32).collect();
+    order(p, &mut perm);
+    let q = permuted(p, &perm);
+    let tree = Tree::new(&q);
+    let own = block_nearest(&q);
+    let reach: Vec<f64> = own.chunks(B).map(|c| c.iter().copied().fold(f64::NEG_INFINITY, f64::max) + margin).collect();
+    let visit = tree.visit(&reach);
+    let sums = run_visit(&q, &visit);
+    // Back to the caller's order.
     let mut gz = vec![0.0; n * d];
     let mut gw = vec![0.0; n * d];
-    gz.par_chunks_mut(d).zip(gw.par_chunks_mut(d)).enumerate().with_min_len(ROWS_PER_TASK).for_each(|(k, (gz, gw))| {
-        let muk = mu[k];
-        let (f0, r0) = (fwd.start[k], rev.start[k]);
-        // Own terms: p_kl (mu_k - u_kl) and p_kl for l in N_k.
-        let own = fwd.row(k).iter().enumerate().map(|(e, &l)| {
-            let pkl = prob[f0 + e];
-            (l as usize, pkl * (muk - p.w_dist(k, l as usize)), pkl)
-        });
-        // Terms of the rows i that keep k: p_ik (mu_i - u_ik) and p_ik.
-        let theirs = rev.row(k).iter().enumerate().map(|(e, &i)| {
-            let pik = prob[rev_pos[r0 + e]];
-            (i as usize, pik * (mu[i as usize] - p.w_dist(k, i as usize)), pik)
-        });
-        for (l, a, b) in own.chain(theirs) {
-            for c in 0..d {
-                gz[c] += 2.0 * a * (p.zc(c)[k] - p.zc(c)[l]);
-                gw[c] += 2.0 * b * (p.wc(c)[k] - p.wc(c)[l]);
-            }
-        }
-    });
-    Sums { u, gz, gw, pairs: fwd.idx.len() }
+    for (k, &i) in perm.iter().enumerate() {
+        let i = i as usize;
+        gz[i * d..(i + 1) * d].copy_from_slice(&sums.gz[k * d..(k + 1) * d]);
+        gw[i * d..(i + 1) * d].copy_from_slice(&sums.gw[k * d..(k + 1) * d]);
+    }
+    Sums { u: sums.u, gz, gw, pairs: sums.pairs }
 }
 
-/// Estimates the fraction of ordered pairs the truncated kernel keeps at this `mass`, from
-/// `probes` rows spread evenly over the partition (deterministic, `O(probes n d)`).
-pub fn kept_fraction(p: &Projected, mass: f64, probes: usize) -> f64 {
-    let n = p.n;
-    if n < 2 || mass >= 1.0 {
-        return 1.0;
+/// Orders `idx` (point indices) by the k-d split: the wider axis of the points' bounding box,
+/// split at half the blocks (a multiple of [`B`] points), recursively down to one block.
+/// Ties in a coordinate go by index, so the order is a function of the points alone.
+fn order(p: &Projected, idx: &mut [u32]) {
+    if idx.len() <= B {
+        return;
     }
-    let margin = ((n - 1) as f64 / (1.0 - mass)).ln();
-    let probes = probes.clamp(1, n);
-    let kept: usize = (0..probes)
-        .map(|k| k * n / probes)
-        .map(|i| {
-            let s = (0..n).filter(|&j| j != i).map(|j| p.z_dist(i, j)).fold(f64::INFINITY, f64::min);
-            (0..n).filter(|&j| j != i && p.z_dist(i, j) <= s + margin).count()
-        })
-        .sum();
-    kept as f64 / (probes * (n - 1)) as f64
+    let (lo, hi) = bounds(p, idx);
+    let axis = (0..p.d).max_by(|&a, &b| (hi[a] - lo[a]).total_cmp(&(hi[b] - lo[b])).then(b.cmp(&a))).unwrap_or(0);
+    let m = idx.len().div_ceil(B) / 2 * B;
+    let x = p.zc(axis);
+    idx.select_nth_unstable_by(m, |&a, &b| x[a as usize].total_cmp(&x[b as usize]).then(a.cmp(&b)));
+    let (left, right) = idx.split_at_mut(m);
+    if left.len() + right.len() >= PARALLEL_SPLIT {
+        rayon::join(|| order(p, left), || order(p, right));
+    } else {
+        order(p, left);
+        order(p, right);
+    }
+}
+
+/// The bounding box of the points `idx` in the projected space (`p.d` coordinates used).
+fn bounds(p: &Projected, idx: &[u32]) -> ([f64; 4], [f64; 4]) {
+    let (mut lo, mut hi) = ([f64::INFINITY; 4], [f64::NEG_INFINITY; 4]);
+    for c in 0..p.d {
+        let x = p.zc(c);
+        for &i in idx {
+            lo[c] = lo[c].min(x[i as usize]);
+            hi[c] = hi[c].max(x[i as usize]);
+        }
+    }
+    (lo, hi)
+}
+
+fn permuted(p: &Projected, perm: &[u32]) -> Projected {
+    let gather =
+        |v: &[f64]| -> Vec<f64> { (0..p.d).flat_map(|c| perm.iter().map(move |&i| v[c * p.n + i as usize])).collect() };
+    Projected::new(p.n, p.d, gather(&p.z), gather(&p.w))
+}
+
+/// The k-d tree over the blocks of points in [`order`]'s order: node `v` covers the blocks
+/// `first..end`, split at half its blocks as the order was.
+struct Tree {
+    d: usize,
+    nb: usize,
+    nodes: Vec<Node>,
+}
+
+struct Node {
+    blocks: std::ops::Range<usize>,
+    lo: [f64; 4],
+    hi: [f64; 4],
+    children: Option<(usize, usize)>,
+}
+
+impl Tree {
+    fn new(q: &Projected) -> Self {
+        let nb = q.n.div_ceil(B);
+        let mut tree = Self { d: q.d, nb, nodes: Vec::with_capacity(2 * nb) };
+        tree.build(q, 0..nb);
+        tree
+    }
+
+    fn build(&mut self, q: &Projected, blocks: std::ops::Range<usize>) -> usize {
+        let id = self.nodes.len();
+        self.nodes.push(Node { blocks: blocks.clone(), lo: [0.0; 4], hi: [0.0; 4], children: None });
+        let (lo, hi) = if blocks.len() == 1 {
+            let idx: Vec<u32> = (blocks.start * B..(blocks.end * B).min(q.n)).map(|i| i as u32).collect();
+            bounds(q, &idx)
+        } else {
+            let mid = blocks.start + blocks.len() / 2;
+            let (a, b) = (self.build(q, blocks.start..mid), self.build(q, mid..blocks.end));
+            self.nodes[id].children = Some((a, b));
+            let (na, nb) = (&self.nodes[a], &self.nodes[b]);
+            (std::array::from_fn(|c| na.lo[c].min(nb.lo[c])), std::array::from_fn(|c| na.hi[c].max(nb.hi[c])))
+        };
+        self.nodes[id].lo = lo;
+        self.nodes[id].hi = hi;
+        id
+    }
+
+    /// Squared distance between the boxes of nodes `a` and `b` (0 if they overlap).
+    fn gap(&self, a: usize, b: usize) -> f64 {
+        let (a, b) = (&self.nodes[a], &self.nodes[b]);
+        (0..self.d)
+            .map(|c| {
+                let g = (a.lo[c] - b.hi[c]).max(b.lo[c] - a.hi[c]).max(0.0);
+                g * g
+            })
+            .sum()
+    }
+
+    /// The blocks whose boxes lie within squared distance `reach` of leaf `leaf`'s box.
+    fn within(&self, leaf: usize, reach: f64, node: usize, out: &mut Vec<u32>) {
+        if self.gap(leaf, node) > reach {
+            return;
+        }
+        match self.nodes[node].children {
+            Some((a, b)) => {
+                self.within(leaf, reach, a, out);
+                self.within(leaf, reach, b, out);
+            }
+            None => out.push(self.nodes[node].blocks.start as u32),
+        }
+    }
+
+    /// The block pairs to visit: `(r, c)` where the boxes come within `reach[r]` or
+    /// `reach[c]`.
+    fn visit(&self, reach: &[f64]) -> Visit {
+        let leaves: Vec<usize> = {
+            let mut leaf = vec![0; self.nb];
+            for (id, node) in self.nodes.iter().enumerate() {
+                if node.children.is_none() {
+                    leaf[node.blocks.start] = id;
+                }
+            }
+            leaf
+        };
+        let mut near: Vec<Vec<u32>> = vec![Vec::new(); self.nb];
+        let mut found = Vec::new();
+        for r in 0..self.nb {
+            found.clear();
+            self.within(leaves[r], reach[r], 0, &mut found);
+            for &c in &found {
+                near[r].push(c);
+                near[c as usize].push(r as u32);
+            }
+        }
+        for list in &mut near {
+            list.sort_unstable();
+            list.dedup();
+        }
+        let later = near
+            .iter()
+            .enumerate()
+            .map(|(r, list)| list.iter().copied().filter(|&c| c as usize > r).collect())
+            .collect();
+        Visit::Some { later, near }
+    }
 }

@@ -1,0 +1,37 @@
+//! A whole default fit (`FitParams::new(2)`: whitening, `A = [I 0]`, the default stopping
+//! rule) on the paper's pendulum data: 500 random-action trials of at most 100 steps on the
+//! noisy-mixed pendulum (about 4400 transitions, D = 8), three mixing matrices.
+//!
+//! `cargo bench --bench fit`
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use pp::core::{FitParams, fit};
+use pp::envs::{Env, NoisyMixed, collect_episodes, uniform_random};
+use std::hint::black_box;
+
+fn bench(c: &mut Criterion) {
+    let mut group = c.benchmark_group("fit");
+    group.sample_size(10);
+    for seed in [1, 2, 3] {
+        let mut env = NoisyMixed::pendulum(seed);
+        let random = uniform_random(env.n_actions()).unwrap();
+        let data = collect_episodes(&mut env, 500, 100, seed, random).unwrap();
+        let params = FitParams::new(2);
+        let map = fit(&data, &params).unwrap();
+        let trace = map.trace();
+        eprintln!(
+            "mixing seed {seed}: {} transitions, {} evaluations, objective {:.4} -> {:.4}, {:.3} s",
+            data.len(),
+            trace.evaluations,
+            trace.initial_value,
+            trace.final_value,
+            trace.seconds
+        );
+        group.bench_with_input(BenchmarkId::new("pendulum", format!("mixing{seed}")), &data, |b, data| {
+            b.iter(|| black_box(fit(black_box(data), &params).unwrap()))
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
