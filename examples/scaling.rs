@@ -29,6 +29,36 @@ struct Args {
     seed: u64,
 }
 
+/// The CPU model (from `/proc/cpuinfo` where there is one) and the threads available.
+fn machine() -> String {
+    let model = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|m| m.trim().to_string())
+        })
+        .unwrap_or_else(|| std::env::consts::ARCH.to_string());
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    format!("{model}, {threads} threads")
+}
+
+/// Today's date (UTC) as `YYYY-MM-DD`, from the system clock (civil-from-days).
+fn today() -> String {
+    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+    let z = (secs / 86_400) as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!("{year:04}-{month:02}-{day:02}")
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args = Args::parse();
     let mut env = NoisyMixed::pendulum(args.seed);
@@ -66,7 +96,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         rows.push((n, row));
     }
     std::fs::create_dir_all(&args.out)?;
-    let mut md = String::from("| n | exact (s) | truncated (s) | auto (s) |\n|---:|---:|---:|---:|\n");
+    let mut md = format!("Measured {} on {}.\n\n", today(), machine());
+    md += "| n | exact (s) | truncated (s) | auto (s) |\n|---:|---:|---:|---:|\n";
     for (n, row) in &rows {
         let cell = |v: f64| if v.is_nan() { "-".to_string() } else { format!("{v:.4}") };
         md += &format!("| {n} | {} | {} | {} |\n", cell(row[0]), cell(row[1]), cell(row[2]));
@@ -81,7 +112,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .flat_map(|(_, r)| r.iter().copied().filter(|v| v.is_finite()))
         .fold((1e9f64, 0f64), |(a, b), v| (a.min(v), b.max(v)));
     let mut chart = ChartBuilder::on(&root)
-        .caption("objective + gradient, noisy pendulum (D = 8, d = 2)", ("sans-serif", 18))
+        .caption(format!("objective + gradient, noisy pendulum (D = 8, d = 2), {}", today()), ("sans-serif", 18))
         .margin(10)
         .x_label_area_size(40)
         .y_label_area_size(60)

@@ -1,7 +1,6 @@
 //! One run of the §3.1 protocol: data, fit, and the five methods learned and evaluated on it.
-use crate::fast::{AffineMap, FastGreedy};
 use crate::stats::canonical_correlations;
-use pp::core::{FitParams, FitTrace, StateMap, WarmStart, fit};
+use pp::core::{AffineMap, FitParams, FitTrace, StateMap, WarmStart, fit};
 use pp::envs::{Env, EpisodeStats, NoisyMixed, Pendulum, collect_episodes, evaluate_policy, uniform_random};
 use pp::linalg::{Mat, Transitions};
 use pp::lspi::{Basis, Init, LspiParams, RbfBasis, Termination, lspi, lstdq, random_cover};
@@ -222,7 +221,7 @@ fn score(stats: &EpisodeStats, cap: usize) -> (f64, usize) {
 
 /// LSPI in a projected space (RBFs of width `sigma` at `centres`) and the evaluation of its
 /// policy, acting on the mixed observations of the noisy-mixed pendulum with this run's
-/// mixing matrix through the state map (`map`, its allocation-free form).
+/// mixing matrix through the state map (`map`, its affine form: no allocation per step).
 fn projected_method(
     settings: &Settings,
     seeds: RunSeeds,
@@ -238,13 +237,12 @@ fn projected_method(
     let lspi_seconds = started.elapsed().as_secs_f64();
 
     let started = Instant::now();
-    let mut policy = FastGreedy::new(&result.policy, projected.states())?;
     let mut env = NoisyMixed::pendulum(seeds.mixing);
-    let mut z = [0.0; 2];
+    let (mut z, mut psi) = ([0.0; 2], Vec::new());
     let (trials, cap) = (settings.eval_trials, settings.eval_max_steps);
     let stats = evaluate_policy(&mut env, trials, cap, seeds.evaluate, |obs: &[f64], _: &mut _| {
-        map.apply(obs, &mut z);
-        policy.act(&z)
+        map.apply(obs, &mut z).expect("the state map takes the pendulum's observations");
+        result.policy.act_with(&z, &mut psi)
     })?;
     let (mean_steps, balanced_trials) = score(&stats, cap);
     Ok(MethodRun {
@@ -273,10 +271,11 @@ fn true_state(settings: &Settings, seeds: RunSeeds, truth: &Transitions) -> Resu
     let lspi_seconds = started.elapsed().as_secs_f64();
 
     let started = Instant::now();
-    let mut policy = FastGreedy::new(&result.policy, truth.states())?;
+    let mut psi = Vec::new();
     let (trials, cap) = (settings.eval_trials, settings.eval_max_steps);
-    let stats =
-        evaluate_policy(&mut Pendulum::new(), trials, cap, seeds.evaluate, |obs: &[f64], _: &mut _| policy.act(obs))?;
+    let stats = evaluate_policy(&mut Pendulum::new(), trials, cap, seeds.evaluate, |obs: &[f64], _: &mut _| {
+        result.policy.act_with(obs, &mut psi)
+    })?;
     let (mean_steps, balanced_trials) = score(&stats, cap);
     Ok(MethodRun {
         method: "",
@@ -352,7 +351,7 @@ pub fn run(settings: &Settings, r: usize, keep_figure: bool) -> Result<RunResult
         (&pca, vec![settings.sigma]),
         (&random, vec![settings.sigma]),
     ] {
-        let fast_map = AffineMap::from_state_map(state_map, data.states())?;
+        let fast_map = state_map.affine();
         let projected = data.try_map_states(|m| state_map.transform(m))?;
         let mut cover_rng = Xoshiro256PlusPlus::seed_from_u64(seeds.cover);
         let centres = random_cover(projected.states(), settings.cover_radius, &mut cover_rng)?;

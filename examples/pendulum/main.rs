@@ -21,7 +21,6 @@
 //! Prints a table, writes `results.json`, `figure1_projections.png` (first run) and
 //! `figure2_balancing.png` (all runs) to `--out`. See `docs/reproducing.md`.
 mod experiment;
-mod fast;
 mod plots;
 mod report;
 mod stats;

@@ -301,6 +301,48 @@ impl StateMap {
     pub fn transform(&self, x: MatRef<'_, f64>) -> Result<Mat<f64>> {
         Ok(self.scaling.apply(self.project(x)?.as_ref())?)
     }
+    /// The whole map (whitening, `A`, unit box) folded into one affine map `z = M x + c`, for
+    /// mapping one observation at a time without allocating (a control loop's every step).
+    /// It agrees with [`transform`](Self::transform) to rounding.
+    ///
+    /// ```
+    /// # use pp_core::{FitParams, fit};
+    /// # use pp_linalg::{Mat, Transitions};
+    /// # let s = Mat::from_fn(40, 3, |i, j| ((i * (j + 2) * 37) % 23) as f64 / 7.0);
+    /// # let s2 = Mat::from_fn(40, 3, |i, j| s[(i, j)] * 0.9 + 0.1 * s[(i, (j + 1) % 3)]);
+    /// # let data = Transitions::new(s, (0..40).map(|i| i % 2).collect(), vec![0.0; 40], s2, vec![false; 40], 2).unwrap();
+    /// let map = fit(&data, &FitParams::new(2).max_evals(10)).unwrap();
+    /// let affine = map.affine();
+    /// let mut z = [0.0; 2];
+    /// affine.apply(&[0.5, 1.0, 2.0], &mut z).unwrap();
+    /// let expected = map.transform_one(&[0.5, 1.0, 2.0]).unwrap();
+    /// assert!((z[0] - expected[0]).abs() < 1e-12 && (z[1] - expected[1]).abs() < 1e-12);
+    /// ```
+    pub fn affine(&self) -> AffineMap {
+        let (d, dim) = (self.output_dim(), self.input_dim());
+        // The linear part of the whitening (k x D) and its centre.
+        let (lin, mean) = match &self.whitening {
+            Some(w) => {
+                let pca = w.pca();
+                let (u, var) = (pca.components(), pca.variances());
+                (Mat::from_fn(u.nrows(), dim, |c, j| u[(c, j)] / var[c].sqrt()), pca.mean().to_vec())
+            }
+            None => (Mat::from_fn(dim, dim, |i, j| if i == j { 1.0 } else { 0.0 }), vec![0.0; dim]),
+        };
+        let (lo, hi) = self.scaling.bounds();
+        let mut m = vec![0.0; d * dim];
+        let mut c = vec![0.0; d];
+        for i in 0..d {
+            let width = hi[i] - lo[i];
+            let (scale, offset) = if width > 0.0 { (1.0 / width, -lo[i] / width) } else { (0.0, 0.5) };
+            for j in 0..dim {
+                let aw: f64 = (0..lin.nrows()).map(|k| self.projection[(i, k)] * lin[(k, j)]).sum();
+                m[i * dim + j] = scale * aw;
+            }
+            c[i] = offset - (0..dim).map(|j| m[i * dim + j] * mean[j]).sum::<f64>();
+        }
+        AffineMap { m, c, input_dim: dim }
+    }
     /// Maps one observation.
     pub fn transform_one(&self, x: &[f64]) -> Result<Vec<f64>> {
         let m = pp_linalg::from_row_major(1, x.len(), x);
@@ -314,6 +356,45 @@ impl StateMap {
     /// Reads a map written by [`to_json`](Self::to_json).
     pub fn from_json(s: &str) -> Result<Self> {
         serde_json::from_str(s).map_err(|e| CoreError::Serde(e.to_string()))
+    }
+}
+
+/// A [`StateMap`] as one affine map `z = M x + c` (`M` is `d x D`); see [`StateMap::affine`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct AffineMap {
+    /// `M`, row-major.
+    m: Vec<f64>,
+    c: Vec<f64>,
+    input_dim: usize,
+}
+
+impl AffineMap {
+    /// Observation width `D`.
+    pub fn input_dim(&self) -> usize {
+        self.input_dim
+    }
+    /// Output width `d`.
+    pub fn output_dim(&self) -> usize {
+        self.c.len()
+    }
+    /// Writes `M x + c` into `z` (no allocation).
+    ///
+    /// Errors: `x` without `D` values or `z` without `d`.
+    pub fn apply(&self, x: &[f64], z: &mut [f64]) -> Result<()> {
+        let check = |what, expected, found| {
+            if expected == found {
+                Ok(())
+            } else {
+                Err(pp_linalg::LinalgError::ColumnMismatch { what, expected, found })
+            }
+        };
+        check("observation for the affine state map", self.input_dim, x.len())?;
+        check("output of the affine state map", self.c.len(), z.len())?;
+        for (i, zi) in z.iter_mut().enumerate() {
+            let row = &self.m[i * self.input_dim..(i + 1) * self.input_dim];
+            *zi = self.c[i] + row.iter().zip(x).map(|(a, b)| a * b).sum::<f64>();
+        }
+        Ok(())
     }
 }
 
@@ -567,6 +648,25 @@ mod tests {
         let bad = Init::Given(Mat::zeros(2, 2));
         assert!(matches!(fit(&data, &FitParams::new(2).init(bad)), Err(CoreError::MatrixShape { .. })));
         assert!(StateMap::from_json("{").is_err());
+    }
+
+    #[test]
+    fn the_affine_form_agrees_with_transform() {
+        for whiten in [true, false] {
+            let data = rotation_data(300, 3);
+            let map = fit(&data, &FitParams::new(2).whiten(whiten).max_evals(15)).unwrap();
+            let affine = map.affine();
+            assert_eq!((affine.input_dim(), affine.output_dim()), (5, 2));
+            let slow = map.transform(data.states()).unwrap();
+            let mut z = [0.0; 2];
+            for i in 0..data.len() {
+                let x: Vec<f64> = (0..5).map(|j| data.states()[(i, j)]).collect();
+                affine.apply(&x, &mut z).unwrap();
+                assert!((z[0] - slow[(i, 0)]).abs() < 1e-12 && (z[1] - slow[(i, 1)]).abs() < 1e-12);
+            }
+            assert!(affine.apply(&[0.0; 4], &mut z).is_err());
+            assert!(affine.apply(&[0.0; 5], &mut [0.0; 3]).is_err());
+        }
     }
 
     #[test]

@@ -14,7 +14,7 @@ pub mod objective;
 
 pub use error::{CoreError, Result};
 pub use fit::{
-    DEFAULT_DIRECTION_TOL, FitParams, FitProgress, FitTrace, Init, StateMap, WarmStart, WarmStartTrace, fit,
+    AffineMap, DEFAULT_DIRECTION_TOL, FitParams, FitProgress, FitTrace, Init, StateMap, WarmStart, WarmStartTrace, fit,
     fit_with_progress,
 };
 pub use minimize::{

@@ -60,6 +60,18 @@ impl<B: Basis> GreedyPolicy<B> {
         greedy_action(&self.block(state), &self.weights)
     }
 
+    /// [`act`](Self::act) with a caller's feature buffer, reused from call to call (no
+    /// allocation once it has grown to `basis().block_len()`); the same action.
+    ///
+    /// # Panics
+    /// If `state` does not have `basis().state_dim()` values (a programming error).
+    pub fn act_with(&self, state: &[f64], scratch: &mut Vec<f64>) -> usize {
+        self.check_state(state);
+        scratch.resize(self.basis.block_len(), 0.0);
+        self.basis.block(state, scratch);
+        greedy_action(scratch, &self.weights)
+    }
+
     /// `Q(state, a)` for every action `a`.
     ///
     /// # Panics
@@ -84,7 +96,7 @@ impl<B: Basis> GreedyPolicy<B> {
         (self.basis, self.weights)
     }
 
-    fn block(&self, state: &[f64]) -> Vec<f64> {
+    fn check_state(&self, state: &[f64]) {
         assert_eq!(
             state.len(),
             self.basis.state_dim(),
@@ -92,6 +104,10 @@ impl<B: Basis> GreedyPolicy<B> {
             state.len(),
             self.basis.state_dim()
         );
+    }
+
+    fn block(&self, state: &[f64]) -> Vec<f64> {
+        self.check_state(state);
         let mut psi = vec![0.0; self.basis.block_len()];
         self.basis.block(state, &mut psi);
         psi
@@ -173,8 +189,10 @@ mod tests {
         let json = serde_json::to_string(&policy).unwrap();
         let back: GreedyPolicy<RbfBasis> = serde_json::from_str(&json).unwrap();
         assert_eq!(back, policy);
+        let mut scratch = Vec::new();
         for s in [[0.0, 0.0], [0.5, 0.7], [1.0, 0.2]] {
             assert_eq!(back.act(&s), policy.act(&s));
+            assert_eq!(policy.act_with(&s, &mut scratch), policy.act(&s));
         }
         let short = json.replace(",\"weights\":[", ",\"weights\":[1.0,");
         assert!(

@@ -190,7 +190,13 @@ fn plan(visit: &Visit, nb: usize) -> Vec<Group> {
         })
         .collect();
     let total: usize = work.iter().sum();
-    let g = nb.clamp(1, MAX_GROUPS);
+    // Every pair: each range's column buffer spans about all the points (up to 2 d <= 8
+    // values each); keep them to about 256 MiB in all.
+    let by_memory = match visit {
+        Visit::All => ((1usize << 25) / (8 * nb * B)).max(1),
+        Visit::Some { .. } => MAX_GROUPS,
+    };
+    let g = nb.clamp(1, MAX_GROUPS).min(by_memory);
     let mut groups = Vec::with_capacity(g);
     let (mut start, mut acc) = (0, 0);
     for (r, w) in work.iter().enumerate() {

@@ -162,10 +162,17 @@ mod tests {
     }
 
     #[test]
-    fn exact_is_finite_at_large_scale() {
-        let p = random_projected(50, 2, 1e3, 3);
-        let s = exact(&p);
-        assert!(s.u.is_finite() && s.gz.iter().chain(&s.gw).all(|v| v.is_finite()));
+    fn kernels_are_finite_at_large_scale() {
+        for n in [50, 65, 500] {
+            let p = random_projected(n, 2, 1e3, 3);
+            for s in [exact(&p), truncated(&p, 0.999)] {
+                assert!(s.u.is_finite() && s.gz.iter().chain(&s.gw).all(|v| v.is_finite()), "n={n}");
+            }
+        }
+        // Identical points: every pair at distance 0.
+        let same = Projected::new(200, 2, vec![0.5; 400], (0..400).map(|i| i as f64 * 0.01).collect());
+        let (a, b) = (exact(&same), truncated(&same, 0.999));
+        assert!((a.u - b.u).abs() <= 1e-12 * a.u && a.pairs == b.pairs);
     }
 
     #[test]
@@ -223,15 +230,20 @@ mod tests {
 
     #[test]
     fn kernels_do_not_depend_on_thread_count() {
-        let p = random_projected(333, 2, 4.0, 11);
-        let run = |threads| {
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap()
-                .install(|| (exact(&p), truncated(&p, 0.999)))
-        };
-        assert_eq!(run(1), run(2));
-        assert_eq!(run(1), run(3));
+        // Small and dense; larger and spread out, so that truncation drops block pairs and the
+        // k-d order and the schedule have many blocks.
+        for (n, scale) in [(333, 4.0), (3000, 60.0)] {
+            let p = random_projected(n, 2, scale, 11);
+            let run = |threads| {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap()
+                    .install(|| (exact(&p), truncated(&p, 0.999)))
+            };
+            let one = run(1);
+            assert_eq!(one, run(2), "n={n}");
+            assert_eq!(one, run(3), "n={n}");
+        }
     }
 }
