@@ -65,6 +65,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let trace = map.trace();
     let cc = recovery(&map, &data, &truth);
     println!("n = {}: fit {seconds:.1} s, {} evaluations, stop: {}", data.len(), trace.evaluations, trace.stop);
+    if let Some(w) = &trace.warm_start {
+        println!("  warm start on {} samples: {} evaluations, stop: {}", w.samples, w.evaluations, w.stop);
+    }
+    let all_pairs: f64 = data.partitions().iter().map(|p| (p.len() * p.len().saturating_sub(1)) as f64).sum();
+    println!(
+        "  pairs in the sums at the last evaluation: {} ({:.4}% of all)",
+        trace.pairs,
+        100.0 * trace.pairs as f64 / all_pairs
+    );
     println!("smaller canonical correlation with (theta, theta'): {cc:.5} (fit on the first 5000: {small_cc:.5})");
     if let (Some(b), Some(a)) = (before, peak_memory_gib()) {
         println!("peak memory: {a:.2} GiB (data and collection: {b:.2} GiB)");

@@ -200,6 +200,10 @@ pub struct FitTrace {
     /// Partitions evaluated with the truncated kernel at the last evaluation (the automatic
     /// choice, reported).
     pub truncated_partitions: usize,
+    /// Ordered pairs that entered the sums at the last evaluation (all `n_a (n_a - 1)` of
+    /// each partition for the exact kernel; fewer once truncation drops block pairs).
+    #[serde(default)]
+    pub pairs: usize,
     /// The subsample stage, when the fit used one.
     pub warm_start: Option<WarmStartTrace>,
 }
@@ -213,6 +217,9 @@ pub struct WarmStartTrace {
     pub evaluations: usize,
     /// The objective on the subsample at its end.
     pub final_value: f64,
+    /// Why the subsample's minimisation stopped (the fit's own `stop` is the refinement's).
+    #[serde(default)]
+    pub stop: String,
 }
 
 /// Progress reported to [`fit_with_progress`]'s callback after each line search.
@@ -434,6 +441,7 @@ struct Stage {
     evaluations: usize,
     stop: String,
     truncated_partitions: usize,
+    pairs: usize,
 }
 
 /// Minimises from `x0` with the fit's rules; `offset` evaluations were used by earlier stages.
@@ -483,6 +491,7 @@ fn run_stage(
     };
     Ok(Stage {
         truncated_partitions: flat.last().map_or(0, |e| e.truncated_partitions),
+        pairs: flat.last().map_or(0, |e| e.pairs),
         x: result.x,
         value: result.value,
         values: result.trace,
@@ -568,10 +577,12 @@ pub fn fit_with_progress(
         stop: last.stop.clone(),
         whitening_dropped: whitening.as_ref().map_or(0, |w| w.pca().dropped()),
         truncated_partitions: last.truncated_partitions,
+        pairs: last.pairs,
         warm_start: (stages.len() > 1).then(|| WarmStartTrace {
             samples: stages[0].1,
             evaluations: stages[0].0.evaluations,
             final_value: stages[0].0.value,
+            stop: stages[0].0.stop.clone(),
         }),
     };
     StateMap::from_parts(whitening, a, data.states(), trace)
@@ -678,6 +689,9 @@ mod tests {
         let ws = t.warm_start.as_ref().expect("400 > 2 * 100 samples");
         assert_eq!(ws.samples, 100);
         assert!(ws.evaluations <= 40 && t.evaluations <= ws.evaluations + 5, "{t:?}");
+        assert!(!ws.stop.is_empty() && !t.stop.is_empty(), "{t:?}");
+        // The refinement ran on all 400 samples: at most 400 * 399 ordered pairs.
+        assert!(t.pairs > 0 && t.pairs <= 400 * 399, "{t:?}");
         // Without a warm start (or with too little data for one) the trace says so.
         let plain = fit(&data, &FitParams::new(2).max_evals(10).warm_start(None)).unwrap();
         assert!(plain.trace().warm_start.is_none());
