@@ -288,6 +288,10 @@ pub fn fit(args: &FitArgs) -> Result<()> {
         t.seconds,
         t.stop
     );
+    eprintln!(
+        "kernel at the last evaluation: truncated in {} partition(s), {} ordered pairs in the sums",
+        t.truncated_partitions, t.pairs
+    );
     if t.whitening_dropped > 0 {
         eprintln!("note: whitening dropped {} state direction(s) with no variance", t.whitening_dropped);
     }
