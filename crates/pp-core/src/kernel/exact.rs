@@ -22,11 +22,16 @@
 //! spread (outliers far from everything) fall back to one `exp` per row side, in each row's own
 //! frame. Both ways agree to rounding (tested against the plain [`reference`](super::reference)).
 //!
+//! # Which pairs
+//! [`Visit::All`] is every block pair (the exact kernel); [`Visit::Some`] lists them (the
+//! truncated kernel, which orders the points into spatially compact blocks first and keeps the
+//! block pairs that can hold a row's kept neighbours). Either way the same code runs.
+//!
 //! # Determinism
-//! Block pairs `(r, c)`, `c >= r`, are dealt to a fixed set of groups by row block, chosen from
-//! `n` alone (row block `r` is paired with `nb - 1 - r` so groups carry equal work). A group adds
-//! its row-side sums in column-block order and its column-side sums into a buffer of its own; the
-//! buffers are added in group order at the end. Nothing depends on which thread ran which group,
+//! The block pairs `(r, c)`, `c >= r`, are dealt to at most [`MAX_GROUPS`] contiguous ranges
+//! of row blocks with about equal work, chosen from the schedule alone. A range adds its
+//! row-side sums in column-block order and its column-side sums into a buffer of its own; the
+//! buffers are added in range order at the end. Nothing depends on which thread ran which range,
 //! so the result is the same for any number of threads; every instruction-set path uses the same
 //! operations (fused multiply-adds everywhere), so the bits agree across them too.
 use super::simd::{self, Scalar, Simd, W, at, at_mut};
@@ -261,10 +266,10 @@ fn exclude_self<S: Simd>(s: S, v: S::V, k: usize, j: usize) -> S::V {
     if (j..j + W).contains(&k) { s.with_lane(v, k - j, INF) } else { v }
 }
 
-/// Pass 0 for the rows `rows`: each row's shift. Any shift at most [`NEAR`] below the row's
-/// smallest squared distance keeps its largest weight a normal number and none above 1, so a
-/// row whose own block holds a point within `NEAR` gets 0 (one block's scan); only the others
-/// need the smallest distance over every point.
+/// Pass 0 for the rows of block `r`: each row's shift. Any shift at most [`NEAR`] below the
+/// row's smallest squared distance keeps its largest weight a normal number and none above 1,
+/// so a row whose own block holds a point within `NEAR` gets 0 (one block's scan); only the
+/// others need their smallest distance over every block the schedule pairs with `r`.
 #[inline(always)]
 fn shift_rows<S: Simd, const D: usize>(s: S, p: &Padded<D>, visit: &Visit, r: usize) -> Vec<f64> {
     let mut out = Vec::with_capacity(B);

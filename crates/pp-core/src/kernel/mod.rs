@@ -13,9 +13,9 @@
 //! row); no `n x n` matrix is ever formed (memory `O(n d)`) and the result does not depend on
 //! the number of threads (every sum runs in a fixed order).
 //!
-//! * [`exact`]: every pair; each unordered pair visited once and eight at a time (AVX-512 or
+//! * [`exact`](fn@exact): every pair; each unordered pair visited once and eight at a time (AVX-512 or
 //!   AVX2 with FMA where the CPU has them, the same bits either way);
-//! * [`truncated`]: only the block pairs that hold the neighbours carrying a fraction `mass` of
+//! * [`truncated`](fn@truncated): only the block pairs that hold the neighbours carrying a fraction `mass` of
 //!   each row's probability (DESIGN §1.3), found through a k-d tree in the projected space, and
 //!   evaluated by the exact kernel's code.
 pub mod exp;
