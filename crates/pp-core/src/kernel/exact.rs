@@ -266,17 +266,17 @@ fn exclude_self<S: Simd>(s: S, v: S::V, k: usize, j: usize) -> S::V {
     if (j..j + W).contains(&k) { s.with_lane(v, k - j, INF) } else { v }
 }
 
-/// Pass 0 for the rows of block `r`: each row's shift. Any shift at most [`NEAR`] below the
+/// Pass 0 for the rows of block `r`, given each row's nearest squared distance within its own
+/// block (`own`, from [`own_rows`]): each row's shift. Any shift at most [`NEAR`] below the
 /// row's smallest squared distance keeps its largest weight a normal number and none above 1,
-/// so a row whose own block holds a point within `NEAR` gets 0 (one block's scan); only the
-/// others need their smallest distance over every block the schedule pairs with `r`.
+/// so a row whose own block holds a point within `NEAR` gets 0; only the others need their
+/// smallest distance over every block the schedule pairs with `r`.
 #[inline(always)]
-fn shift_rows<S: Simd, const D: usize>(s: S, p: &Padded<D>, visit: &Visit, r: usize) -> Vec<f64> {
+fn shift_rows<S: Simd, const D: usize>(s: S, p: &Padded<D>, visit: &Visit, own: &[f64], r: usize) -> Vec<f64> {
     let mut out = Vec::with_capacity(B);
     let mut far: Option<Vec<std::ops::Range<usize>>> = None;
     for k in p.rows(r) {
-        let own = nearest(s, p, k, r * B..(r + 1) * B);
-        out.push(if own <= NEAR {
+        out.push(if own[k] <= NEAR {
             0.0
         } else {
             let cols = far.get_or_insert_with(|| visit.near(r, p.len));
@@ -392,36 +392,28 @@ fn stats_row<S: Simd, const D: usize>(
     }
     let (tz, tm) = tmp.split_at_mut(pairs.len() * B);
     for (e, &(c, pair, _)) in pairs.iter().enumerate() {
-        match pair {
-            Pair::Shared { s: sh, fr, .. } => {
-                let (sv, alpha) = (s.splat(sh), s.splat(fac[k] * fr));
-                for lane in (0..B).step_by(W) {
-                    let j = c * B + lane;
-                    let (d2, _) = diffs(s, &zk, &p.z, j);
-                    let (u, _) = diffs(s, &wk, &p.w, j);
+        let shared = match pair {
+            Pair::Shared { s: sh, fr, .. } => Some((s.splat(sh), s.splat(fac[k] * fr))),
+            Pair::Apart => None,
+        };
+        for lane in (0..B).step_by(W) {
+            let j = c * B + lane;
+            let (d2, _) = diffs(s, &zk, &p.z, j);
+            let (u, _) = diffs(s, &wk, &p.w, j);
+            // The row's weight (in its own frame) and the column's (in the pair's frame when
+            // shared, its own otherwise).
+            let (er, ec) = match shared {
+                Some((sv, alpha)) => {
                     let ex = s.exp(s.sub(sv, d2));
-                    let ea = s.mul(ex, alpha);
-                    rz = s.add(rz, ea);
-                    rm = s.fma(ea, u, rm);
-                    let (cz, cm) = (at_mut(tz, e * B + lane), at_mut(tm, e * B + lane));
-                    s.store(s.add(s.load(cz), ex), cz);
-                    s.store(s.fma(ex, u, s.load(cm)), cm);
+                    (s.mul(ex, alpha), ex)
                 }
-            }
-            Pair::Apart => {
-                for lane in (0..B).step_by(W) {
-                    let j = c * B + lane;
-                    let (d2, _) = diffs(s, &zk, &p.z, j);
-                    let (u, _) = diffs(s, &wk, &p.w, j);
-                    let ex = s.exp(s.sub(shk, d2));
-                    let e2 = s.exp(s.sub(s.load(at(shift, j)), d2));
-                    rz = s.add(rz, ex);
-                    rm = s.fma(ex, u, rm);
-                    let (cz, cm) = (at_mut(tz, e * B + lane), at_mut(tm, e * B + lane));
-                    s.store(s.add(s.load(cz), e2), cz);
-                    s.store(s.fma(e2, u, s.load(cm)), cm);
-                }
-            }
+                None => (s.exp(s.sub(shk, d2)), s.exp(s.sub(s.load(at(shift, j)), d2))),
+            };
+            rz = s.add(rz, er);
+            rm = s.fma(er, u, rm);
+            let (cz, cm) = (at_mut(tz, e * B + lane), at_mut(tm, e * B + lane));
+            s.store(s.add(s.load(cz), ec), cz);
+            s.store(s.fma(ec, u, s.load(cm)), cm);
         }
     }
     (rz, rm)
@@ -606,8 +598,8 @@ mod fast {
             }
 
             #[target_feature(enable = $features)]
-            pub fn $shift<const D: usize>(s: $token, p: &Padded<D>, visit: &Visit, r: usize) -> Vec<f64> {
-                super::shift_rows(s, p, visit, r)
+            pub fn $shift<const D: usize>(s: $token, p: &Padded<D>, visit: &Visit, own: &[f64], r: usize) -> Vec<f64> {
+                super::shift_rows(s, p, visit, own, r)
             }
 
             #[target_feature(enable = $features)]
@@ -659,27 +651,10 @@ macro_rules! dispatch {
     };
 }
 
-/// Each point's smallest squared distance to another point of its block of [`B`]
-/// (consecutive points; infinite for a block of one).
-pub(super) fn block_nearest(p: &Projected) -> Vec<f64> {
-    fn run<const D: usize>(p: &Projected, isa: Isa) -> Vec<f64> {
-        let pad = Padded::<D>::new(p);
-        (0..pad.nb)
-            .into_par_iter()
-            .flat_map_iter(|r| dispatch!(isa, own_rows, own_avx512, own_avx2, (&pad, r)))
-            .collect()
-    }
-    match p.d {
-        1 => run::<1>(p, isa()),
-        2 => run::<2>(p, isa()),
-        3 => run::<3>(p, isa()),
-        4 => run::<4>(p, isa()),
-        _ => unreachable!("the block kernels handle d <= 4"),
-    }
-}
-
-/// The sums over the block pairs `visit` lists, for points already in block order.
-pub(super) fn run_visit(p: &Projected, visit: &Visit) -> Sums {
+/// The sums over the block pairs `visit` lists, for points already in block order. `visit`
+/// builds the schedule from each point's smallest squared distance to another point of its
+/// block of [`B`] (consecutive points; infinite for a block of one), which the shifts need too.
+pub(super) fn run_visit(p: &Projected, visit: impl FnOnce(&[f64]) -> Visit) -> Sums {
     match p.d {
         1 => run_with::<1>(p, visit, isa()),
         2 => run_with::<2>(p, visit, isa()),
@@ -689,14 +664,18 @@ pub(super) fn run_visit(p: &Projected, visit: &Visit) -> Sums {
     }
 }
 
-fn run_with<const D: usize>(p: &Projected, visit: &Visit, isa: Isa) -> Sums {
+fn run_with<const D: usize>(p: &Projected, visit: impl FnOnce(&[f64]) -> Visit, isa: Isa) -> Sums {
     let pad = Padded::<D>::new(p);
     let (n, len, nb) = (pad.n, pad.len, pad.nb);
 
-    // Padding gets shift 0: its weights are 0 through its distance alone.
+    // Pass 0: each row's nearest point in its own block, the schedule, the shifts. Padding
+    // gets shift 0: its weights are 0 through its distance alone.
+    let own: Vec<f64> =
+        (0..nb).into_par_iter().flat_map_iter(|r| dispatch!(isa, own_rows, own_avx512, own_avx2, (&pad, r))).collect();
+    let visit = &visit(&own);
     let mut shift: Vec<f64> = (0..nb)
         .into_par_iter()
-        .flat_map_iter(|r| dispatch!(isa, shift_rows, shift_avx512, shift_avx2, (&pad, visit, r)))
+        .flat_map_iter(|r| dispatch!(isa, shift_rows, shift_avx512, shift_avx2, (&pad, visit, &own, r)))
         .collect();
     shift.resize(len, 0.0);
     let spread = Spread::new(&shift, nb, n);
@@ -753,7 +732,7 @@ fn run_with<const D: usize>(p: &Projected, visit: &Visit, isa: Isa) -> Sums {
 /// A partition with fewer than two points has no neighbours: the caller rejects it.
 pub fn exact(p: &Projected) -> Sums {
     match p.d {
-        1..=4 => run_visit(p, &Visit::All),
+        1..=4 => run_visit(p, |_| Visit::All),
         _ => super::reference(p),
     }
 }
@@ -765,15 +744,15 @@ mod tests {
     #[test]
     fn every_instruction_set_gives_the_same_bits() {
         let p = clustered(157, 2);
-        let generic = run_with::<2>(&p, &Visit::All, Isa::Generic);
-        assert_eq!(run_with::<2>(&p, &Visit::All, isa()), generic);
+        let generic = run_with::<2>(&p, |_| Visit::All, Isa::Generic);
+        assert_eq!(run_with::<2>(&p, |_| Visit::All, isa()), generic);
         #[cfg(target_arch = "x86_64")]
         {
             if let Some(t) = simd::Avx512::detect() {
-                assert_eq!(run_with::<2>(&p, &Visit::All, Isa::Avx512(t)), generic);
+                assert_eq!(run_with::<2>(&p, |_| Visit::All, Isa::Avx512(t)), generic);
             }
             if let Some(t) = simd::Avx2::detect() {
-                assert_eq!(run_with::<2>(&p, &Visit::All, Isa::Avx2(t)), generic);
+                assert_eq!(run_with::<2>(&p, |_| Visit::All, Isa::Avx2(t)), generic);
             }
         }
     }
@@ -808,7 +787,8 @@ mod tests {
         // Both kinds of block pair occur in the d = 2 case.
         let p = clustered(300, 2);
         let pad = Padded::<2>::new(&p);
-        let mut shift: Vec<f64> = (0..pad.nb).flat_map(|r| shift_rows(Scalar, &pad, &Visit::All, r)).collect();
+        let own: Vec<f64> = (0..pad.nb).flat_map(|r| own_rows(Scalar, &pad, r)).collect();
+        let mut shift: Vec<f64> = (0..pad.nb).flat_map(|r| shift_rows(Scalar, &pad, &Visit::All, &own, r)).collect();
         shift.resize(pad.len, 0.0);
         let spread = Spread::new(&shift, pad.nb, pad.n);
         let kinds: Vec<bool> = (0..pad.nb)

@@ -15,7 +15,7 @@
 //! symmetric block pairs, which the exact kernel's code evaluates as it evaluates every pair:
 //! each unordered pair once, vectorised, in a fixed order (so the result does not depend on the
 //! number of threads), with the same sets for the value and the gradient.
-use super::exact::{B, Visit, block_nearest, run_visit};
+use super::exact::{B, Visit, run_visit};
 use super::{Projected, Sums};
 
 /// Points above which the k-d split runs its halves in parallel.
@@ -36,10 +36,11 @@ pub fn truncated(p: &Projected, mass: f64) -> Sums {
     order(p, &mut perm);
     let q = permuted(p, &perm);
     let tree = Tree::new(&q);
-    let own = block_nearest(&q);
-    let reach: Vec<f64> = own.chunks(B).map(|c| c.iter().copied().fold(f64::NEG_INFINITY, f64::max) + margin).collect();
-    let visit = tree.visit(&reach);
-    let sums = run_visit(&q, &visit);
+    let sums = run_visit(&q, |own| {
+        let reach: Vec<f64> =
+            own.chunks(B).map(|c| c.iter().copied().fold(f64::NEG_INFINITY, f64::max) + margin).collect();
+        tree.visit(&reach)
+    });
     // Back to the caller's order.
     let mut gz = vec![0.0; n * d];
     let mut gw = vec![0.0; n * d];
