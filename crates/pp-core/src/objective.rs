@@ -35,7 +35,7 @@ pub const DEFAULT_MASS: f64 = 0.999;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Method {
-    /// Exact when `mass = 1` or a partition fits in one block of 64 points; otherwise
+    /// Exact when `mass = 1` or a partition fits in one block ([`kernel::BLOCK`] points); otherwise
     /// truncated. The truncated kernel finds its block pairs from the current projection, so
     /// while `A` is small (the start of a fit) it keeps every pair and costs about what the
     /// exact kernel does (within 10% at the pendulum's size), and once `A` has grown it
@@ -138,7 +138,7 @@ impl<'a> PpObjective<'a> {
             _ if self.mass >= 1.0 => false,
             Method::Truncated => true,
             // One block of points: the truncated kernel would keep every pair anyway.
-            Method::Auto => p.len() > 64,
+            Method::Auto => p.len() > kernel::BLOCK,
         }
     }
 

@@ -27,6 +27,10 @@ mod truncated;
 pub use exact::exact;
 pub use truncated::truncated;
 
+/// Points per block in both kernels' pair schedules (a partition of at most this many points
+/// is one block, and truncation cannot drop any of its pairs).
+pub const BLOCK: usize = exact::B;
+
 /// The projected points of one partition, coordinate-major (`z[c * n + i]` is coordinate `c`
 /// of point `i`).
 #[derive(Debug, Clone)]
