@@ -273,7 +273,14 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+        // Seeded and without a regressions file, as the minimiser's properties are, so that
+        // every run checks the same cases.
+        #![proptest_config(ProptestConfig {
+            cases: 48,
+            rng_seed: proptest::test_runner::RngSeed::Fixed(2009),
+            failure_persistence: None,
+            ..ProptestConfig::default()
+        })]
         #[test]
         fn gradient_matches_central_differences(
             dim in 1usize..=10,
