@@ -3,7 +3,7 @@ use crate::stats::canonical_correlations;
 use pp::core::{AffineMap, FitParams, FitTrace, StateMap, WarmStart, fit};
 use pp::envs::{Env, EpisodeStats, NoisyMixed, Pendulum, collect_episodes, evaluate_policy, uniform_random};
 use pp::linalg::{Mat, Transitions};
-use pp::lspi::{Basis, Init, LspiParams, RbfBasis, Termination, lspi, lstdq, random_cover};
+use pp::lspi::{Basis, Init, LspiParams, LspiResult, RbfBasis, Termination, lspi, lstdq, random_cover};
 use rand::{RngExt, SeedableRng, rngs::Xoshiro256PlusPlus};
 use serde::Serialize;
 use std::f64::consts::FRAC_PI_4;
@@ -214,9 +214,27 @@ impl RunSeeds {
     }
 }
 
-/// Mean steps and the trials that reached the cap.
-fn score(stats: &EpisodeStats, cap: usize) -> (f64, usize) {
-    (stats.mean_steps(), stats.episodes.iter().filter(|e| e.steps == cap).count())
+/// A method's record: its LSPI run, and its evaluation `stats` (trials of at most `cap` steps)
+/// that started at `eval_started`.
+fn method_run(
+    result: &LspiResult<RbfBasis>,
+    stats: &EpisodeStats,
+    cap: usize,
+    centres: usize,
+    lspi_seconds: f64,
+    eval_started: Instant,
+) -> MethodRun {
+    MethodRun {
+        method: "",
+        mean_steps: stats.mean_steps(),
+        trials: stats.episodes.len(),
+        balanced_trials: stats.episodes.iter().filter(|e| e.steps == cap).count(),
+        centres,
+        lspi_iterations: result.iterations.len(),
+        lspi_stop: termination(&result.termination),
+        lspi_seconds,
+        eval_seconds: eval_started.elapsed().as_secs_f64(),
+    }
 }
 
 /// LSPI in a projected space (RBFs of width `sigma` at `centres`) and the evaluation of its
@@ -244,18 +262,7 @@ fn projected_method(
         map.apply(obs, &mut z).expect("the state map takes the pendulum's observations");
         result.policy.act_with(&z, &mut psi)
     })?;
-    let (mean_steps, balanced_trials) = score(&stats, cap);
-    Ok(MethodRun {
-        method: "",
-        mean_steps,
-        trials,
-        balanced_trials,
-        centres: centres.len(),
-        lspi_iterations: result.iterations.len(),
-        lspi_stop: termination(&result.termination),
-        lspi_seconds,
-        eval_seconds: started.elapsed().as_secs_f64(),
-    })
+    Ok(method_run(&result, &stats, cap, centres.len(), lspi_seconds, started))
 }
 
 /// L&P's true-state LSPI: a 3 x 3 grid over {-pi/4, 0, pi/4} x {-1, 0, 1}, sigma^2 = 1, on the
@@ -276,18 +283,7 @@ fn true_state(settings: &Settings, seeds: RunSeeds, truth: &Transitions) -> Resu
     let stats = evaluate_policy(&mut Pendulum::new(), trials, cap, seeds.evaluate, |obs: &[f64], _: &mut _| {
         result.policy.act_with(obs, &mut psi)
     })?;
-    let (mean_steps, balanced_trials) = score(&stats, cap);
-    Ok(MethodRun {
-        method: "",
-        mean_steps,
-        trials,
-        balanced_trials,
-        centres,
-        lspi_iterations: result.iterations.len(),
-        lspi_stop: termination(&result.termination),
-        lspi_seconds,
-        eval_seconds: started.elapsed().as_secs_f64(),
-    })
+    Ok(method_run(&result, &stats, cap, centres, lspi_seconds, started))
 }
 
 /// The fit's parameters: `FitParams::new(2)` (whitening, `A = [I 0]`) with the overrides the
