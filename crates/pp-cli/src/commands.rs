@@ -24,9 +24,13 @@ pub struct DataArgs {
     /// Fraction of each row's probability mass the neighbour sums keep, in (0, 1]; 1 is exact.
     #[arg(long, value_name = "X", default_value_t = pp_core::DEFAULT_MASS)]
     pub mass: f64,
-    /// How the neighbour sums are evaluated: auto, exact or truncated.
+    /// How the neighbour sums are evaluated: auto, exact, truncated or fast (grid-interpolated,
+    /// d <= 3).
     #[arg(long, value_name = "METHOD", default_value = "auto")]
     pub method: Method,
+    /// The fast kernel's tolerance: the relative gradient error it aims for, in (0, 0.1].
+    #[arg(long, value_name = "X", default_value_t = pp_core::DEFAULT_TOLERANCE)]
+    pub tolerance: f64,
     /// Use the raw states instead of PCA-whitening them first.
     #[arg(long)]
     pub no_whiten: bool,
@@ -92,6 +96,11 @@ struct ObjectiveOutput {
     value: f64,
     gradient: Vec<Vec<f64>>,
     seconds_per_evaluation: f64,
+    /// Partitions the truncated and the fast kernel evaluated (the rest: exact).
+    truncated_partitions: usize,
+    fast_partitions: usize,
+    /// Ordered pairs summed (the fast kernel's only where it computed rows exactly).
+    pairs: usize,
 }
 
 fn shown(path: &Path) -> String {
@@ -103,6 +112,7 @@ fn core_error(e: CoreError, data: &DataArgs, matrix: Option<&Path>) -> CliError 
     let context = match &e {
         CoreError::PartitionTooSmall { .. } => shown(&data.actions),
         CoreError::InvalidMass(_) => "--mass".to_string(),
+        CoreError::InvalidTolerance(_) => "--tolerance".to_string(),
         CoreError::InvalidBudget(_) => "--max-evals".to_string(),
         CoreError::InvalidDim { .. } => "--dim".to_string(),
         CoreError::MatrixShape { .. } | CoreError::DegenerateMatrix { .. } => {
@@ -197,7 +207,9 @@ pub fn objective(args: &ObjectiveArgs) -> Result<String> {
     }
     let objective = PpObjective::new(&transitions, data.mass)
         .map_err(|e| core_error(e, data, Some(&args.matrix)))?
-        .with_method(data.method);
+        .with_method(data.method)
+        .with_tolerance(data.tolerance)
+        .map_err(|e| core_error(e, data, Some(&args.matrix)))?;
     let run = || -> Result<(pp_core::Evaluation, f64)> {
         let start = Instant::now();
         let e = objective.evaluate(a.as_ref()).map_err(|e| core_error(e, data, Some(&args.matrix)))?;
@@ -214,6 +226,9 @@ pub fn objective(args: &ObjectiveArgs) -> Result<String> {
         value: e.value,
         gradient: (0..g.nrows()).map(|i| (0..g.ncols()).map(|j| g[(i, j)]).collect()).collect(),
         seconds_per_evaluation: seconds / args.repeat as f64,
+        truncated_partitions: e.truncated_partitions,
+        fast_partitions: e.fast_partitions,
+        pairs: e.pairs,
     };
     serde_json::to_string(&out)
         .map_err(|e| CliError::Output { what: "result", message: format!("cannot encode the result as JSON: {e}") })
@@ -254,6 +269,7 @@ pub fn fit(args: &FitArgs) -> Result<()> {
     let params = FitParams::new(args.dim)
         .mass(data.mass)
         .method(data.method)
+        .tolerance(data.tolerance)
         .max_evals(args.max_evals)
         .init(init)
         .orthonormalize(args.orthonormalize)
@@ -289,8 +305,8 @@ pub fn fit(args: &FitArgs) -> Result<()> {
         t.stop
     );
     eprintln!(
-        "kernel at the last evaluation: truncated in {} partition(s), {} ordered pairs in the sums",
-        t.truncated_partitions, t.pairs
+        "kernel at the last evaluation: truncated in {} partition(s), fast in {}, {} ordered pairs summed",
+        t.truncated_partitions, t.fast_partitions, t.pairs
     );
     if t.whitening_dropped > 0 {
         eprintln!("note: whitening dropped {} state direction(s) with no variance", t.whitening_dropped);

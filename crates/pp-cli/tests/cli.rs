@@ -129,7 +129,8 @@ fn parse_objective(out: &Output) -> (f64, Vec<Vec<f64>>, f64) {
     assert_eq!(out.stdout.lines().count(), 1, "{}", out.stdout);
     let v: serde_json::Value = serde_json::from_str(&out.stdout).unwrap();
     let obj = v.as_object().unwrap();
-    assert_eq!(obj.len(), 3, "{v}");
+    // value, gradient, seconds_per_evaluation, and which kernels ran (partitions, pairs).
+    assert_eq!(obj.len(), 6, "{v}");
     let grad: Vec<Vec<f64>> = obj["gradient"]
         .as_array()
         .unwrap()
@@ -298,7 +299,8 @@ fn bad_inputs_exit_2_with_one_line() {
     objective(&s, &s2, &a, &m, &["--mass", "2"], "--mass: mass must be in (0, 1]");
     objective(&s, &s2, &a, &m, &["--mass", "abc"], "--mass");
     objective(&s, &s2, &a, &m, &["--repeat", "0"], "--repeat: must be at least 1");
-    objective(&s, &s2, &a, &m, &["--method", "fast"], "unknown method 'fast'");
+    objective(&s, &s2, &a, &m, &["--method", "grid"], "unknown method 'grid': use auto, exact, truncated or fast");
+    objective(&s, &s2, &a, &m, &["--method", "fast", "--tolerance", "0"], "--tolerance: tolerance must be in (0, 0.1]");
     expect_error(&["objective", "--states", &s], "required");
     expect_error(&["frobnicate"], "frobnicate");
 

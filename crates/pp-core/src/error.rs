@@ -25,6 +25,9 @@ pub enum CoreError {
     /// The truncation mass is outside (0, 1].
     #[error("mass must be in (0, 1] (1 is the exact objective), got {0}")]
     InvalidMass(f64),
+    /// The fast kernel's tolerance is not a positive fraction.
+    #[error("tolerance must be in (0, 0.1] (the fast kernel's relative gradient error; 1e-4 is the default), got {0}")]
+    InvalidTolerance(f64),
     /// The evaluation budget is zero.
     #[error("the evaluation budget must be at least 1, got {0}")]
     InvalidBudget(usize),

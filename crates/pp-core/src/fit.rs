@@ -16,7 +16,7 @@
 //! ```
 use crate::error::{CoreError, Result};
 use crate::minimize::{CgParams, Control, Length, Progress, StopReason, minimize_with_observer};
-use crate::objective::{DEFAULT_MASS, Method, PpObjective};
+use crate::objective::{DEFAULT_MASS, DEFAULT_TOLERANCE, Method, PpObjective};
 use faer::{Mat, MatRef};
 use pp_linalg::{Transitions, UnitBox, Whitening, gram_schmidt_rows};
 use rand::{RngExt, SeedableRng, rngs::Xoshiro256PlusPlus};
@@ -57,6 +57,7 @@ pub struct FitParams {
     init: Init,
     mass: f64,
     method: Method,
+    tolerance: f64,
     max_evals: usize,
     direction_tol: Option<f64>,
     orthonormalize: bool,
@@ -92,6 +93,7 @@ impl FitParams {
             init: Init::Identity,
             mass: DEFAULT_MASS,
             method: Method::Auto,
+            tolerance: DEFAULT_TOLERANCE,
             max_evals: 150,
             direction_tol: Some(DEFAULT_DIRECTION_TOL),
             orthonormalize: false,
@@ -135,6 +137,13 @@ impl FitParams {
         self.method = method;
         self
     }
+    /// The fast kernel's tolerance in (0, 0.1] (default [`DEFAULT_TOLERANCE`]; see
+    /// [`PpObjective::with_tolerance`]).
+    #[must_use]
+    pub fn tolerance(mut self, tolerance: f64) -> Self {
+        self.tolerance = tolerance;
+        self
+    }
     /// The budget of objective evaluations.
     #[must_use]
     pub fn max_evals(mut self, n: usize) -> Self {
@@ -173,6 +182,9 @@ impl FitParams {
         if !(self.mass > 0.0 && self.mass <= 1.0) {
             return Err(CoreError::InvalidMass(self.mass));
         }
+        if !(self.tolerance > 0.0 && self.tolerance <= 0.1) {
+            return Err(CoreError::InvalidTolerance(self.tolerance));
+        }
         if self.max_evals == 0 {
             return Err(CoreError::InvalidBudget(0));
         }
@@ -200,8 +212,12 @@ pub struct FitTrace {
     /// Partitions evaluated with the truncated kernel at the last evaluation (the automatic
     /// choice, reported).
     pub truncated_partitions: usize,
+    /// Partitions evaluated with the fast kernel at the last evaluation.
+    #[serde(default)]
+    pub fast_partitions: usize,
     /// Ordered pairs that entered the sums at the last evaluation (all `n_a (n_a - 1)` of
-    /// each partition for the exact kernel; fewer once truncation drops block pairs).
+    /// each partition for the exact kernel; fewer once truncation drops block pairs; the fast
+    /// kernel's only where it computed sparse rows exactly).
     #[serde(default)]
     pub pairs: usize,
     /// The subsample stage, when the fit used one.
@@ -441,6 +457,7 @@ struct Stage {
     evaluations: usize,
     stop: String,
     truncated_partitions: usize,
+    fast_partitions: usize,
     pairs: usize,
 }
 
@@ -453,7 +470,7 @@ fn run_stage(
     offset: usize,
     progress: &mut dyn FnMut(&FitProgress),
 ) -> Result<Stage> {
-    let objective = PpObjective::new(data, params.mass)?.with_method(params.method);
+    let objective = PpObjective::new(data, params.mass)?.with_method(params.method).with_tolerance(params.tolerance)?;
     let mut flat = objective.flat(params.dim);
     let cg = CgParams::default().length(Length::Evaluations(budget));
     let mut previous: Option<Vec<f64>> = None;
@@ -491,6 +508,7 @@ fn run_stage(
     };
     Ok(Stage {
         truncated_partitions: flat.last().map_or(0, |e| e.truncated_partitions),
+        fast_partitions: flat.last().map_or(0, |e| e.fast_partitions),
         pairs: flat.last().map_or(0, |e| e.pairs),
         x: result.x,
         value: result.value,
@@ -577,6 +595,7 @@ pub fn fit_with_progress(
         stop: last.stop.clone(),
         whitening_dropped: whitening.as_ref().map_or(0, |w| w.pca().dropped()),
         truncated_partitions: last.truncated_partitions,
+        fast_partitions: last.fast_partitions,
         pairs: last.pairs,
         warm_start: (stages.len() > 1).then(|| WarmStartTrace {
             samples: stages[0].1,

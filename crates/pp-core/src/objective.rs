@@ -31,21 +31,34 @@ use serde::{Deserialize, Serialize};
 /// The fraction of each row's probability mass the sums keep by default (the paper's 99.9%).
 pub const DEFAULT_MASS: f64 = 0.999;
 
+/// The fast kernel's default tolerance: the relative error of the gradient it aims for.
+pub const DEFAULT_TOLERANCE: f64 = 1e-4;
+
+/// Partitions smaller than this never use the fast kernel under [`Method::Auto`]: below it the
+/// truncated kernel is as fast (measured in docs/performance.md).
+pub const FAST_MIN_POINTS: usize = 5_000;
+
 /// How the neighbour sums are evaluated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Method {
-    /// Exact when `mass = 1` or a partition fits in one block ([`kernel::BLOCK`] points); otherwise
-    /// truncated. The truncated kernel finds its block pairs from the current projection, so
-    /// while `A` is small (the start of a fit) it keeps every pair and costs about what the
-    /// exact kernel does (within 10% at the pendulum's size), and once `A` has grown it
-    /// drops most of them. [`Evaluation::pairs`] says how many it kept.
+    /// Chooses per partition and evaluation, from its size `n`, the dimension `d` and the
+    /// current scale of `A`: exact when `mass = 1` or the partition fits in one block
+    /// ([`kernel::BLOCK`] points); the fast kernel when `d <= 3`, `n >=`
+    /// [`FAST_MIN_POINTS`] and the points are dense at the kernel's scale (its grid has no
+    /// more nodes than there are points), unless it declines; truncated otherwise. While `A` is
+    /// small (the start of a fit) the truncated kernel keeps every pair and costs about what the
+    /// exact kernel does; once `A` has grown it drops most of them. [`Evaluation`] says what
+    /// was chosen.
     #[default]
     Auto,
     /// Every pair, whatever `mass` says.
     Exact,
     /// Truncated to `mass` (with `mass = 1` this is the exact objective).
     Truncated,
+    /// The grid-interpolated kernel ([`kernel::fast`]) at the objective's tolerance, for
+    /// `d <= 3`; a partition it declines (too sparse, too large a grid, `d > 3`) is truncated.
+    Fast,
 }
 
 impl std::str::FromStr for Method {
@@ -55,7 +68,8 @@ impl std::str::FromStr for Method {
             "auto" => Ok(Self::Auto),
             "exact" => Ok(Self::Exact),
             "truncated" => Ok(Self::Truncated),
-            other => Err(format!("unknown method '{other}': use auto, exact or truncated")),
+            "fast" => Ok(Self::Fast),
+            other => Err(format!("unknown method '{other}': use auto, exact, truncated or fast")),
         }
     }
 }
@@ -71,6 +85,9 @@ pub struct Evaluation {
     pub pairs: usize,
     /// How many partitions were evaluated with the truncated kernel.
     pub truncated_partitions: usize,
+    /// How many partitions were evaluated with the fast kernel (their pairs are not counted in
+    /// `pairs`, except those of rows it computed exactly).
+    pub fast_partitions: usize,
 }
 
 /// The objective over a batch of transitions, partitioned by action.
@@ -80,6 +97,7 @@ pub struct PpObjective<'a> {
     parts: Vec<Vec<usize>>,
     mass: f64,
     method: Method,
+    tolerance: f64,
 }
 
 impl<'a> PpObjective<'a> {
@@ -96,7 +114,7 @@ impl<'a> PpObjective<'a> {
         if let Some(p) = parts.iter().find(|p| p.len() < 2) {
             return Err(CoreError::PartitionTooSmall { action: data.actions()[p[0]], n: p.len() });
         }
-        Ok(Self { data, parts, mass, method: Method::Auto })
+        Ok(Self { data, parts, mass, method: Method::Auto, tolerance: DEFAULT_TOLERANCE })
     }
 
     /// Chooses how the sums are evaluated.
@@ -104,6 +122,18 @@ impl<'a> PpObjective<'a> {
     pub fn with_method(mut self, method: Method) -> Self {
         self.method = method;
         self
+    }
+
+    /// Sets the fast kernel's tolerance, in (0, 0.1] (default [`DEFAULT_TOLERANCE`]): the
+    /// relative error of the gradient it aims for; its grid spacing grows as `tol^(1/6)`.
+    ///
+    /// Errors: a tolerance outside (0, 0.1].
+    pub fn with_tolerance(mut self, tolerance: f64) -> Result<Self> {
+        if !(tolerance > 0.0 && tolerance <= 0.1) {
+            return Err(CoreError::InvalidTolerance(tolerance));
+        }
+        self.tolerance = tolerance;
+        Ok(self)
     }
 
     /// The truncation mass.
@@ -132,13 +162,26 @@ impl<'a> PpObjective<'a> {
         Ok(norm2)
     }
 
-    fn use_truncated(&self, p: &Projected) -> bool {
-        match self.method {
-            Method::Exact => false,
-            _ if self.mass >= 1.0 => false,
-            Method::Truncated => true,
-            // One block of points: the truncated kernel would keep every pair anyway.
-            Method::Auto => p.len() > kernel::BLOCK,
+    /// Evaluates one partition with the kernel the method chooses; says which.
+    fn sums(&self, p: &Projected) -> (Kernel, kernel::Sums) {
+        let exact = self.method == Method::Exact || self.mass >= 1.0 && self.method != Method::Fast;
+        let try_fast = match self.method {
+            Method::Fast => true,
+            Method::Auto if !exact => {
+                p.dim() <= 3
+                    && p.len() >= FAST_MIN_POINTS
+                    && kernel::grid_nodes(p, self.tolerance).is_some_and(|g| g <= p.len())
+            }
+            _ => false,
+        };
+        if try_fast && let Some(s) = kernel::fast(p, self.tolerance) {
+            return (Kernel::Fast, s);
+        }
+        // One block of points: the truncated kernel would keep every pair anyway.
+        if exact || self.method == Method::Auto && p.len() <= kernel::BLOCK {
+            (Kernel::Exact, kernel::exact(p))
+        } else {
+            (Kernel::Truncated, kernel::truncated(p, self.mass))
         }
     }
 
@@ -156,19 +199,19 @@ impl<'a> PpObjective<'a> {
         matmul(w_all.as_mut(), Accum::Replace, self.data.next_states(), a.transpose(), 1.0);
         let mut gz_all = Mat::<f64>::zeros(n, d);
         let mut gw_all = Mat::<f64>::zeros(n, d);
-        let (mut u, mut pairs, mut truncated_partitions) = (0.0, 0, 0);
+        let (mut u, mut pairs, mut truncated_partitions, mut fast_partitions) = (0.0, 0, 0, 0);
         for part in &self.parts {
             let m = part.len();
             // Gather the partition's rows straight into the kernel's coordinate-major layout.
             let gather =
                 |all: &Mat<f64>| -> Vec<f64> { (0..d).flat_map(|c| part.iter().map(move |&i| all[(i, c)])).collect() };
             let p = Projected::new(m, d, gather(&z_all), gather(&w_all));
-            let sums = if self.use_truncated(&p) {
-                truncated_partitions += 1;
-                kernel::truncated(&p, self.mass)
-            } else {
-                kernel::exact(&p)
-            };
+            let (kind, sums) = self.sums(&p);
+            match kind {
+                Kernel::Truncated => truncated_partitions += 1,
+                Kernel::Fast => fast_partitions += 1,
+                Kernel::Exact => {}
+            }
             u += sums.u;
             pairs += sums.pairs;
             for (r, &i) in part.iter().enumerate() {
@@ -183,7 +226,7 @@ impl<'a> PpObjective<'a> {
         matmul(grad.as_mut(), Accum::Replace, gz_all.transpose(), self.data.states(), 1.0);
         matmul(grad.as_mut(), Accum::Add, gw_all.transpose(), self.data.next_states(), 1.0);
         let gradient = Mat::from_fn(d, self.data.dim(), |i, j| grad[(i, j)] / f - 2.0 * u * a[(i, j)] / (f * f));
-        Ok(Evaluation { value: u / f, gradient, pairs, truncated_partitions })
+        Ok(Evaluation { value: u / f, gradient, pairs, truncated_partitions, fast_partitions })
     }
 
     /// The objective as a function of the `d * D` entries of `A` (row-major), for
@@ -191,6 +234,14 @@ impl<'a> PpObjective<'a> {
     pub fn flat(&self, d: usize) -> FlatObjective<'_, 'a> {
         FlatObjective { objective: self, d, last: None }
     }
+}
+
+/// The kernel a partition was evaluated with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Kernel {
+    Exact,
+    Truncated,
+    Fast,
 }
 
 /// [`PpObjective`] over a flat, row-major `A`; see [`PpObjective::flat`].
@@ -339,7 +390,7 @@ mod tests {
                 )
             })
         };
-        for method in [Method::Exact, Method::Truncated] {
+        for method in [Method::Exact, Method::Truncated, Method::Fast] {
             assert_eq!(run(1, method), run(2, method), "{method:?}");
             assert_eq!(run(2, method), run(2, method), "{method:?}");
         }
@@ -363,5 +414,27 @@ mod tests {
         assert_eq!(PpObjective::new(&tiny, 0.999).unwrap().evaluate(large.as_ref()).unwrap().truncated_partitions, 0);
         let exact = PpObjective::new(&data, 1.0).unwrap().evaluate(large.as_ref()).unwrap();
         assert!((e.value - exact.value).abs() <= 1e-2 * exact.value);
+    }
+
+    #[test]
+    fn fast_method_is_chosen_and_close_to_exact() {
+        // Whitened-scale data at A = [I 0]: dense, every pair a neighbour.
+        let data = random_data(&[1500, 1400], 4, 6);
+        let a = Mat::from_fn(2, 4, |i, j| if i == j { 1.0 } else { 0.0 });
+        let exact = PpObjective::new(&data, 1.0).unwrap().evaluate(a.as_ref()).unwrap();
+        let obj = PpObjective::new(&data, 0.999).unwrap().with_method(Method::Fast);
+        let e = obj.evaluate(a.as_ref()).unwrap();
+        assert_eq!((e.fast_partitions, e.truncated_partitions), (2, 0));
+        let err = (&e.gradient - &exact.gradient).norm_l2() / exact.gradient.norm_l2();
+        assert!(err <= DEFAULT_TOLERANCE && (e.value - exact.value).abs() <= 1e-4 * exact.value, "{err:e}");
+        // Spread out, it declines and the partitions are truncated.
+        let far = Mat::from_fn(2, 4, |i, j| if i == j { 500.0 } else { 0.0 });
+        let e = obj.evaluate(far.as_ref()).unwrap();
+        assert_eq!((e.fast_partitions, e.truncated_partitions), (0, 2));
+        // The tolerance is checked; the method parses.
+        assert!(matches!(obj.clone().with_tolerance(0.0), Err(CoreError::InvalidTolerance(_))));
+        assert!(matches!(obj.with_tolerance(0.5), Err(CoreError::InvalidTolerance(_))));
+        assert_eq!("fast".parse::<Method>(), Ok(Method::Fast));
+        assert!("grid".parse::<Method>().unwrap_err().contains("fast"));
     }
 }

@@ -17,14 +17,19 @@
 //!   AVX2 with FMA where the CPU has them, the same bits either way);
 //! * [`truncated`](fn@truncated): only the block pairs that hold the neighbours carrying a fraction `mass` of
 //!   each row's probability (DESIGN §1.3), found through a k-d tree in the projected space, and
-//!   evaluated by the exact kernel's code.
+//!   evaluated by the exact kernel's code;
+//! * [`fast`](fn@fast) (`d <= 3`): the Gaussian sums interpolated through a regular grid, in
+//!   time linear in `n`, to a tolerance (grid spacing) with a measured gradient error; it
+//!   declines where the points are sparse at the kernel's scale.
 pub mod exp;
 
 mod exact;
+mod fast;
 mod simd;
 mod truncated;
 
 pub use exact::exact;
+pub use fast::{MAX_NODES, NODES_PER_POINT, SPARSE_PAIRS, SPARSE_PER_POINT, fast, grid_nodes};
 pub use truncated::truncated;
 
 /// Points per block in both kernels' pair schedules (a partition of at most this many points
@@ -230,6 +235,80 @@ mod tests {
                 assert!((fd - g).abs() <= 1e-5 * g.abs().max(1.0), "z[{idx}][{c}]: fd {fd} vs {g}");
             }
         }
+    }
+
+    /// `|a - b| / |b|` over all the gradient's entries.
+    fn grad_rel(a: &Sums, b: &Sums) -> f64 {
+        let diff: f64 = a.gz.iter().zip(&b.gz).chain(a.gw.iter().zip(&b.gw)).map(|(x, y)| (x - y) * (x - y)).sum();
+        let norm: f64 = b.gz.iter().chain(&b.gw).map(|y| y * y).sum();
+        (diff / norm).sqrt()
+    }
+
+    /// Dense points (`n` uniform in a box of side `2 scale`) with `outliers` far from them and
+    /// from one another, next states near the states (as in a dynamical system).
+    fn dense_with_outliers(n: usize, d: usize, scale: f64, outliers: usize, seed: u64) -> Projected {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+        let m = n + outliers;
+        let mut z = vec![0.0; m * d];
+        let mut w = vec![0.0; m * d];
+        for i in 0..m {
+            for c in 0..d {
+                let x =
+                    if i < n { rng.random_range(-1.0..1.0) * scale } else { 40.0 + 9.0 * (i - n) as f64 + c as f64 };
+                z[c * m + i] = x + 25.0;
+                w[c * m + i] = x + 25.0 + rng.random_range(-1.0..1.0) * 2.0;
+            }
+        }
+        Projected::new(m, d, z, w)
+    }
+
+    #[test]
+    fn fast_gradient_error_is_within_its_tolerance() {
+        // Dense blobs (every row on the grid), independent next states far from their mean,
+        // and dense data with isolated outliers (rows summed exactly).
+        let cases = [
+            (random_projected(3000, 2, 10.0, 7), 1e-4),
+            (random_projected(3000, 2, 10.0, 7), 1e-3),
+            (random_projected(2000, 1, 100.0, 8), 1e-4),
+            (dense_with_outliers(2000, 2, 6.0, 12, 9), 1e-4),
+            (dense_with_outliers(1500, 1, 40.0, 5, 10), 1e-4),
+            (dense_with_outliers(4000, 3, 2.0, 6, 11), 1e-4),
+        ];
+        for (k, (p, tol)) in cases.iter().enumerate() {
+            let e = exact(p);
+            let f = fast(p, *tol).unwrap_or_else(|| panic!("case {k}: declined"));
+            let g = grad_rel(&f, &e);
+            assert!(
+                g <= 2.0 * tol && rel(f.u, e.u) <= *tol,
+                "case {k} (d = {}): gradient {g:.2e}, value {:.2e}",
+                p.d,
+                rel(f.u, e.u)
+            );
+        }
+    }
+
+    #[test]
+    fn fast_declines_what_it_cannot_do() {
+        // Sparse at the kernel's scale: no dense point for the grid.
+        assert!(fast(&random_projected(500, 2, 200.0, 1), 1e-4).is_none());
+        // d > 3.
+        assert!(fast(&random_projected(500, 4, 1.0, 2), 1e-4).is_none());
+        assert!(grid_nodes(&random_projected(500, 4, 1.0, 2), 1e-4).is_none());
+        // Non-finite coordinates.
+        let mut p = random_projected(100, 2, 1.0, 3);
+        p.z[5] = f64::NAN;
+        assert!(fast(&p, 1e-4).is_none());
+    }
+
+    #[test]
+    fn fast_does_not_depend_on_thread_count() {
+        let p = dense_with_outliers(5000, 2, 8.0, 20, 12);
+        let run =
+            |threads| rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(|| fast(&p, 1e-4));
+        let one = run(1);
+        assert!(one.is_some());
+        assert_eq!(one, run(2));
+        assert_eq!(one, run(3));
     }
 
     #[test]
