@@ -43,6 +43,16 @@ fn bench(c: &mut Criterion) {
             }
         }
     }
+    // The start of a fit on a large batch (A = [I 0]): every point a neighbour of every other,
+    // one dense cluster per partition, which the fast kernel sums on a grid.
+    let large = data(60_000, 8, 7);
+    let a = Mat::from_fn(2, 8, |i, j| if i == j { 1.0 } else { 0.0 });
+    for (label, method) in [("fast", Method::Fast), ("auto", Method::Auto)] {
+        let obj = PpObjective::new(&large, 0.999).unwrap().with_method(method);
+        group.bench_with_input(BenchmarkId::new(format!("start60k/{label}"), "scale1"), &a, |b, a| {
+            b.iter(|| black_box(obj.evaluate(black_box(a.as_ref())).unwrap().value))
+        });
+    }
     group.finish();
 }
 

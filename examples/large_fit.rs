@@ -70,7 +70,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let all_pairs: f64 = data.partitions().iter().map(|p| (p.len() * p.len().saturating_sub(1)) as f64).sum();
     println!(
-        "  pairs in the sums at the last evaluation: {} ({:.4}% of all)",
+        "  last evaluation: {} of {} partitions with a grid (fast kernel), {} truncated; {} pairs in the sums ({:.4}% of all)",
+        trace.fast_partitions,
+        data.partitions().iter().filter(|p| !p.is_empty()).count(),
+        trace.truncated_partitions,
         trace.pairs,
         100.0 * trace.pairs as f64 / all_pairs
     );

@@ -20,4 +20,4 @@ pub use fit::{
 pub use minimize::{
     CgParams, Control, Length, Minimum, Objective, Progress, StopReason, minimize, minimize_with_observer,
 };
-pub use objective::{DEFAULT_MASS, DEFAULT_TOLERANCE, Evaluation, FAST_MIN_POINTS, FlatObjective, Method, PpObjective};
+pub use objective::{DEFAULT_MASS, DEFAULT_TOLERANCE, Evaluation, FlatObjective, Method, PpObjective};

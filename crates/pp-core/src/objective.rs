@@ -26,6 +26,7 @@ use crate::kernel::{self, Projected};
 use crate::minimize::Objective;
 use faer::{Accum, Mat, MatRef};
 use pp_linalg::{Transitions, matmul};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// The fraction of each row's probability mass the sums keep by default (the paper's 99.9%).
@@ -34,30 +35,26 @@ pub const DEFAULT_MASS: f64 = 0.999;
 /// The fast kernel's default tolerance: the relative error of the gradient it aims for.
 pub const DEFAULT_TOLERANCE: f64 = 1e-4;
 
-/// Partitions smaller than this never use the fast kernel under [`Method::Auto`]: below it the
-/// truncated kernel is as fast (measured in docs/performance.md).
-pub const FAST_MIN_POINTS: usize = 5_000;
-
 /// How the neighbour sums are evaluated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Method {
     /// Chooses per partition and evaluation, from its size `n`, the dimension `d` and the
     /// current scale of `A`: exact when `mass = 1` or the partition fits in one block
-    /// ([`kernel::BLOCK`] points); the fast kernel when `d <= 3`, `n >=`
-    /// [`FAST_MIN_POINTS`] and the points are dense at the kernel's scale (its grid has no
-    /// more nodes than there are points), unless it declines; truncated otherwise. While `A` is
-    /// small (the start of a fit) the truncated kernel keeps every pair and costs about what the
-    /// exact kernel does; once `A` has grown it drops most of them. [`Evaluation`] says what
-    /// was chosen.
+    /// ([`kernel::BLOCK`] points); for `d <= 3` and at least [`kernel::MIN_CLUSTER`] points
+    /// the fast kernel, which is the truncated one except inside clusters of points dense at
+    /// the kernel's scale (there it sums on a grid); the truncated kernel otherwise. While `A`
+    /// is small (the start of a fit) a large partition is one dense cluster; once `A` has
+    /// grown most points are sparse and the truncated kernel drops most pairs.
+    /// [`Evaluation`] says what was used.
     #[default]
     Auto,
     /// Every pair, whatever `mass` says.
     Exact,
     /// Truncated to `mass` (with `mass = 1` this is the exact objective).
     Truncated,
-    /// The grid-interpolated kernel ([`kernel::fast`]) at the objective's tolerance, for
-    /// `d <= 3`; a partition it declines (too sparse, too large a grid, `d > 3`) is truncated.
+    /// The fast kernel ([`kernel::fast`], `d <= 3`): truncated to `mass`, with the pairs inside
+    /// dense clusters summed on a grid at the objective's tolerance (`d > 3`: truncated).
     Fast,
 }
 
@@ -85,8 +82,8 @@ pub struct Evaluation {
     pub pairs: usize,
     /// How many partitions were evaluated with the truncated kernel.
     pub truncated_partitions: usize,
-    /// How many partitions were evaluated with the fast kernel (their pairs are not counted in
-    /// `pairs`, except those of rows it computed exactly).
+    /// How many partitions summed some of their pairs on the fast kernel's grid (those pairs
+    /// are counted in `pairs`).
     pub fast_partitions: usize,
 }
 
@@ -164,21 +161,16 @@ impl<'a> PpObjective<'a> {
 
     /// Evaluates one partition with the kernel the method chooses; says which.
     fn sums(&self, p: &Projected) -> (Kernel, kernel::Sums) {
-        let exact = self.method == Method::Exact || self.mass >= 1.0 && self.method != Method::Fast;
-        let try_fast = match self.method {
+        let fast = match self.method {
             Method::Fast => true,
-            Method::Auto if !exact => {
-                p.dim() <= 3
-                    && p.len() >= FAST_MIN_POINTS
-                    && kernel::grid_nodes(p, self.tolerance).is_some_and(|g| g <= p.len())
-            }
+            Method::Auto => self.mass < 1.0 && p.len() >= kernel::MIN_CLUSTER,
             _ => false,
         };
-        if try_fast && let Some(s) = kernel::fast(p, self.tolerance) {
-            return (Kernel::Fast, s);
+        if fast && let Some(s) = kernel::fast(p, self.mass, self.tolerance) {
+            return (if s.grid_points > 0 { Kernel::Fast } else { Kernel::Truncated }, s);
         }
         // One block of points: the truncated kernel would keep every pair anyway.
-        if exact || self.method == Method::Auto && p.len() <= kernel::BLOCK {
+        if self.method == Method::Exact || self.mass >= 1.0 || p.len() <= kernel::BLOCK {
             (Kernel::Exact, kernel::exact(p))
         } else {
             (Kernel::Truncated, kernel::truncated(p, self.mass))
@@ -199,14 +191,21 @@ impl<'a> PpObjective<'a> {
         matmul(w_all.as_mut(), Accum::Replace, self.data.next_states(), a.transpose(), 1.0);
         let mut gz_all = Mat::<f64>::zeros(n, d);
         let mut gw_all = Mat::<f64>::zeros(n, d);
+        // The partitions run side by side (each kernel's result does not depend on the threads
+        // it gets) and are added in order.
+        let results: Vec<(Kernel, kernel::Sums)> = self
+            .parts
+            .par_iter()
+            .map(|part| {
+                // Gather the partition's rows straight into the kernel's coordinate-major layout.
+                let gather = |all: &Mat<f64>| -> Vec<f64> {
+                    (0..d).flat_map(|c| part.iter().map(move |&i| all[(i, c)])).collect()
+                };
+                self.sums(&Projected::new(part.len(), d, gather(&z_all), gather(&w_all)))
+            })
+            .collect();
         let (mut u, mut pairs, mut truncated_partitions, mut fast_partitions) = (0.0, 0, 0, 0);
-        for part in &self.parts {
-            let m = part.len();
-            // Gather the partition's rows straight into the kernel's coordinate-major layout.
-            let gather =
-                |all: &Mat<f64>| -> Vec<f64> { (0..d).flat_map(|c| part.iter().map(move |&i| all[(i, c)])).collect() };
-            let p = Projected::new(m, d, gather(&z_all), gather(&w_all));
-            let (kind, sums) = self.sums(&p);
+        for (part, (kind, sums)) in self.parts.iter().zip(results) {
             match kind {
                 Kernel::Truncated => truncated_partitions += 1,
                 Kernel::Fast => fast_partitions += 1,
@@ -418,8 +417,8 @@ mod tests {
 
     #[test]
     fn fast_method_is_chosen_and_close_to_exact() {
-        // Whitened-scale data at A = [I 0]: dense, every pair a neighbour.
-        let data = random_data(&[1500, 1400], 4, 6);
+        // Whitened-scale data at A = [I 0]: dense, every pair a neighbour, one cluster.
+        let data = random_data(&[4500, 4200], 4, 6);
         let a = Mat::from_fn(2, 4, |i, j| if i == j { 1.0 } else { 0.0 });
         let exact = PpObjective::new(&data, 1.0).unwrap().evaluate(a.as_ref()).unwrap();
         let obj = PpObjective::new(&data, 0.999).unwrap().with_method(Method::Fast);
@@ -427,7 +426,7 @@ mod tests {
         assert_eq!((e.fast_partitions, e.truncated_partitions), (2, 0));
         let err = (&e.gradient - &exact.gradient).norm_l2() / exact.gradient.norm_l2();
         assert!(err <= DEFAULT_TOLERANCE && (e.value - exact.value).abs() <= 1e-4 * exact.value, "{err:e}");
-        // Spread out, it declines and the partitions are truncated.
+        // Spread out, nothing is dense: the truncated kernel alone.
         let far = Mat::from_fn(2, 4, |i, j| if i == j { 500.0 } else { 0.0 });
         let e = obj.evaluate(far.as_ref()).unwrap();
         assert_eq!((e.fast_partitions, e.truncated_partitions), (0, 2));

@@ -45,7 +45,7 @@ pub(super) const B: usize = 64;
 /// `exp(-(512 + 40))` is far above the smallest normal double.
 const SPREAD: f64 = 512.0;
 /// A row with a point this close (squared distance) in its own block takes shift 0.
-const NEAR: f64 = 500.0;
+pub(super) const NEAR: f64 = 500.0;
 /// At most this many groups (see the module docs); more only add buffers.
 const MAX_GROUPS: usize = 16;
 /// Sentinel coordinate for padding: its squared distance to any real point (about 1e300 per
@@ -154,11 +154,18 @@ pub(super) enum Visit {
     All,
     /// Only these (the truncated kernel): `later[r]` holds the blocks `c > r` that block `r`
     /// meets, ascending; `near[r]` every block it meets in either direction, itself included,
-    /// ascending.
-    Some { later: Vec<Vec<u32>>, near: Vec<Vec<u32>> },
+    /// ascending; `own[r]` whether block `r` meets itself (the fast kernel sums some blocks'
+    /// own pairs on its grid instead).
+    Some { later: Vec<Vec<u32>>, near: Vec<Vec<u32>>, own: Vec<bool> },
 }
 
 impl Visit {
+    fn own(&self, r: usize) -> bool {
+        match self {
+            Visit::All => true,
+            Visit::Some { own, .. } => own[r],
+        }
+    }
     fn later(&self, r: usize, nb: usize) -> Vec<usize> {
         match self {
             Visit::All => (r + 1..nb).collect(),
@@ -344,8 +351,9 @@ fn stats_group<S: Simd, const D: usize>(
         let np = pairs.len() * B;
         tmp.clear();
         tmp.resize(2 * np, 0.0);
+        let own = visit.own(r);
         for k in p.rows(r) {
-            let (rz, rm) = stats_row(s, p, shift, fac, &pairs, r, k, &mut tmp);
+            let (rz, rm) = stats_row(s, p, shift, fac, &pairs, (r, own), k, &mut tmp);
             let i = k - group.rows.start * B;
             rows[i] = s.hsum(rz);
             rows[nr + i] = s.hsum(rm);
@@ -367,7 +375,7 @@ fn stats_group<S: Simd, const D: usize>(
     Part { rows, cols }
 }
 
-/// Pass 1 for row `k` of block `r`: its own block, then each of `pairs`, whose column sums go
+/// Pass 1 for row `k` of block `r`: its own block (unless `own` is false), then each of `pairs`, whose column sums go
 /// to `tmp` (`Z` then `sum K u`, pair by pair, in each block pair's frame).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
@@ -377,13 +385,14 @@ fn stats_row<S: Simd, const D: usize>(
     shift: &[f64],
     fac: &[f64],
     pairs: &[(usize, Pair, usize)],
-    r: usize,
+    (r, own): (usize, bool),
     k: usize,
     tmp: &mut [f64],
 ) -> (S::V, S::V) {
     let (zk, wk, shk) = (splat(s, p.zk(k)), splat(s, p.wk(k)), s.splat(shift[k]));
     let (mut rz, mut rm) = (s.splat(0.0), s.splat(0.0));
-    for j in (r * B..(r + 1) * B).step_by(W) {
+    let own = if own { r * B..(r + 1) * B } else { 0..0 };
+    for j in own.step_by(W) {
         let (d2, _) = diffs(s, &zk, &p.z, j);
         let (u, _) = diffs(s, &wk, &p.w, j);
         let e = s.exp(s.sub(shk, exclude_self(s, d2, k, j)));
@@ -450,8 +459,9 @@ fn gradient_group<S: Simd, const D: usize>(
             }
         }
         let q = Grad { cl, mu, rho, rl: &rl, pairs: &pairs };
+        let own = visit.own(r);
         for k in p.rows(r) {
-            let (gz, gw) = gradient_row(s, p, &q, r, k, nt, &mut cols);
+            let (gz, gw) = gradient_row(s, p, &q, (r, own), k, nt, &mut cols);
             let i = k - group.rows.start * B;
             for c in 0..D {
                 rows[c * nr + i] = s.hsum(gz[c]);
@@ -478,14 +488,14 @@ fn ab<S: Simd>(s: S, pkl: S::V, plk: S::V, u: S::V, muk: S::V, mul: S::V) -> (S:
     (s.fma(pkl, s.sub(muk, u), s.mul(plk, s.sub(mul, u))), s.add(pkl, plk))
 }
 
-/// Pass 2 for row `k` of block `r`; the column sides go to `cols` (`gz` then `gw`, `nt`
-/// values each).
+/// Pass 2 for row `k` of block `r` (its own block unless `own` is false); the column sides go
+/// to `cols` (`gz` then `gw`, `nt` values each).
 #[inline(always)]
 fn gradient_row<S: Simd, const D: usize>(
     s: S,
     p: &Padded<D>,
     q: &Grad,
-    r: usize,
+    (r, own): (usize, bool),
     k: usize,
     nt: usize,
     cols: &mut [f64],
@@ -494,7 +504,8 @@ fn gradient_row<S: Simd, const D: usize>(
     let (ck, muk) = (s.splat(q.cl[k]), s.splat(q.mu[k]));
     let mut gz = [s.splat(0.0); D];
     let mut gw = [s.splat(0.0); D];
-    for j in (r * B..(r + 1) * B).step_by(W) {
+    let own = if own { r * B..(r + 1) * B } else { 0..0 };
+    for j in own.step_by(W) {
         let (d2, tz) = diffs(s, &zk, &p.z, j);
         let (u, tw) = diffs(s, &wk, &p.w, j);
         let d2 = exclude_self(s, d2, k, j);
@@ -655,16 +666,49 @@ macro_rules! dispatch {
 /// builds the schedule from each point's smallest squared distance to another point of its
 /// block of [`B`] (consecutive points; infinite for a block of one), which the shifts need too.
 pub(super) fn run_visit(p: &Projected, visit: impl FnOnce(&[f64]) -> Visit) -> Sums {
+    run_extra(p, |own| (visit(own), None::<NoExtra>))
+}
+
+/// Sums the kernel adds to the block pairs' (the fast kernel's grid), for rows whose shift is 0.
+pub(super) trait Extra {
+    /// Adds to each row's `Z_i` and `sum_j K_ij u_ij` (padded length; rows in block order).
+    fn stats(&mut self, zs: &mut [f64], ms: &mut [f64]);
+    /// Adds to each row's halved `gz` then `gw` (value-major, `2 d` values of `len` each),
+    /// given every row's `c_i = shift_i - ln Z_i` and `mu_i`.
+    fn gradient(&mut self, c: &[f64], mu: &[f64], g: &mut [f64], len: usize);
+    /// Ordered pairs these sums stand for.
+    fn pairs(&self) -> usize {
+        0
+    }
+    /// Points these sums cover.
+    fn points(&self) -> usize {
+        0
+    }
+}
+
+/// No extra sums.
+pub(super) struct NoExtra;
+impl Extra for NoExtra {
+    fn stats(&mut self, _: &mut [f64], _: &mut [f64]) {}
+    fn gradient(&mut self, _: &[f64], _: &[f64], _: &mut [f64], _: usize) {}
+}
+
+/// [`run_visit`] where the schedule also gives the extra sums added after each pass.
+pub(super) fn run_extra<E: Extra>(p: &Projected, schedule: impl FnOnce(&[f64]) -> (Visit, Option<E>)) -> Sums {
     match p.d {
-        1 => run_with::<1>(p, visit, isa()),
-        2 => run_with::<2>(p, visit, isa()),
-        3 => run_with::<3>(p, visit, isa()),
-        4 => run_with::<4>(p, visit, isa()),
+        1 => run_with::<1, E>(p, schedule, isa()),
+        2 => run_with::<2, E>(p, schedule, isa()),
+        3 => run_with::<3, E>(p, schedule, isa()),
+        4 => run_with::<4, E>(p, schedule, isa()),
         _ => unreachable!("the block kernels handle d <= 4"),
     }
 }
 
-fn run_with<const D: usize>(p: &Projected, visit: impl FnOnce(&[f64]) -> Visit, isa: Isa) -> Sums {
+fn run_with<const D: usize, E: Extra>(
+    p: &Projected,
+    schedule: impl FnOnce(&[f64]) -> (Visit, Option<E>),
+    isa: Isa,
+) -> Sums {
     let pad = Padded::<D>::new(p);
     let (n, len, nb) = (pad.n, pad.len, pad.nb);
 
@@ -672,7 +716,8 @@ fn run_with<const D: usize>(p: &Projected, visit: impl FnOnce(&[f64]) -> Visit, 
     // gets shift 0: its weights are 0 through its distance alone.
     let own: Vec<f64> =
         (0..nb).into_par_iter().flat_map_iter(|r| dispatch!(isa, own_rows, own_avx512, own_avx2, (&pad, r))).collect();
-    let visit = &visit(&own);
+    let (visit, mut extra) = schedule(&own);
+    let visit = &visit;
     let mut shift: Vec<f64> = (0..nb)
         .into_par_iter()
         .flat_map_iter(|r| dispatch!(isa, shift_rows, shift_avx512, shift_avx2, (&pad, visit, &own, r)))
@@ -686,8 +731,11 @@ fn run_with<const D: usize>(p: &Projected, visit: impl FnOnce(&[f64]) -> Visit, 
         .par_iter()
         .map(|g| dispatch!(isa, stats_group, stats_avx512, stats_avx2, (&pad, &shift, &fac, &spread, visit, g)))
         .collect();
-    let stats = merge(&parts, &plan, len, 2);
-    let (zs, ms) = stats.split_at(len);
+    let mut stats = merge(&parts, &plan, len, 2);
+    let (zs, ms) = stats.split_at_mut(len);
+    if let Some(e) = extra.as_mut() {
+        e.stats(zs, ms);
+    }
     // Padding gets c = -inf (weight 0 from its side), mu = 0 and rho = 0.
     let mut c = vec![f64::NEG_INFINITY; len];
     let mut mu = vec![0.0; len];
@@ -702,7 +750,10 @@ fn run_with<const D: usize>(p: &Projected, visit: impl FnOnce(&[f64]) -> Visit, 
         .par_iter()
         .map(|g| dispatch!(isa, gradient_group, grad_avx512, grad_avx2, (&pad, &c, &mu, &rho, &spread, visit, g)))
         .collect();
-    let g = merge(&parts, &plan, len, 2 * D);
+    let mut g = merge(&parts, &plan, len, 2 * D);
+    if let Some(e) = extra.as_mut() {
+        e.gradient(&c, &mu, &mut g, len);
+    }
     let mut gz = vec![0.0; n * D];
     let mut gw = vec![0.0; n * D];
     for i in 0..n {
@@ -711,18 +762,21 @@ fn run_with<const D: usize>(p: &Projected, visit: impl FnOnce(&[f64]) -> Visit, 
             gw[i * D + d] = 2.0 * g[(D + d) * len + i];
         }
     }
-    let pairs = match visit {
-        Visit::All => n * n.saturating_sub(1),
-        Visit::Some { later, .. } => {
-            let real = |r: usize| pad.rows(r).len();
-            (0..nb)
-                .map(|r| {
-                    real(r) * (real(r) - 1) + 2 * later[r].iter().map(|&c| real(r) * real(c as usize)).sum::<usize>()
-                })
-                .sum()
-        }
-    };
-    Sums { u, gz, gw, pairs }
+    let pairs = extra.as_ref().map_or(0, |e| e.pairs())
+        + match visit {
+            Visit::All => n * n.saturating_sub(1),
+            Visit::Some { later, own, .. } => {
+                let real = |r: usize| pad.rows(r).len();
+                (0..nb)
+                    .map(|r| {
+                        usize::from(own[r]) * real(r) * (real(r) - 1)
+                            + 2 * later[r].iter().map(|&c| real(r) * real(c as usize)).sum::<usize>()
+                    })
+                    .sum()
+            }
+        };
+    let grid_points = extra.as_ref().map_or(0, |e| e.points());
+    Sums { u, gz, gw, pairs, grid_points }
 }
 
 /// The exact kernel (`mass = 1`): all `n (n - 1)` ordered pairs.
@@ -744,15 +798,15 @@ mod tests {
     #[test]
     fn every_instruction_set_gives_the_same_bits() {
         let p = clustered(157, 2);
-        let generic = run_with::<2>(&p, |_| Visit::All, Isa::Generic);
-        assert_eq!(run_with::<2>(&p, |_| Visit::All, isa()), generic);
+        let generic = run_with::<2, NoExtra>(&p, |_| (Visit::All, None), Isa::Generic);
+        assert_eq!(run_with::<2, NoExtra>(&p, |_| (Visit::All, None), isa()), generic);
         #[cfg(target_arch = "x86_64")]
         {
             if let Some(t) = simd::Avx512::detect() {
-                assert_eq!(run_with::<2>(&p, |_| Visit::All, Isa::Avx512(t)), generic);
+                assert_eq!(run_with::<2, NoExtra>(&p, |_| (Visit::All, None), Isa::Avx512(t)), generic);
             }
             if let Some(t) = simd::Avx2::detect() {
-                assert_eq!(run_with::<2>(&p, |_| Visit::All, Isa::Avx2(t)), generic);
+                assert_eq!(run_with::<2, NoExtra>(&p, |_| (Visit::All, None), Isa::Avx2(t)), generic);
             }
         }
     }

@@ -1,36 +1,42 @@
-//! The fast kernel for `d <= 3`: the Gaussian sums interpolated through a regular grid, in time
-//! linear in the number of points (plus the grid's size).
+//! The fast kernel for `d <= 3`: the truncated kernel, except inside clusters of points that
+//! are dense at the kernel's scale, whose pairs are summed through a regular grid in time
+//! linear in the cluster's size (plus the grid's).
 //!
 //! Every sum the objective needs is a Gauss transform `sum_l K(z_k - z_l) q_l` or its first
 //! moment `sum_l K(z_k - z_l) (z_k - z_l) q_l`, for per-point weights `q_l` built from `w_l`,
-//! `1 / Z_l` and `mu_l / Z_l` (DESIGN §1.2 expanded in `w`; the `z_k - z_l` factors stay inside the
-//! kernel, so nothing cancels in `z`). Each is evaluated as FIt-SNE evaluates its sums:
+//! `1 / Z_l` and `mu_l / Z_l` (DESIGN §1.2 expanded in `w`; the `z_k - z_l` factors stay inside
+//! the kernel, so nothing cancels in `z`). Within a cluster each is evaluated as FIt-SNE
+//! evaluates its sums:
 //!
-//! 1. spread each weight onto a regular grid (spacing `h`) with Lagrange interpolation of order
-//!    `P` in every coordinate;
+//! 1. spread each weight onto a regular grid (spacing `h`) with Lagrange interpolation through
+//!    `P = 6` nodes in every coordinate;
 //! 2. convolve the grid with the kernel, which for `exp(-|r|^2)` and `r exp(-|r|^2)` is
 //!    separable: one 1-D stencil per axis, cut where the Gaussian falls below `exp(-40)`;
 //! 3. interpolate the result back at every point with the same weights.
 //!
 //! The interpolation error is absolute (a fraction of the kernel's peak), so it is small only
-//! relative to rows whose sums are large. Only the *dense* points go on the grid: those with
-//! enough others within squared distance `2.25 d` that `Z_k >= 0.1` is guaranteed. Every other
-//! point is *sparse*: its neighbours (all points within `s_k + ln(n / tol)` of it, `s_k` its
-//! nearest squared distance, kept symmetric between sparse points) are found through a
-//! hash of cells, and each pair with a sparse point is summed exactly, in both rows.
+//! relative to rows whose sums are large. So only *dense* points can be in a cluster: those
+//! with enough others within squared distance `2.25 d` that `Z_k >= 0.1` is guaranteed. The
+//! dense points are ordered first (by their own k-d split into blocks of 64, then the other
+//! points by theirs); the dense blocks are split in halves as that order was until each
+//! part's grid has at most [`NODES_PER_POINT`] node per point (where the grid pays: each point
+//! then has thousands of neighbours within the truncation radius), parts smaller than
+//! [`MIN_CLUSTER`] are dropped and neighbouring parts merged while their union still fits.
+//! The block pairs within a cluster leave the truncated kernel's schedule; every other pair
+//! (a sparse point, two clusters, a cluster and the rest) is summed as the truncated kernel
+//! sums it, vectorised and truncated to `mass`. With no cluster the result is the truncated
+//! kernel's, bit for bit.
 //!
 //! The grid spacing follows the tolerance (`h = 0.19 (tol / 1e-4)^(1/6)`, calibrated so that
 //! the relative error of the gradient is about `tol` on data whose next states are
 //! independent of the states), and shrinks further where the expansion of `|w_k - w_l|^2`
-//! cancels (next states far from their mean compared with their neighbours'). The fast
-//! kernel declines, and the caller uses another, when `d > 3`, when more than a quarter of the
-//! points are sparse, when the grid would be mostly empty (more than [`NODES_PER_POINT`] nodes per dense point, or more than
-//! [`MAX_NODES`]), or when sparse rows dominate (more than [`SPARSE_PER_POINT`] exactly summed
-//! pairs per point, or [`SPARSE_PAIRS`] in all): the truncated kernel is faster there.
+//! cancels (next states far from their mean compared with their neighbours').
 //!
 //! The result does not depend on the number of threads: spreading runs in one fixed order,
-//! the convolution and the interpolation write disjoint outputs, and the sparse points' shares
-//! are added in a fixed order.
+//! the convolution and the interpolation write disjoint outputs, and the block pairs run as
+//! the truncated kernel's do.
+use super::exact::{B, Extra, NEAR};
+use super::truncated::{blocked, order, truncated};
 use super::{Projected, Sums};
 use rayon::prelude::*;
 use std::collections::HashMap;
@@ -39,18 +45,13 @@ use std::collections::HashMap;
 const P: usize = 6;
 /// The kernel's stencils end where `exp(-r^2) < exp(-CUT2)`.
 const CUT2: f64 = 40.0;
-/// Dense rows have `Z_k` at least this (by construction; the kernel checks it).
-const Z_FLOOR: f64 = 0.1;
 /// Largest grid the fast kernel builds.
 pub const MAX_NODES: usize = 1 << 22;
-/// Most neighbour pairs the exact treatment of sparse rows may sum before the fast kernel
-/// declines.
-pub const SPARSE_PAIRS: usize = 400_000_000;
-/// The fast kernel declines a grid with more nodes than this per dense point (mostly empty: the
-/// truncated kernel is faster there).
-pub const NODES_PER_POINT: usize = 16;
-/// ... and more exactly summed neighbour pairs than this per point (mostly sparse rows).
-pub const SPARSE_PER_POINT: usize = 200;
+/// A cluster's grid has at most this many nodes per point (denser than that, each point has
+/// thousands of neighbours within the truncation radius and the grid pays).
+pub const NODES_PER_POINT: usize = 1;
+/// Points of a cluster below which it stays with the block pairs (they are as fast there).
+pub const MIN_CLUSTER: usize = 4096;
 /// Points per chunk of the parallel interpolation.
 const CHUNK: usize = 1024;
 
@@ -61,39 +62,16 @@ fn spacing(tol: f64) -> f64 {
 
 /// Side of the cells that decide which points are dense.
 const FINE: f64 = 0.5;
-/// Side of the cells that find a sparse point's neighbours.
-const COARSE: f64 = 2.0;
-
-/// Rings of cells a neighbour search walks before it looks at every point instead.
-const MAX_RINGS: i64 = 24;
 
 /// A cell's integer coordinates (unused axes 0).
 type Cell = [i64; 3];
 
-fn cell(p: &Projected, i: usize, side: f64) -> Cell {
+fn cell(p: &Projected, i: usize) -> Cell {
     let mut c = [0; 3];
     for (a, v) in c.iter_mut().enumerate().take(p.d) {
-        *v = (p.zc(a)[i] / side).floor() as i64;
+        *v = (p.zc(a)[i] / FINE).floor() as i64;
     }
     c
-}
-
-/// The offsets of a cube of cells `[-r, r]^d` (unused axes 0), in a fixed order.
-fn cube(d: usize, r: i64) -> Vec<Cell> {
-    let span = |a: usize| if a < d { -r..=r } else { 0..=0 };
-    let mut out = Vec::new();
-    for x in span(0) {
-        for y in span(1) {
-            for z in span(2) {
-                out.push([x, y, z]);
-            }
-        }
-    }
-    out
-}
-
-fn add(a: Cell, b: Cell) -> Cell {
-    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
 }
 
 /// Which points are dense: those with at least `0.1 e^(2.25 d)` others in the `3^d` cells of
@@ -102,259 +80,263 @@ fn add(a: Cell, b: Cell) -> Cell {
 fn dense_points(p: &Projected) -> Vec<bool> {
     let need = (0.1 * (2.25 * p.d as f64).exp()).ceil() as usize + 1;
     let mut count: HashMap<Cell, usize> = HashMap::new();
-    let cells: Vec<Cell> = (0..p.n).map(|i| cell(p, i, FINE)).collect();
+    let cells: Vec<Cell> = (0..p.n).map(|i| cell(p, i)).collect();
     cells.iter().for_each(|c| *count.entry(*c).or_default() += 1);
-    let around = cube(p.d, 1);
+    let span = |a: usize| if a < p.d { -1..=1 } else { 0..=0 };
+    let mut around = Vec::new();
+    for x in span(0) {
+        for y in span(1) {
+            for z in span(2) {
+                around.push([x, y, z]);
+            }
+        }
+    }
     cells
         .par_iter()
-        .map(|&c| around.iter().map(|&o| count.get(&add(c, o)).copied().unwrap_or(0)).sum::<usize>() >= need)
+        .map(|&c| {
+            around
+                .iter()
+                .map(|o| count.get(&[c[0] + o[0], c[1] + o[1], c[2] + o[2]]).copied().unwrap_or(0))
+                .sum::<usize>()
+                >= need
+        })
         .collect()
 }
 
-/// Every point within squared distance `s + reach` of point `i` (`s` its nearest squared
-/// distance), with that distance, in index order; found through cells of side [`COARSE`].
-fn neighbours(p: &Projected, i: usize, reach: f64, cells: &HashMap<Cell, Vec<u32>>) -> Vec<(u32, f64)> {
-    let home = cell(p, i, COARSE);
-    let mut near = f64::INFINITY;
-    let mut found = Vec::new();
-    for r in 0i64.. {
-        // Points in ring r are at least (r - 1) COARSE away.
-        let gap = ((r - 1).max(0) as f64) * COARSE;
-        if gap * gap > near + reach {
-            break;
-        }
-        if r > MAX_RINGS {
-            // Far from everything: look at every point.
-            found = (0..p.n).filter(|&j| j != i).map(|j| (j as u32, p.z_dist(i, j))).collect();
-            near = found.iter().map(|&(_, dz)| dz).fold(f64::INFINITY, f64::min);
-            break;
-        }
-        for o in cube(p.d, r).into_iter().filter(|o| o.iter().any(|v| v.abs() == r)) {
-            for &j in cells.get(&add(home, o)).map_or(&[][..], |v| v.as_slice()) {
-                if j as usize != i {
-                    let dz = p.z_dist(i, j as usize);
-                    near = near.min(dz);
-                    found.push((j, dz));
-                }
-            }
-        }
-    }
-    found.retain(|&(_, dz)| dz <= near + reach);
-    found.sort_unstable_by_key(|&(j, _)| j);
-    found
+/// The fast kernel: the truncated kernel to `mass` (every pair with `mass = 1`), except that
+/// within each cluster of dense blocks the pairs are summed on a grid at tolerance `tol` (a
+/// positive fraction, e.g. `1e-4`). `None` for `d > 3`.
+pub fn fast(p: &Projected, mass: f64, tol: f64) -> Option<Sums> {
+    fast_with(p, mass, tol, MIN_CLUSTER)
 }
 
-/// Nodes of the grid the fast kernel would build for `p` at tolerance `tol` (over the dense
-/// points), or `None` when it cannot run (`d > 3`, no dense point, a non-finite coordinate).
-pub fn grid_nodes(p: &Projected, tol: f64) -> Option<usize> {
-    if p.d > 3 || p.n < 2 {
+/// [`fast`] with clusters of at least `min_cluster` points.
+pub(super) fn fast_with(p: &Projected, mass: f64, tol: f64, min_cluster: usize) -> Option<Sums> {
+    if p.d > 3 || p.n < 2 || tol.is_nan() || tol <= 0.0 {
         return None;
     }
+    // The dense points first, in their own k-d order, so that blocks are dense or not as a
+    // whole; then the others.
     let dense = dense_points(p);
-    let idx: Vec<usize> = (0..p.n).filter(|&i| dense[i]).collect();
-    Grid::new(p, &idx, tol).map(|g| g.nodes())
+    let mut perm: Vec<u32> = (0..p.n as u32).filter(|&i| dense[i as usize]).collect();
+    order(p, &mut perm);
+    let ranges = find(p, &perm, tol, min_cluster);
+    if ranges.is_empty() {
+        return Some(truncated(p, mass));
+    }
+    let mut rest: Vec<u32> = (0..p.n as u32).filter(|&i| !dense[i as usize]).collect();
+    order(p, &mut rest);
+    perm.extend(rest);
+    Some(blocked(p, mass, Some(perm), |q, _, own| Clusters::new(q, own, ranges, tol)))
 }
 
-/// The fast kernel at tolerance `tol` (a positive fraction, e.g. `1e-4`); `None` when it
-/// declines (see the module docs).
-pub fn fast(p: &Projected, tol: f64) -> Option<Sums> {
-    let (n, d) = (p.n, p.d);
-    if d > 3 || n < 2 || (0..d).any(|c| p.zc(c).iter().any(|v| !v.is_finite())) {
-        return None;
-    }
-    let is_dense = dense_points(p);
-    let dense: Vec<usize> = (0..n).filter(|&i| is_dense[i]).collect();
-    let sparse: Vec<usize> = (0..n).filter(|&i| !is_dense[i]).collect();
-    // Cheap checks first: mostly sparse points, or a mostly empty grid.
-    if sparse.len() > n / 4
-        || Grid::new(p, &dense, tol).is_none_or(|g| g.nodes() > MAX_NODES.min(NODES_PER_POINT * dense.len()))
-    {
-        return None;
-    }
-    // Next states centred on their mean: the sums of |w|^2 cancel less.
-    let mean: Vec<f64> = (0..d).map(|c| p.wc(c).iter().sum::<f64>() / n as f64).collect();
-    let w = |i: usize, c: usize| p.wc(c)[i] - mean[c];
-    let w2 = |i: usize| (0..d).map(|c| w(i, c) * w(i, c)).sum::<f64>();
-
-    // The sparse points' neighbours, exactly.
-    let mut cells: HashMap<Cell, Vec<u32>> = HashMap::new();
-    (0..n).for_each(|i| cells.entry(cell(p, i, COARSE)).or_default().push(i as u32));
-    // Farther points carry less than `tol / n` of a row's mass each (at most `tol` together).
-    let reach = (n as f64 / tol).ln();
-    let mut lists: Vec<Vec<(u32, f64)>> = sparse.par_iter().map(|&i| neighbours(p, i, reach, &cells)).collect();
-    drop(cells);
-    // A pair of sparse points is kept when either's search found it: the farther one's
-    // probabilities `p_ji` may be large where the nearer one's are not.
-    let mut slot = vec![usize::MAX; n];
-    sparse.iter().enumerate().for_each(|(r, &i)| slot[i] = r);
-    let mut extra: Vec<Vec<(u32, f64)>> = vec![Vec::new(); sparse.len()];
-    for (r, list) in lists.iter().enumerate() {
-        for &(j, dz) in list {
-            let sj = slot[j as usize];
-            if sj != usize::MAX && lists[sj].binary_search_by_key(&(sparse[r] as u32), |&(k, _)| k).is_err() {
-                extra[sj].push((sparse[r] as u32, dz));
-            }
-        }
-    }
-    for (list, more) in lists.iter_mut().zip(extra) {
-        if !more.is_empty() {
-            list.extend(more);
-            list.sort_unstable_by_key(|&(j, _)| j);
-        }
-    }
-    let pairs: usize = lists.iter().map(Vec::len).sum();
-    if pairs > SPARSE_PAIRS.min(SPARSE_PER_POINT * n) {
-        return None;
-    }
-
-    // Pass 1. Dense rows: the grid over the dense points (the point itself included, K(0) = 1),
-    // plus the sparse points' terms exactly. Sparse rows: exactly.
-    let c1 = d + 2;
-    let mut q = vec![0.0; dense.len() * c1];
-    for (row, &i) in q.chunks_mut(c1).zip(&dense) {
-        row[0] = 1.0;
-        for c in 0..d {
-            row[1 + c] = w(i, c);
-        }
-        row[d + 1] = w2(i);
-    }
-    let pass1 = |tol: f64| -> Option<(Grid, Vec<Loc>, Vec<f64>)> {
-        let grid = Grid::new(p, &dense, tol).filter(|g| g.nodes() <= MAX_NODES.min(NODES_PER_POINT * dense.len()))?;
-        let loc: Vec<Loc> = dense.iter().map(|&i| grid.locate(p, i)).collect();
-        let s1 = grid.transform(&loc, &q, c1, None);
-        Some((grid, loc, s1))
+/// The clusters among the dense points `dense` (in their k-d order, blocks of [`B`]): ranges
+/// of blocks, split in halves as the order was until each part's grid fits (or the part is
+/// smaller than `min_cluster`), then neighbouring parts merged while their union fits.
+fn find(p: &Projected, dense: &[u32], tol: f64, min_cluster: usize) -> Vec<std::ops::Range<usize>> {
+    // Blocks wholly of dense points; the last, partial one shares its block with the others.
+    let whole = dense.len() / B;
+    let points = |blocks: &std::ops::Range<usize>| -> Vec<usize> {
+        dense[blocks.start * B..blocks.end.min(whole) * B].iter().map(|&i| i as usize).collect()
     };
-    // sum K u = |w_k|^2 sum K - 2 w_k . sum K w + sum K |w|^2 cancels where the next states are
-    // far from their mean compared with their neighbours': the interpolation error grows by
-    // the ratio of the terms to the result, so the spacing is set for `tol` divided by it.
-    let (mut grid, mut loc, mut s1) = pass1(tol)?;
-    let ratio = {
+    let fits =
+        |idx: &[usize]| idx.len() >= min_cluster.max(2) && Grid::new(p, idx, tol).is_some_and(|g| g.fits(idx.len()));
+    let mut found = Vec::new();
+    let mut todo: Vec<std::ops::Range<usize>> = std::iter::once(0..dense.len().div_ceil(B)).collect();
+    while let Some(blocks) = todo.pop() {
+        let idx = points(&blocks);
+        if idx.len() < min_cluster.max(2) {
+            continue;
+        }
+        if fits(&idx) {
+            found.push(blocks.start..blocks.end.min(whole));
+        } else {
+            let mid = blocks.start + blocks.len() / 2;
+            todo.push(mid..blocks.end);
+            todo.push(blocks.start..mid);
+        }
+    }
+    // The pairs between neighbouring parts would otherwise go to the block pairs.
+    found.sort_unstable_by_key(|b| b.start);
+    let mut merged: Vec<std::ops::Range<usize>> = Vec::new();
+    for blocks in found {
+        if let Some(last) = merged.last_mut().filter(|l| l.end == blocks.start)
+            && fits(&points(&(last.start..blocks.end)))
+        {
+            last.end = blocks.end;
+            continue;
+        }
+        merged.push(blocks);
+    }
+    merged
+}
+
+/// The dense clusters whose pairs the grid sums (each on a grid of its own).
+struct Clusters {
+    d: usize,
+    parts: Vec<Cluster>,
+}
+
+/// One cluster: its points (in block order), their next states (centred) and grid.
+struct Cluster {
+    idx: Vec<usize>,
+    w: Vec<f64>,
+    grid: Grid,
+    loc: Vec<Loc>,
+    /// Pass 1's grid sums (`1, w, |w|^2` per point), kept for pass 2.
+    s1: Vec<f64>,
+}
+
+impl Clusters {
+    /// The clusters over `q` (points in block order, dense ones first) for the block ranges
+    /// `ranges`, and each block's cluster (a range, empty for none). A cluster with a row
+    /// whose block has no point within the engine's shared-frame distance (so its shift
+    /// would not be 0) is left to the block pairs.
+    fn new(
+        q: &Projected,
+        own: &[f64],
+        ranges: Vec<std::ops::Range<usize>>,
+        tol: f64,
+    ) -> (Option<Self>, Vec<std::ops::Range<usize>>) {
+        let (n, d) = (q.n, q.d);
+        let nb = n.div_ceil(B);
+        let ranges: Vec<_> =
+            ranges.into_iter().filter(|b| own[b.start * B..b.end * B].iter().all(|&o| o <= NEAR)).collect();
+        let mut cluster = vec![0..0; nb];
+        for blocks in &ranges {
+            blocks.clone().for_each(|r| cluster[r] = blocks.clone());
+        }
+        // Next states centred on their mean: the sums of |w|^2 cancel less.
+        let mean: Vec<f64> = (0..d).map(|c| q.wc(c).iter().sum::<f64>() / n as f64).collect();
+        let mut parts = Vec::new();
+        for blocks in ranges {
+            let idx: Vec<usize> = (blocks.start * B..blocks.end * B).collect();
+            let Some(grid) = Grid::new(q, &idx, tol) else { continue };
+            let w = (0..d).flat_map(|c| idx.iter().map(|&i| q.wc(c)[i] - mean[c]).collect::<Vec<_>>()).collect();
+            let loc = idx.iter().map(|&i| grid.locate(q, i)).collect();
+            let mut part = Cluster { idx, w, grid, loc, s1: Vec::new() };
+            // Pass 1's grid sums need only the points, so they run here.
+            part.pass1(q, tol);
+            parts.push(part);
+        }
+        if parts.is_empty() {
+            return (None, Vec::new());
+        }
+        (Some(Self { d, parts }), cluster)
+    }
+}
+
+impl Cluster {
+    fn wc(&self, i: usize, c: usize) -> f64 {
+        self.w[c * self.idx.len() + i]
+    }
+    fn w2(&self, i: usize, d: usize) -> f64 {
+        (0..d).map(|c| self.wc(i, c) * self.wc(i, c)).sum()
+    }
+
+    /// Pass 1's sums `1, w, |w|^2` over the cluster, with the spacing refined where
+    /// `sum K u = |w_k|^2 sum K - 2 w_k . sum K w + sum K |w|^2` cancels (next states far from
+    /// their mean compared with their neighbours'): the interpolation error grows by the ratio
+    /// of the terms to the result, so the spacing is set for `tol` divided by it.
+    fn pass1(&mut self, q: &Projected, tol: f64) {
+        let (m, d) = (self.idx.len(), q.d);
+        let c1 = d + 2;
+        let mut weights = vec![0.0; m * c1];
+        for (i, row) in weights.chunks_mut(c1).enumerate() {
+            row[0] = 1.0;
+            for c in 0..d {
+                row[1 + c] = self.wc(i, c);
+            }
+            row[d + 1] = self.w2(i, d);
+        }
+        self.s1 = self.grid.transform(&self.loc, &weights, c1, None);
         let (mut terms, mut result) = (0.0, 0.0);
-        for (r, &k) in dense.iter().enumerate() {
-            let g = &s1[r * c1..(r + 1) * c1];
-            terms += w2(k) * g[0] + g[d + 1];
-            result += w2(k) * g[0] - 2.0 * (0..d).map(|c| w(k, c) * g[1 + c]).sum::<f64>() + g[d + 1];
+        for i in 0..m {
+            let g = &self.s1[i * c1..(i + 1) * c1];
+            terms += self.w2(i, d) * g[0] + g[d + 1];
+            result += self.w2(i, d) * g[0] - 2.0 * (0..d).map(|c| self.wc(i, c) * g[1 + c]).sum::<f64>() + g[d + 1];
         }
-        terms / result.max(f64::MIN_POSITIVE)
-    };
-    if ratio > 2.0 {
-        (grid, loc, s1) = pass1(tol / ratio)?;
+        let ratio = terms / result.max(f64::MIN_POSITIVE);
+        if ratio > 2.0
+            && let Some(finer) = Grid::new(q, &self.idx, tol / ratio).filter(|g| g.fits(m))
+        {
+            self.loc = self.idx.iter().map(|&i| finer.locate(q, i)).collect();
+            self.grid = finer;
+            self.s1 = self.grid.transform(&self.loc, &weights, c1, None);
+        }
     }
-    let mut z_sum = vec![0.0; n];
-    let mut wu = vec![0.0; n];
-    for (r, &k) in dense.iter().enumerate() {
-        let g = &s1[r * c1..(r + 1) * c1];
-        z_sum[k] = g[0] - 1.0;
-        wu[k] = w2(k) * g[0] - 2.0 * (0..d).map(|c| w(k, c) * g[1 + c]).sum::<f64>() + g[d + 1];
-    }
-    let mut log_z = vec![0.0; n];
-    let mut mu = vec![0.0; n];
-    for (&i, list) in sparse.iter().zip(&lists) {
-        let near = list.iter().map(|&(_, dz)| dz).fold(f64::INFINITY, f64::min);
-        let (mut z, mut m) = (0.0, 0.0);
-        for &(j, dz) in list {
-            let (k, u) = ((near - dz).exp(), p.w_dist(i, j as usize));
-            z += k;
-            m += k * u;
-            if is_dense[j as usize] {
-                let kk = (-dz).exp();
-                z_sum[j as usize] += kk;
-                wu[j as usize] += kk * u;
+}
+
+impl Extra for Clusters {
+    fn stats(&mut self, zs: &mut [f64], ms: &mut [f64]) {
+        let d = self.d;
+        let c1 = d + 2;
+        for part in &self.parts {
+            for (r, &k) in part.idx.iter().enumerate() {
+                let g = &part.s1[r * c1..(r + 1) * c1];
+                // The point itself: K(0) = 1 in Z; its terms cancel in sum K u.
+                zs[k] += g[0] - 1.0;
+                let wk = |c: usize| part.wc(r, c);
+                ms[k] += part.w2(r, d) * g[0] - 2.0 * (0..d).map(|c| wk(c) * g[1 + c]).sum::<f64>() + g[d + 1];
             }
         }
-        log_z[i] = z.ln() - near;
-        mu[i] = m / z;
-    }
-    for &k in &dense {
-        if z_sum[k].is_nan() || z_sum[k] < Z_FLOOR {
-            return None;
-        }
-        log_z[k] = z_sum[k].ln();
-        mu[k] = wu[k] / z_sum[k];
     }
 
-    // Pass 2 over the dense points, both sides of every dense pair. Weights: c = 1/Z, b = mu/Z.
-    // K channels: c, c w. Moment channels: 1, b, w, |w|^2, c, c w, c |w|^2.
-    let (ck, cm) = (d + 1, 5 + 2 * d);
-    let mut qk = vec![0.0; dense.len() * ck];
-    let mut qm = vec![0.0; dense.len() * cm];
-    for (r, &i) in dense.iter().enumerate() {
-        let (cc, bb, ww) = (1.0 / z_sum[i], mu[i] / z_sum[i], w2(i));
-        let rk = &mut qk[r * ck..(r + 1) * ck];
-        rk[0] = cc;
-        let rm = &mut qm[r * cm..(r + 1) * cm];
-        rm[0] = 1.0;
-        rm[1] = bb;
-        for c in 0..d {
-            rk[1 + c] = cc * w(i, c);
-            rm[2 + c] = w(i, c);
-            rm[4 + d + c] = cc * w(i, c);
-        }
-        rm[2 + d] = ww;
-        rm[3 + d] = cc;
-        rm[4 + 2 * d] = cc * ww;
-    }
-    let t = grid.transform(&loc, &qk, ck, None);
-    let v: Vec<Vec<f64>> = (0..d).map(|axis| grid.transform(&loc, &qm, cm, Some(axis))).collect();
-    let mut gz = vec![0.0; n * d];
-    let mut gw = vec![0.0; n * d];
-    for (r, &k) in dense.iter().enumerate() {
-        let (ck_, ak, ww) = (1.0 / z_sum[k], mu[k] / z_sum[k], w2(k));
-        // sum K and sum K w over the dense points, from pass 1.
-        let sk = &s1[r * c1..(r + 1) * c1];
-        let tk = &t[r * ck..(r + 1) * ck];
-        for c in 0..d {
-            let vk = &v[c][r * cm..(r + 1) * cm];
-            let wv: f64 = (0..d).map(|e| w(k, e) * vk[2 + e]).sum();
-            let cwv: f64 = (0..d).map(|e| w(k, e) * vk[4 + d + e]).sum();
-            let u_part = ww * vk[0] - 2.0 * wv + vk[2 + d];
-            let cu_part = ww * vk[3 + d] - 2.0 * cwv + vk[4 + 2 * d];
-            gz[k * d + c] = 2.0 * (ak * vk[0] + vk[1] - ck_ * u_part - cu_part);
-            // gw = 2 sum_l K (c_k + c_l) (w_k - w_l); the point itself cancels.
-            gw[k * d + c] = 2.0 * (ck_ * (w(k, c) * sk[0] - sk[1 + c]) + w(k, c) * tk[0] - tk[1 + c]);
-        }
-    }
-    // Every pair with a sparse point, exactly: the sparse row whole, and both sides of the pair
-    // in a dense neighbour's row (computed in parallel, added in a fixed order).
-    let pair = |k: usize, l: usize, dz: f64, out: &mut [f64]| {
-        let u = p.w_dist(k, l);
-        let (pkl, plk) = ((-dz - log_z[k]).exp(), (-dz - log_z[l]).exp());
-        let a = pkl * (mu[k] - u) + plk * (mu[l] - u);
-        for c in 0..d {
-            out[c] += 2.0 * a * (p.zc(c)[k] - p.zc(c)[l]);
-            out[d + c] += 2.0 * (pkl + plk) * (p.wc(c)[k] - p.wc(c)[l]);
-        }
-    };
-    let shares: Vec<(Vec<f64>, Vec<f64>)> = sparse
-        .par_iter()
-        .zip(&lists)
-        .map(|(&i, list)| {
-            let mut own = vec![0.0; 2 * d];
-            let mut theirs = Vec::new();
-            for &(j, dz) in list {
-                pair(i, j as usize, dz, &mut own);
-                if is_dense[j as usize] {
-                    let mut g = vec![0.0; 2 * d];
-                    pair(j as usize, i, dz, &mut g);
-                    theirs.extend(g);
+    fn gradient(&mut self, cl: &[f64], mu: &[f64], g: &mut [f64], len: usize) {
+        let d = self.d;
+        let c1 = d + 2;
+        for part in &self.parts {
+            let m = part.idx.len();
+            // Weights: c = 1/Z, b = mu/Z. K channels: c, c w. Moment channels: 1, b, w, |w|^2,
+            // c, c w, c |w|^2.
+            let (ck, cm) = (d + 1, 5 + 2 * d);
+            let mut qk = vec![0.0; m * ck];
+            let mut qm = vec![0.0; m * cm];
+            for (r, &i) in part.idx.iter().enumerate() {
+                let (cc, ww) = (cl[i].exp(), part.w2(r, d));
+                let rk = &mut qk[r * ck..(r + 1) * ck];
+                rk[0] = cc;
+                let rm = &mut qm[r * cm..(r + 1) * cm];
+                rm[0] = 1.0;
+                rm[1] = mu[i] * cc;
+                for c in 0..d {
+                    rk[1 + c] = cc * part.wc(r, c);
+                    rm[2 + c] = part.wc(r, c);
+                    rm[4 + d + c] = cc * part.wc(r, c);
+                }
+                rm[2 + d] = ww;
+                rm[3 + d] = cc;
+                rm[4 + 2 * d] = cc * ww;
+            }
+            let t = part.grid.transform(&part.loc, &qk, ck, None);
+            let v: Vec<Vec<f64>> = (0..d).map(|axis| part.grid.transform(&part.loc, &qm, cm, Some(axis))).collect();
+            for (r, &k) in part.idx.iter().enumerate() {
+                let (ckk, ww) = (cl[k].exp(), part.w2(r, d));
+                let ak = mu[k] * ckk;
+                let wk = |c: usize| part.wc(r, c);
+                let sk = &part.s1[r * c1..(r + 1) * c1];
+                let tk = &t[r * ck..(r + 1) * ck];
+                for c in 0..d {
+                    let vk = &v[c][r * cm..(r + 1) * cm];
+                    let wv: f64 = (0..d).map(|e| wk(e) * vk[2 + e]).sum();
+                    let cwv: f64 = (0..d).map(|e| wk(e) * vk[4 + d + e]).sum();
+                    let u_part = ww * vk[0] - 2.0 * wv + vk[2 + d];
+                    let cu_part = ww * vk[3 + d] - 2.0 * cwv + vk[4 + 2 * d];
+                    // Halved, as the block pairs' sums are.
+                    g[c * len + k] += ak * vk[0] + vk[1] - ckk * u_part - cu_part;
+                    // gw = 2 sum_l K (c_k + c_l) (w_k - w_l); the point itself cancels.
+                    g[(d + c) * len + k] += ckk * (wk(c) * sk[0] - sk[1 + c]) + wk(c) * tk[0] - tk[1 + c];
                 }
             }
-            (own, theirs)
-        })
-        .collect();
-    for ((&i, list), (own, theirs)) in sparse.iter().zip(&lists).zip(&shares) {
-        gz[i * d..(i + 1) * d].copy_from_slice(&own[..d]);
-        gw[i * d..(i + 1) * d].copy_from_slice(&own[d..]);
-        let dense_nb = list.iter().filter(|&&(j, _)| is_dense[j as usize]);
-        for (&(j, _), g) in dense_nb.zip(theirs.chunks(2 * d)) {
-            let j = j as usize;
-            for c in 0..d {
-                gz[j * d + c] += g[c];
-                gw[j * d + c] += g[d + c];
-            }
         }
     }
-    Some(Sums { u: mu.iter().sum(), gz, gw, pairs })
+
+    fn pairs(&self) -> usize {
+        self.parts.iter().map(|p| p.idx.len() * (p.idx.len() - 1)).sum()
+    }
+    fn points(&self) -> usize {
+        self.parts.iter().map(|p| p.idx.len()).sum()
+    }
 }
 
 /// A point's place on the grid: the first of its `P` nodes along each axis and their weights.
@@ -395,6 +377,11 @@ impl Grid {
 
     fn nodes(&self) -> usize {
         self.size.iter().product()
+    }
+
+    /// Whether the grid is worth building for `m` points.
+    fn fits(&self, m: usize) -> bool {
+        self.nodes() <= MAX_NODES.min(NODES_PER_POINT * m)
     }
 
     fn locate(&self, p: &Projected, i: usize) -> Loc {

@@ -29,7 +29,7 @@ mod simd;
 mod truncated;
 
 pub use exact::exact;
-pub use fast::{MAX_NODES, NODES_PER_POINT, SPARSE_PAIRS, SPARSE_PER_POINT, fast, grid_nodes};
+pub use fast::{MAX_NODES, MIN_CLUSTER, NODES_PER_POINT, fast};
 pub use truncated::truncated;
 
 /// Points per block in both kernels' pair schedules (a partition of at most this many points
@@ -94,6 +94,8 @@ pub struct Sums {
     pub gw: Vec<f64>,
     /// Ordered pairs `(i, j)` that entered the sums (`n (n - 1)` for the exact kernel).
     pub pairs: usize,
+    /// Points whose pairs among themselves were summed on the fast kernel's grid.
+    pub grid_points: usize,
 }
 
 /// The plain scalar form of the exact kernel: the reference the fast paths are tested against.
@@ -128,7 +130,7 @@ pub fn reference(p: &Projected) -> Sums {
             }
         }
     }
-    Sums { u: mu.iter().sum(), gz, gw, pairs: n * n.saturating_sub(1) }
+    Sums { u: mu.iter().sum(), gz, gw, pairs: n * n.saturating_sub(1), grid_points: 0 }
 }
 
 #[cfg(test)]
@@ -264,19 +266,20 @@ mod tests {
 
     #[test]
     fn fast_gradient_error_is_within_its_tolerance() {
-        // Dense blobs (every row on the grid), independent next states far from their mean,
-        // and dense data with isolated outliers (rows summed exactly).
+        // Dense blobs (one cluster on the grid), independent next states far from their mean,
+        // and dense data with isolated outliers (summed as block pairs), d = 1, 2, 3.
         let cases = [
-            (random_projected(3000, 2, 10.0, 7), 1e-4),
-            (random_projected(3000, 2, 10.0, 7), 1e-3),
+            (random_projected(3000, 2, 3.0, 7), 1e-4),
+            (random_projected(3000, 2, 3.0, 7), 1e-3),
             (random_projected(2000, 1, 100.0, 8), 1e-4),
-            (dense_with_outliers(2000, 2, 6.0, 12, 9), 1e-4),
+            (dense_with_outliers(2000, 2, 3.0, 12, 9), 1e-4),
             (dense_with_outliers(1500, 1, 40.0, 5, 10), 1e-4),
-            (dense_with_outliers(4000, 3, 2.0, 6, 11), 1e-4),
+            (dense_with_outliers(6000, 3, 1.0, 6, 11), 1e-4),
         ];
         for (k, (p, tol)) in cases.iter().enumerate() {
             let e = exact(p);
-            let f = fast(p, *tol).unwrap_or_else(|| panic!("case {k}: declined"));
+            let f = fast::fast_with(p, 1.0, *tol, 256).unwrap();
+            assert!(f.grid_points > p.n / 2, "case {k}: {} of {} points on the grid", f.grid_points, p.n);
             let g = grad_rel(&f, &e);
             assert!(
                 g <= 2.0 * tol && rel(f.u, e.u) <= *tol,
@@ -288,25 +291,24 @@ mod tests {
     }
 
     #[test]
-    fn fast_declines_what_it_cannot_do() {
-        // Sparse at the kernel's scale: no dense point for the grid.
-        assert!(fast(&random_projected(500, 2, 200.0, 1), 1e-4).is_none());
-        // d > 3.
-        assert!(fast(&random_projected(500, 4, 1.0, 2), 1e-4).is_none());
-        assert!(grid_nodes(&random_projected(500, 4, 1.0, 2), 1e-4).is_none());
-        // Non-finite coordinates.
-        let mut p = random_projected(100, 2, 1.0, 3);
-        p.z[5] = f64::NAN;
-        assert!(fast(&p, 1e-4).is_none());
+    fn fast_is_truncated_where_nothing_is_dense() {
+        // Sparse at the kernel's scale: no cluster, the truncated kernel's result bit for bit.
+        let p = random_projected(5000, 2, 300.0, 1);
+        let f = fast(&p, 0.999, 1e-4).unwrap();
+        assert_eq!(f.grid_points, 0);
+        assert_eq!(f, truncated(&p, 0.999));
+        // d > 3 is not for the grid.
+        assert!(fast(&random_projected(500, 4, 1.0, 2), 0.999, 1e-4).is_none());
     }
 
     #[test]
     fn fast_does_not_depend_on_thread_count() {
-        let p = dense_with_outliers(5000, 2, 8.0, 20, 12);
-        let run =
-            |threads| rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(|| fast(&p, 1e-4));
+        let p = dense_with_outliers(5000, 2, 4.0, 20, 12);
+        let run = |threads| {
+            rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(|| fast(&p, 0.999, 1e-4))
+        };
         let one = run(1);
-        assert!(one.is_some());
+        assert!(one.as_ref().is_some_and(|s| s.grid_points > 0));
         assert_eq!(one, run(2));
         assert_eq!(one, run(3));
     }

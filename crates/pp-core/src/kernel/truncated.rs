@@ -15,7 +15,7 @@
 //! symmetric block pairs, which the exact kernel's code evaluates as it evaluates every pair:
 //! each unordered pair once, vectorised, in a fixed order (so the result does not depend on the
 //! number of threads), with the same sets for the value and the gradient.
-use super::exact::{B, Visit, run_visit};
+use super::exact::{B, Extra, NoExtra, Visit, run_extra};
 use super::{Projected, Sums};
 
 /// Points above which the k-d split runs its halves in parallel.
@@ -27,19 +27,39 @@ const PARALLEL_SPLIT: usize = 1 << 15;
 /// `|mu_i - mu_i^exact| <= (1 - mass) max_j |w_i - w_j|^2`. Projected dimensions above 4 keep
 /// every pair.
 pub fn truncated(p: &Projected, mass: f64) -> Sums {
-    let (n, d) = (p.n, p.d);
-    if mass >= 1.0 || n < 2 || d > 4 {
+    if mass >= 1.0 || p.n < 2 || p.d > 4 {
         return super::exact(p);
     }
-    let margin = ((n - 1) as f64 / (1.0 - mass)).ln();
-    let mut perm: Vec<u32> = (0..n as u32).collect();
-    order(p, &mut perm);
+    blocked(p, mass, None, |_, _, _| (None::<NoExtra>, Vec::new()))
+}
+
+/// The truncated kernel's schedule (`mass = 1`: every block pair) over `p` in its k-d block
+/// order, except the pairs of blocks within the same cluster, which `grid` sums instead.
+/// `grid` sees the points in block order, the order (`perm[k]` is the caller's index of point
+/// `k`) and each row's nearest squared distance within its block; it returns its sums and
+/// each block's cluster (a range of blocks; empty: none; no entries: no clusters). `perm` is
+/// the block order (by default [`order`]'s). For `2 <= n`, `d <= 4`.
+pub(super) fn blocked<E: Extra>(
+    p: &Projected,
+    mass: f64,
+    perm: Option<Vec<u32>>,
+    grid: impl FnOnce(&Projected, &[u32], &[f64]) -> (Option<E>, Vec<std::ops::Range<usize>>),
+) -> Sums {
+    let (n, d) = (p.n, p.d);
+    let margin = if mass >= 1.0 { f64::INFINITY } else { ((n - 1) as f64 / (1.0 - mass)).ln() };
+    let perm = perm.unwrap_or_else(|| {
+        let mut perm: Vec<u32> = (0..n as u32).collect();
+        order(p, &mut perm);
+        perm
+    });
     let q = permuted(p, &perm);
     let tree = Tree::new(&q);
-    let sums = run_visit(&q, |own| {
+    let sums = run_extra(&q, |own| {
         let reach: Vec<f64> =
             own.chunks(B).map(|c| c.iter().copied().fold(f64::NEG_INFINITY, f64::max) + margin).collect();
-        tree.visit(&reach)
+        let (extra, mut cluster) = grid(&q, &perm, own);
+        cluster.resize(reach.len(), 0..0);
+        (tree.visit(&reach, &cluster), extra)
     });
     // Back to the caller's order.
     let mut gz = vec![0.0; n * d];
@@ -49,13 +69,13 @@ pub fn truncated(p: &Projected, mass: f64) -> Sums {
         gz[i * d..(i + 1) * d].copy_from_slice(&sums.gz[k * d..(k + 1) * d]);
         gw[i * d..(i + 1) * d].copy_from_slice(&sums.gw[k * d..(k + 1) * d]);
     }
-    Sums { u: sums.u, gz, gw, pairs: sums.pairs }
+    Sums { gz, gw, ..sums }
 }
 
 /// Orders `idx` (point indices) by the k-d split: the wider axis of the points' bounding box,
 /// split at half the blocks (a multiple of [`B`] points), recursively down to one block.
 /// Ties in a coordinate go by index, so the order is a function of the points alone.
-fn order(p: &Projected, idx: &mut [u32]) {
+pub(super) fn order(p: &Projected, idx: &mut [u32]) {
     if idx.len() <= B {
         return;
     }
@@ -144,23 +164,25 @@ impl Tree {
             .sum()
     }
 
-    /// The blocks whose boxes lie within squared distance `reach` of leaf `leaf`'s box.
-    fn within(&self, leaf: usize, reach: f64, node: usize, out: &mut Vec<u32>) {
-        if self.gap(leaf, node) > reach {
+    /// The blocks whose boxes lie within squared distance `reach` of leaf `leaf`'s box, except
+    /// those in `skip`.
+    fn within(&self, leaf: usize, reach: f64, skip: &std::ops::Range<usize>, node: usize, out: &mut Vec<u32>) {
+        let blocks = &self.nodes[node].blocks;
+        if (blocks.start >= skip.start && blocks.end <= skip.end) || self.gap(leaf, node) > reach {
             return;
         }
         match self.nodes[node].children {
             Some((a, b)) => {
-                self.within(leaf, reach, a, out);
-                self.within(leaf, reach, b, out);
+                self.within(leaf, reach, skip, a, out);
+                self.within(leaf, reach, skip, b, out);
             }
             None => out.push(self.nodes[node].blocks.start as u32),
         }
     }
 
     /// The block pairs to visit: `(r, c)` where the boxes come within `reach[r]` or
-    /// `reach[c]`.
-    fn visit(&self, reach: &[f64]) -> Visit {
+    /// `reach[c]`, unless both lie in the same cluster (`cluster[r]`, a range of blocks).
+    fn visit(&self, reach: &[f64], cluster: &[std::ops::Range<usize>]) -> Visit {
         let leaves: Vec<usize> = {
             let mut leaf = vec![0; self.nb];
             for (id, node) in self.nodes.iter().enumerate() {
@@ -174,7 +196,7 @@ impl Tree {
         let mut found = Vec::new();
         for r in 0..self.nb {
             found.clear();
-            self.within(leaves[r], reach[r], 0, &mut found);
+            self.within(leaves[r], reach[r], &cluster[r], 0, &mut found);
             for &c in &found {
                 near[r].push(c);
                 near[c as usize].push(r as u32);
@@ -189,6 +211,7 @@ impl Tree {
             .enumerate()
             .map(|(r, list)| list.iter().copied().filter(|&c| c as usize > r).collect())
             .collect();
-        Visit::Some { later, near }
+        let own = cluster.iter().map(|c| c.is_empty()).collect();
+        Visit::Some { later, near, own }
     }
 }
