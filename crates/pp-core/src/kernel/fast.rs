@@ -16,7 +16,8 @@
 //!
 //! The interpolation error is absolute (a fraction of the kernel's peak), so it is small only
 //! relative to rows whose sums are large. So only *dense* points can be in a cluster: those
-//! with enough others within squared distance `2.25 d` that `Z_k >= 0.1` is guaranteed. The
+//! with enough others within squared distance `d` that `Z_k >= 0.1` is guaranteed (and more
+//! than that needs, see `dense_points`). The
 //! dense points are ordered first (by their own k-d split into blocks of 64, then the other
 //! points by theirs); the dense blocks are split in halves as that order was until each
 //! part's grid has at most [`NODES_PER_POINT`] node per point (where the grid pays: each point
@@ -75,8 +76,10 @@ fn cell(p: &Projected, i: usize) -> Cell {
 }
 
 /// Which points are dense: those with at least `0.1 e^(2.25 d)` others in the `3^d` cells of
-/// side [`FINE`] around their own, which guarantees `Z_i >= 0.1` (every such point lies within
-/// squared distance `2.25 d` of it).
+/// side [`FINE`] around their own. Every such point lies within squared distance `d`, so
+/// `Z_i >= 0.1 e^(1.25 d) > 0.1`; the count is stricter than that bound needs because thinly
+/// dense points make clusters that do not pay (measured: with `0.1 e^d` the fitted
+/// million-sample evaluation took 6.6 s instead of 2.6 s).
 fn dense_points(p: &Projected) -> Vec<bool> {
     let need = (0.1 * (2.25 * p.d as f64).exp()).ceil() as usize + 1;
     let mut count: HashMap<Cell, usize> = HashMap::new();
