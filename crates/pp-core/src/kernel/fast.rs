@@ -135,41 +135,49 @@ pub(super) fn fast_with(p: &Projected, mass: f64, tol: f64, min_cluster: usize) 
 
 /// The clusters among the dense points `dense` (in their k-d order, blocks of [`B`]): ranges
 /// of blocks, split in halves as the order was until each part's grid fits (or the part is
-/// smaller than `min_cluster`), then neighbouring parts merged while their union fits.
-fn find(p: &Projected, dense: &[u32], tol: f64, min_cluster: usize) -> Vec<std::ops::Range<usize>> {
+/// smaller than `min_cluster`), then neighbouring parts merged while their union fits; each
+/// with its grid.
+fn find(p: &Projected, dense: &[u32], tol: f64, min_cluster: usize) -> Vec<(std::ops::Range<usize>, Grid)> {
     // Blocks wholly of dense points; the last, partial one shares its block with the others.
     let whole = dense.len() / B;
     let points = |blocks: &std::ops::Range<usize>| -> Vec<usize> {
         dense[blocks.start * B..blocks.end.min(whole) * B].iter().map(|&i| i as usize).collect()
     };
-    let fits =
-        |idx: &[usize]| idx.len() >= min_cluster.max(2) && Grid::new(p, idx, tol).is_some_and(|g| g.fits(idx.len()));
+    let small =
+        |blocks: &std::ops::Range<usize>| blocks.end.min(whole).saturating_sub(blocks.start) * B < min_cluster.max(2);
+    let grid = |blocks: &std::ops::Range<usize>| -> Option<Grid> {
+        if small(blocks) {
+            return None;
+        }
+        let idx = points(blocks);
+        Grid::new(p, &idx, tol).filter(|g| g.fits(idx.len()))
+    };
     let mut found = Vec::new();
     let mut todo: Vec<std::ops::Range<usize>> = std::iter::once(0..dense.len().div_ceil(B)).collect();
     while let Some(blocks) = todo.pop() {
-        let idx = points(&blocks);
-        if idx.len() < min_cluster.max(2) {
+        if small(&blocks) {
             continue;
         }
-        if fits(&idx) {
-            found.push(blocks.start..blocks.end.min(whole));
-        } else {
-            let mid = blocks.start + blocks.len() / 2;
-            todo.push(mid..blocks.end);
-            todo.push(blocks.start..mid);
+        match grid(&blocks) {
+            Some(g) => found.push((blocks.start..blocks.end.min(whole), g)),
+            None => {
+                let mid = blocks.start + blocks.len() / 2;
+                todo.push(mid..blocks.end);
+                todo.push(blocks.start..mid);
+            }
         }
     }
     // The pairs between neighbouring parts would otherwise go to the block pairs.
-    found.sort_unstable_by_key(|b| b.start);
-    let mut merged: Vec<std::ops::Range<usize>> = Vec::new();
-    for blocks in found {
-        if let Some(last) = merged.last_mut().filter(|l| l.end == blocks.start)
-            && fits(&points(&(last.start..blocks.end)))
+    found.sort_unstable_by_key(|(b, _)| b.start);
+    let mut merged: Vec<(std::ops::Range<usize>, Grid)> = Vec::new();
+    for (blocks, g) in found {
+        if let Some(last) = merged.last_mut().filter(|(l, _)| l.end == blocks.start)
+            && let Some(union) = grid(&(last.0.start..blocks.end))
         {
-            last.end = blocks.end;
+            *last = (last.0.start..blocks.end, union);
             continue;
         }
-        merged.push(blocks);
+        merged.push((blocks, g));
     }
     merged
 }
@@ -192,29 +200,29 @@ struct Cluster {
 
 impl Clusters {
     /// The clusters over `q` (points in block order, dense ones first) for the block ranges
-    /// `ranges`, and each block's cluster (a range, empty for none). A cluster with a row
-    /// whose block has no point within the engine's shared-frame distance (so its shift
-    /// would not be 0) is left to the block pairs.
+    /// `ranges` (with their grids), and each block's cluster (a range, empty for none). A
+    /// cluster with a row whose block has no point within the engine's shared-frame distance
+    /// (so its shift would not be 0) is left to the block pairs.
     fn new(
         q: &Projected,
         own: &[f64],
-        ranges: Vec<std::ops::Range<usize>>,
+        ranges: Vec<(std::ops::Range<usize>, Grid)>,
         tol: f64,
     ) -> (Option<Self>, Vec<std::ops::Range<usize>>) {
         let (n, d) = (q.n, q.d);
         let nb = n.div_ceil(B);
         let ranges: Vec<_> =
-            ranges.into_iter().filter(|b| own[b.start * B..b.end * B].iter().all(|&o| o <= NEAR)).collect();
+            ranges.into_iter().filter(|(b, _)| own[b.start * B..b.end * B].iter().all(|&o| o <= NEAR)).collect();
         let mut cluster = vec![0..0; nb];
-        for blocks in &ranges {
+        for (blocks, _) in &ranges {
             blocks.clone().for_each(|r| cluster[r] = blocks.clone());
         }
         // Next states centred on their mean: the sums of |w|^2 cancel less.
         let mean: Vec<f64> = (0..d).map(|c| q.wc(c).iter().sum::<f64>() / n as f64).collect();
         let mut parts = Vec::new();
-        for blocks in ranges {
+        for (blocks, grid) in ranges {
+            // The same points as `find` saw: the dense ones come first in `q`.
             let idx: Vec<usize> = (blocks.start * B..blocks.end * B).collect();
-            let Some(grid) = Grid::new(q, &idx, tol) else { continue };
             let w = (0..d).flat_map(|c| idx.iter().map(|&i| q.wc(c)[i] - mean[c]).collect::<Vec<_>>()).collect();
             let loc = idx.iter().map(|&i| grid.locate(q, i)).collect();
             let mut part = Cluster { idx, w, grid, loc, s1: Vec::new() };
@@ -358,9 +366,9 @@ struct Grid {
 }
 
 impl Grid {
-    /// The grid over the points `idx` of `p`.
+    /// The grid over the points `idx` of `p` (`d <= 3` and `tol > 0`, as [`fast_with`] checks).
     fn new(p: &Projected, idx: &[usize], tol: f64) -> Option<Self> {
-        if p.d > 3 || idx.is_empty() || tol.is_nan() || tol <= 0.0 {
+        if idx.is_empty() {
             return None;
         }
         let h = spacing(tol);
@@ -415,24 +423,36 @@ impl Grid {
         if a < self.d { P } else { 1 }
     }
 
+    /// The grid nodes a point at `l` interpolates from, with their weights, into `out`; how
+    /// many there are.
+    #[inline(always)]
+    fn nodes_of(&self, l: &Loc, out: &mut [(usize, f64); P * P * P]) -> usize {
+        let [sx, sy, _] = self.size;
+        let mut k = 0;
+        for a2 in 0..self.span(2) {
+            for a1 in 0..self.span(1) {
+                let w12 = l.weight[2][a2] * l.weight[1][a1];
+                let row = ((l.base[2] + a2) * sy + l.base[1] + a1) * sx + l.base[0];
+                for a0 in 0..self.span(0) {
+                    out[k] = (row + a0, w12 * l.weight[0][a0]);
+                    k += 1;
+                }
+            }
+        }
+        k
+    }
+
     /// `out_i = sum_l K(z_i - z_l) q_l` for `c` channels (row-major `n x c` in and out), with
     /// `K = exp(-|r|^2)`, or `K = r_axis exp(-|r|^2)` when `moment` names an axis.
     fn transform(&self, loc: &[Loc], q: &[f64], c: usize, moment: Option<usize>) -> Vec<f64> {
-        let [sx, sy, _] = self.size;
         // Spread, in point order.
         let mut g = vec![0.0; self.nodes() * c];
+        let mut nodes = [(0, 0.0); P * P * P];
         for (i, l) in loc.iter().enumerate() {
             let qi = &q[i * c..(i + 1) * c];
-            for a2 in 0..self.span(2) {
-                for a1 in 0..self.span(1) {
-                    let w12 = l.weight[2][a2] * l.weight[1][a1];
-                    let row = ((l.base[2] + a2) * sy + l.base[1] + a1) * sx + l.base[0];
-                    for a0 in 0..self.span(0) {
-                        let wt = w12 * l.weight[0][a0];
-                        let node = &mut g[(row + a0) * c..(row + a0 + 1) * c];
-                        node.iter_mut().zip(qi).for_each(|(x, &v)| *x += wt * v);
-                    }
-                }
+            let k = self.nodes_of(l, &mut nodes);
+            for &(node, wt) in &nodes[..k] {
+                g[node * c..(node + 1) * c].iter_mut().zip(qi).for_each(|(x, &v)| *x += wt * v);
             }
         }
         // Convolve, one axis at a time.
@@ -449,17 +469,11 @@ impl Grid {
         // Interpolate back.
         let mut out = vec![0.0; loc.len() * c];
         out.par_chunks_mut(CHUNK * c).zip(loc.par_chunks(CHUNK)).for_each(|(out, loc)| {
+            let mut nodes = [(0, 0.0); P * P * P];
             for (o, l) in out.chunks_mut(c).zip(loc) {
-                for a2 in 0..self.span(2) {
-                    for a1 in 0..self.span(1) {
-                        let w12 = l.weight[2][a2] * l.weight[1][a1];
-                        let row = ((l.base[2] + a2) * sy + l.base[1] + a1) * sx + l.base[0];
-                        for a0 in 0..self.span(0) {
-                            let wt = w12 * l.weight[0][a0];
-                            let node = &g[(row + a0) * c..(row + a0 + 1) * c];
-                            o.iter_mut().zip(node).for_each(|(x, &v)| *x += wt * v);
-                        }
-                    }
+                let k = self.nodes_of(l, &mut nodes);
+                for &(node, wt) in &nodes[..k] {
+                    o.iter_mut().zip(&g[node * c..(node + 1) * c]).for_each(|(x, &v)| *x += wt * v);
                 }
             }
         });
