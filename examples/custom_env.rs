@@ -65,7 +65,7 @@ impl Env for Hilltop {
 /// A 2-D predictive projection with orthonormal rows from each start, keeping the lowest
 /// objective (it has local minima).
 pub fn fit_best(data: &Transitions, inits: impl IntoIterator<Item = Init>) -> Result<StateMap, Box<dyn Error>> {
-    let params = FitParams::new(2).orthonormalize(true);
+    let params = FitParams::new(2).gram_schmidt(true);
     let fits = inits.into_iter().map(|init| fit(data, &params.clone().init(init))).collect::<Result<Vec<_>, _>>()?;
     let values: Vec<f64> = fits.iter().map(|m| m.trace().final_value).collect();
     println!("{} random transitions; objective after each fit: {values:.2?}", data.len());

@@ -12,9 +12,9 @@
 //! iteration evaluates the uniformly random policy; `pp-lspi` breaks ties deterministically
 //! (lowest action), so from zero weights it first evaluates "always push left". Both are run:
 //!
-//! * `zero`: `lspi` from `Init::Zero` (the library's default);
+//! * `zero`: `lspi` from `InitialPolicy::Zero` (the library's default);
 //! * `random`: the weights of LSTDQ for the uniformly random policy (a random action per
-//!   next state, from a seeded hash of the state) given to `lspi` as `Init::Weights`, which
+//!   next state, from a seeded hash of the state) given to `lspi` as `InitialPolicy::Weights`, which
 //!   reproduces L&P's first iteration.
 //!
 //! Each repetition `r` draws its own training set from seed `seed + r` and tests on its own
@@ -32,7 +32,7 @@
 //! half the policies balance for 3000 steps; LSPI returns whichever came last.
 use clap::Parser;
 use pp::envs::{Env, EnvError, Pendulum, Step, collect_episodes, evaluate_policy, uniform_random};
-use pp::lspi::{Init, LspiParams, RbfBasis, SolveMethod, Termination, lspi, lstdq};
+use pp::lspi::{InitialPolicy, LspiParams, RbfBasis, SolveMethod, Termination, lspi, lstdq};
 use pp::report::Summary;
 use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};
@@ -161,7 +161,7 @@ fn run_rep(args: &Args, episodes: usize, start: Start, rep: usize) -> Result<Rep
     if start == Start::Random {
         let random = |s: &[f64]| hashed_random_action(s, seed, 3);
         let weights = lstdq(&data, &basis, random, &params.lstdq())?.weights;
-        params = params.init(Init::Weights(weights));
+        params = params.init(InitialPolicy::Weights(weights));
     }
     let result = lspi(&data, basis, &params)?;
     let policy = &result.policy;

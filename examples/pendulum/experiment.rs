@@ -3,7 +3,7 @@ use crate::stats::canonical_correlations;
 use pp::core::{AffineMap, FitParams, FitTrace, StateMap, WarmStart, fit};
 use pp::envs::{Env, EpisodeStats, NoisyMixed, Pendulum, collect_episodes, evaluate_policy, uniform_random};
 use pp::linalg::{Mat, Transitions};
-use pp::lspi::{Basis, Init, LspiParams, LspiResult, RbfBasis, Termination, lspi, lstdq, random_cover};
+use pp::lspi::{Basis, InitialPolicy, LspiParams, LspiResult, RbfBasis, Termination, lspi, lstdq, random_cover};
 use rand::{RngExt, SeedableRng, rngs::Xoshiro256PlusPlus};
 use serde::Serialize;
 use std::f64::consts::FRAC_PI_4;
@@ -92,7 +92,7 @@ impl Settings {
                 let n_actions = data.n_actions();
                 let random = |s: &[f64]| hashed_random_action(s, seed, n_actions);
                 let weights = lstdq(data, basis, random, &params.lstdq())?.weights;
-                params.init(Init::Weights(weights))
+                params.init(InitialPolicy::Weights(weights))
             }
         })
     }
@@ -331,7 +331,7 @@ pub fn run(settings: &Settings, r: usize, keep_figure: bool) -> Result<RunResult
     // The baselines share PP's whitening: the first two principal components (the initial
     // A, without the fit), and a seeded random 2 x 8 A.
     let whitening = map.whitening().cloned();
-    let k = whitening.as_ref().map_or(data.dim(), |w| w.output_dim());
+    let k = whitening.as_ref().map_or(data.n_features(), |w| w.n_components());
     let identity = Mat::from_fn(2, k, |i, j| if i == j { 1.0 } else { 0.0 });
     let pca = StateMap::from_parts(whitening.clone(), identity, data.states(), no_fit_trace())?;
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seeds.random_a);

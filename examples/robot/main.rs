@@ -188,7 +188,7 @@ struct Affine {
 
 impl Affine {
     fn new(whitening: &Whitening, map: &StateMap) -> Result<Self, Box<dyn Error>> {
-        let d = whitening.input_dim();
+        let d = whitening.n_features();
         // Row 0 is the zero image, row 1 + j the unit image e_j.
         let x = Mat::from_fn(d + 1, d, |i, j| if i == j + 1 { 1.0 } else { 0.0 });
         let z = map.project(whitening.apply(x.as_ref())?.as_ref())?;
@@ -269,7 +269,7 @@ fn main() -> Result<(), Box<dyn Error>> {
     let t = Instant::now();
     // 150 evaluations, or until the direction of A moves by less than the default 1e-3 over
     // three line searches (1e-2 stops too early here).
-    let params = FitParams::new(2).orthonormalize(true).whiten(false).max_evals(150);
+    let params = FitParams::new(2).gram_schmidt(true).whiten(false).max_evals(150);
     let fit_bar = bar(150, "PP fit");
     let pp_map = fit_with_progress(&white, &params, &mut |p| fit_bar.set_position(p.evaluations as u64))?;
     fit_bar.finish();
@@ -280,7 +280,7 @@ fn main() -> Result<(), Box<dyn Error>> {
         trace.initial_value, trace.final_value, trace.evaluations, trace.seconds, trace.stop
     );
     // The baseline: the first two (whitened) principal components, scaled the same way.
-    let identity = Mat::from_fn(2, white.dim(), |i, j| if i == j { 1.0 } else { 0.0 });
+    let identity = Mat::from_fn(2, white.n_features(), |i, j| if i == j { 1.0 } else { 0.0 });
     let mut none = trace.clone();
     none.values.clear();
     (none.evaluations, none.initial_value, none.final_value, none.seconds) = (0, f64::NAN, f64::NAN, 0.0);

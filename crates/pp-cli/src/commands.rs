@@ -68,9 +68,9 @@ pub struct FitArgs {
     /// Seed of `--init random` (default 0).
     #[arg(long, value_name = "K")]
     pub seed: Option<u64>,
-    /// Orthonormalise the rows of A after the fit (Gram-Schmidt).
+    /// Orthonormalise the rows of A after the fit (Gram-Schmidt; not the constrained fit).
     #[arg(long)]
-    pub orthonormalize: bool,
+    pub gram_schmidt: bool,
     /// Where to write the fitted state map (JSON).
     #[arg(long, value_name = "MAP.json")]
     pub out: PathBuf,
@@ -114,12 +114,12 @@ fn core_error(e: CoreError, data: &DataArgs, matrix: Option<&Path>) -> CliError 
         CoreError::InvalidMass(_) => "--mass".to_string(),
         CoreError::InvalidTolerance(_) => "--tolerance".to_string(),
         CoreError::InvalidBudget(_) => "--max-evals".to_string(),
-        CoreError::InvalidDim { .. } => "--dim".to_string(),
+        CoreError::InvalidComponents { .. } => "--dim".to_string(),
         CoreError::MatrixShape { .. } | CoreError::DegenerateMatrix { .. } => {
             matrix.map_or_else(|| "--init".to_string(), shown)
         }
         CoreError::Linalg(LinalgError::NoVariance { .. } | LinalgError::RankTooLow { .. }) => shown(&data.states),
-        CoreError::Linalg(LinalgError::DependentRows { .. }) => "--orthonormalize".to_string(),
+        CoreError::Linalg(LinalgError::DependentRows { .. }) => "--gram-schmidt".to_string(),
         _ => format!("{}, {}, {}", shown(&data.states), shown(&data.next_states), shown(&data.actions)),
     };
     CliError::Core { context, source: e }
@@ -183,7 +183,7 @@ pub fn objective(args: &ObjectiveArgs) -> Result<String> {
     let data = &args.data;
     let raw = read_transitions(data)?;
     let a = io::read_matrix(&args.matrix)?;
-    let dim = raw.dim();
+    let dim = raw.n_features();
     let transitions = if data.no_whiten {
         raw
     } else {
@@ -193,7 +193,7 @@ pub fn objective(args: &ObjectiveArgs) -> Result<String> {
         Transitions::new(s, raw.actions().to_vec(), vec![0.0; raw.len()], s2, vec![false; raw.len()], raw.n_actions())
             .map_err(context)?
     };
-    let k = transitions.dim();
+    let k = transitions.n_features();
     if a.ncols() != k || a.nrows() == 0 || a.nrows() > k {
         return Err(CliError::Shape {
             path: shown(&args.matrix),
@@ -265,14 +265,14 @@ pub fn fit(args: &FitArgs) -> Result<()> {
         _ => None,
     };
     let transitions = read_transitions(data)?;
-    let dim = transitions.dim();
+    let dim = transitions.n_features();
     let params = FitParams::new(args.dim)
         .mass(data.mass)
         .method(data.method)
         .tolerance(data.tolerance)
         .max_evals(args.max_evals)
         .init(init)
-        .orthonormalize(args.orthonormalize)
+        .gram_schmidt(args.gram_schmidt)
         .whiten(!data.no_whiten);
     let bar = progress_bar(args.max_evals);
     let result = pp_core::fit_with_progress(&transitions, &params, &mut |p: &FitProgress| {
@@ -282,7 +282,9 @@ pub fn fit(args: &FitArgs) -> Result<()> {
     bar.finish_and_clear();
     let map = result.map_err(|e| {
         let note = match &e {
-            CoreError::InvalidDim { dim: k, .. } | CoreError::MatrixShape { cols: k, .. } => whitening_note(*k, dim),
+            CoreError::InvalidComponents { n_features: k, .. } | CoreError::MatrixShape { cols: k, .. } => {
+                whitening_note(*k, dim)
+            }
             _ => String::new(),
         };
         match core_error(e, data, init_path) {
@@ -296,7 +298,7 @@ pub fn fit(args: &FitArgs) -> Result<()> {
     let t = map.trace();
     eprintln!(
         "fit: d = {} of D = {dim}, {} evaluations (budget {}), objective {:.6} -> {:.6} in {:.3} s; stopped: {}",
-        map.output_dim(),
+        map.n_components(),
         t.evaluations,
         args.max_evals,
         t.initial_value,
@@ -321,14 +323,14 @@ pub fn transform(args: &TransformArgs) -> Result<()> {
     let map = StateMap::from_json(&io::read_text(&args.map)?)
         .map_err(|source| CliError::Core { context: shown(&args.map), source })?;
     let states: Mat<f64> = io::read_matrix(&args.states)?;
-    if states.ncols() != map.input_dim() {
+    if states.ncols() != map.n_features() {
         return Err(CliError::Shape {
             path: shown(&args.states),
             message: format!(
                 "has {} columns but the state map {} was fitted on states with D = {}",
                 states.ncols(),
                 shown(&args.map),
-                map.input_dim()
+                map.n_features()
             ),
         });
     }

@@ -212,7 +212,7 @@ fn fit_then_transform() {
 
     // Other initialisations and orthonormalisation.
     let m = dir.arg("m.csv");
-    for extra in [&["--init", "random", "--seed", "7"][..], &["--init", &m, "--orthonormalize"][..]] {
+    for extra in [&["--init", "random", "--seed", "7"][..], &["--init", &m, "--gram-schmidt"][..]] {
         let mut args =
             vec!["fit", "--states", &s, "--next-states", &s2, "--actions", &a, "--dim", "2", "--max-evals", "10"];
         args.extend(["--out", &map]);

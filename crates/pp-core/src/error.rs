@@ -13,9 +13,14 @@ pub enum CoreError {
         "action {action} has only {n} sample; every action that occurs needs at least 2 samples (collect more data or drop that action)"
     )]
     PartitionTooSmall { action: usize, n: usize },
-    /// The output dimension is zero or larger than the state width.
-    #[error("output dimension d = {d} must be between 1 and the state width D = {dim}")]
-    InvalidDim { d: usize, dim: usize },
+    /// The number of components `d` is zero or larger than the state width `D`.
+    #[error("n_components d = {n_components} must be between 1 and the state width D = {n_features}")]
+    InvalidComponents {
+        /// The requested output width `d`.
+        n_components: usize,
+        /// The state width `D` it must not exceed (after whitening, when whitening is on).
+        n_features: usize,
+    },
     /// The projection matrix has the wrong shape.
     #[error("projection matrix is {found_rows} x {found_cols}, expected {rows} x {cols} (d x D)")]
     MatrixShape { rows: usize, cols: usize, found_rows: usize, found_cols: usize },

@@ -53,14 +53,14 @@ pub enum Init {
 /// validated when the fit starts, before any work.
 #[derive(Debug, Clone)]
 pub struct FitParams {
-    dim: usize,
+    n_components: usize,
     init: Init,
     mass: f64,
     method: Method,
     tolerance: f64,
     max_evals: usize,
     direction_tol: Option<f64>,
-    orthonormalize: bool,
+    gram_schmidt: bool,
     whiten: bool,
     warm_start: Option<WarmStart>,
 }
@@ -87,16 +87,16 @@ impl FitParams {
     /// Defaults: `[I 0]` start, `mass` 0.999, automatic kernel choice, at most 150
     /// evaluations, the direction stopping rule at [`DEFAULT_DIRECTION_TOL`], whitening on, no
     /// orthonormalisation.
-    pub fn new(dim: usize) -> Self {
+    pub fn new(n_components: usize) -> Self {
         Self {
-            dim,
+            n_components,
             init: Init::Identity,
             mass: DEFAULT_MASS,
             method: Method::Auto,
             tolerance: DEFAULT_TOLERANCE,
             max_evals: 150,
             direction_tol: Some(DEFAULT_DIRECTION_TOL),
-            orthonormalize: false,
+            gram_schmidt: false,
             whiten: true,
             warm_start: Some(WarmStart::default()),
         }
@@ -161,8 +161,8 @@ impl FitParams {
     }
     /// Orthonormalise the rows of `A` after the fit (Gram-Schmidt; the paper's robot task).
     #[must_use]
-    pub fn orthonormalize(mut self, yes: bool) -> Self {
-        self.orthonormalize = yes;
+    pub fn gram_schmidt(mut self, yes: bool) -> Self {
+        self.gram_schmidt = yes;
         self
     }
     /// PCA-whiten the states first (on by default; the paper always does).
@@ -172,12 +172,12 @@ impl FitParams {
         self
     }
     /// The output dimension `d`.
-    pub fn dim(&self) -> usize {
-        self.dim
+    pub fn n_components(&self) -> usize {
+        self.n_components
     }
     fn check(&self, width: usize) -> Result<()> {
-        if self.dim == 0 || self.dim > width {
-            return Err(CoreError::InvalidDim { d: self.dim, dim: width });
+        if self.n_components == 0 || self.n_components > width {
+            return Err(CoreError::InvalidComponents { n_components: self.n_components, n_features: width });
         }
         if !(self.mass > 0.0 && self.mass <= 1.0) {
             return Err(CoreError::InvalidMass(self.mass));
@@ -276,11 +276,11 @@ impl StateMap {
         Ok(map)
     }
     /// Raw observation width.
-    pub fn input_dim(&self) -> usize {
-        self.whitening.as_ref().map_or(self.projection.ncols(), Whitening::input_dim)
+    pub fn n_features(&self) -> usize {
+        self.whitening.as_ref().map_or(self.projection.ncols(), Whitening::n_features)
     }
     /// Output width `d`.
-    pub fn output_dim(&self) -> usize {
+    pub fn n_components(&self) -> usize {
         self.projection.nrows()
     }
     /// `A` (`d x k`, acting on whitened coordinates when whitening is on).
@@ -301,10 +301,10 @@ impl StateMap {
     }
     /// Whitening and `A`, without the unit-box scaling.
     pub fn project(&self, x: MatRef<'_, f64>) -> Result<Mat<f64>> {
-        if x.ncols() != self.input_dim() {
+        if x.ncols() != self.n_features() {
             return Err(pp_linalg::LinalgError::ColumnMismatch {
                 what: "observations for the state map",
-                expected: self.input_dim(),
+                expected: self.n_features(),
                 found: x.ncols(),
             }
             .into());
@@ -342,7 +342,7 @@ impl StateMap {
     /// assert!((z[0] - expected[0]).abs() < 1e-12 && (z[1] - expected[1]).abs() < 1e-12);
     /// ```
     pub fn affine(&self) -> AffineMap {
-        let (d, dim) = (self.output_dim(), self.input_dim());
+        let (d, dim) = (self.n_components(), self.n_features());
         // The linear part of the whitening (k x D) and its centre.
         let (lin, mean) = match &self.whitening {
             Some(w) => {
@@ -364,7 +364,7 @@ impl StateMap {
             }
             c[i] = offset - (0..dim).map(|j| m[i * dim + j] * mean[j]).sum::<f64>();
         }
-        AffineMap { m, c, input_dim: dim }
+        AffineMap { m, c, n_features: dim }
     }
     /// Maps one observation.
     pub fn transform_one(&self, x: &[f64]) -> Result<Vec<f64>> {
@@ -388,16 +388,16 @@ pub struct AffineMap {
     /// `M`, row-major.
     m: Vec<f64>,
     c: Vec<f64>,
-    input_dim: usize,
+    n_features: usize,
 }
 
 impl AffineMap {
     /// Observation width `D`.
-    pub fn input_dim(&self) -> usize {
-        self.input_dim
+    pub fn n_features(&self) -> usize {
+        self.n_features
     }
     /// Output width `d`.
-    pub fn output_dim(&self) -> usize {
+    pub fn n_components(&self) -> usize {
         self.c.len()
     }
     /// Writes `M x + c` into `z` (no allocation).
@@ -411,10 +411,10 @@ impl AffineMap {
                 Err(pp_linalg::LinalgError::ColumnMismatch { what, expected, found })
             }
         };
-        check("observation for the affine state map", self.input_dim, x.len())?;
+        check("observation for the affine state map", self.n_features, x.len())?;
         check("output of the affine state map", self.c.len(), z.len())?;
         for (i, zi) in z.iter_mut().enumerate() {
-            let row = &self.m[i * self.input_dim..(i + 1) * self.input_dim];
+            let row = &self.m[i * self.n_features..(i + 1) * self.n_features];
             *zi = self.c[i] + row.iter().zip(x).map(|(a, b)| a * b).sum::<f64>();
         }
         Ok(())
@@ -427,7 +427,7 @@ pub fn fit(data: &Transitions, params: &FitParams) -> Result<StateMap> {
 }
 
 fn initial(params: &FitParams, k: usize) -> Result<Mat<f64>> {
-    let d = params.dim;
+    let d = params.n_components;
     Ok(match &params.init {
         Init::Identity => Mat::from_fn(d, k, |i, j| if i == j { 1.0 } else { 0.0 }),
         Init::Random { seed } => {
@@ -471,7 +471,7 @@ fn run_stage(
     progress: &mut dyn FnMut(&FitProgress),
 ) -> Result<Stage> {
     let objective = PpObjective::new(data, params.mass)?.with_method(params.method).with_tolerance(params.tolerance)?;
-    let mut flat = objective.flat(params.dim);
+    let mut flat = objective.flat(params.n_components);
     let cg = CgParams::default().length(Length::Evaluations(budget));
     let mut previous: Option<Vec<f64>> = None;
     let mut calm = 0;
@@ -548,15 +548,15 @@ pub fn fit_with_progress(
     params: &FitParams,
     progress: &mut dyn FnMut(&FitProgress),
 ) -> Result<StateMap> {
-    params.check(data.dim())?;
+    params.check(data.n_features())?;
     let whitening = if params.whiten { Some(Whitening::fit(data.states(), None)?) } else { None };
     let white = match &whitening {
         Some(w) => data.map_states(|m| w.apply(m).expect("width checked by the whitening fit"))?,
         None => data.clone(),
     };
-    let k = white.dim();
-    if params.dim > k {
-        return Err(CoreError::InvalidDim { d: params.dim, dim: k });
+    let k = white.n_features();
+    if params.n_components > k {
+        return Err(CoreError::InvalidComponents { n_components: params.n_components, n_features: k });
     }
     let a0 = initial(params, k)?;
     let x0 = pp_linalg::to_row_major(a0.as_ref());
@@ -571,7 +571,7 @@ pub fn fit_with_progress(
         // (n / m)^(1/d) times smaller: scale A up so that the refinement starts where each
         // point has as many effective neighbours as it had in the subsample (the objective
         // falls as A grows, and the state map uses only A's direction).
-        let grow = (white.len() as f64 / sub.len() as f64).powf(1.0 / params.dim as f64);
+        let grow = (white.len() as f64 / sub.len() as f64).powf(1.0 / params.n_components as f64);
         x = stage.x.iter().map(|v| v * grow).collect();
         stages.push((stage, sub.len()));
     }
@@ -582,8 +582,8 @@ pub fn fit_with_progress(
     }
     let seconds = started.elapsed().as_secs_f64();
     let (last, _) = stages.last().expect("at least one stage runs");
-    let mut a = pp_linalg::from_row_major(params.dim, k, &last.x);
-    if params.orthonormalize {
+    let mut a = pp_linalg::from_row_major(params.n_components, k, &last.x);
+    if params.gram_schmidt {
         a = gram_schmidt_rows(a.as_ref())?;
     }
     let trace = FitTrace {
@@ -659,7 +659,7 @@ mod tests {
     #[test]
     fn json_round_trip() {
         let data = rotation_data(80, 2);
-        let map = fit(&data, &FitParams::new(2).max_evals(10).orthonormalize(true)).unwrap();
+        let map = fit(&data, &FitParams::new(2).max_evals(10).gram_schmidt(true)).unwrap();
         let back = StateMap::from_json(&map.to_json()).unwrap();
         let (a, b) = (map.transform(data.states()).unwrap(), back.transform(data.states()).unwrap());
         assert!((0..a.nrows()).all(|i| (0..2).all(|j| a[(i, j)] == b[(i, j)])));
@@ -671,8 +671,14 @@ mod tests {
     #[test]
     fn params_are_validated_before_work() {
         let data = rotation_data(30, 1);
-        assert!(matches!(fit(&data, &FitParams::new(0)), Err(CoreError::InvalidDim { d: 0, dim: 3 })));
-        assert!(matches!(fit(&data, &FitParams::new(4)), Err(CoreError::InvalidDim { d: 4, dim: 3 })));
+        assert!(matches!(
+            fit(&data, &FitParams::new(0)),
+            Err(CoreError::InvalidComponents { n_components: 0, n_features: 3 })
+        ));
+        assert!(matches!(
+            fit(&data, &FitParams::new(4)),
+            Err(CoreError::InvalidComponents { n_components: 4, n_features: 3 })
+        ));
         assert!(matches!(fit(&data, &FitParams::new(2).mass(0.0)), Err(CoreError::InvalidMass(_))));
         assert!(matches!(fit(&data, &FitParams::new(2).max_evals(0)), Err(CoreError::InvalidBudget(0))));
         let bad = Init::Given(Mat::zeros(2, 2));
@@ -686,7 +692,7 @@ mod tests {
             let data = rotation_data(300, 3);
             let map = fit(&data, &FitParams::new(2).whiten(whiten).max_evals(15)).unwrap();
             let affine = map.affine();
-            assert_eq!((affine.input_dim(), affine.output_dim()), (5, 2));
+            assert_eq!((affine.n_features(), affine.n_components()), (5, 2));
             let slow = map.transform(data.states()).unwrap();
             let mut z = [0.0; 2];
             for i in 0..data.len() {

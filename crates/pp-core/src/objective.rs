@@ -138,12 +138,12 @@ impl<'a> PpObjective<'a> {
         self.mass
     }
     /// The state width `D`.
-    pub fn input_dim(&self) -> usize {
-        self.data.dim()
+    pub fn n_features(&self) -> usize {
+        self.data.n_features()
     }
 
     fn check(&self, a: MatRef<'_, f64>) -> Result<f64> {
-        let dim = self.data.dim();
+        let dim = self.data.n_features();
         if a.ncols() != dim || a.nrows() == 0 || a.nrows() > dim {
             return Err(CoreError::MatrixShape {
                 rows: a.nrows().clamp(1, dim),
@@ -221,10 +221,10 @@ impl<'a> PpObjective<'a> {
             }
         }
         // dU/dA = Gz^T S + Gw^T S'.
-        let mut grad = Mat::<f64>::zeros(d, self.data.dim());
+        let mut grad = Mat::<f64>::zeros(d, self.data.n_features());
         matmul(grad.as_mut(), Accum::Replace, gz_all.transpose(), self.data.states(), 1.0);
         matmul(grad.as_mut(), Accum::Add, gw_all.transpose(), self.data.next_states(), 1.0);
-        let gradient = Mat::from_fn(d, self.data.dim(), |i, j| grad[(i, j)] / f - 2.0 * u * a[(i, j)] / (f * f));
+        let gradient = Mat::from_fn(d, self.data.n_features(), |i, j| grad[(i, j)] / f - 2.0 * u * a[(i, j)] / (f * f));
         Ok(Evaluation { value: u / f, gradient, pairs, truncated_partitions, fast_partitions })
     }
 
@@ -263,10 +263,10 @@ impl FlatObjective<'_, '_> {
 
 impl Objective for FlatObjective<'_, '_> {
     fn dim(&self) -> usize {
-        self.d * self.objective.input_dim()
+        self.d * self.objective.n_features()
     }
     fn value_and_gradient(&mut self, x: &[f64], grad: &mut [f64]) -> f64 {
-        let dim = self.objective.input_dim();
+        let dim = self.objective.n_features();
         let a = pp_linalg::from_row_major(self.d, dim, x);
         match self.objective.evaluate(a.as_ref()) {
             Ok(e) => {

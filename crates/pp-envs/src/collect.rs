@@ -123,7 +123,7 @@ fn streams(seed: u64) -> (PolicyRng, u64) {
 /// let mut env = NoisyMixed::pendulum(0);
 /// let policy = uniform_random(env.n_actions())?;
 /// let data = collect_episodes(&mut env, 20, 100, 1, policy)?;
-/// assert_eq!((data.dim(), data.n_actions()), (8, 3));
+/// assert_eq!((data.n_features(), data.n_actions()), (8, 3));
 /// assert_eq!(data.terminal().iter().filter(|&&t| t).count(), 20); // a random policy falls
 /// # Ok::<(), pp_envs::EnvError>(())
 /// ```

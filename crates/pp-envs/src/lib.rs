@@ -26,7 +26,7 @@
 //! let mut noisy = NoisyMixed::pendulum(0);
 //! check_env(&mut noisy).expect("a well-behaved Env");
 //! let data = collect_episodes(&mut noisy, 500, 100, 0, uniform_random(3)?)?;
-//! assert_eq!(data.dim(), 8);
+//! assert_eq!(data.n_features(), 8);
 //!
 //! // Evaluate a hand-made policy: move the cart under the pole (+50 N when it leans or
 //! // swings to positive theta); the paper counts a pendulum balanced for 3000 steps.

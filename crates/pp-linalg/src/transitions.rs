@@ -91,7 +91,7 @@ impl Transitions {
         self.len() == 0
     }
     /// State width `D`.
-    pub fn dim(&self) -> usize {
+    pub fn n_features(&self) -> usize {
         self.states.ncols()
     }
     /// Number of discrete actions.

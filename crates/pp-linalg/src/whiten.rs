@@ -79,7 +79,7 @@ impl Pca {
     }
 
     /// Input width `D`.
-    pub fn input_dim(&self) -> usize {
+    pub fn n_features(&self) -> usize {
         self.mean.len()
     }
     /// Number of kept components `k`.
@@ -108,10 +108,10 @@ impl Pca {
     }
 
     fn check_width(&self, x: MatRef<'_, f64>) -> Result<()> {
-        if x.ncols() != self.input_dim() {
+        if x.ncols() != self.n_features() {
             return Err(LinalgError::ColumnMismatch {
                 what: "data to project",
-                expected: self.input_dim(),
+                expected: self.n_features(),
                 found: x.ncols(),
             });
         }
@@ -151,11 +151,11 @@ impl Whitening {
         &self.pca
     }
     /// Input width `D`.
-    pub fn input_dim(&self) -> usize {
-        self.pca.input_dim()
+    pub fn n_features(&self) -> usize {
+        self.pca.n_features()
     }
     /// Output width (kept components).
-    pub fn output_dim(&self) -> usize {
+    pub fn n_components(&self) -> usize {
         self.pca.n_components()
     }
     /// Whitens rows of `x` (`n x D` to `n x k`).
@@ -232,7 +232,7 @@ mod tests {
         });
         let w = Whitening::fit(y.as_ref(), None).unwrap();
         assert_eq!(w.pca().dropped(), 2);
-        assert_eq!(w.output_dim(), 3);
+        assert_eq!(w.n_components(), 3);
         let z = w.apply(y.as_ref()).unwrap();
         assert!((0..200).all(|i| (0..3).all(|j| z[(i, j)].is_finite())));
         let err = Whitening::fit(y.as_ref(), Some(4)).unwrap_err();
@@ -249,7 +249,7 @@ mod tests {
     fn fewer_samples_than_dimensions() {
         let x = Mat::from_fn(3, 6, |i, j| ((i + 1) * (j + 2)) as f64 + (i * j * j) as f64);
         let w = Whitening::fit(x.as_ref(), None).unwrap();
-        assert!(w.output_dim() <= 2);
+        assert!(w.n_components() <= 2);
         assert!(w.apply(x.as_ref()).unwrap().col(0).iter().all(|v| v.is_finite()));
     }
 }

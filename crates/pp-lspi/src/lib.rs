@@ -59,6 +59,6 @@ mod testing;
 
 pub use basis::{Basis, RbfBasis, TabularBasis, random_cover};
 pub use error::{LspiError, Result};
-pub use lspi::{Init, Iteration, LspiParams, LspiResult, Termination, lspi};
+pub use lspi::{InitialPolicy, Iteration, LspiParams, LspiResult, Termination, lspi};
 pub use lstdq::{LstdqParams, LstdqSolution, PIVOT_TOLERANCE, SolveMethod, lstdq};
 pub use policy::GreedyPolicy;

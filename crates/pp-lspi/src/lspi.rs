@@ -11,7 +11,7 @@ use std::hash::{Hash, Hasher};
 
 /// The weights policy iteration starts from.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub enum Init {
+pub enum InitialPolicy {
     /// All-zero weights (the default): the first policy evaluated always takes action 0.
     #[default]
     Zero,
@@ -43,13 +43,13 @@ pub struct LspiParams {
     /// Stop after this many LSTDQ solves (at least 1).
     pub max_iterations: usize,
     /// The initial weights.
-    pub init: Init,
+    pub init: InitialPolicy,
 }
 
 impl LspiParams {
     /// Discount `gamma` and the defaults.
     pub fn new(gamma: f64) -> Self {
-        Self { gamma, ridge: 0.0, epsilon: 1e-5, max_iterations: 20, init: Init::Zero }
+        Self { gamma, ridge: 0.0, epsilon: 1e-5, max_iterations: 20, init: InitialPolicy::Zero }
     }
     /// Sets the ridge `delta`.
     #[must_use]
@@ -71,7 +71,7 @@ impl LspiParams {
     }
     /// Sets the initial weights.
     #[must_use]
-    pub fn init(mut self, init: Init) -> Self {
+    pub fn init(mut self, init: InitialPolicy) -> Self {
         self.init = init;
         self
     }
@@ -171,8 +171,8 @@ pub struct LspiResult<B> {
 pub fn lspi<B: Basis + Sync>(data: &Transitions, basis: B, params: &LspiParams) -> Result<LspiResult<B>> {
     params.check()?;
     let mut weights = match &params.init {
-        Init::Zero => vec![0.0; basis.n_features()],
-        Init::Weights(w) => {
+        InitialPolicy::Zero => vec![0.0; basis.n_features()],
+        InitialPolicy::Weights(w) => {
             check_weights(&basis, w)?;
             w.clone()
         }
@@ -257,7 +257,7 @@ mod tests {
     fn starting_from_the_solution_converges_at_once() {
         let data = chain_samples(&[0, 1]);
         let first = lspi(&data, tabular(), &LspiParams::new(0.9)).unwrap();
-        let init = Init::Weights(first.policy.weights().to_vec());
+        let init = InitialPolicy::Weights(first.policy.weights().to_vec());
         let again = lspi(&data, tabular(), &LspiParams::new(0.9).init(init)).unwrap();
         assert_eq!(again.termination, Termination::Converged { iterations: 1 });
         assert!(again.iterations[0].weight_change < 1e-12);
@@ -272,7 +272,7 @@ mod tests {
         assert_eq!(run(LspiParams::new(0.9).max_iterations(0)), LspiError::ZeroIterations);
         assert_eq!(run(LspiParams::new(0.9).ridge(-1.0)), LspiError::InvalidRidge(-1.0));
         assert_eq!(
-            run(LspiParams::new(0.9).init(Init::Weights(vec![0.0; 3]))),
+            run(LspiParams::new(0.9).init(InitialPolicy::Weights(vec![0.0; 3]))),
             LspiError::WeightCount { expected: 2 * N, found: 3 }
         );
         let wide = RbfBasis::new(vec![vec![0.0, 0.0]], 1.0, 2).unwrap();
@@ -319,7 +319,7 @@ mod tests {
         let again = lspi(
             &data,
             result.policy.basis().clone(),
-            &LspiParams::new(0.95).ridge(1e-2).init(Init::Weights(final_weights.clone())),
+            &LspiParams::new(0.95).ridge(1e-2).init(InitialPolicy::Weights(final_weights.clone())),
         )
         .unwrap();
         assert_eq!(again.termination, Termination::PolicyCycle { iterations: 2, period: 2 });

@@ -158,7 +158,7 @@ where
     let next_actions = (0..data.len())
         .into_par_iter()
         .map_init(
-            || vec![0.0; data.dim()],
+            || vec![0.0; data.n_features()],
             |row, i| {
                 if data.terminal()[i] {
                     return Ok(0);
@@ -176,8 +176,8 @@ where
 
 /// Checks that `basis` fits `data` (state width and number of actions).
 pub(crate) fn check_compatible<B: Basis + ?Sized>(data: &Transitions, basis: &B) -> Result<()> {
-    if basis.state_dim() != data.dim() {
-        return Err(LspiError::StateWidth { basis: basis.state_dim(), data: data.dim() });
+    if basis.state_dim() != data.n_features() {
+        return Err(LspiError::StateWidth { basis: basis.state_dim(), data: data.n_features() });
     }
     if basis.n_actions() != data.n_actions() {
         return Err(LspiError::ActionCount { basis: basis.n_actions(), data: data.n_actions() });
