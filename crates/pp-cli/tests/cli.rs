@@ -293,7 +293,7 @@ fn bad_inputs_exit_2_with_one_line() {
     objective(&arg("c.csv"), &arg("c2.csv"), &a, &m, &[], "whitening kept only 3 of the D = 4");
     let (c, c2, out) = (arg("c.csv"), arg("c2.csv"), arg("map.json"));
     let dropped = ["fit", "--states", &c, "--next-states", &c2, "--actions", &a, "--out", &out, "--dim", "4"];
-    expect_error(&dropped, "--dim: output dimension d = 4 must be between 1 and the state width D = 3; whitening kept");
+    expect_error(&dropped, "--dim: n_components d = 4 must be between 1 and the state width D = 3; whitening kept");
 
     // Bad flag values.
     objective(&s, &s2, &a, &m, &["--mass", "2"], "--mass: mass must be in (0, 1]");
@@ -305,8 +305,8 @@ fn bad_inputs_exit_2_with_one_line() {
     expect_error(&["frobnicate"], "frobnicate");
 
     // Fit: dimension, budget, initialisation.
-    fit(&["--dim", "5"], "--dim: output dimension d = 5");
-    fit(&["--dim", "0"], "--dim: output dimension d = 0");
+    fit(&["--dim", "5"], "--dim: n_components d = 5");
+    fit(&["--dim", "0"], "--dim: n_components d = 0");
     fit(&["--dim", "2", "--max-evals", "0"], "--max-evals: the evaluation budget must be at least 1");
     fit(&["--dim", "2", "--seed", "3"], "--seed: only applies to --init random");
     fit(&["--dim", "2", "--init", &m, "--no-whiten", "--mass", "0"], "--mass");
