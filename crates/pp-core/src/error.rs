@@ -36,6 +36,16 @@ pub enum CoreError {
     /// The evaluation budget is zero.
     #[error("the evaluation budget must be at least 1, got {0}")]
     InvalidBudget(usize),
+    /// A parameter is outside its range.
+    #[error("{name} = {value} is invalid: expected {expected}")]
+    InvalidParameter {
+        /// The parameter's name (its setter's).
+        name: &'static str,
+        /// The value given.
+        value: f64,
+        /// What it must be.
+        expected: &'static str,
+    },
     /// The serialised state map could not be read.
     #[error("state map: {0}")]
     Serde(String),

@@ -6,12 +6,15 @@
 //! * [`kernel`]: the pairwise sums behind it (exact, truncated to a probability mass, and fast:
 //!   truncated with dense clusters summed on a grid);
 //! * [`minimize`](mod@minimize): Rasmussen-style nonlinear conjugate gradients over a small [`Objective`] trait;
+//! * [`stiefel`]: the same kind of minimiser over `A = w Q` with orthonormal rows `Q` and one
+//!   width `w` (the paper's remedy for a rank-deficient `A`);
 //! * [`fit`](mod@fit): whitening, the initial `A`, the minimisation and the resulting [`StateMap`].
 pub mod error;
 pub mod fit;
 pub mod kernel;
 pub mod minimize;
 pub mod objective;
+pub mod stiefel;
 
 pub use error::{CoreError, Result};
 pub use fit::{
@@ -20,5 +23,9 @@ pub use fit::{
 };
 pub use minimize::{
     CgParams, Control, Length, Minimum, Objective, Progress, StopReason, minimize, minimize_with_observer,
+};
+pub use stiefel::{
+    DEFAULT_MAX_LOG_STEP, DEFAULT_MAX_STEP, DEFAULT_STIEFEL_EVALS, StiefelMinimum, StiefelParams, StiefelProgress,
+    minimize_stiefel, minimize_stiefel_with_observer,
 };
 pub use objective::{DEFAULT_MASS, DEFAULT_TOLERANCE, Evaluation, FlatObjective, Method, PpObjective};
