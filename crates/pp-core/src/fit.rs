@@ -17,6 +17,7 @@
 use crate::error::{CoreError, Result};
 use crate::minimize::{CgParams, Control, Length, Progress, StopReason, minimize_with_observer};
 use crate::objective::{DEFAULT_MASS, DEFAULT_TOLERANCE, Method, PpObjective};
+use crate::stiefel::{StiefelParams, StiefelProgress, minimize_stiefel_with_observer};
 use faer::{Mat, MatRef};
 use pp_linalg::{Transitions, UnitBox, Whitening, gram_schmidt_rows};
 use rand::{RngExt, SeedableRng, rngs::Xoshiro256PlusPlus};
@@ -61,6 +62,7 @@ pub struct FitParams {
     max_evals: usize,
     direction_tol: Option<f64>,
     gram_schmidt: bool,
+    orthonormal: bool,
     whiten: bool,
     warm_start: Option<WarmStart>,
 }
@@ -97,6 +99,7 @@ impl FitParams {
             max_evals: 150,
             direction_tol: Some(DEFAULT_DIRECTION_TOL),
             gram_schmidt: false,
+            orthonormal: false,
             whiten: true,
             warm_start: Some(WarmStart::default()),
         }
@@ -165,6 +168,20 @@ impl FitParams {
         self.gram_schmidt = yes;
         self
     }
+    /// Keep the rows of `A` orthonormal during the fit, with one learned width: minimise over
+    /// `A = w Q`, `Q Q^T = I`, `w > 0` with [`minimize_stiefel`](crate::minimize_stiefel)
+    /// (default `false`, the paper's unconstrained fit). The paper (§2) notes that the plain
+    /// objective can prefer an `A` that is not of full rank, losing state dimensions; the
+    /// constrained fit cannot. It starts from the initial `A`'s row space (orthonormalised)
+    /// and the width `||A_0||_F / sqrt(d)`, the root-mean-square row norm of the initial `A`
+    /// (1 for `[I 0]`, where the start is the plain fit's own). The direction stopping rule
+    /// then watches the row space of `Q`, the width plays the part of the growing `||A||`, and
+    /// the trace records the final width ([`FitTrace::width`]). See docs/algorithm.md.
+    #[must_use]
+    pub fn orthonormal(mut self, yes: bool) -> Self {
+        self.orthonormal = yes;
+        self
+    }
     /// PCA-whiten the states first (on by default; the paper always does).
     #[must_use]
     pub fn whiten(mut self, yes: bool) -> Self {
@@ -222,6 +239,10 @@ pub struct FitTrace {
     pub pairs: usize,
     /// The subsample stage, when the fit used one.
     pub warm_start: Option<WarmStartTrace>,
+    /// The learned width `w` of an orthonormal fit ([`FitParams::orthonormal`]), where the
+    /// returned `A` is `w Q`; `None` for the plain fit.
+    #[serde(default)]
+    pub width: Option<f64>,
 }
 
 /// What the warm-start stage did.
@@ -459,6 +480,7 @@ struct Stage {
     truncated_partitions: usize,
     fast_partitions: usize,
     pairs: usize,
+    width: Option<f64>,
 }
 
 /// Minimises from `x0` with the fit's rules; `offset` evaluations were used by earlier stages.
@@ -472,6 +494,9 @@ fn run_stage(
 ) -> Result<Stage> {
     let objective = PpObjective::new(data, params.mass)?.with_method(params.method).with_tolerance(params.tolerance)?;
     let mut flat = objective.flat(params.n_components);
+    if params.orthonormal {
+        return run_orthonormal_stage(&mut flat, params, x0, budget, offset, progress);
+    }
     let cg = CgParams::default().length(Length::Evaluations(budget));
     let mut previous: Option<Vec<f64>> = None;
     let mut calm = 0;
@@ -515,7 +540,90 @@ fn run_stage(
         values: result.trace,
         evaluations: result.evaluations,
         stop,
+        width: None,
     })
+}
+
+/// [`run_stage`] for [`FitParams::orthonormal`]: `x0` is taken apart into its row space and
+/// the width `||x0||_F / sqrt(d)`, and the result is put back together as `w Q`.
+fn run_orthonormal_stage(
+    flat: &mut crate::objective::FlatObjective<'_, '_>,
+    params: &FitParams,
+    x0: &[f64],
+    budget: usize,
+    offset: usize,
+    progress: &mut dyn FnMut(&FitProgress),
+) -> Result<Stage> {
+    let d = params.n_components;
+    let k = x0.len() / d;
+    let norm = x0.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let log_width = (norm / (d as f64).sqrt()).ln();
+    let mut previous: Option<Vec<f64>> = None;
+    let mut calm = 0;
+    let mut direction_stop = false;
+    let result = minimize_stiefel_with_observer(
+        flat,
+        d,
+        x0,
+        log_width,
+        &StiefelParams::default().max_evals(budget),
+        |p: &StiefelProgress<'_>| {
+            progress(&FitProgress {
+                evaluations: offset + p.evaluations,
+                max_evals: params.total_budget(),
+                value: p.value,
+            });
+            let Some(tol) = params.direction_tol else { return Control::Continue };
+            if let Some(prev) = &previous {
+                calm = if row_space_change(prev, p.q, d, k) < tol { calm + 1 } else { 0 };
+            }
+            previous = Some(p.q.to_vec());
+            if calm >= 3 {
+                direction_stop = true;
+                Control::Stop
+            } else {
+                Control::Continue
+            }
+        },
+    )?;
+    if !result.value.is_finite() {
+        return Err(CoreError::DegenerateMatrix { norm });
+    }
+    let stop = if direction_stop && result.stop == StopReason::Observer {
+        format!(
+            "the row space of Q settled (moved < {:e} over 3 line searches)",
+            params.direction_tol.unwrap_or(0.0)
+        )
+    } else {
+        result.stop.to_string()
+    };
+    let w = result.log_width.exp();
+    Ok(Stage {
+        truncated_partitions: flat.last().map_or(0, |e| e.truncated_partitions),
+        fast_partitions: flat.last().map_or(0, |e| e.fast_partitions),
+        pairs: flat.last().map_or(0, |e| e.pairs),
+        x: result.q.iter().map(|v| w * v).collect(),
+        value: result.value,
+        values: result.trace,
+        evaluations: result.evaluations,
+        stop,
+        width: Some(w),
+    })
+}
+
+/// How far the row space moved between two orthonormal `d x k` row sets, on the scale of the
+/// plain fit's direction rule: `sqrt((d - ||Q1 Q2^T||_F^2) / d)`, which is
+/// `||sin(principal angles)|| / sqrt(d)`, about `||dQ||_F / ||Q||_F` for small moves that do
+/// not just rotate the rows within their span (those leave the objective unchanged).
+fn row_space_change(q1: &[f64], q2: &[f64], d: usize, k: usize) -> f64 {
+    let mut overlap = 0.0;
+    for i in 0..d {
+        for j in 0..d {
+            let c: f64 = (0..k).map(|c| q1[i * k + c] * q2[j * k + c]).sum();
+            overlap += c * c;
+        }
+    }
+    ((d as f64 - overlap).max(0.0) / d as f64).sqrt()
 }
 
 /// A seeded random subsample for the warm start, or `None` when the data are small enough
@@ -597,6 +705,7 @@ pub fn fit_with_progress(
         truncated_partitions: last.truncated_partitions,
         fast_partitions: last.fast_partitions,
         pairs: last.pairs,
+        width: last.width,
         warm_start: (stages.len() > 1).then(|| WarmStartTrace {
             samples: stages[0].1,
             evaluations: stages[0].0.evaluations,
@@ -723,6 +832,62 @@ mod tests {
         let small =
             fit(&data, &FitParams::new(2).max_evals(10).warm_start(Some(WarmStart { samples: 300, ..w }))).unwrap();
         assert!(small.trace().warm_start.is_none());
+    }
+
+    #[test]
+    fn orthonormal_fit_keeps_orthonormal_rows_and_learns_a_width() {
+        let data = rotation_data(300, 3);
+        for method in [Method::Exact, Method::Truncated, Method::Fast, Method::Auto] {
+            let params = FitParams::new(2).orthonormal(true).method(method).max_evals(40);
+            let map = fit(&data, &params).unwrap();
+            let t = map.trace();
+            let w = t.width.expect("an orthonormal fit records its width");
+            assert!(w.is_finite() && w > 0.0, "{t:?}");
+            assert!(t.final_value < t.initial_value && t.evaluations <= 40, "{method:?}: {t:?}");
+            assert!(t.values.windows(2).all(|v| v[1] <= v[0]), "{t:?}");
+            // A = w Q with orthonormal rows.
+            let a = map.projection();
+            let g = a * a.transpose();
+            for i in 0..2 {
+                for j in 0..2 {
+                    let expected = if i == j { w * w } else { 0.0 };
+                    assert!((g[(i, j)] - expected).abs() <= 1e-10 * w * w, "{method:?}: A A^T = {g:?}, w = {w}");
+                }
+            }
+            // The plain fit has no width.
+            assert!(fit(&data, &FitParams::new(2).max_evals(5)).unwrap().trace().width.is_none());
+        }
+    }
+
+    #[test]
+    fn orthonormal_fit_with_a_warm_start_and_a_given_start() {
+        let data = rotation_data(400, 2);
+        let w = WarmStart { samples: 100, refine_evals: 4, seed: 3 };
+        let map = fit(&data, &FitParams::new(2).orthonormal(true).max_evals(30).warm_start(Some(w))).unwrap();
+        let t = map.trace();
+        assert!(t.warm_start.is_some() && t.width.is_some(), "{t:?}");
+        // The start's row space and width: a rank-deficient start cannot be orthonormalised.
+        let rank_one = Init::Given(Mat::from_fn(2, 4, |i, _| (i + 1) as f64));
+        let err = fit(&data, &FitParams::new(2).orthonormal(true).init(rank_one.clone())).unwrap_err();
+        assert!(matches!(err, CoreError::DegenerateMatrix { .. }), "{err}");
+        // The plain fit starts from it (its rank is free to change).
+        assert!(fit(&data, &FitParams::new(2).init(rank_one).max_evals(5)).is_ok());
+        // A scaled start keeps its scale as the width: [2I 0] starts at w = 2, the plain start's ||A||.
+        let scaled = Init::Given(Mat::from_fn(2, 4, |i, j| if i == j { 2.0 } else { 0.0 }));
+        let one = fit(&data, &FitParams::new(2).orthonormal(true).init(scaled).max_evals(1)).unwrap();
+        assert_eq!(one.trace().width, Some(2.0));
+    }
+
+    #[test]
+    fn the_row_space_change_ignores_rotations_within_the_span() {
+        let (c, s) = (0.6f64, 0.8f64);
+        let q1 = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0];
+        let rotated = [c, s, 0.0, -s, c, 0.0];
+        assert!(row_space_change(&q1, &rotated, 2, 3) < 1e-12);
+        // A tilt by angle t out of the span: sqrt(sin^2 t / 2).
+        let t = 0.01f64;
+        let tilted = [t.cos(), 0.0, t.sin(), 0.0, 1.0, 0.0];
+        assert!((row_space_change(&q1, &tilted, 2, 3) - (t.sin().powi(2) / 2.0).sqrt()).abs() < 1e-9);
     }
 
     #[test]
