@@ -18,6 +18,9 @@ pub enum Method {
     Pp,
     /// Predictive projections with the paper's literal width, sigma = .02.
     PpPaperSigma,
+    /// Predictive projections fitted with orthonormal rows and a learned width
+    /// (`FitParams::orthonormal`), the working RBF width.
+    PpOrthonormal,
     /// LSPI on the true (theta, theta') with L&P's 3 x 3 grid (the upper reference).
     TrueState,
     /// The first two whitened principal components (`A = [I 0]` without the fit).
@@ -27,14 +30,21 @@ pub enum Method {
 }
 
 impl Method {
-    pub const ALL: [Method; 5] =
-        [Method::Pp, Method::PpPaperSigma, Method::TrueState, Method::Pca, Method::RandomProjection];
+    pub const ALL: [Method; 6] = [
+        Method::Pp,
+        Method::PpPaperSigma,
+        Method::PpOrthonormal,
+        Method::TrueState,
+        Method::Pca,
+        Method::RandomProjection,
+    ];
 
     /// The key in `results.json`.
     pub fn key(self) -> &'static str {
         match self {
             Method::Pp => "pp",
             Method::PpPaperSigma => "pp_paper_sigma",
+            Method::PpOrthonormal => "pp_orthonormal",
             Method::TrueState => "true_state",
             Method::Pca => "pca",
             Method::RandomProjection => "random_projection",
@@ -161,6 +171,13 @@ pub struct RunResult {
     /// Both canonical correlations between the PP projection of the training states and
     /// their true (theta, theta'), largest first.
     pub pp_canonical_correlations: Vec<f64>,
+    /// The same for the orthonormal fit.
+    pub pp_orthonormal_canonical_correlations: Vec<f64>,
+    /// The orthonormal fit's evaluations, seconds, stop and learned width.
+    pub orthonormal_fit_evaluations: usize,
+    pub orthonormal_fit_seconds: f64,
+    pub orthonormal_fit_stop: String,
+    pub orthonormal_width: f64,
     /// The same for the first two principal components.
     pub pca_canonical_correlations: Vec<f64>,
     /// The same for the random projection.
@@ -286,10 +303,10 @@ fn true_state(settings: &Settings, seeds: RunSeeds, truth: &Transitions) -> Resu
     Ok(method_run(&result, &stats, cap, centres, lspi_seconds, started))
 }
 
-/// The fit's parameters: `FitParams::new(2)` (whitening, `A = [I 0]`) with the overrides the
-/// flags ask for.
+/// The fit's parameters: `FitParams::new(2)` (whitening, `A = [I 0]`, the plain fit) with the
+/// overrides the flags ask for.
 fn fit_params(settings: &Settings) -> FitParams {
-    let mut params = FitParams::new(2);
+    let mut params = FitParams::new(2).orthonormal(false);
     if let Some(n) = settings.fit_max_evals {
         params = params.max_evals(n);
     }
@@ -327,6 +344,9 @@ pub fn run(settings: &Settings, r: usize, keep_figure: bool) -> Result<RunResult
     let fit_seconds = started.elapsed().as_secs_f64();
     let a = map.projection();
     let fit_norm = (0..a.nrows()).flat_map(|i| (0..a.ncols()).map(move |j| a[(i, j)] * a[(i, j)])).sum::<f64>().sqrt();
+    let started = Instant::now();
+    let ortho = fit(&data, &fit_params(settings).orthonormal(true))?;
+    let orthonormal_fit_seconds = started.elapsed().as_secs_f64();
 
     // The baselines share PP's whitening: the first two principal components (the initial
     // A, without the fit), and a seeded random 2 x 8 A.
@@ -340,10 +360,11 @@ pub fn run(settings: &Settings, r: usize, keep_figure: bool) -> Result<RunResult
 
     // 4-5. For each map: project and scale to the unit square, cover the projected training
     // states with RBF centres (the same cover seed for every map), LSPI, evaluate.
-    let mut by_map = Vec::with_capacity(3);
+    let mut by_map = Vec::with_capacity(4);
     let mut figure = None;
     for (state_map, sigmas) in [
         (&map, vec![settings.sigma, settings.paper_sigma]),
+        (&ortho, vec![settings.sigma]),
         (&pca, vec![settings.sigma]),
         (&random, vec![settings.sigma]),
     ] {
@@ -363,10 +384,11 @@ pub fn run(settings: &Settings, r: usize, keep_figure: bool) -> Result<RunResult
         }
         by_map.push((runs, cc));
     }
-    let [(pp_runs, pp_cc), (pca_runs, pca_cc), (random_runs, random_cc)]: [_; 3] =
-        by_map.try_into().expect("three maps");
-    // The table's order: pp, pp_paper_sigma, true_state, pca, random_projection.
+    let [(pp_runs, pp_cc), (ortho_runs, ortho_cc), (pca_runs, pca_cc), (random_runs, random_cc)]: [_; 4] =
+        by_map.try_into().expect("four maps");
+    // The table's order: pp, pp_paper_sigma, pp_orthonormal, true_state, pca, random_projection.
     let mut methods = pp_runs;
+    methods.extend(ortho_runs);
     methods.push(true_state(settings, seeds, &truth)?);
     methods.extend(pca_runs);
     methods.extend(random_runs);
@@ -386,6 +408,11 @@ pub fn run(settings: &Settings, r: usize, keep_figure: bool) -> Result<RunResult
         fit_final_value: map.trace().final_value,
         fit_norm,
         pp_canonical_correlations: pp_cc,
+        pp_orthonormal_canonical_correlations: ortho_cc,
+        orthonormal_fit_evaluations: ortho.trace().evaluations,
+        orthonormal_fit_seconds,
+        orthonormal_fit_stop: ortho.trace().stop.clone(),
+        orthonormal_width: ortho.trace().width.unwrap_or(f64::NAN),
         pca_canonical_correlations: pca_cc,
         random_canonical_correlations: random_cc,
         methods,

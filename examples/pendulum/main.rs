@@ -201,6 +201,7 @@ fn label(m: Method, s: &Settings) -> String {
     match m {
         Method::Pp => format!("PP (sigma {})", s.sigma),
         Method::PpPaperSigma => format!("PP (sigma {})", s.paper_sigma),
+        Method::PpOrthonormal => format!("PP orthonormal (sigma {})", s.sigma),
         Method::TrueState => "true state (L&P)".into(),
         Method::Pca => "first 2 PCs".into(),
         Method::RandomProjection => "random 2 x 8 A".into(),

@@ -43,7 +43,8 @@ pub struct Report {
     fit_seconds: Summary,
     fit_evaluations: Summary,
     fit_stops: String,
-    cc: [Vec<f64>; 3],
+    cc: [Vec<f64>; 4],
+    ortho_fit: (Summary, Summary, String, Summary),
     total_seconds: f64,
     threads: usize,
 }
@@ -76,9 +77,16 @@ impl Report {
             fit_stops: tally(results.iter().map(|r| r.fit_stop.as_str())),
             cc: [
                 smallest(results, |r| &r.pp_canonical_correlations),
+                smallest(results, |r| &r.pp_orthonormal_canonical_correlations),
                 smallest(results, |r| &r.pca_canonical_correlations),
                 smallest(results, |r| &r.random_canonical_correlations),
             ],
+            ortho_fit: (
+                Summary::of(&results.iter().map(|r| r.orthonormal_fit_seconds).collect::<Vec<_>>()),
+                Summary::of(&results.iter().map(|r| r.orthonormal_fit_evaluations as f64).collect::<Vec<_>>()),
+                tally(results.iter().map(|r| r.orthonormal_fit_stop.as_str())),
+                Summary::of(&results.iter().map(|r| r.orthonormal_width).collect::<Vec<_>>()),
+            ),
             total_seconds,
             threads,
         }
@@ -118,7 +126,12 @@ impl Report {
             "fit: {:.3} s per run (min {:.3}, max {:.3}), {:.1} evaluations (min {}, max {}); stops: {}",
             f.mean, f.min, f.max, e.mean, e.min, e.max, self.fit_stops
         );
-        for (name, cc) in ["pp", "pca", "random_projection"].iter().zip(&self.cc) {
+        let (of, oe, stops, w) = &self.ortho_fit;
+        println!(
+            "orthonormal fit: {:.3} s per run (min {:.3}, max {:.3}), {:.1} evaluations (min {}, max {}), width {:.1} (min {:.1}, max {:.1}); stops: {}",
+            of.mean, of.min, of.max, oe.mean, oe.min, oe.max, w.mean, w.min, w.max, stops
+        );
+        for (name, cc) in ["pp", "pp_orthonormal", "pca", "random_projection"].iter().zip(&self.cc) {
             let s = Summary::of(cc);
             println!(
                 "smaller canonical correlation with (theta, theta'), {name}: mean {:.6}, lowest {:.6}, above 0.9995 in {}/{} runs",
@@ -146,7 +159,7 @@ impl Report {
         for m in &self.methods {
             let s = &m.summary;
             let sigma = match m.method {
-                Method::Pp | Method::Pca | Method::RandomProjection => settings.sigma,
+                Method::Pp | Method::PpOrthonormal | Method::Pca | Method::RandomProjection => settings.sigma,
                 Method::PpPaperSigma => settings.paper_sigma,
                 Method::TrueState => settings.true_state_sigma,
             };
@@ -180,7 +193,18 @@ impl Report {
                 "mean_evaluations": self.fit_evaluations.mean,
                 "stops": self.fit_stops,
             },
-            "smaller_canonical_correlation": {"pp": cc(0), "pca": cc(1), "random_projection": cc(2)},
+            "orthonormal_fit": {
+                "mean_seconds": self.ortho_fit.0.mean,
+                "mean_evaluations": self.ortho_fit.1.mean,
+                "stops": self.ortho_fit.2,
+                "mean_width": self.ortho_fit.3.mean,
+            },
+            "smaller_canonical_correlation": {
+                "pp": cc(0),
+                "pp_orthonormal": cc(1),
+                "pca": cc(2),
+                "random_projection": cc(3)
+            },
             "timing": {
                 "total_seconds": self.total_seconds,
                 "threads": self.threads,

@@ -103,6 +103,8 @@ struct Diagnostics {
     pca_explained_variance: f64,
     realism: RealismReport,
     pp_fit: FitTrace,
+    /// The orthonormal fit's trace (`pp_orthonormal`).
+    pp_orthonormal_fit: FitTrace,
     seconds: BTreeMap<&'static str, f64>,
 }
 
@@ -269,7 +271,7 @@ fn main() -> Result<(), Box<dyn Error>> {
     let t = Instant::now();
     // 150 evaluations, or until the direction of A moves by less than the default 1e-3 over
     // three line searches (1e-2 stops too early here).
-    let params = FitParams::new(2).gram_schmidt(true).whiten(false).max_evals(150);
+    let params = FitParams::new(2).orthonormal(false).gram_schmidt(true).whiten(false).max_evals(150);
     let fit_bar = bar(150, "PP fit");
     let pp_map = fit_with_progress(&white, &params, &mut |p| fit_bar.set_position(p.evaluations as u64))?;
     fit_bar.finish();
@@ -278,6 +280,18 @@ fn main() -> Result<(), Box<dyn Error>> {
     println!(
         "PP fit: objective {:.4} -> {:.4} in {} evaluations, {:.1} s ({})",
         trace.initial_value, trace.final_value, trace.evaluations, trace.seconds, trace.stop
+    );
+    // The same fit with orthonormal rows and a learned width (`pp_orthonormal`).
+    let ortho_map = fit_with_progress(&white, &params.clone().orthonormal(true), &mut |_| {})?;
+    let ortho_trace = ortho_map.trace();
+    println!(
+        "PP orthonormal fit: objective {:.4} -> {:.4} in {} evaluations, {:.1} s, width {:.2} ({})",
+        ortho_trace.initial_value,
+        ortho_trace.final_value,
+        ortho_trace.evaluations,
+        ortho_trace.seconds,
+        ortho_trace.width.unwrap_or(f64::NAN),
+        ortho_trace.stop
     );
     // The baseline: the first two (whitened) principal components, scaled the same way.
     let identity = Mat::from_fn(2, white.n_features(), |i, j| if i == j { 1.0 } else { 0.0 });
@@ -289,16 +303,16 @@ fn main() -> Result<(), Box<dyn Error>> {
     let project = |map: &StateMap| -> Result<Transitions, Box<dyn Error>> {
         Ok(white.map_states(|m| map.transform(m).expect("the map's width"))?)
     };
-    let (pp_data, pca_data) = (project(&pp_map)?, project(&pca_map)?);
+    let (pp_data, pca_data, ortho_data) = (project(&pp_map)?, project(&pca_map)?, project(&ortho_map)?);
 
     // 5. Structure: how well each 2-D projection predicts the true distance and angle.
     let t = Instant::now();
     let distance: Vec<f64> = data.states.iter().map(|r| wall_ahead(r.pose, robot.size()).distance).collect();
     let angle: Vec<f64> = data.states.iter().map(|r| wall_ahead(r.pose, robot.size()).angle).collect();
     let points = |d: &Transitions| (0..d.len()).map(|i| row2(d.states(), i)).collect::<Vec<_>>();
-    let (pp_points, pca_points) = (points(&pp_data), points(&pca_data));
+    let (pp_points, pca_points, ortho_points) = (points(&pp_data), points(&pca_data), points(&ortho_data));
     let mut structure_out = BTreeMap::new();
-    for (name, pts) in [("pp", &pp_points), ("pca", &pca_points)] {
+    for (name, pts) in [("pp", &pp_points), ("pca", &pca_points), ("pp_orthonormal", &ortho_points)] {
         let s = StructureResult {
             r2_distance: structure::knn_r2(pts, &distance, 10, 5),
             r2_angle: structure::knn_r2(pts, &angle, 10, 5),
@@ -319,6 +333,7 @@ fn main() -> Result<(), Box<dyn Error>> {
     };
     let pp_policy = learn(&pp_data, "PP")?;
     let pca_policy = learn(&pca_data, "PCA")?;
+    let ortho_policy = learn(&ortho_data, "PP orthonormal")?;
     let oracle = oracle::Oracle::new(robot.size(), 0.98);
     seconds.insert("policies", t.elapsed().as_secs_f64());
 
@@ -326,6 +341,7 @@ fn main() -> Result<(), Box<dyn Error>> {
     let t = Instant::now();
     let pp_features = Affine::new(&whitening, &pp_map)?;
     let pca_features = Affine::new(&whitening, &pca_map)?;
+    let ortho_features = Affine::new(&whitening, &ortho_map)?;
     let (trials, max_steps, seed) = (args.trials, args.max_steps, args.seed);
     let (mut methods, mut behaviour) = (BTreeMap::new(), BTreeMap::new());
     let mut record = |name: &'static str, (m, b): (MethodResult, Behaviour)| {
@@ -344,6 +360,10 @@ fn main() -> Result<(), Box<dyn Error>> {
         no_reverse(|o| pp_policy.act(&pp_features.apply(o))),
     )?;
     record("pp_rich", summarise(&rich_trials));
+    let ortho_trials = run_trials(&mut robot, trials, max_steps, seed, "pp_orthonormal", |o, _, _, _| {
+        ortho_policy.act(&ortho_features.apply(o))
+    })?;
+    record("pp_orthonormal", summarise(&ortho_trials));
     let pca_trials =
         run_trials(&mut robot, trials, max_steps, seed, "pca", |o, _, _, _| pca_policy.act(&pca_features.apply(o)))?;
     record("pca", summarise(&pca_trials));
@@ -358,16 +378,16 @@ fn main() -> Result<(), Box<dyn Error>> {
         "\n{:<9} {:>7} {:>17} {:>5} {:>5} {:>8} {:>7}",
         "method", "reward", "95% CI", "min", "max", "crashes", "dither"
     );
-    for name in ["pp", "pp_rich", "pca", "random", "oracle"] {
+    for name in ["pp", "pp_rich", "pp_orthonormal", "pca", "random", "oracle"] {
         let (m, b) = (&methods[name], &behaviour[name]);
         println!(
-            "{name:<9} {:>7.2} [{:>6.2}, {:>6.2}] {:>5} {:>5} {:>5}/{:<2} {:>7.2}",
+            "{name:<14} {:>7.2} [{:>6.2}, {:>6.2}] {:>5} {:>5} {:>5}/{:<2} {:>7.2}",
             m.mean_reward, m.ci95[0], m.ci95[1], m.min, m.max, b.crashes, trials, b.dither
         );
     }
     println!("\nStructure (cross-validated 10-NN R^2 from the 2-D projection):");
     for (name, s) in &structure_out {
-        println!("{name:<4} distance {:.3}  angle {:.3}", s.r2_distance, s.r2_angle);
+        println!("{name:<14} distance {:.3}  angle {:.3}", s.r2_distance, s.r2_angle);
     }
 
     let t = Instant::now();
@@ -392,6 +412,7 @@ fn main() -> Result<(), Box<dyn Error>> {
             pca_explained_variance: explained,
             realism,
             pp_fit: trace,
+            pp_orthonormal_fit: ortho_map.trace().clone(),
             seconds: seconds.clone(),
         },
     };

@@ -71,6 +71,11 @@ pub struct FitArgs {
     /// Orthonormalise the rows of A after the fit (Gram-Schmidt; not the constrained fit).
     #[arg(long)]
     pub gram_schmidt: bool,
+    /// Fit with orthonormal rows and one learned width, A = w Q (cannot lose a dimension);
+    /// `--orthonormal false` is the paper's unconstrained fit.
+    #[arg(long, value_name = "BOOL", num_args = 0..=1, default_missing_value = "true",
+          default_value_t = pp_core::DEFAULT_ORTHONORMAL)]
+    pub orthonormal: bool,
     /// Where to write the fitted state map (JSON).
     #[arg(long, value_name = "MAP.json")]
     pub out: PathBuf,
@@ -273,6 +278,7 @@ pub fn fit(args: &FitArgs) -> Result<()> {
         .max_evals(args.max_evals)
         .init(init)
         .gram_schmidt(args.gram_schmidt)
+        .orthonormal(args.orthonormal)
         .whiten(!data.no_whiten);
     let bar = progress_bar(args.max_evals);
     let result = pp_core::fit_with_progress(&transitions, &params, &mut |p: &FitProgress| {
@@ -310,6 +316,9 @@ pub fn fit(args: &FitArgs) -> Result<()> {
         "kernel at the last evaluation: truncated in {} partition(s), fast in {}, {} ordered pairs summed",
         t.truncated_partitions, t.fast_partitions, t.pairs
     );
+    if let Some(w) = t.width {
+        eprintln!("orthonormal fit: A = w Q with width w = {w:.6}");
+    }
     if t.whitening_dropped > 0 {
         eprintln!("note: whitening dropped {} state direction(s) with no variance", t.whitening_dropped);
     }

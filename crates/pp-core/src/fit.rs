@@ -35,6 +35,12 @@ use std::time::Instant;
 /// against 2614 at 1e-2, and the robot task needs it too.
 pub const DEFAULT_DIRECTION_TOL: f64 = 1e-3;
 
+/// Whether [`FitParams::new`] fits with orthonormal rows ([`FitParams::orthonormal`]): `false`,
+/// the paper's unconstrained fit. The orthonormal fit matches it on the pendulum but, started
+/// from `[I 0]`, stays on noise directions on the robot task and on tasks where the plain fit
+/// collapses; the numbers are in docs/reproducing.md, "Orthonormal fit".
+pub const DEFAULT_ORTHONORMAL: bool = false;
+
 /// The initial projection.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub enum Init {
@@ -87,8 +93,8 @@ impl Default for WarmStart {
 
 impl FitParams {
     /// Defaults: `[I 0]` start, `mass` 0.999, automatic kernel choice, at most 150
-    /// evaluations, the direction stopping rule at [`DEFAULT_DIRECTION_TOL`], whitening on, no
-    /// orthonormalisation.
+    /// evaluations, the direction stopping rule at [`DEFAULT_DIRECTION_TOL`], whitening on, the
+    /// plain (unconstrained) fit ([`DEFAULT_ORTHONORMAL`]), no Gram-Schmidt step.
     pub fn new(n_components: usize) -> Self {
         Self {
             n_components,
@@ -99,7 +105,7 @@ impl FitParams {
             max_evals: 150,
             direction_tol: Some(DEFAULT_DIRECTION_TOL),
             gram_schmidt: false,
-            orthonormal: false,
+            orthonormal: DEFAULT_ORTHONORMAL,
             whiten: true,
             warm_start: Some(WarmStart::default()),
         }
@@ -170,7 +176,7 @@ impl FitParams {
     }
     /// Keep the rows of `A` orthonormal during the fit, with one learned width: minimise over
     /// `A = w Q`, `Q Q^T = I`, `w > 0` with [`minimize_stiefel`](crate::minimize_stiefel)
-    /// (default `false`, the paper's unconstrained fit). The paper (§2) notes that the plain
+    /// (default [`DEFAULT_ORTHONORMAL`], `false`: the paper's unconstrained fit). The paper (§2) notes that the plain
     /// objective can prefer an `A` that is not of full rank, losing state dimensions; the
     /// constrained fit cannot. It starts from the initial `A`'s row space (orthonormalised)
     /// and the width `||A_0||_F / sqrt(d)`, the root-mean-square row norm of the initial `A`
@@ -590,10 +596,7 @@ fn run_orthonormal_stage(
         return Err(CoreError::DegenerateMatrix { norm });
     }
     let stop = if direction_stop && result.stop == StopReason::Observer {
-        format!(
-            "the row space of Q settled (moved < {:e} over 3 line searches)",
-            params.direction_tol.unwrap_or(0.0)
-        )
+        format!("the row space of Q settled (moved < {:e} over 3 line searches)", params.direction_tol.unwrap_or(0.0))
     } else {
         result.stop.to_string()
     };

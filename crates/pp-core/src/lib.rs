@@ -18,14 +18,14 @@ pub mod stiefel;
 
 pub use error::{CoreError, Result};
 pub use fit::{
-    AffineMap, DEFAULT_DIRECTION_TOL, FitParams, FitProgress, FitTrace, Init, StateMap, WarmStart, WarmStartTrace, fit,
-    fit_with_progress,
+    AffineMap, DEFAULT_DIRECTION_TOL, DEFAULT_ORTHONORMAL, FitParams, FitProgress, FitTrace, Init, StateMap, WarmStart,
+    WarmStartTrace, fit, fit_with_progress,
 };
 pub use minimize::{
     CgParams, Control, Length, Minimum, Objective, Progress, StopReason, minimize, minimize_with_observer,
 };
+pub use objective::{DEFAULT_MASS, DEFAULT_TOLERANCE, Evaluation, FlatObjective, Method, PpObjective};
 pub use stiefel::{
     DEFAULT_MAX_LOG_STEP, DEFAULT_MAX_STEP, DEFAULT_STIEFEL_EVALS, StiefelMinimum, StiefelParams, StiefelProgress,
     minimize_stiefel, minimize_stiefel_with_observer,
 };
-pub use objective::{DEFAULT_MASS, DEFAULT_TOLERANCE, Evaluation, FlatObjective, Method, PpObjective};

@@ -88,8 +88,13 @@ const MAX: usize = 20;
 
 /// Default evaluation budget of [`minimize_stiefel`].
 pub const DEFAULT_STIEFEL_EVALS: usize = 500;
-/// Default bound on the change of `ln w` in one trial step.
-pub const DEFAULT_MAX_LOG_STEP: f64 = 1.0;
+/// Default bound on the change of `ln w` in one trial step (a factor of about 1.105).
+///
+/// Small on purpose: in the predictive-projections objective a larger width sharpens the
+/// kernel and lowers the value along whatever directions `Q` holds at the moment, so a width
+/// that grows faster than the directions settle can lock a row onto a noise direction (a
+/// local minimum); see docs/reproducing.md, "Orthonormal fit".
+pub const DEFAULT_MAX_LOG_STEP: f64 = 0.1;
 /// Default bound on the change of `Q` (Frobenius norm of `t xi`) in one trial step.
 pub const DEFAULT_MAX_STEP: f64 = 0.5;
 
@@ -145,8 +150,8 @@ impl StiefelParams {
         self.gradient_tolerance = v;
         self
     }
-    /// The most one trial step may change `ln w` (default [`DEFAULT_MAX_LOG_STEP`], a factor
-    /// `e` in the width; positive and finite).
+    /// The most one trial step may change `ln w` (default [`DEFAULT_MAX_LOG_STEP`]; positive
+    /// and finite).
     #[must_use]
     pub fn max_log_step(mut self, v: f64) -> Self {
         self.max_log_step = v;
@@ -253,13 +258,13 @@ where
 {
     params.check()?;
     let total = f.dim();
-    if d == 0 || total % d != 0 || total / d < d || q0.len() != total {
-        let cols = if d == 0 { 0 } else { total / d };
+    if d == 0 || !total.is_multiple_of(d) || total / d < d || q0.len() != total {
+        let cols = total.checked_div(d).unwrap_or(0);
         return Err(CoreError::MatrixShape {
             rows: d,
             cols,
             found_rows: d,
-            found_cols: if d == 0 { 0 } else { q0.len() / d },
+            found_cols: q0.len().checked_div(d).unwrap_or(0),
         });
     }
     let n = total / d;
@@ -287,7 +292,7 @@ fn orthonormalise_rows(q: &mut [f64], d: usize, n: usize) -> bool {
             }
         }
         let norm = q[i * n..(i + 1) * n].iter().map(|v| v * v).sum::<f64>().sqrt();
-        if !(norm > 1e-10 * original) {
+        if norm.is_nan() || norm <= 1e-10 * original {
             return false;
         }
         q[i * n..(i + 1) * n].iter_mut().for_each(|v| *v /= norm);
@@ -401,8 +406,11 @@ impl<'f, O: Objective + ?Sized> Rcg<'f, O> {
     fn search(&mut self, p: &Point, sq: &[f64], sl: f64, d0: f64, t0: f64) -> Search {
         self.line_searches += 1;
         let snorm = dot(sq, sq).sqrt();
-        let cap = (self.params.max_step / snorm.max(f64::MIN_POSITIVE))
-            .min(if sl == 0.0 { f64::INFINITY } else { self.params.max_log_step / sl.abs() });
+        let cap = (self.params.max_step / snorm.max(f64::MIN_POSITIVE)).min(if sl == 0.0 {
+            f64::INFINITY
+        } else {
+            self.params.max_log_step / sl.abs()
+        });
         let mut t = t0.min(cap);
         let mut best: Option<(Point, f64)> = None;
         let mut hi = f64::INFINITY;
@@ -437,11 +445,7 @@ impl<'f, O: Objective + ?Sized> Rcg<'f, O> {
                     break;
                 }
                 // Minimum of the quadratic through f(0), f'(0) and f(t), kept in [0.1 t, 0.5 t].
-                let tq = if trial.f.is_finite() {
-                    -d0 * t * t / (2.0 * (trial.f - p.f - d0 * t))
-                } else {
-                    0.25 * t
-                };
+                let tq = if trial.f.is_finite() { -d0 * t * t / (2.0 * (trial.f - p.f - d0 * t)) } else { 0.25 * t };
                 t = if tq.is_finite() { tq.clamp(0.1 * t, 0.5 * t) } else { 0.5 * t };
             }
         }
@@ -451,7 +455,12 @@ impl<'f, O: Objective + ?Sized> Rcg<'f, O> {
         }
     }
 
-    fn run<F: FnMut(&StiefelProgress<'_>) -> Control>(mut self, q0: Vec<f64>, l0: f64, mut observer: F) -> StiefelMinimum {
+    fn run<F: FnMut(&StiefelProgress<'_>) -> Control>(
+        mut self,
+        q0: Vec<f64>,
+        l0: f64,
+        mut observer: F,
+    ) -> StiefelMinimum {
         let mut p = self.eval(q0, l0);
         let mut trace = vec![p.f];
         let mut widths = vec![p.l.exp()];
@@ -649,7 +658,10 @@ mod tests {
             }
             assert!((min.log_width.exp() - 2f64.sqrt()).abs() < 1e-5, "{}", min.log_width.exp());
             assert_ne!(min.stop, StopReason::Budget);
-            eprintln!("brockett d={d} n={n}: {} evaluations, {} line searches, {}", min.evaluations, min.line_searches, min.stop);
+            eprintln!(
+                "brockett d={d} n={n}: {} evaluations, {} line searches, {}",
+                min.evaluations, min.line_searches, min.stop
+            );
         }
     }
 
@@ -744,11 +756,15 @@ mod tests {
     fn observer_can_stop() {
         let (mut f, _) = brockett(2, 4, 7);
         let q0 = [1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0];
-        let min =
-            minimize_stiefel_with_observer(&mut f, 2, &q0, 0.0, &StiefelParams::default(), |_: &StiefelProgress<'_>| {
-                Control::Stop
-            })
-            .unwrap();
+        let min = minimize_stiefel_with_observer(
+            &mut f,
+            2,
+            &q0,
+            0.0,
+            &StiefelParams::default(),
+            |_: &StiefelProgress<'_>| Control::Stop,
+        )
+        .unwrap();
         assert_eq!((min.stop, min.line_searches, min.trace.len()), (StopReason::Observer, 1, 2));
     }
 
