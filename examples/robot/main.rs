@@ -1,7 +1,7 @@
 //! The paper's §3.2 experiment: a simulated iRobot Create learns to drive around its
 //! enclosure from camera images.
 //!
-//! Protocol (Sprague 2009 §3.2; DESIGN §3.2): 6000 steps of a random policy, turning 180
+//! Protocol (Sprague 2009 §3.2; docs/reproducing.md): 6000 steps of a random policy, turning 180
 //! degrees after each collision; images cropped to 160 x 100, resized to 20 x 20, flattened
 //! to 1200 values, reduced to 25 dimensions by PCA and whitened; predictive projections find
 //! a 2 x 25 `A` from `[I 0]`, orthonormalised by Gram-Schmidt, the projections scaled to the

@@ -153,7 +153,7 @@ impl FitParams {
     /// Stop once the direction `A / ||A||_F` moves by less than `tol` (Frobenius) over three
     /// line searches in a row; `None` runs to the budget or to convergence of the value. The
     /// objective keeps falling as `A` grows (sharper neighbourhoods) long after the direction,
-    /// which is all the state map uses after scaling, has settled (DESIGN §1.4).
+    /// which is all the state map uses after scaling, has settled (docs/algorithm.md, section "Stopping the fit").
     #[must_use]
     pub fn direction_tol(mut self, tol: Option<f64>) -> Self {
         self.direction_tol = tol;

@@ -1,5 +1,5 @@
 //! The simulated robot end to end: the paper's data protocol and the realism check of its
-//! camera (DESIGN §3.2): on random-policy frames, PC1 of the processed images follows the
+//! camera (paper §3.2): on random-policy frames, PC1 of the processed images follows the
 //! distance to the wall ahead, PC2 the lighting level, and neither the angle to the wall.
 use pp_envs::create::{Action, RealismReport, SimCreate, collect_with_recovery};
 use pp_envs::{Env, check_env, uniform_random};

@@ -1,4 +1,5 @@
-//! The simulator reproduces the data-set statistics published for the pendulum (DESIGN 3.1):
+//! The simulator reproduces the statistics of the paper's pendulum data sets (paper §3.1) as an
+//! independent implementation of the protocol measured them:
 //! 500 random-action trials from upright of at most 100 steps give 4300-4500 samples, with
 //! variance of theta about 0.35 and of theta' about 5.97 (variances of the sampled states `s`).
 //!

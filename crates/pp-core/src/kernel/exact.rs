@@ -6,7 +6,7 @@
 //! scalar code; the run picks the best the CPU has.
 //!
 //! # Three passes
-//! 0. each row's log-sum-exp shift (DESIGN §1.2): 0 when its own block holds a point within
+//! 0. each row's log-sum-exp shift (docs/algorithm.md): 0 when its own block holds a point within
 //!    [`NEAR`] (then its largest weight `exp(-d)` is still a normal number), else its smallest
 //!    squared distance over all points (outliers, or `A` scaled far up);
 //! 1. each row's `Z_i` and `mu_i`;

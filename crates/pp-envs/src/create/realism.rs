@@ -2,7 +2,7 @@
 //!
 //! On images the random policy collects, the first principal component of the processed
 //! images should follow how much wall is in view (and so the distance to it), the second the
-//! lighting level, and neither the robot's angle to the wall (paper §3.2; DESIGN §3.2).
+//! lighting level, and neither the robot's angle to the wall (paper §3.2).
 //! [`RealismReport`] measures these correlations.
 use super::camera::FrameInfo;
 use super::sim::SimCreate;
