@@ -24,12 +24,7 @@
 //! cargo run --release --example lspi_pendulum -- --seed 0 --episodes 100,300,1000 --reps 10
 //! ```
 //!
-//! Measured with `--episodes 1000 --reps 100` (20 test episodes each): 2618 steps, 95% CI
-//! [2430, 2806], from `zero`, and 2738 [2583, 2893] from `random`. The spread is all-or-nothing
-//! and follows convergence: the 89 (`zero`) and 90 (`random`) runs where LSPI converged average
-//! 2907 and 2908 steps (the lowest 612), while 10 of the 11 and 6 of the 10 runs that stopped on a
-//! policy cycle or at 20 iterations fall within 40 steps. In such a cycle (period 4 at seed 5)
-//! half the policies balance for 3000 steps; LSPI returns whichever came last.
+//! Results: docs/reproducing.md, section "LSPI on the true-state pendulum".
 use clap::Parser;
 use pp::envs::{Env, EnvError, Pendulum, Step, collect_episodes, evaluate_policy, uniform_random};
 use pp::lspi::{InitialPolicy, LspiParams, RbfBasis, SolveMethod, Termination, lspi, lstdq};
@@ -242,7 +237,7 @@ fn main() -> Result<(), Box<dyn Error + Send + Sync>> {
     );
     for (episodes, start, reps) in &rows {
         let means: Vec<f64> = reps.iter().map(|r| r.mean_steps).collect();
-        let s = Summary::of(&means);
+        let s = Summary::bounded(&means, 0.0, args.max_steps as f64);
         let n = reps.len() as f64;
         let balanced: usize = reps.iter().map(|r| r.balanced).sum();
         println!(

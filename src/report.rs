@@ -3,18 +3,26 @@
 use serde::{Deserialize, Serialize};
 
 /// Mean, 95% confidence interval of the mean (Student t), minimum and maximum of some values.
+///
+/// The t interval assumes the mean is roughly normal; for few values of a bounded quantity
+/// (balancing steps in `[0, 3000]`, a reward in `[0, 50]`) it can reach outside what is
+/// possible. [`Summary::bounded`] clips it to the known range.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
     /// Number of values.
     pub n: usize,
     /// Their mean.
     pub mean: f64,
-    /// 95% confidence interval of the mean (`[mean, mean]` for fewer than two values).
+    /// 95% confidence interval of the mean (`[mean, mean]` for fewer than two values),
+    /// clipped to [`bounds`](Self::bounds) when they are known.
     pub ci95: [f64; 2],
     /// Smallest value.
     pub min: f64,
     /// Largest value.
     pub max: f64,
+    /// The range `[lo, hi]` every value is known to lie in, if given ([`Summary::bounded`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bounds: Option<[f64; 2]>,
 }
 
 /// Two-sided 97.5% quantile of Student's t with `df` degrees of freedom.
@@ -46,7 +54,7 @@ impl Summary {
     pub fn of(values: &[f64]) -> Self {
         let n = values.len();
         if n == 0 {
-            return Self { n, mean: f64::NAN, ci95: [f64::NAN; 2], min: f64::NAN, max: f64::NAN };
+            return Self { n, mean: f64::NAN, ci95: [f64::NAN; 2], min: f64::NAN, max: f64::NAN, bounds: None };
         }
         let mean = values.iter().sum::<f64>() / n as f64;
         let min = values.iter().copied().fold(f64::INFINITY, f64::min);
@@ -57,6 +65,103 @@ impl Summary {
         } else {
             0.0
         };
-        Self { n, mean, ci95: [mean - half, mean + half], min, max }
+        Self { n, mean, ci95: [mean - half, mean + half], min, max, bounds: None }
+    }
+
+    /// Summarises `values` that are known to lie in `[lo, hi]`: as [`Summary::of`], with the
+    /// confidence interval clipped to `[lo, hi]` (the t interval of few values of a bounded
+    /// quantity can reach outside what is possible; the clipped interval is the t interval
+    /// intersected with the possible range, not an interval built for bounded data).
+    ///
+    /// ```
+    /// use pp::report::Summary;
+    /// // Four runs' mean balancing steps, each in [0, 3000].
+    /// let runs = [3000.0, 3000.0, 6.1, 1.0];
+    /// let s = Summary::bounded(&runs, 0.0, 3000.0);
+    /// assert_eq!(s.ci95[0], 0.0); // the plain t interval starts near -1251
+    /// assert!(Summary::of(&runs).ci95[0] < -1000.0);
+    /// assert_eq!(s.bounds, Some([0.0, 3000.0]));
+    /// ```
+    ///
+    /// # Panics
+    ///
+    /// If `lo > hi`, either bound is NaN, or a value is NaN or lies outside `[lo, hi]` (the
+    /// bounds the caller states are then wrong).
+    #[track_caller]
+    pub fn bounded(values: &[f64], lo: f64, hi: f64) -> Self {
+        assert!(lo <= hi, "Summary::bounded needs lo <= hi, got [{lo}, {hi}]");
+        if let Some(v) = values.iter().find(|v| !(lo..=hi).contains(*v)) {
+            panic!("Summary::bounded: the value {v} lies outside the stated range [{lo}, {hi}]");
+        }
+        let mut s = Self::of(values);
+        if s.n > 0 {
+            s.ci95 = [s.ci95[0].clamp(lo, hi), s.ci95[1].clamp(lo, hi)];
+        }
+        s.bounds = Some([lo, hi]);
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn few_runs_of_a_bounded_quantity_stay_in_range() {
+        // Mean balancing steps of four runs, capped at 3000: the t interval (df = 3) is about
+        // [-1251, 4254], the clipped one [0, 3000].
+        let runs = [3000.0, 3000.0, 6.1, 1.0];
+        let plain = Summary::of(&runs);
+        assert!(plain.ci95[0] < 0.0 && plain.ci95[1] > 3000.0, "{plain:?}");
+        let s = Summary::bounded(&runs, 0.0, 3000.0);
+        assert_eq!(s.ci95, [0.0, 3000.0]);
+        assert_eq!((s.n, s.mean, s.min, s.max), (plain.n, plain.mean, plain.min, plain.max));
+        assert_eq!(s.bounds, Some([0.0, 3000.0]));
+    }
+
+    #[test]
+    fn an_interval_inside_the_range_is_unchanged() {
+        let values = [10.0, 11.0, 12.0, 13.0, 14.0];
+        let (plain, s) = (Summary::of(&values), Summary::bounded(&values, 0.0, 50.0));
+        assert_eq!(s.ci95, plain.ci95);
+        // Only one side clipped.
+        let low = [0.0, 0.0, 0.0, 1.0];
+        let s = Summary::bounded(&low, 0.0, 50.0);
+        assert_eq!(s.ci95[0], 0.0);
+        assert_eq!(s.ci95[1], Summary::of(&low).ci95[1]);
+    }
+
+    #[test]
+    fn edge_cases() {
+        let one = Summary::bounded(&[5.0], 0.0, 10.0);
+        assert_eq!(one.ci95, [5.0, 5.0]);
+        let none = Summary::bounded(&[], 0.0, 10.0);
+        assert!(none.ci95[0].is_nan() && none.mean.is_nan());
+        assert_eq!(none.bounds, Some([0.0, 10.0]));
+        // A point range.
+        assert_eq!(Summary::bounded(&[2.0, 2.0], 2.0, 2.0).ci95, [2.0, 2.0]);
+    }
+
+    #[test]
+    fn the_bounds_round_trip_through_json_and_are_absent_when_unknown() {
+        let s = Summary::bounded(&[1.0, 2.0, 40.0], 0.0, 50.0);
+        let json = serde_json::to_string(&s).unwrap();
+        assert_eq!(serde_json::from_str::<Summary>(&json).unwrap(), s);
+        let plain = serde_json::to_string(&Summary::of(&[1.0, 2.0])).unwrap();
+        assert!(!plain.contains("bounds"), "{plain}");
+        let old: Summary = serde_json::from_str(r#"{"n":1,"mean":1.0,"ci95":[1.0,1.0],"min":1.0,"max":1.0}"#).unwrap();
+        assert_eq!(old.bounds, None);
+    }
+
+    #[test]
+    #[should_panic(expected = "outside the stated range")]
+    fn a_value_outside_the_bounds_is_a_bug_of_the_caller() {
+        let _ = Summary::bounded(&[1.0, 60.0], 0.0, 50.0);
+    }
+
+    #[test]
+    #[should_panic(expected = "lo <= hi")]
+    fn reversed_bounds_are_a_bug_of_the_caller() {
+        let _ = Summary::bounded(&[1.0], 2.0, 1.0);
     }
 }

@@ -160,7 +160,7 @@ fn run(args: Args) -> Result<(), experiment::Error> {
     bar.finish_and_clear();
     let total = started.elapsed().as_secs_f64();
 
-    let report = Report::new(&results, total, threads);
+    let report = Report::new(&results, total, threads, settings.eval_max_steps);
     report.print(&results);
     let path = args.out.join("results.json");
     std::fs::write(&path, serde_json::to_string_pretty(&report.json(&results, &settings))? + "\n")?;

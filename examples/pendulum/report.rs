@@ -49,7 +49,8 @@ pub struct Report {
 }
 
 impl Report {
-    pub fn new(results: &[RunResult], total_seconds: f64, threads: usize) -> Self {
+    /// `cap`: the evaluation trials' step limit (every run's mean steps lie in `[0, cap]`).
+    pub fn new(results: &[RunResult], total_seconds: f64, threads: usize, cap: usize) -> Self {
         let methods = Method::ALL
             .iter()
             .enumerate()
@@ -58,7 +59,7 @@ impl Report {
                 let run_means: Vec<f64> = runs.iter().map(|m| m.mean_steps).collect();
                 MethodSummary {
                     method,
-                    summary: Summary::of(&run_means),
+                    summary: Summary::bounded(&run_means, 0.0, cap as f64),
                     run_means,
                     runs_all_balanced: runs.iter().filter(|m| m.all_balanced()).count(),
                     mean_centres: mean(runs.iter().map(|m| m.centres as f64)),

@@ -157,9 +157,11 @@ fn run_trials(
     Ok(out)
 }
 
-fn summarise(trials: &[Trial]) -> (MethodResult, Behaviour) {
+/// `max_steps`: the trials' step limit (a trial's reward, one per step at most, lies in
+/// `[0, max_steps]`).
+fn summarise(trials: &[Trial], max_steps: usize) -> (MethodResult, Behaviour) {
     let rewards: Vec<f64> = trials.iter().map(|t| t.reward).collect();
-    let s = Summary::of(&rewards);
+    let s = Summary::bounded(&rewards, 0.0, max_steps as f64);
     let (mut undo, mut pairs) = (0usize, 0usize);
     for t in trials {
         for w in t.actions.windows(2) {
@@ -334,7 +336,7 @@ fn main() -> Result<(), Box<dyn Error>> {
     };
     let pp_trials =
         run_trials(&mut robot, trials, max_steps, seed, "pp", |o, _, _, _| pp_policy.act(&pp_features.apply(o)))?;
-    record("pp", summarise(&pp_trials));
+    record("pp", summarise(&pp_trials, max_steps));
     let rich_trials = run_trials(
         &mut robot,
         trials,
@@ -343,15 +345,15 @@ fn main() -> Result<(), Box<dyn Error>> {
         "pp_rich",
         no_reverse(|o| pp_policy.act(&pp_features.apply(o))),
     )?;
-    record("pp_rich", summarise(&rich_trials));
+    record("pp_rich", summarise(&rich_trials, max_steps));
     let pca_trials =
         run_trials(&mut robot, trials, max_steps, seed, "pca", |o, _, _, _| pca_policy.act(&pca_features.apply(o)))?;
-    record("pca", summarise(&pca_trials));
+    record("pca", summarise(&pca_trials, max_steps));
     let random_trials =
         run_trials(&mut robot, trials, max_steps, seed, "random", |_, _, _, rng| rng.random_range(0..3))?;
-    record("random", summarise(&random_trials));
+    record("random", summarise(&random_trials, max_steps));
     let oracle_trials = run_trials(&mut robot, trials, max_steps, seed, "oracle", |_, pose, _, _| oracle.act(pose))?;
-    record("oracle", summarise(&oracle_trials));
+    record("oracle", summarise(&oracle_trials, max_steps));
     seconds.insert("trials", t.elapsed().as_secs_f64());
     // 8. Report.
     println!(

@@ -25,13 +25,10 @@ use std::time::Instant;
 
 /// Default tolerance of the direction stopping rule ([`FitParams::direction_tol`]).
 ///
-/// Measured on the noisy-mixed pendulum (n about 4400, D = 8, d = 2): the smallest canonical
-/// correlation between the projection and the true `(theta, theta')` passes 0.999 after about
-/// 25 evaluations, while the direction of `A` keeps moving by 1e-2 to 1e-3 per line search for
-/// hundreds more as `A` grows. At 1e-2 fits stop after about 70 evaluations; at this
-/// tolerance after about 130 (0.25-0.3 s against 0.5-0.6 s on two cores), and the grown `A`
-/// is worth it downstream: LSPI on the pendulum reproduction balances 2841 steps on average
-/// against 2614 at 1e-2, and the robot task needs it too.
+/// The direction of `A` settles long before the objective stops falling (docs/algorithm.md,
+/// section "Stopping the fit"); a tighter tolerance costs evaluations and lets `A` grow
+/// further, which LSPI downstream profits from. The measurements behind this value: see
+/// docs/performance.md, section "The fit's stopping rule".
 pub const DEFAULT_DIRECTION_TOL: f64 = 1e-3;
 
 /// The initial projection.
@@ -106,11 +103,9 @@ impl FitParams {
     /// is cheap and the direction of `A` settles), then scale `A` by `(n / samples)^(1/d)` (so
     /// each point keeps about as many effective neighbours as in the subsample) and refine on
     /// all the data for at most `refine_evals` evaluations (by then the direction has long
-    /// settled; on a million pendulum transitions the refinement takes the smaller canonical
-    /// correlation with the true state from 0.99988 to 0.9999, and each of its evaluations
-    /// costs about 5 s, because one sample in nine is the trials' common start state and
-    /// those points are all one another's neighbours). `None` always fits on all the data from
-    /// the start.
+    /// settled; what the stages cost and give on a million pendulum transitions: see
+    /// docs/performance.md, section "A million transitions"). `None` always fits on all the
+    /// data from the start.
     #[must_use]
     pub fn warm_start(mut self, warm_start: Option<WarmStart>) -> Self {
         self.warm_start = warm_start;

@@ -42,8 +42,8 @@ pub fn matmul(dst: MatMut<'_, f64>, accum: Accum, lhs: MatRef<'_, f64>, rhs: Mat
 ///
 /// faer's vectorised routines can return with those halves in use; until they are cleared,
 /// every scalar floating-point instruction that follows on the same thread carries a false
-/// dependency and runs several times slower (measured here: scalar `exp`/`ln` loops 20-30x,
-/// the whole objective 30%). Call it after faer's products, factorisations and
+/// dependency and runs several times slower (see docs/performance.md, section "Objective +
+/// gradient"). Call it after faer's products, factorisations and
 /// decompositions, before scalar work; it costs a few cycles.
 #[inline]
 pub fn clear_upper_registers() {

@@ -78,8 +78,8 @@ fn cell(p: &Projected, i: usize) -> Cell {
 /// Which points are dense: those with at least `0.1 e^(2.25 d)` others in the `3^d` cells of
 /// side [`FINE`] around their own. Every such point lies within squared distance `d`, so
 /// `Z_i >= 0.1 e^(1.25 d) > 0.1`; the count is stricter than that bound needs because thinly
-/// dense points make clusters that do not pay (measured: with `0.1 e^d` the fitted
-/// million-sample evaluation took 6.6 s instead of 2.6 s).
+/// dense points make clusters that do not pay (see docs/performance.md, section "The fast
+/// kernel's settings").
 fn dense_points(p: &Projected) -> Vec<bool> {
     let need = (0.1 * (2.25 * p.d as f64).exp()).ceil() as usize + 1;
     let mut count: HashMap<Cell, usize> = HashMap::new();
