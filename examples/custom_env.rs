@@ -27,6 +27,8 @@ pub struct Hilltop {
 }
 
 impl Hilltop {
+    /// A hilltop whose starts and sensor noise come from a generator seeded with `seed` (until
+    /// `reset` is given a seed of its own).
     pub fn new(seed: u64) -> Self {
         Self { state: None, rng: Xoshiro256PlusPlus::seed_from_u64(seed) }
     }
