@@ -93,8 +93,11 @@ pub struct TransformArgs {
 /// What `pp objective` prints.
 #[derive(Debug, Serialize)]
 struct ObjectiveOutput {
+    /// `f(A)`.
     value: f64,
+    /// `df/dA`, d rows of k.
     gradient: Vec<Vec<f64>>,
+    /// Mean wall-clock seconds of one evaluation over `--repeat`.
     seconds_per_evaluation: f64,
     /// Partitions the truncated and the fast kernel evaluated (the rest: exact).
     truncated_partitions: usize,
