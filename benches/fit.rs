@@ -17,7 +17,7 @@ fn bench(c: &mut Criterion) {
         let data = collect_episodes(&mut env, 500, 100, seed, random).unwrap();
         let params = FitParams::new(2);
         let map = fit(&data, &params).unwrap();
-        let trace = map.trace();
+        let trace = map.trace().unwrap();
         eprintln!(
             "mixing seed {seed}: {} transitions, {} evaluations, objective {:.4} -> {:.4}, {:.3} s",
             data.len(),

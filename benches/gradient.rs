@@ -5,7 +5,7 @@
 //!
 //! `cargo bench --bench gradient`
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
-use pp::core::{Method, PpObjective};
+use pp::core::{Method, ObjectiveParams, PpObjective};
 use pp::linalg::{Mat, Transitions};
 use rand::{RngExt, SeedableRng, rngs::Xoshiro256PlusPlus};
 use std::hint::black_box;
@@ -34,7 +34,7 @@ fn bench(c: &mut Criterion) {
             for (label, method, mass) in
                 [("exact", Method::Exact, 1.0), ("truncated", Method::Truncated, 0.999), ("auto", Method::Auto, 0.999)]
             {
-                let obj = PpObjective::new(&data, mass).unwrap().with_method(method);
+                let obj = PpObjective::new(&data, &ObjectiveParams::default().mass(mass).method(method)).unwrap();
                 group.bench_with_input(
                     BenchmarkId::new(format!("{name}/{label}"), format!("scale{scale}")),
                     &a,
@@ -48,7 +48,7 @@ fn bench(c: &mut Criterion) {
     let large = data(60_000, 8, 7);
     let a = Mat::from_fn(2, 8, |i, j| if i == j { 1.0 } else { 0.0 });
     for (label, method) in [("fast", Method::Fast), ("auto", Method::Auto)] {
-        let obj = PpObjective::new(&large, 0.999).unwrap().with_method(method);
+        let obj = PpObjective::new(&large, &ObjectiveParams::default().method(method)).unwrap();
         group.bench_with_input(BenchmarkId::new(format!("start60k/{label}"), "scale1"), &a, |b, a| {
             b.iter(|| black_box(obj.evaluate(black_box(a.as_ref())).unwrap().value))
         });

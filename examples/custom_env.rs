@@ -13,7 +13,7 @@
 //! cargo run --release --example custom_env [-- SEED]
 //! ```
 use faer::linalg::solvers::SolveLstsq;
-use pp::core::{FitParams, Init, StateMap, fit};
+use pp::core::{FitParams, StateMap, fit};
 use pp::envs::{Env, EnvError, NoisyMixed, Step, check_env, collect_episodes, evaluate_policy, uniform_random};
 use pp::linalg::{Mat, Transitions};
 use pp::lspi::{GreedyPolicy, LspiParams, RbfBasis, lspi, random_cover};
@@ -62,19 +62,19 @@ impl Env for Hilltop {
     }
 }
 
-/// A 2-D predictive projection with orthonormal rows from each start, keeping the lowest
-/// objective (it has local minima).
-pub fn fit_best(data: &Transitions, inits: impl IntoIterator<Item = Init>) -> Result<StateMap, Box<dyn Error>> {
-    let params = FitParams::new(2).gram_schmidt(true);
-    let fits = inits.into_iter().map(|init| fit(data, &params.clone().init(init))).collect::<Result<Vec<_>, _>>()?;
-    let values: Vec<f64> = fits.iter().map(|m| m.trace().final_value).collect();
-    println!("{} random transitions; objective after each fit: {values:.2?}", data.len());
-    Ok(fits.into_iter().min_by(|a, b| a.trace().final_value.total_cmp(&b.trace().final_value)).ok_or("no start")?)
+/// A 2-D predictive projection with orthonormal rows: the fit from `[I 0]` and `restarts`
+/// random restarts (seeded by `seed`), keeping the lowest objective (it has local minima).
+pub fn fit_best(data: &Transitions, restarts: usize, seed: u64) -> Result<StateMap, Box<dyn Error>> {
+    let map = fit(data, &FitParams::new(2).gram_schmidt(true).restarts(restarts).seed(seed))?;
+    let trace = map.trace().ok_or("a fitted map has a trace")?;
+    let values: Vec<f64> = trace.starts.iter().map(|s| s.final_value).collect();
+    println!("{} random transitions; objective after each start: {values:.2?}", data.len());
+    Ok(map)
 }
 
 /// LSPI with RBFs on a random cover of the mapped training states (radius = width = 0.15).
 pub fn learn(data: &Transitions, map: &StateMap, seed: u64) -> Result<GreedyPolicy<RbfBasis>, Box<dyn Error>> {
-    let mapped = data.map_states(|s| map.transform(s).expect("the map's own input width"))?;
+    let mapped = map.transform_transitions(data)?;
     let centres = random_cover(mapped.states(), 0.15, &mut Xoshiro256PlusPlus::seed_from_u64(seed))?;
     let result = lspi(&mapped, RbfBasis::new(centres, 0.15, 3)?, &LspiParams::new(0.95).ridge(0.1))?;
     println!("  LSPI: {} RBF centres, {:?}", result.policy.basis().n_centres(), result.termination);
@@ -110,11 +110,11 @@ fn main() -> Result<(), Box<dyn Error>> {
 
     // Random-action episodes, then a 2-D predictive projection of the 8 mixed channels.
     let data = collect_episodes(&mut env, 200, 100, seed, uniform_random(3)?)?;
-    let map = fit_best(&data, [Init::Identity, Init::Random { seed }, Init::Random { seed: seed + 1 }])?;
+    let map = fit_best(&data, 2, seed)?;
 
     // Does the learned state space hold the true (x, x')? Check on a fresh rollout.
     let (observations, truth) = rollout(&mut env, 2000, seed + 1)?;
-    let pca = fit(&data, &FitParams::new(2).max_evals(1))?; // the first two principal components
+    let pca = StateMap::principal_components(&data, 2)?;
     println!("mean steps on the hill over 100 episodes (at most 500), by state space:");
     for (name, map) in [("predictive projection", &map), ("first two principal components", &pca)] {
         let z = map.transform(observations.as_ref())?;

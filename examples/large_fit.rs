@@ -53,7 +53,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (small_data, small_truth) = (data.select(&small)?, truth.select(&small)?);
     let small_map = pp::core::fit(&small_data, &FitParams::new(2))?;
     let small_cc = recovery(&small_map, &small_data, &small_truth);
-    eprintln!("fit on 5000: {:.2} s, smaller canonical correlation {small_cc:.5}", small_map.trace().seconds);
+    eprintln!(
+        "fit on 5000: {:.2} s, smaller canonical correlation {small_cc:.5}",
+        small_map.trace().ok_or("a fitted map has a trace")?.seconds
+    );
 
     let before = peak_memory_gib();
     let started = Instant::now();
@@ -62,7 +65,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     })?;
     let seconds = started.elapsed().as_secs_f64();
     eprintln!();
-    let trace = map.trace();
+    let trace = map.trace().ok_or("a fitted map has a trace")?;
     let cc = recovery(&map, &data, &truth);
     println!("n = {}: fit {seconds:.1} s, {} evaluations, stop: {}", data.len(), trace.evaluations, trace.stop);
     if let Some(w) = &trace.warm_start {

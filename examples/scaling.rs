@@ -11,9 +11,9 @@
 //! `scaling.svg` there.
 use clap::Parser;
 use plotters::prelude::*;
-use pp::core::{FitParams, Method, PpObjective, fit};
+use pp::core::{FitParams, Method, ObjectiveParams, PpObjective, fit};
 use pp::envs::{NoisyMixed, collect_episodes, uniform_random};
-use pp::linalg::{Mat, Transitions, Whitening};
+use pp::linalg::{KeepComponents, Mat, Transitions, Whitening};
 use std::time::Instant;
 
 #[derive(Parser)]
@@ -111,7 +111,7 @@ fn sweep(
             if all_pairs && n > args.exact_max {
                 continue;
             }
-            let obj = PpObjective::new(&batch, *mass)?.with_method(*method);
+            let obj = PpObjective::new(&batch, &ObjectiveParams::default().mass(*mass).method(*method))?;
             let repeats = if n <= 10_000 { 5 } else { 1 };
             let t = Instant::now();
             let mut e = None;
@@ -128,7 +128,10 @@ fn sweep(
             }
         }
         if exact.is_none() && n <= args.error_max {
-            exact = Some(PpObjective::new(&batch, 1.0)?.with_method(Method::Exact).evaluate(a.as_ref())?);
+            exact = Some(
+                PpObjective::new(&batch, &ObjectiveParams::default().mass(1.0).method(Method::Exact))?
+                    .evaluate(a.as_ref())?,
+            );
         }
         if let (Some(e), Some(f)) = (&exact, &fast) {
             row.fast_error = (&f.gradient - &e.gradient).norm_l2() / e.gradient.norm_l2();
@@ -144,8 +147,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut env = NoisyMixed::pendulum(args.seed);
     // About 9 samples per 100-step random trial.
     let data = collect_episodes(&mut env, args.max_n / 8 + 1000, 100, args.seed, uniform_random(3)?)?;
-    let whitening = Whitening::fit(data.states(), None)?;
-    let white = data.map_states(|m| whitening.apply(m).expect("same width"))?;
+    let whitening = Whitening::fit(data.states(), KeepComponents::All)?;
+    let white = data.try_map_states(|m| whitening.apply(m))?;
     let first = |n: usize| white.select(&(0..n.min(white.len())).collect::<Vec<_>>());
     let a5k = fit(&first(5000)?, &FitParams::new(2).whiten(false))?.projection().to_owned();
     let sizes: Vec<usize> = [1_000, 3_000, 10_000, 30_000, 60_000, 100_000, 300_000, 1_000_000]

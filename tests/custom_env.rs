@@ -1,5 +1,5 @@
 //! A fast end-to-end run of a reduced `examples/custom_env.rs` pipeline: the example's own
-//! environment behind noise and mixing, predictive projections from two starts on 150 random
+//! environment behind noise and mixing, predictive projections with one restart on 150 random
 //! episodes, LSPI on the projected unit box, and the greedy policy against random actions.
 //! Deterministic (everything is seeded); about 2-3 s in the dev profile.
 
@@ -9,7 +9,6 @@
 mod custom_env;
 
 use custom_env::{Hilltop, fit_best, learn, r_squared, rollout};
-use pp::core::Init;
 use pp::envs::{NoisyMixed, check_env, collect_episodes, evaluate_policy, uniform_random};
 
 #[test]
@@ -18,7 +17,7 @@ fn predictive_projection_recovers_the_state_and_its_policy_beats_random() {
     let mut env = NoisyMixed::new(Hilltop::new(seed), 3, 1.0, seed).unwrap();
     check_env(&mut env).unwrap();
     let data = collect_episodes(&mut env, 150, 100, seed, uniform_random(3).unwrap()).unwrap();
-    let map = fit_best(&data, [Init::Identity, Init::Random { seed }]).unwrap();
+    let map = fit_best(&data, 1, seed).unwrap();
 
     let (observations, truth) = rollout(&mut env, 500, seed + 1).unwrap();
     let z = map.transform(observations.as_ref()).unwrap();

@@ -1,6 +1,6 @@
 //! One run of the §3.1 protocol: data, fit, and the five methods learned and evaluated on it.
 use crate::stats::canonical_correlations;
-use pp::core::{AffineMap, FitParams, FitTrace, StateMap, WarmStart, fit};
+use pp::core::{AffineMap, FitParams, StateMap, WarmStart, fit};
 use pp::envs::{Env, EpisodeStats, NoisyMixed, Pendulum, collect_episodes, evaluate_policy, uniform_random};
 use pp::linalg::{Mat, Transitions};
 use pp::lspi::{Basis, InitialPolicy, LspiParams, LspiResult, RbfBasis, Termination, lspi, lstdq, random_cover};
@@ -76,6 +76,8 @@ pub struct Settings {
     /// `None`: `FitParams`'s default; `Some(0)`: no subsample stage; `Some(m)`: a warm start
     /// on `m` transitions.
     pub fit_subsample: Option<usize>,
+    /// Random restarts of the fit (`FitParams::restarts`; default: the library's).
+    pub fit_restarts: Option<usize>,
     pub true_state_sigma: f64,
 }
 
@@ -154,6 +156,8 @@ pub struct RunResult {
     pub fit_seconds: f64,
     pub fit_evaluations: usize,
     pub fit_stop: String,
+    /// The final objective of every start of the fit (the first from `[I 0]`).
+    pub fit_starts: Vec<f64>,
     pub fit_initial_value: f64,
     pub fit_final_value: f64,
     /// Frobenius norm of the learned `A`.
@@ -184,10 +188,6 @@ pub fn sub_seed(seed: u64, run: usize, stream: u64) -> u64 {
 }
 
 /// The trace a baseline map carries: nothing was fitted.
-fn no_fit_trace() -> FitTrace {
-    FitTrace { stop: "not fitted (a baseline)".into(), ..FitTrace::default() }
-}
-
 fn termination(t: &Termination) -> String {
     match t {
         Termination::Converged { .. } => "converged".into(),
@@ -205,12 +205,21 @@ struct RunSeeds {
     random_a: u64,
     evaluate: u64,
     lspi_start: u64,
+    restarts: u64,
 }
 
 impl RunSeeds {
     fn new(seed: u64, run: usize) -> Self {
         let s = |stream| sub_seed(seed, run, stream);
-        Self { mixing: s(1), collect: s(2), cover: s(3), random_a: s(4), evaluate: s(5), lspi_start: s(6) }
+        Self {
+            mixing: s(1),
+            collect: s(2),
+            cover: s(3),
+            random_a: s(4),
+            evaluate: s(5),
+            lspi_start: s(6),
+            restarts: s(7),
+        }
     }
 }
 
@@ -288,8 +297,11 @@ fn true_state(settings: &Settings, seeds: RunSeeds, truth: &Transitions) -> Resu
 
 /// The fit's parameters: `FitParams::new(2)` (whitening, `A = [I 0]`) with the overrides the
 /// flags ask for.
-fn fit_params(settings: &Settings) -> FitParams {
-    let mut params = FitParams::new(2);
+fn fit_params(settings: &Settings, seeds: RunSeeds) -> FitParams {
+    let mut params = FitParams::new(2).seed(seeds.restarts);
+    if let Some(n) = settings.fit_restarts {
+        params = params.restarts(n);
+    }
     if let Some(n) = settings.fit_max_evals {
         params = params.max_evals(n);
     }
@@ -297,7 +309,7 @@ fn fit_params(settings: &Settings) -> FitParams {
         params = params.direction_tol(tol);
     }
     if let Some(m) = settings.fit_subsample {
-        params = params.warm_start((m > 0).then(|| WarmStart { samples: m, ..WarmStart::default() }));
+        params = params.warm_start((m > 0).then(|| WarmStart::default().samples(m)));
     }
     params
 }
@@ -323,20 +335,20 @@ pub fn run(settings: &Settings, r: usize, keep_figure: bool) -> Result<RunResult
 
     // 3. Predictive projections: whitening, A = [I 0], d = 2.
     let started = Instant::now();
-    let map = fit(&data, &fit_params(settings))?;
+    let map = fit(&data, &fit_params(settings, seeds))?;
+    let trace = map.trace().expect("a fitted map has a trace");
     let fit_seconds = started.elapsed().as_secs_f64();
     let a = map.projection();
     let fit_norm = (0..a.nrows()).flat_map(|i| (0..a.ncols()).map(move |j| a[(i, j)] * a[(i, j)])).sum::<f64>().sqrt();
 
-    // The baselines share PP's whitening: the first two principal components (the initial
-    // A, without the fit), and a seeded random 2 x 8 A.
+    // The baselines: the first two principal components (PP's initial A, without the fit),
+    // and a seeded random 2 x 8 A on PP's whitening.
+    let pca = StateMap::principal_components(&data, 2)?;
     let whitening = map.whitening().cloned();
     let k = whitening.as_ref().map_or(data.n_features(), |w| w.n_components());
-    let identity = Mat::from_fn(2, k, |i, j| if i == j { 1.0 } else { 0.0 });
-    let pca = StateMap::from_parts(whitening.clone(), identity, data.states(), no_fit_trace())?;
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seeds.random_a);
     let random_a = Mat::from_fn(2, k, |_, _| rng.random_range(-1.0..=1.0));
-    let random = StateMap::from_parts(whitening, random_a, data.states(), no_fit_trace())?;
+    let random = StateMap::from_projection(whitening, random_a, data.states())?;
 
     // 4-5. For each map: project and scale to the unit square, cover the projected training
     // states with RBF centres (the same cover seed for every map), LSPI, evaluate.
@@ -348,7 +360,7 @@ pub fn run(settings: &Settings, r: usize, keep_figure: bool) -> Result<RunResult
         (&random, vec![settings.sigma]),
     ] {
         let fast_map = state_map.affine();
-        let projected = data.try_map_states(|m| state_map.transform(m))?;
+        let projected = state_map.transform_transitions(&data)?;
         let mut cover_rng = Xoshiro256PlusPlus::seed_from_u64(seeds.cover);
         let centres = random_cover(projected.states(), settings.cover_radius, &mut cover_rng)?;
         let cc = canonical_correlations(projected.states(), truth.states());
@@ -380,10 +392,11 @@ pub fn run(settings: &Settings, r: usize, keep_figure: bool) -> Result<RunResult
         samples: data.len(),
         collect_seconds,
         fit_seconds,
-        fit_evaluations: map.trace().evaluations,
-        fit_stop: map.trace().stop.clone(),
-        fit_initial_value: map.trace().initial_value,
-        fit_final_value: map.trace().final_value,
+        fit_evaluations: trace.evaluations,
+        fit_stop: trace.stop.to_string(),
+        fit_initial_value: trace.initial_value,
+        fit_final_value: trace.final_value,
+        fit_starts: trace.starts.iter().map(|s| s.final_value).collect(),
         fit_norm,
         pp_canonical_correlations: pp_cc,
         pca_canonical_correlations: pca_cc,

@@ -78,6 +78,10 @@ struct Args {
     /// its default size, which the pendulum's are not). 0: always fit on all the data.
     #[arg(long)]
     fit_subsample: Option<usize>,
+    /// Random orthonormal restarts of the PP fit after `[I 0]`, the lowest objective kept
+    /// (`FitParams::restarts`; default: the library's).
+    #[arg(long)]
+    restarts: Option<usize>,
     /// Evaluation trials per method and run.
     #[arg(long, default_value_t = 100)]
     eval_trials: usize,
@@ -115,6 +119,7 @@ fn run(args: Args) -> Result<(), experiment::Error> {
         fit_max_evals: args.fit_max_evals,
         fit_direction_tol: args.direction_tol.map(|t| (t > 0.0).then_some(t)),
         fit_subsample: args.fit_subsample,
+        fit_restarts: args.restarts,
         true_state_sigma: 1.0,
     };
     std::fs::create_dir_all(&args.out)?;

@@ -22,12 +22,12 @@ mod structure;
 
 use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
-use pp::core::{FitParams, FitTrace, StateMap, fit_with_progress};
+use pp::core::{AffineMap, FitParams, FitTrace, StateMap, fit_with_progress};
 use pp::envs::create::{
     Action, FrameRecord, Pose, RealismReport, Recorded, SimCreate, collect_with_recovery, wall_ahead,
 };
 use pp::envs::{Env, PolicyRng, uniform_random};
-use pp::linalg::{Mat, Transitions, Whitening};
+use pp::linalg::{KeepComponents, Transitions};
 use pp::lspi::{GreedyPolicy, LspiParams, RbfBasis, lspi};
 use pp::report::Summary;
 use rand::{RngExt, SeedableRng};
@@ -180,30 +180,16 @@ fn summarise(trials: &[Trial]) -> (MethodResult, Behaviour) {
 /// Row `i` of a 2-column matrix.
 /// The whole map from a processed image to the unit square, `whitening` then `map`, which is
 /// affine: `z = scale(M x + c)`, evaluated with one 2 x 1200 product per observation.
-struct Affine {
-    m: Vec<[f64; 2]>,
-    c: [f64; 2],
-    map: StateMap,
-}
+struct Affine(AffineMap);
 
 impl Affine {
-    fn new(whitening: &Whitening, map: &StateMap) -> Result<Self, Box<dyn Error>> {
-        let d = whitening.n_features();
-        // Row 0 is the zero image, row 1 + j the unit image e_j.
-        let x = Mat::from_fn(d + 1, d, |i, j| if i == j + 1 { 1.0 } else { 0.0 });
-        let z = map.project(whitening.apply(x.as_ref())?.as_ref())?;
-        let c = row2(z.as_ref(), 0);
-        let m = (0..d).map(|j| [z[(j + 1, 0)] - c[0], z[(j + 1, 1)] - c[1]]).collect();
-        Ok(Self { m, c, map: map.clone() })
+    fn new(map: &StateMap) -> Self {
+        Self(map.affine())
     }
 
     fn apply(&self, obs: &[f64]) -> Vec<f64> {
-        let mut z = self.c.to_vec();
-        for (x, m) in obs.iter().zip(&self.m) {
-            z[0] += x * m[0];
-            z[1] += x * m[1];
-        }
-        self.map.scaling().apply_row(&mut z);
+        let mut z = vec![0.0; 2];
+        self.0.apply(obs, &mut z).expect("a camera frame has the width the map was fitted on");
         z
     }
 }
@@ -257,39 +243,28 @@ fn main() -> Result<(), Box<dyn Error>> {
     let t = Instant::now();
     let realism = RealismReport::from_samples(raw.states(), &data.states, robot.size())?;
     println!("\nRealism check (paper: PC1 follows the wall in view, PC2 the lighting):\n{realism}");
+    seconds.insert("realism", t.elapsed().as_secs_f64());
 
-    // 3. PCA to 25 dimensions, whitened.
-    let whitening = Whitening::fit(raw.states(), Some(25))?;
-    let explained = whitening.pca().explained_variance_ratio();
-    println!("PCA: 25 components explain {:.1}% of the variance (paper: about 91%)", 100.0 * explained);
-    let white = raw.map_states(|m| whitening.apply(m).expect("the width the whitening was fitted on"))?;
-    seconds.insert("pca", t.elapsed().as_secs_f64());
-
-    // 4. Predictive projection: 2 x 25 from [I 0], orthonormalised, unit square.
+    // 3-4. PCA to 25 dimensions, whitened; predictive projection: 2 x 25 from [I 0],
+    // orthonormalised, unit square. 150 evaluations, or until the direction of A moves by
+    // less than the default 1e-3 over three line searches (1e-2 stops too early here).
     let t = Instant::now();
-    // 150 evaluations, or until the direction of A moves by less than the default 1e-3 over
-    // three line searches (1e-2 stops too early here).
-    let params = FitParams::new(2).gram_schmidt(true).whiten(false).max_evals(150);
+    let params = FitParams::new(2).whitening(KeepComponents::Count(25)).gram_schmidt(true).max_evals(150);
     let fit_bar = bar(150, "PP fit");
-    let pp_map = fit_with_progress(&white, &params, &mut |p| fit_bar.set_position(p.evaluations as u64))?;
+    let pp_map = fit_with_progress(raw, &params, &mut |p| fit_bar.set_position(p.evaluations as u64))?;
     fit_bar.finish();
     seconds.insert("pp_fit", t.elapsed().as_secs_f64());
-    let trace = pp_map.trace().clone();
+    let whitening = pp_map.whitening().ok_or("the fit whitens")?;
+    let explained = whitening.pca().explained_variance_ratio();
+    println!("PCA: 25 components explain {:.1}% of the variance (paper: about 91%)", 100.0 * explained);
+    let trace = pp_map.trace().ok_or("a fitted map has a trace")?.clone();
     println!(
         "PP fit: objective {:.4} -> {:.4} in {} evaluations, {:.1} s ({})",
         trace.initial_value, trace.final_value, trace.evaluations, trace.seconds, trace.stop
     );
     // The baseline: the first two (whitened) principal components, scaled the same way.
-    let identity = Mat::from_fn(2, white.n_features(), |i, j| if i == j { 1.0 } else { 0.0 });
-    let mut none = trace.clone();
-    none.values.clear();
-    (none.evaluations, none.initial_value, none.final_value, none.seconds) = (0, f64::NAN, f64::NAN, 0.0);
-    none.stop = "no minimisation: the first two principal components".into();
-    let pca_map = StateMap::from_parts(None, identity, white.states(), none)?;
-    let project = |map: &StateMap| -> Result<Transitions, Box<dyn Error>> {
-        Ok(white.map_states(|m| map.transform(m).expect("the map's width"))?)
-    };
-    let (pp_data, pca_data) = (project(&pp_map)?, project(&pca_map)?);
+    let pca_map = StateMap::principal_components(raw, 2)?;
+    let (pp_data, pca_data) = (pp_map.transform_transitions(raw)?, pca_map.transform_transitions(raw)?);
 
     // 5. Structure: how well each 2-D projection predicts the true distance and angle.
     let t = Instant::now();
@@ -324,8 +299,7 @@ fn main() -> Result<(), Box<dyn Error>> {
 
     // 7. Tests: the same 80 starts for every method.
     let t = Instant::now();
-    let pp_features = Affine::new(&whitening, &pp_map)?;
-    let pca_features = Affine::new(&whitening, &pca_map)?;
+    let (pp_features, pca_features) = (Affine::new(&pp_map), Affine::new(&pca_map));
     let (trials, max_steps, seed) = (args.trials, args.max_steps, args.seed);
     let (mut methods, mut behaviour) = (BTreeMap::new(), BTreeMap::new());
     let mut record = |name: &'static str, (m, b): (MethodResult, Behaviour)| {

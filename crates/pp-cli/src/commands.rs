@@ -3,8 +3,8 @@ use crate::error::{CliError, Result};
 use crate::io::{self, Format};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use pp_core::{CoreError, FitParams, FitProgress, Init, Method, PpObjective, StateMap};
-use pp_linalg::{LinalgError, Mat, Transitions, Whitening};
+use pp_core::{CoreError, FitParams, FitProgress, Init, Method, ObjectiveParams, PpObjective, StateMap};
+use pp_linalg::{KeepComponents, LinalgError, Mat, Transitions, Whitening};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -36,6 +36,13 @@ pub struct DataArgs {
     pub no_whiten: bool,
 }
 
+impl DataArgs {
+    /// The objective's settings from `--mass`, `--method` and `--tolerance`.
+    fn objective(&self) -> ObjectiveParams {
+        ObjectiveParams::default().mass(self.mass).method(self.method).tolerance(self.tolerance)
+    }
+}
+
 /// Flags of `pp objective`.
 #[derive(Debug, Args)]
 pub struct ObjectiveArgs {
@@ -59,13 +66,17 @@ pub struct FitArgs {
     /// Output dimension d (1 <= d <= D).
     #[arg(long, value_name = "D")]
     pub dim: usize,
-    /// Budget of objective evaluations.
-    #[arg(long, value_name = "N", default_value_t = 300)]
+    /// Budget of objective evaluations (of each start).
+    #[arg(long, value_name = "N", default_value_t = pp_core::DEFAULT_MAX_EVALS)]
     pub max_evals: usize,
+    /// Random restarts with orthonormal rows after the first start (seeded by --seed); the
+    /// fit with the lowest objective is kept.
+    #[arg(long, value_name = "N", default_value_t = pp_core::DEFAULT_RESTARTS)]
+    pub restarts: usize,
     /// Initial A: `identity` ([I_d 0]), `random` (seeded by --seed) or a d x D matrix file.
     #[arg(long, value_name = "identity|random|FILE", default_value = "identity")]
     pub init: String,
-    /// Seed of `--init random` (default 0).
+    /// Seed of `--init random` and of the restarts (default 0).
     #[arg(long, value_name = "K")]
     pub seed: Option<u64>,
     /// Orthonormalise the rows of A after the fit (Gram-Schmidt; not the constrained fit).
@@ -188,7 +199,7 @@ pub fn objective(args: &ObjectiveArgs) -> Result<String> {
         raw
     } else {
         let context = |source| CliError::Linalg { context: shown(&data.states), source };
-        let w = Whitening::fit(raw.states(), None).map_err(context)?;
+        let w = Whitening::fit(raw.states(), KeepComponents::All).map_err(context)?;
         let (s, s2) = (w.apply(raw.states()).map_err(context)?, w.apply(raw.next_states()).map_err(context)?);
         Transitions::new(s, raw.actions().to_vec(), vec![0.0; raw.len()], s2, vec![false; raw.len()], raw.n_actions())
             .map_err(context)?
@@ -205,11 +216,8 @@ pub fn objective(args: &ObjectiveArgs) -> Result<String> {
             ),
         });
     }
-    let objective = PpObjective::new(&transitions, data.mass)
-        .map_err(|e| core_error(e, data, Some(&args.matrix)))?
-        .with_method(data.method)
-        .with_tolerance(data.tolerance)
-        .map_err(|e| core_error(e, data, Some(&args.matrix)))?;
+    let objective =
+        PpObjective::new(&transitions, &data.objective()).map_err(|e| core_error(e, data, Some(&args.matrix)))?;
     let run = || -> Result<(pp_core::Evaluation, f64)> {
         let start = Instant::now();
         let e = objective.evaluate(a.as_ref()).map_err(|e| core_error(e, data, Some(&args.matrix)))?;
@@ -241,8 +249,11 @@ fn parse_init(args: &FitArgs) -> Result<Init> {
         "random" => return Ok(Init::Random { seed: args.seed.unwrap_or(0) }),
         path => Init::Given(io::read_matrix(Path::new(path))?),
     };
-    if args.seed.is_some() {
-        return Err(CliError::Flag { flag: "--seed", message: "only applies to --init random".to_string() });
+    if args.seed.is_some() && args.restarts == 0 {
+        return Err(CliError::Flag {
+            flag: "--seed",
+            message: "only applies to --init random or --restarts".to_string(),
+        });
     }
     Ok(init)
 }
@@ -267,15 +278,16 @@ pub fn fit(args: &FitArgs) -> Result<()> {
     let transitions = read_transitions(data)?;
     let dim = transitions.n_features();
     let params = FitParams::new(args.dim)
-        .mass(data.mass)
-        .method(data.method)
-        .tolerance(data.tolerance)
+        .objective(data.objective())
         .max_evals(args.max_evals)
+        .restarts(args.restarts)
+        .seed(args.seed.unwrap_or(0))
         .init(init)
         .gram_schmidt(args.gram_schmidt)
         .whiten(!data.no_whiten);
     let bar = progress_bar(args.max_evals);
     let result = pp_core::fit_with_progress(&transitions, &params, &mut |p: &FitProgress| {
+        bar.set_length(p.max_evals as u64);
         bar.set_position(p.evaluations.min(p.max_evals) as u64);
         bar.set_message(format!("{:.6}", p.value));
     });
@@ -295,23 +307,33 @@ pub fn fit(args: &FitArgs) -> Result<()> {
         }
     })?;
     io::write_text(&args.out, &map.to_json())?;
-    let t = map.trace();
-    eprintln!(
-        "fit: d = {} of D = {dim}, {} evaluations (budget {}), objective {:.6} -> {:.6} in {:.3} s; stopped: {}",
-        map.n_components(),
-        t.evaluations,
-        args.max_evals,
-        t.initial_value,
-        t.final_value,
-        t.seconds,
-        t.stop
-    );
-    eprintln!(
-        "kernel at the last evaluation: truncated in {} partition(s), fast in {}, {} ordered pairs summed",
-        t.truncated_partitions, t.fast_partitions, t.pairs
-    );
-    if t.whitening_dropped > 0 {
-        eprintln!("note: whitening dropped {} state direction(s) with no variance", t.whitening_dropped);
+    if let Some(t) = map.trace() {
+        eprintln!(
+            "fit: d = {} of D = {dim}, {} evaluations (budget {}), objective {:.6} -> {:.6} in {:.3} s; stopped: {}",
+            map.n_components(),
+            t.evaluations,
+            args.max_evals,
+            t.initial_value,
+            t.final_value,
+            t.seconds,
+            t.stop
+        );
+        eprintln!(
+            "kernel at the last evaluation: truncated in {} partition(s), fast in {}, {} ordered pairs summed",
+            t.truncated_partitions, t.fast_partitions, t.pairs
+        );
+        if t.starts.len() > 1 {
+            let values: Vec<String> = t.starts.iter().map(|s| format!("{:.6}", s.final_value)).collect();
+            eprintln!(
+                "restarts: kept start {} of {} (final objective per start: {})",
+                t.best_start + 1,
+                t.starts.len(),
+                values.join(", ")
+            );
+        }
+        if t.whitening_dropped > 0 {
+            eprintln!("note: whitening dropped {} state direction(s) with no variance", t.whitening_dropped);
+        }
     }
     eprintln!("wrote {}", shown(&args.out));
     Ok(())

@@ -323,4 +323,35 @@ fn bad_inputs_exit_2_with_one_line() {
     assert_eq!(out.code, Some(0), "{}", out.stderr);
     expect_error(&["transform", "--map", &map, "--states", &arg("narrow.csv"), "--out", &z], "has 3 columns but");
     expect_error(&["transform", "--map", &map, "--states", &s, "--out", &arg("z.txt")], "z.txt: unsupported file");
+
+    // A corrupted map that still reads as JSON: the whitening mean one entry longer than its
+    // components are wide (this used to panic inside the linear algebra), and a scaling of
+    // the wrong width.
+    let good: serde_json::Value = serde_json::from_str(&fs::read_to_string(&map).unwrap()).unwrap();
+    let mut long_mean = good.clone();
+    long_mean["whitening"]["pca"]["mean"].as_array_mut().unwrap().push(0.5.into());
+    fs::write(arg("long_mean.json"), long_mean.to_string()).unwrap();
+    expect_error(
+        &["transform", "--map", &arg("long_mean.json"), "--states", &s, "--out", &z],
+        "long_mean.json: state map: the whitening's mean has 5 entries but its components have 4 columns",
+    );
+    let mut wide_scaling = good;
+    wide_scaling["scaling"]["max"].as_array_mut().unwrap().push(1.0.into());
+    fs::write(arg("wide_scaling.json"), wide_scaling.to_string()).unwrap();
+    expect_error(
+        &["transform", "--map", &arg("wide_scaling.json"), "--states", &s, "--out", &z],
+        "wide_scaling.json: state map: the scaling has 1 minima and 2 maxima",
+    );
+}
+
+#[test]
+fn restarts_list_every_start() {
+    let (dir, _) = setup("restarts");
+    let (s, s2, a, map) = (dir.arg("s.csv"), dir.arg("s2.csv"), dir.arg("a.npy"), dir.arg("map.json"));
+    let args = ["fit", "--states", &s, "--next-states", &s2, "--actions", &a, "--dim", "2", "--max-evals", "10"];
+    let out = pp(&[&args[..], &["--restarts", "2", "--seed", "5", "--out", &map]].concat());
+    assert_eq!(out.code, Some(0), "{}", out.stderr);
+    assert!(out.stderr.contains("restarts: kept start") && out.stderr.contains("of 3"), "{}", out.stderr);
+    let json: serde_json::Value = serde_json::from_str(&fs::read_to_string(&map).unwrap()).unwrap();
+    assert_eq!(json["trace"]["starts"].as_array().unwrap().len(), 3);
 }

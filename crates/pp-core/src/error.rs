@@ -4,6 +4,7 @@ use thiserror::Error;
 
 /// Everything that can be wrong with a fit's or an objective's input.
 #[derive(Debug, Error, Clone, PartialEq)]
+#[non_exhaustive]
 pub enum CoreError {
     /// The data themselves are malformed (shapes, NaN, action ids, rank).
     #[error(transparent)]
@@ -12,7 +13,12 @@ pub enum CoreError {
     #[error(
         "action {action} has only {n} sample; every action that occurs needs at least 2 samples (collect more data or drop that action)"
     )]
-    PartitionTooSmall { action: usize, n: usize },
+    PartitionTooSmall {
+        /// The action id.
+        action: usize,
+        /// Its number of samples.
+        n: usize,
+    },
     /// The number of components `d` is zero or larger than the state width `D`.
     #[error("n_components d = {n_components} must be between 1 and the state width D = {n_features}")]
     InvalidComponents {
@@ -23,10 +29,22 @@ pub enum CoreError {
     },
     /// The projection matrix has the wrong shape.
     #[error("projection matrix is {found_rows} x {found_cols}, expected {rows} x {cols} (d x D)")]
-    MatrixShape { rows: usize, cols: usize, found_rows: usize, found_cols: usize },
+    MatrixShape {
+        /// The rows expected (`d`).
+        rows: usize,
+        /// The columns expected (`D`, or `k` after whitening).
+        cols: usize,
+        /// The rows found.
+        found_rows: usize,
+        /// The columns found.
+        found_cols: usize,
+    },
     /// The projection matrix is zero or not finite.
     #[error("projection matrix must be finite and non-zero (its Frobenius norm is {norm})")]
-    DegenerateMatrix { norm: f64 },
+    DegenerateMatrix {
+        /// Its Frobenius norm.
+        norm: f64,
+    },
     /// The truncation mass is outside (0, 1].
     #[error("mass must be in (0, 1] (1 is the exact objective), got {0}")]
     InvalidMass(f64),
@@ -36,9 +54,23 @@ pub enum CoreError {
     /// The evaluation budget is zero.
     #[error("the evaluation budget must be at least 1, got {0}")]
     InvalidBudget(usize),
+    /// A parameter is outside the values it can take.
+    #[error("{name} = {value} is invalid: it must be {expected}")]
+    InvalidParameter {
+        /// The parameter (the setter's name).
+        name: &'static str,
+        /// The value given.
+        value: String,
+        /// What it must be.
+        expected: &'static str,
+    },
     /// The serialised state map could not be read.
     #[error("state map: {0}")]
     Serde(String),
+    /// A serialised state map reads as JSON but its parts do not agree (a corrupted or
+    /// hand-edited file); the message says what disagrees.
+    #[error("state map: {0}; the file is corrupted, fit the map again")]
+    InvalidStateMap(String),
 }
 
 /// `Result` with [`CoreError`].

@@ -12,27 +12,28 @@
 //! let map = fit(&data, &FitParams::new(2).max_evals(30)).unwrap();
 //! let z = map.transform(data.states()).unwrap();
 //! assert_eq!((z.nrows(), z.ncols()), (n, 2));
-//! assert!(map.trace().final_value <= map.trace().initial_value);
+//! let trace = map.trace().expect("a fitted map has a trace");
+//! assert!(trace.final_value <= trace.initial_value);
 //! ```
 use crate::error::{CoreError, Result};
 use crate::minimize::{CgParams, Control, Length, Progress, StopReason, minimize_with_observer};
-use crate::objective::{DEFAULT_MASS, DEFAULT_TOLERANCE, Method, PpObjective};
+use crate::objective::{ObjectiveParams, PpObjective};
 use faer::{Mat, MatRef};
-use pp_linalg::{Transitions, UnitBox, Whitening, gram_schmidt_rows};
+use pp_linalg::{KeepComponents, Transitions, UnitBox, Whitening, gram_schmidt_rows};
 use rand::{RngExt, SeedableRng, rngs::Xoshiro256PlusPlus};
 use serde::{Deserialize, Serialize};
+use std::fmt;
 use std::time::Instant;
 
-/// Default tolerance of the direction stopping rule ([`FitParams::direction_tol`]).
-///
-/// Measured on the noisy-mixed pendulum (n about 4400, D = 8, d = 2): the smallest canonical
-/// correlation between the projection and the true `(theta, theta')` passes 0.999 after about
-/// 25 evaluations, while the direction of `A` keeps moving by 1e-2 to 1e-3 per line search for
-/// hundreds more as `A` grows. At 1e-2 fits stop after about 70 evaluations; at this
-/// tolerance after about 130 (0.25-0.3 s against 0.5-0.6 s on two cores), and the grown `A`
-/// is worth it downstream: LSPI on the pendulum reproduction balances 2841 steps on average
-/// against 2614 at 1e-2, and the robot task needs it too.
+/// Default tolerance of the direction stopping rule ([`FitParams::direction_tol`]); how it
+/// was chosen is measured in `docs/performance.md`.
 pub const DEFAULT_DIRECTION_TOL: f64 = 1e-3;
+
+/// Default evaluation budget of a fit ([`FitParams::max_evals`]), for the library and `pp fit`.
+pub const DEFAULT_MAX_EVALS: usize = 150;
+
+/// Default number of random restarts after the first start ([`FitParams::restarts`]).
+pub const DEFAULT_RESTARTS: usize = 0;
 
 /// The initial projection.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -49,32 +50,30 @@ pub enum Init {
     Given(Mat<f64>),
 }
 
-/// Parameters of [`fit`]. Build with [`FitParams::new`] and the consuming setters; they are
-/// validated when the fit starts, before any work.
+/// Parameters of [`fit`]. Build with [`FitParams::new`] and the consuming setters; the fit
+/// checks them ([`FitParams::check`]) before any work.
 #[derive(Debug, Clone)]
 pub struct FitParams {
     n_components: usize,
     init: Init,
-    mass: f64,
-    method: Method,
-    tolerance: f64,
+    objective: ObjectiveParams,
     max_evals: usize,
     direction_tol: Option<f64>,
     gram_schmidt: bool,
     whiten: bool,
+    whitening: KeepComponents,
     warm_start: Option<WarmStart>,
+    restarts: usize,
+    seed: u64,
 }
 
 /// Fit large data sets in two stages: first on a seeded random subsample, then on everything
-/// from there (see [`FitParams::warm_start`]).
+/// from there (see [`FitParams::warm_start`]). Build with [`Default`] and the setters.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct WarmStart {
-    /// Size of the subsample (default 5000).
-    pub samples: usize,
-    /// Evaluations on all the data after the subsample's fit (default 5).
-    pub refine_evals: usize,
-    /// Seed of the subsample (default 0).
-    pub seed: u64,
+    samples: usize,
+    refine_evals: usize,
+    seed: u64,
 }
 
 impl Default for WarmStart {
@@ -83,117 +82,263 @@ impl Default for WarmStart {
     }
 }
 
+impl WarmStart {
+    /// Size of the subsample, at least 2 (default 5000). Data sets of at most twice this size
+    /// are fitted on all their samples from the start.
+    #[must_use]
+    pub fn samples(mut self, samples: usize) -> Self {
+        self.samples = samples;
+        self
+    }
+    /// Evaluations on all the data after the subsample's fit (default 5; 0 keeps the
+    /// subsample's `A`, scaled).
+    #[must_use]
+    pub fn refine_evals(mut self, refine_evals: usize) -> Self {
+        self.refine_evals = refine_evals;
+        self
+    }
+    /// Seed of the subsample (default 0).
+    #[must_use]
+    pub fn seed(mut self, seed: u64) -> Self {
+        self.seed = seed;
+        self
+    }
+    /// Checks the settings.
+    ///
+    /// Errors: [`CoreError::InvalidParameter`] for a subsample of fewer than 2 samples.
+    pub fn check(&self) -> Result<()> {
+        if self.samples < 2 {
+            return Err(CoreError::InvalidParameter {
+                name: "warm_start.samples",
+                value: self.samples.to_string(),
+                expected: "at least 2",
+            });
+        }
+        Ok(())
+    }
+}
+
 impl FitParams {
-    /// Defaults: `[I 0]` start, `mass` 0.999, automatic kernel choice, at most 150
-    /// evaluations, the direction stopping rule at [`DEFAULT_DIRECTION_TOL`], whitening on, no
-    /// orthonormalisation.
+    /// A fit to `n_components` dimensions (`d`) with every other setting at its default
+    /// (stated on each setter).
     pub fn new(n_components: usize) -> Self {
         Self {
             n_components,
             init: Init::Identity,
-            mass: DEFAULT_MASS,
-            method: Method::Auto,
-            tolerance: DEFAULT_TOLERANCE,
-            max_evals: 150,
+            objective: ObjectiveParams::default(),
+            max_evals: DEFAULT_MAX_EVALS,
             direction_tol: Some(DEFAULT_DIRECTION_TOL),
             gram_schmidt: false,
             whiten: true,
+            whitening: KeepComponents::All,
             warm_start: Some(WarmStart::default()),
+            restarts: DEFAULT_RESTARTS,
+            seed: 0,
         }
     }
-    /// Two-stage fitting for large data (on by default): with more than `2 * samples`
-    /// transitions, minimise first on a seeded subsample of `samples` (where every evaluation
-    /// is cheap and the direction of `A` settles), then scale `A` by `(n / samples)^(1/d)` (so
-    /// each point keeps about as many effective neighbours as in the subsample) and refine on
-    /// all the data for at most `refine_evals` evaluations (by then the direction has long
-    /// settled; on a million pendulum transitions the refinement takes the smaller canonical
-    /// correlation with the true state from 0.99988 to 0.9999, and each of its evaluations
-    /// costs about 5 s, because one sample in nine is the trials' common start state and
-    /// those points are all one another's neighbours). `None` always fits on all the data from
-    /// the start.
+    /// Two-stage fitting for large data (default: `Some(WarmStart::default())`): with more
+    /// than `2 * samples` transitions, minimise first on a seeded subsample of `samples`
+    /// (where every evaluation is cheap and the direction of `A` settles), then scale `A` by
+    /// `(n / samples)^(1/d)` (so each point keeps about as many effective neighbours as in
+    /// the subsample) and refine on all the data for at most `refine_evals` evaluations (by
+    /// then the direction has long settled; docs/performance.md measures both stages). `None`
+    /// always fits on all the data from the start.
     #[must_use]
     pub fn warm_start(mut self, warm_start: Option<WarmStart>) -> Self {
         self.warm_start = warm_start;
         self
     }
-    fn total_budget(&self) -> usize {
+    /// The evaluation budget of one start (both stages of a warm start).
+    fn start_budget(&self) -> usize {
         self.max_evals + self.warm_start.map_or(0, |w| w.refine_evals)
     }
-    /// The initial `A`.
+    /// The initial `A` (default [`Init::Identity`], `[I 0]`).
     #[must_use]
     pub fn init(mut self, init: Init) -> Self {
         self.init = init;
         self
     }
-    /// The truncation mass in (0, 1]; 1 is the exact objective.
+    /// The objective's settings: truncation mass, kernel choice, fast-kernel tolerance
+    /// (default [`ObjectiveParams::default`]).
     #[must_use]
-    pub fn mass(mut self, mass: f64) -> Self {
-        self.mass = mass;
+    pub fn objective(mut self, objective: ObjectiveParams) -> Self {
+        self.objective = objective;
         self
     }
-    /// How the neighbour sums are evaluated.
+    /// The budget of objective evaluations of each start, at least 1 (default
+    /// [`DEFAULT_MAX_EVALS`]).
     #[must_use]
-    pub fn method(mut self, method: Method) -> Self {
-        self.method = method;
-        self
-    }
-    /// The fast kernel's tolerance in (0, 0.1] (default [`DEFAULT_TOLERANCE`]; see
-    /// [`PpObjective::with_tolerance`]).
-    #[must_use]
-    pub fn tolerance(mut self, tolerance: f64) -> Self {
-        self.tolerance = tolerance;
-        self
-    }
-    /// The budget of objective evaluations.
-    #[must_use]
-    pub fn max_evals(mut self, n: usize) -> Self {
-        self.max_evals = n;
+    pub fn max_evals(mut self, max_evals: usize) -> Self {
+        self.max_evals = max_evals;
         self
     }
     /// Stop once the direction `A / ||A||_F` moves by less than `tol` (Frobenius) over three
-    /// line searches in a row; `None` runs to the budget or to convergence of the value. The
-    /// objective keeps falling as `A` grows (sharper neighbourhoods) long after the direction,
-    /// which is all the state map uses after scaling, has settled (DESIGN §1.4).
+    /// line searches in a row (default `Some(`[`DEFAULT_DIRECTION_TOL`]`)`); `None` runs to the
+    /// budget or to convergence of the value. The objective keeps falling as `A` grows
+    /// (sharper neighbourhoods) long after the direction, which is all the state map uses
+    /// after scaling, has settled (docs/algorithm.md).
     #[must_use]
-    pub fn direction_tol(mut self, tol: Option<f64>) -> Self {
-        self.direction_tol = tol;
+    pub fn direction_tol(mut self, direction_tol: Option<f64>) -> Self {
+        self.direction_tol = direction_tol;
         self
     }
-    /// Orthonormalise the rows of `A` after the fit (Gram-Schmidt; the paper's robot task).
+    /// Orthonormalise the rows of `A` after the fit (Gram-Schmidt; the paper's robot task;
+    /// default `false`).
     #[must_use]
-    pub fn gram_schmidt(mut self, yes: bool) -> Self {
-        self.gram_schmidt = yes;
+    pub fn gram_schmidt(mut self, gram_schmidt: bool) -> Self {
+        self.gram_schmidt = gram_schmidt;
         self
     }
-    /// PCA-whiten the states first (on by default; the paper always does).
+    /// PCA-whiten the states first (default `true`; the paper always does).
     #[must_use]
-    pub fn whiten(mut self, yes: bool) -> Self {
-        self.whiten = yes;
+    pub fn whiten(mut self, whiten: bool) -> Self {
+        self.whiten = whiten;
+        self
+    }
+    /// Which principal directions the whitening keeps (default [`KeepComponents::All`], every
+    /// non-null one); `KeepComponents::Count(25)` is the paper's PCA to 25 dimensions on the
+    /// robot's images. Ignored without whitening.
+    #[must_use]
+    pub fn whitening(mut self, whitening: KeepComponents) -> Self {
+        self.whitening = whitening;
+        self
+    }
+    /// After the start [`init`](Self::init) asks for, fit again from `restarts` random starts
+    /// with orthonormal rows (seeded by [`seed`](Self::seed)) and keep the fit with the lowest
+    /// final objective; the trace lists every start's outcome ([`FitTrace::starts`]). Default
+    /// [`DEFAULT_RESTARTS`]; each restart costs about as much as the first fit.
+    #[must_use]
+    pub fn restarts(mut self, restarts: usize) -> Self {
+        self.restarts = restarts;
+        self
+    }
+    /// Seed of the random restarts (default 0).
+    #[must_use]
+    pub fn seed(mut self, seed: u64) -> Self {
+        self.seed = seed;
         self
     }
     /// The output dimension `d`.
     pub fn n_components(&self) -> usize {
         self.n_components
     }
-    fn check(&self, width: usize) -> Result<()> {
-        if self.n_components == 0 || self.n_components > width {
-            return Err(CoreError::InvalidComponents { n_components: self.n_components, n_features: width });
+    /// Checks every setting that does not depend on the data (the fit also checks `d`
+    /// against the state width).
+    ///
+    /// Errors: `d = 0`, invalid objective settings
+    /// ([`ObjectiveParams::check`]), a zero budget ([`CoreError::InvalidBudget`]), a direction
+    /// tolerance that is not finite and positive, or an invalid warm start
+    /// ([`CoreError::InvalidParameter`]).
+    pub fn check(&self) -> Result<()> {
+        if self.n_components == 0 {
+            return Err(CoreError::InvalidParameter {
+                name: "n_components",
+                value: "0".into(),
+                expected: "at least 1",
+            });
         }
-        if !(self.mass > 0.0 && self.mass <= 1.0) {
-            return Err(CoreError::InvalidMass(self.mass));
-        }
-        if !(self.tolerance > 0.0 && self.tolerance <= 0.1) {
-            return Err(CoreError::InvalidTolerance(self.tolerance));
-        }
+        self.objective.check()?;
         if self.max_evals == 0 {
             return Err(CoreError::InvalidBudget(0));
+        }
+        if let Some(tol) = self.direction_tol
+            && !(tol.is_finite() && tol > 0.0)
+        {
+            return Err(CoreError::InvalidParameter {
+                name: "direction_tol",
+                value: tol.to_string(),
+                expected: "finite and positive (None turns the rule off)",
+            });
+        }
+        if let Some(w) = &self.warm_start {
+            w.check()?;
+        }
+        Ok(())
+    }
+    fn check_width(&self, width: usize) -> Result<()> {
+        if self.n_components == 0 || self.n_components > width {
+            return Err(CoreError::InvalidComponents { n_components: self.n_components, n_features: width });
         }
         Ok(())
     }
 }
 
-/// What the fit did.
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+/// Why a fit (or one stage of it) stopped.
+///
+/// ```
+/// use pp_core::FitStop;
+/// assert_eq!(FitStop::Budget.to_string(), "the budget is used up");
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum FitStop {
+    /// The evaluation budget is used up.
+    Budget,
+    /// The minimiser converged (the value or the gradient fell below its tolerance).
+    Converged,
+    /// Two line searches in a row failed: no further progress is possible.
+    LineSearchFailed,
+    /// The direction of `A` moved by less than `tol` over three line searches in a row
+    /// ([`FitParams::direction_tol`]).
+    DirectionSettled {
+        /// The tolerance.
+        tol: f64,
+    },
+}
+
+impl fmt::Display for FitStop {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Budget => f.write_str(&StopReason::Budget.to_string()),
+            Self::Converged => f.write_str(&StopReason::Converged.to_string()),
+            Self::LineSearchFailed => f.write_str(&StopReason::LineSearchFailed.to_string()),
+            Self::DirectionSettled { tol } => {
+                write!(f, "the direction of A settled (moved < {tol:e} over 3 line searches)")
+            }
+        }
+    }
+}
+
+/// Where one start of a fit began ([`FitStartSummary::init`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum FitStart {
+    /// `[I 0]` ([`Init::Identity`]).
+    Identity,
+    /// [`Init::Random`] with this seed.
+    Random {
+        /// The seed.
+        seed: u64,
+    },
+    /// A given matrix ([`Init::Given`]).
+    Given,
+    /// Restart number `restart` (from 1): random orthonormal rows ([`FitParams::restarts`]).
+    Orthonormal {
+        /// Which restart.
+        restart: usize,
+    },
+}
+
+/// The outcome of one start of a fit.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FitStartSummary {
+    /// Where it began.
+    pub init: FitStart,
+    /// Objective evaluations it used (both stages of a warm start).
+    pub evaluations: usize,
+    /// `f` where it ended, on all the data.
+    pub final_value: f64,
+    /// Why its last stage stopped.
+    pub stop: FitStop,
+    /// Wall-clock seconds of its minimisation.
+    pub seconds: f64,
+}
+
+/// What the fit did. With restarts, every field but [`starts`](Self::starts) describes the
+/// start that was kept ([`best_start`](Self::best_start)).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct FitTrace {
     /// The objective after each line search, starting with the initial value.
     pub values: Vec<f64>,
@@ -203,10 +348,10 @@ pub struct FitTrace {
     pub initial_value: f64,
     /// `f` at the returned `A` on all the data (before any orthonormalisation).
     pub final_value: f64,
-    /// Wall-clock seconds of the minimisation.
+    /// Wall-clock seconds of the minimisation (every start together).
     pub seconds: f64,
-    /// Why the minimiser stopped, in words.
-    pub stop: String,
+    /// Why the minimiser stopped.
+    pub stop: FitStop,
     /// Null directions dropped by whitening.
     pub whitening_dropped: usize,
     /// Partitions evaluated with the truncated kernel at the last evaluation (the automatic
@@ -222,6 +367,13 @@ pub struct FitTrace {
     pub pairs: usize,
     /// The subsample stage, when the fit used one.
     pub warm_start: Option<WarmStartTrace>,
+    /// Every start in order: the first from [`FitParams::init`], then the restarts.
+    #[serde(default)]
+    pub starts: Vec<FitStartSummary>,
+    /// Index into [`starts`](Self::starts) of the start that was kept (the lowest final
+    /// objective; the earliest of equals).
+    #[serde(default)]
+    pub best_start: usize,
 }
 
 /// What the warm-start stage did.
@@ -234,46 +386,191 @@ pub struct WarmStartTrace {
     /// The objective on the subsample at its end.
     pub final_value: f64,
     /// Why the subsample's minimisation stopped (the fit's own `stop` is the refinement's).
-    #[serde(default)]
-    pub stop: String,
+    pub stop: FitStop,
 }
 
 /// Progress reported to [`fit_with_progress`]'s callback after each line search.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FitProgress {
-    /// Evaluations so far.
+    /// Evaluations so far (every start together).
     pub evaluations: usize,
-    /// The evaluation budget.
+    /// The evaluation budget (every start together).
     pub max_evals: usize,
     /// Current objective value.
     pub value: f64,
 }
 
 /// A fitted map from raw observations to the learned state space: whitening, `A`, unit box.
+///
+/// Built by [`fit`], by [`StateMap::principal_components`] (the PCA baseline) or by
+/// [`StateMap::from_projection`] (any given `A`); read back by [`StateMap::from_json`], which
+/// checks that the parts agree.
 #[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(try_from = "StateMapParts")]
 pub struct StateMap {
     whitening: Option<Whitening>,
     #[serde(with = "pp_linalg::serde_mat")]
     projection: Mat<f64>,
     scaling: UnitBox,
-    trace: FitTrace,
+    trace: Option<FitTrace>,
+}
+
+/// A [`StateMap`] as read, before its parts are checked against one another.
+#[derive(Deserialize)]
+struct StateMapParts {
+    whitening: Option<Whitening>,
+    #[serde(with = "pp_linalg::serde_mat")]
+    projection: Mat<f64>,
+    scaling: UnitBox,
+    #[serde(default)]
+    trace: Option<FitTrace>,
+}
+
+impl TryFrom<StateMapParts> for StateMap {
+    type Error = CoreError;
+    fn try_from(p: StateMapParts) -> Result<Self> {
+        let map = Self { whitening: p.whitening, projection: p.projection, scaling: p.scaling, trace: p.trace };
+        map.validate()?;
+        Ok(map)
+    }
+}
+
+fn all_finite(values: &[f64]) -> bool {
+    values.iter().all(|v| v.is_finite())
 }
 
 impl StateMap {
-    /// Assembles a map from its parts (for baselines such as "the first two principal
-    /// components": `Init::Identity` with no minimisation). `projection` is `d x k` where `k`
-    /// is the whitening's output width (or the raw width without whitening); the unit-box
-    /// scaling is fitted on the projected `training_states`.
-    pub fn from_parts(
+    /// A map with a given projection `a` (`d x k`, `k` the whitening's output width, or the
+    /// raw width without whitening) and no fit: the unit-box scaling is fitted on the
+    /// projected `training_states` (`n x D`, raw). For baselines such as a random or a
+    /// linear-model projection; [`principal_components`](Self::principal_components) is the
+    /// PCA one.
+    ///
+    /// Errors: `training_states` of the wrong width or empty, an `a` of the wrong width, with
+    /// no rows or more rows than columns, or one that is zero or not finite.
+    pub fn from_projection(
+        whitening: Option<Whitening>,
+        a: Mat<f64>,
+        training_states: MatRef<'_, f64>,
+    ) -> Result<Self> {
+        let k = whitening.as_ref().map_or(training_states.ncols(), Whitening::n_components);
+        if a.ncols() != k || a.nrows() == 0 || a.nrows() > k {
+            return Err(CoreError::MatrixShape {
+                rows: a.nrows().clamp(1, k.max(1)),
+                cols: k,
+                found_rows: a.nrows(),
+                found_cols: a.ncols(),
+            });
+        }
+        let values = pp_linalg::to_row_major(a.as_ref());
+        let norm = values.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if !(norm.is_finite() && norm > 0.0) {
+            return Err(CoreError::DegenerateMatrix { norm });
+        }
+        Self::assemble(whitening, a, training_states, None)
+    }
+
+    /// The first `n_components` principal components, whitened and scaled to the unit box:
+    /// the baseline predictive projections is compared against (the fit's starting point
+    /// `[I 0]`, with no minimisation). The whitening keeps exactly `n_components` directions.
+    ///
+    /// ```
+    /// use pp_core::StateMap;
+    /// use pp_linalg::{Mat, Transitions};
+    /// let s = Mat::from_fn(30, 3, |i, j| ((i * (j + 3) * 17) % 11) as f64);
+    /// let s2 = Mat::from_fn(30, 3, |i, j| s[((i + 1) % 30, j)]);
+    /// let data = Transitions::new(s, vec![0; 30], vec![0.0; 30], s2, vec![false; 30], 1).unwrap();
+    /// let pca = StateMap::principal_components(&data, 2).unwrap();
+    /// assert_eq!((pca.n_features(), pca.n_components()), (3, 2));
+    /// assert!(pca.trace().is_none());
+    /// ```
+    ///
+    /// Errors: `n_components` zero or above the state width, or data that do not span
+    /// `n_components` directions (or cannot be whitened at all).
+    pub fn principal_components(data: &Transitions, n_components: usize) -> Result<Self> {
+        if n_components == 0 || n_components > data.n_features() {
+            return Err(CoreError::InvalidComponents { n_components, n_features: data.n_features() });
+        }
+        let whitening = Whitening::fit(data.states(), KeepComponents::Count(n_components))?;
+        let identity = Mat::from_fn(n_components, n_components, |i, j| if i == j { 1.0 } else { 0.0 });
+        Self::assemble(Some(whitening), identity, data.states(), None)
+    }
+
+    /// Fits the unit box on the projected training states; the parts are known to agree.
+    fn assemble(
         whitening: Option<Whitening>,
         projection: Mat<f64>,
         training_states: MatRef<'_, f64>,
-        trace: FitTrace,
+        trace: Option<FitTrace>,
     ) -> Result<Self> {
         let mut map = Self { whitening, projection, scaling: UnitBox::identity(0), trace };
         let z = map.project(training_states)?;
         map.scaling = UnitBox::fit(z.as_ref())?;
         Ok(map)
+    }
+
+    /// Checks that the parts agree in shape and hold finite numbers (for maps read from a
+    /// file).
+    fn validate(&self) -> Result<()> {
+        let bad = |what: String| Err(CoreError::InvalidStateMap(what));
+        let (d, k) = (self.projection.nrows(), self.projection.ncols());
+        if d == 0 || k == 0 {
+            return bad(format!("the projection is {d} x {k}; it needs at least one row and one column"));
+        }
+        if d > k {
+            return bad(format!("the projection is {d} x {k}; it cannot have more rows than columns"));
+        }
+        if !all_finite(&pp_linalg::to_row_major(self.projection.as_ref())) {
+            return bad("the projection holds a value that is not finite".into());
+        }
+        if let Some(w) = &self.whitening {
+            let pca = w.pca();
+            let u = pca.components();
+            if pca.mean().len() != u.ncols() {
+                return bad(format!(
+                    "the whitening's mean has {} entries but its components have {} columns",
+                    pca.mean().len(),
+                    u.ncols()
+                ));
+            }
+            if pca.variances().len() != u.nrows() {
+                return bad(format!(
+                    "the whitening has {} variances but {} components",
+                    pca.variances().len(),
+                    u.nrows()
+                ));
+            }
+            if u.ncols() == 0 || u.nrows() == 0 {
+                return bad(format!("the whitening's components are {} x {}", u.nrows(), u.ncols()));
+            }
+            if !all_finite(pca.mean()) || !all_finite(&pp_linalg::to_row_major(u)) {
+                return bad("the whitening holds a value that is not finite".into());
+            }
+            if !pca.variances().iter().all(|v| v.is_finite() && *v > 0.0) {
+                return bad("the whitening's variances must be finite and positive".into());
+            }
+            if u.nrows() != k {
+                return bad(format!(
+                    "the whitening has {} components but the projection has {k} columns; they must agree",
+                    u.nrows()
+                ));
+            }
+        }
+        let (lo, hi) = self.scaling.bounds();
+        if lo.len() != d || hi.len() != d {
+            return bad(format!(
+                "the scaling has {} minima and {} maxima but the projection has {d} rows; they must agree",
+                lo.len(),
+                hi.len()
+            ));
+        }
+        if !all_finite(lo) || !all_finite(hi) {
+            return bad("the scaling holds a value that is not finite".into());
+        }
+        if let Some(j) = (0..d).find(|&j| lo[j] > hi[j]) {
+            return bad(format!("the scaling's range {j} is empty (minimum {} above maximum {})", lo[j], hi[j]));
+        }
+        Ok(())
     }
     /// Raw observation width.
     pub fn n_features(&self) -> usize {
@@ -287,7 +584,7 @@ impl StateMap {
     pub fn projection(&self) -> MatRef<'_, f64> {
         self.projection.as_ref()
     }
-    /// The whitening, if the fit used one.
+    /// The whitening, if the map uses one.
     pub fn whitening(&self) -> Option<&Whitening> {
         self.whitening.as_ref()
     }
@@ -295,9 +592,11 @@ impl StateMap {
     pub fn scaling(&self) -> &UnitBox {
         &self.scaling
     }
-    /// What the fit did.
-    pub fn trace(&self) -> &FitTrace {
-        &self.trace
+    /// What the fit did; `None` for a map that was not fitted
+    /// ([`principal_components`](Self::principal_components),
+    /// [`from_projection`](Self::from_projection)).
+    pub fn trace(&self) -> Option<&FitTrace> {
+        self.trace.as_ref()
     }
     /// Whitening and `A`, without the unit-box scaling.
     pub fn project(&self, x: MatRef<'_, f64>) -> Result<Mat<f64>> {
@@ -366,6 +665,14 @@ impl StateMap {
         }
         AffineMap { m, c, n_features: dim }
     }
+    /// The same transitions with states and next states mapped by
+    /// [`transform`](Self::transform) (actions, rewards and terminal flags unchanged): the
+    /// data LSPI learns from in the learned state space.
+    ///
+    /// Errors: transitions of another state width than the map's.
+    pub fn transform_transitions(&self, data: &Transitions) -> Result<Transitions> {
+        data.try_map_states(|m| self.transform(m))
+    }
     /// Maps one observation.
     pub fn transform_one(&self, x: &[f64]) -> Result<Vec<f64>> {
         let m = pp_linalg::from_row_major(1, x.len(), x);
@@ -376,9 +683,15 @@ impl StateMap {
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).expect("a state map always serialises")
     }
-    /// Reads a map written by [`to_json`](Self::to_json).
+    /// Reads a map written by [`to_json`](Self::to_json) and checks that its parts agree:
+    /// the whitening's output width is the projection's column count, the scaling's width
+    /// its row count, every number is finite and every scaling range non-empty.
+    ///
+    /// Errors: [`CoreError::Serde`] for text that is not a state map,
+    /// [`CoreError::InvalidStateMap`] (saying what disagrees) for one whose parts do not fit.
     pub fn from_json(s: &str) -> Result<Self> {
-        serde_json::from_str(s).map_err(|e| CoreError::Serde(e.to_string()))
+        let parts: StateMapParts = serde_json::from_str(s).map_err(|e| CoreError::Serde(e.to_string()))?;
+        Self::try_from(parts)
     }
 }
 
@@ -430,16 +743,7 @@ fn initial(params: &FitParams, k: usize) -> Result<Mat<f64>> {
     let d = params.n_components;
     Ok(match &params.init {
         Init::Identity => Mat::from_fn(d, k, |i, j| if i == j { 1.0 } else { 0.0 }),
-        Init::Random { seed } => {
-            let mut rng = Xoshiro256PlusPlus::seed_from_u64(*seed);
-            let mut a = Mat::zeros(d, k);
-            for i in 0..d {
-                for j in 0..k {
-                    a[(i, j)] = rng.random_range(-1.0..=1.0);
-                }
-            }
-            a
-        }
+        Init::Random { seed } => uniform_matrix(&mut Xoshiro256PlusPlus::seed_from_u64(*seed), d, k),
         Init::Given(a) => {
             if a.nrows() != d || a.ncols() != k {
                 return Err(CoreError::MatrixShape { rows: d, cols: k, found_rows: a.nrows(), found_cols: a.ncols() });
@@ -449,39 +753,57 @@ fn initial(params: &FitParams, k: usize) -> Result<Mat<f64>> {
     })
 }
 
+/// A `d x k` matrix of entries uniform in `[-1, 1]`, drawn row by row.
+fn uniform_matrix(rng: &mut Xoshiro256PlusPlus, d: usize, k: usize) -> Mat<f64> {
+    let mut a = Mat::zeros(d, k);
+    for i in 0..d {
+        for j in 0..k {
+            a[(i, j)] = rng.random_range(-1.0..=1.0);
+        }
+    }
+    a
+}
+
+/// A random `d x k` matrix with orthonormal rows (uniform entries, then Gram-Schmidt; drawn
+/// again in the measure-zero case of dependent rows).
+fn orthonormal_matrix(rng: &mut Xoshiro256PlusPlus, d: usize, k: usize) -> Mat<f64> {
+    loop {
+        if let Ok(q) = gram_schmidt_rows(uniform_matrix(rng, d, k).as_ref()) {
+            return q;
+        }
+    }
+}
+
 /// One minimisation on one batch.
 struct Stage {
     x: Vec<f64>,
     value: f64,
     values: Vec<f64>,
     evaluations: usize,
-    stop: String,
+    stop: FitStop,
     truncated_partitions: usize,
     fast_partitions: usize,
     pairs: usize,
 }
 
-/// Minimises from `x0` with the fit's rules; `offset` evaluations were used by earlier stages.
+/// Minimises from `x0` with the fit's rules; `offset` evaluations were used before, of
+/// `total` in all.
 fn run_stage(
     data: &Transitions,
     params: &FitParams,
     x0: &[f64],
     budget: usize,
-    offset: usize,
+    (offset, total): (usize, usize),
     progress: &mut dyn FnMut(&FitProgress),
 ) -> Result<Stage> {
-    let objective = PpObjective::new(data, params.mass)?.with_method(params.method).with_tolerance(params.tolerance)?;
+    let objective = PpObjective::new(data, &params.objective)?;
     let mut flat = objective.flat(params.n_components);
     let cg = CgParams::default().length(Length::Evaluations(budget));
     let mut previous: Option<Vec<f64>> = None;
     let mut calm = 0;
     let mut direction_stop = false;
     let result = minimize_with_observer(&mut flat, x0, &cg, |p: &Progress<'_>| {
-        progress(&FitProgress {
-            evaluations: offset + p.evaluations,
-            max_evals: params.total_budget(),
-            value: p.value,
-        });
+        progress(&FitProgress { evaluations: offset + p.evaluations, max_evals: total, value: p.value });
         let Some(tol) = params.direction_tol else { return Control::Continue };
         let norm = p.x.iter().map(|v| v * v).sum::<f64>().sqrt();
         let dir: Vec<f64> = p.x.iter().map(|v| v / norm).collect();
@@ -496,15 +818,20 @@ fn run_stage(
         } else {
             Control::Continue
         }
-    });
+    })?;
     if !result.value.is_finite() {
         // The objective rejects only a zero or non-finite A, which the start is not.
         return Err(CoreError::DegenerateMatrix { norm: x0.iter().map(|v| v * v).sum::<f64>().sqrt() });
     }
-    let stop = if direction_stop && result.stop == StopReason::Observer {
-        format!("the direction of A settled (moved < {:e} over 3 line searches)", params.direction_tol.unwrap_or(0.0))
-    } else {
-        result.stop.to_string()
+    let stop = match result.stop {
+        StopReason::Budget => FitStop::Budget,
+        StopReason::Converged => FitStop::Converged,
+        StopReason::LineSearchFailed => FitStop::LineSearchFailed,
+        // The fit's only observer is the direction rule.
+        StopReason::Observer => {
+            debug_assert!(direction_stop);
+            FitStop::DirectionSettled { tol: params.direction_tol.unwrap_or(0.0) }
+        }
     };
     Ok(Stage {
         truncated_partitions: flat.last().map_or(0, |e| e.truncated_partitions),
@@ -534,39 +861,43 @@ fn warm_start_sample(data: &Transitions, w: WarmStart) -> Option<Transitions> {
     let mut keep = idx[..w.samples].to_vec();
     keep.sort_unstable();
     let sub = data.select(&keep).ok()?;
-    let usable = PpObjective::new(&sub, 1.0).is_ok();
+    let usable = PpObjective::new(&sub, &ObjectiveParams::default().mass(1.0)).is_ok();
     usable.then_some(sub)
 }
 
-/// Fits a predictive projection to `data`, calling `progress` after each line search.
-///
-/// Steps (paper §2): whiten the states (fitted on `s`, applied to `s` and `s'`), start from
-/// the initial `A`, minimise with conjugate gradients, orthonormalise if asked, and fit the
-/// unit-box scaling on the projected states.
-pub fn fit_with_progress(
-    data: &Transitions,
-    params: &FitParams,
-    progress: &mut dyn FnMut(&FitProgress),
-) -> Result<StateMap> {
-    params.check(data.n_features())?;
-    let whitening = if params.whiten { Some(Whitening::fit(data.states(), None)?) } else { None };
-    let white = match &whitening {
-        Some(w) => data.map_states(|m| w.apply(m).expect("width checked by the whitening fit"))?,
-        None => data.clone(),
-    };
-    let k = white.n_features();
-    if params.n_components > k {
-        return Err(CoreError::InvalidComponents { n_components: params.n_components, n_features: k });
+/// One start of the fit (one or two stages) on the whitened data.
+struct StartRun {
+    /// The stages with the number of samples each ran on.
+    stages: Vec<(Stage, usize)>,
+    seconds: f64,
+}
+
+impl StartRun {
+    fn last(&self) -> &Stage {
+        &self.stages.last().expect("at least one stage runs").0
     }
-    let a0 = initial(params, k)?;
-    let x0 = pp_linalg::to_row_major(a0.as_ref());
+    fn evaluations(&self) -> usize {
+        self.stages.iter().map(|(s, _)| s.evaluations).sum()
+    }
+}
+
+/// Runs one start from `x0`: the warm start's subsample stage when it applies, then all the
+/// data. `used` evaluations were spent by earlier starts, of `total`.
+fn run_start(
+    white: &Transitions,
+    sub: Option<&Transitions>,
+    params: &FitParams,
+    x0: Vec<f64>,
+    (used, total): (usize, usize),
+    progress: &mut dyn FnMut(&FitProgress),
+) -> Result<StartRun> {
     let started = Instant::now();
     let mut stages = Vec::new();
     let mut x = x0;
-    let mut used = 0;
-    if let Some(sub) = params.warm_start.and_then(|w| warm_start_sample(&white, w)) {
-        let stage = run_stage(&sub, params, &x, params.max_evals, 0, progress)?;
-        used = stage.evaluations;
+    let mut offset = used;
+    if let Some(sub) = sub {
+        let stage = run_stage(sub, params, &x, params.max_evals, (offset, total), progress)?;
+        offset += stage.evaluations;
         // With n / m times more points, neighbourhoods of the same population are
         // (n / m)^(1/d) times smaller: scale A up so that the refinement starts where each
         // point has as many effective neighbours as it had in the subsample (the objective
@@ -577,22 +908,86 @@ pub fn fit_with_progress(
     }
     let budget = if stages.is_empty() { params.max_evals } else { params.warm_start.map_or(0, |w| w.refine_evals) };
     if budget > 0 {
-        let stage = run_stage(&white, params, &x, budget, used, progress)?;
+        let stage = run_stage(white, params, &x, budget, (offset, total), progress)?;
         stages.push((stage, white.len()));
     }
-    let seconds = started.elapsed().as_secs_f64();
-    let (last, _) = stages.last().expect("at least one stage runs");
+    Ok(StartRun { stages, seconds: started.elapsed().as_secs_f64() })
+}
+
+/// Fits a predictive projection to `data`, calling `progress` after each line search.
+///
+/// Steps (paper §2): whiten the states (fitted on `s`, applied to `s` and `s'`), start from
+/// the initial `A`, minimise with conjugate gradients (again from each random restart,
+/// keeping the lowest objective), orthonormalise if asked, and fit the unit-box scaling on
+/// the projected states.
+///
+/// Errors: invalid parameters ([`FitParams::check`]), `d` above the (whitened) state width,
+/// data that cannot be whitened, an initial matrix of the wrong shape, or an action with a
+/// single sample.
+pub fn fit_with_progress(
+    data: &Transitions,
+    params: &FitParams,
+    progress: &mut dyn FnMut(&FitProgress),
+) -> Result<StateMap> {
+    params.check_width(data.n_features())?;
+    params.check()?;
+    let whitening = if params.whiten { Some(Whitening::fit(data.states(), params.whitening)?) } else { None };
+    let white = match &whitening {
+        Some(w) => data.try_map_states(|m| w.apply(m))?,
+        None => data.clone(),
+    };
+    let k = white.n_features();
+    params.check_width(k)?;
+    let a0 = initial(params, k)?;
+    let sub = params.warm_start.and_then(|w| warm_start_sample(&white, w));
+    let total = params.start_budget() * (1 + params.restarts);
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(params.seed);
+    let mut runs: Vec<(FitStart, StartRun)> = Vec::with_capacity(1 + params.restarts);
+    let mut used = 0;
+    for start in 0..=params.restarts {
+        let (kind, a) = if start == 0 {
+            let kind = match &params.init {
+                Init::Identity => FitStart::Identity,
+                Init::Random { seed } => FitStart::Random { seed: *seed },
+                Init::Given(_) => FitStart::Given,
+            };
+            (kind, a0.clone())
+        } else {
+            (FitStart::Orthonormal { restart: start }, orthonormal_matrix(&mut rng, params.n_components, k))
+        };
+        let x0 = pp_linalg::to_row_major(a.as_ref());
+        let run = run_start(&white, sub.as_ref(), params, x0, (used, total), progress)?;
+        used += run.evaluations();
+        runs.push((kind, run));
+    }
+    let best = (0..runs.len())
+        .min_by(|&i, &j| runs[i].1.last().value.total_cmp(&runs[j].1.last().value).then(i.cmp(&j)))
+        .expect("at least one start runs");
+    let starts: Vec<FitStartSummary> = runs
+        .iter()
+        .map(|(kind, run)| FitStartSummary {
+            init: *kind,
+            evaluations: run.evaluations(),
+            final_value: run.last().value,
+            stop: run.last().stop,
+            seconds: run.seconds,
+        })
+        .collect();
+    let seconds = runs.iter().map(|(_, r)| r.seconds).sum();
+    let run = &runs[best].1;
+    let stages = &run.stages;
+    let last = run.last();
     let mut a = pp_linalg::from_row_major(params.n_components, k, &last.x);
     if params.gram_schmidt {
         a = gram_schmidt_rows(a.as_ref())?;
     }
     let trace = FitTrace {
         values: stages.iter().flat_map(|(s, _)| s.values.iter().copied()).collect(),
-        evaluations: stages.iter().map(|(s, _)| s.evaluations).sum(),
+        evaluations: run.evaluations(),
         initial_value: stages[0].0.values[0],
         final_value: last.value,
         seconds,
-        stop: last.stop.clone(),
+        stop: last.stop,
         whitening_dropped: whitening.as_ref().map_or(0, |w| w.pca().dropped()),
         truncated_partitions: last.truncated_partitions,
         fast_partitions: last.fast_partitions,
@@ -601,10 +996,12 @@ pub fn fit_with_progress(
             samples: stages[0].1,
             evaluations: stages[0].0.evaluations,
             final_value: stages[0].0.value,
-            stop: stages[0].0.stop.clone(),
+            stop: stages[0].0.stop,
         }),
+        starts,
+        best_start: best,
     };
-    StateMap::from_parts(whitening, a, data.states(), trace)
+    StateMap::assemble(whitening, a, data.states(), Some(trace))
 }
 
 #[cfg(test)]
@@ -645,7 +1042,7 @@ mod tests {
     fn fit_lowers_the_objective_and_maps_to_the_unit_box() {
         let data = rotation_data(200, 3);
         let map = fit(&data, &FitParams::new(2).max_evals(60)).unwrap();
-        let t = map.trace();
+        let t = map.trace().unwrap();
         assert!(t.final_value < t.initial_value, "{t:?}");
         assert!(t.evaluations <= 61);
         let z = map.transform(data.states()).unwrap();
@@ -679,7 +1076,17 @@ mod tests {
             fit(&data, &FitParams::new(4)),
             Err(CoreError::InvalidComponents { n_components: 4, n_features: 3 })
         ));
-        assert!(matches!(fit(&data, &FitParams::new(2).mass(0.0)), Err(CoreError::InvalidMass(_))));
+        let no_mass = FitParams::new(2).objective(ObjectiveParams::default().mass(0.0));
+        assert!(matches!(fit(&data, &no_mass), Err(CoreError::InvalidMass(_))));
+        assert!(matches!(no_mass.check(), Err(CoreError::InvalidMass(_))));
+        assert!(matches!(
+            fit(&data, &FitParams::new(2).direction_tol(Some(f64::NAN))),
+            Err(CoreError::InvalidParameter { name: "direction_tol", .. })
+        ));
+        assert!(matches!(
+            fit(&data, &FitParams::new(2).warm_start(Some(WarmStart::default().samples(1)))),
+            Err(CoreError::InvalidParameter { name: "warm_start.samples", .. })
+        ));
         assert!(matches!(fit(&data, &FitParams::new(2).max_evals(0)), Err(CoreError::InvalidBudget(0))));
         let bad = Init::Given(Mat::zeros(2, 2));
         assert!(matches!(fit(&data, &FitParams::new(2).init(bad)), Err(CoreError::MatrixShape { .. })));
@@ -708,21 +1115,21 @@ mod tests {
     #[test]
     fn warm_start_fits_a_subsample_then_refines() {
         let data = rotation_data(400, 2);
-        let w = WarmStart { samples: 100, refine_evals: 5, seed: 3 };
+        let w = WarmStart::default().samples(100).refine_evals(5).seed(3);
         let map = fit(&data, &FitParams::new(2).max_evals(40).warm_start(Some(w))).unwrap();
-        let t = map.trace();
+        let t = map.trace().unwrap();
         let ws = t.warm_start.as_ref().expect("400 > 2 * 100 samples");
         assert_eq!(ws.samples, 100);
         assert!(ws.evaluations <= 40 && t.evaluations <= ws.evaluations + 5, "{t:?}");
-        assert!(!ws.stop.is_empty() && !t.stop.is_empty(), "{t:?}");
+        assert!(matches!(t.stop, FitStop::Budget | FitStop::Converged | FitStop::DirectionSettled { .. }), "{t:?}");
+        assert_ne!(ws.stop, FitStop::LineSearchFailed, "{t:?}");
         // The refinement ran on all 400 samples: at most 400 * 399 ordered pairs.
         assert!(t.pairs > 0 && t.pairs <= 400 * 399, "{t:?}");
         // Without a warm start (or with too little data for one) the trace says so.
         let plain = fit(&data, &FitParams::new(2).max_evals(10).warm_start(None)).unwrap();
-        assert!(plain.trace().warm_start.is_none());
-        let small =
-            fit(&data, &FitParams::new(2).max_evals(10).warm_start(Some(WarmStart { samples: 300, ..w }))).unwrap();
-        assert!(small.trace().warm_start.is_none());
+        assert!(plain.trace().unwrap().warm_start.is_none());
+        let small = fit(&data, &FitParams::new(2).max_evals(10).warm_start(Some(w.samples(300)))).unwrap();
+        assert!(small.trace().unwrap().warm_start.is_none());
     }
 
     #[test]
@@ -731,5 +1138,160 @@ mod tests {
         let p = FitParams::new(2).init(Init::Random { seed: 4 }).max_evals(5);
         let (a, b) = (fit(&data, &p).unwrap(), fit(&data, &p).unwrap());
         assert_eq!(a.projection(), b.projection());
+    }
+
+    #[test]
+    fn restarts_keep_the_lowest_objective_and_list_every_start() {
+        let data = rotation_data(150, 3);
+        let single = fit(&data, &FitParams::new(2).max_evals(20)).unwrap();
+        let params = FitParams::new(2).max_evals(20).restarts(3).seed(11);
+        let map = fit(&data, &params).unwrap();
+        let t = map.trace().unwrap();
+        assert_eq!(t.starts.len(), 4);
+        assert_eq!(t.starts[0].init, FitStart::Identity);
+        assert_eq!(t.starts[0].final_value, single.trace().unwrap().final_value);
+        for (r, s) in t.starts.iter().enumerate().skip(1) {
+            assert_eq!(s.init, FitStart::Orthonormal { restart: r });
+            assert!(s.evaluations >= 1 && s.evaluations <= 20, "{s:?}");
+        }
+        let lowest = t.starts.iter().map(|s| s.final_value).fold(f64::INFINITY, f64::min);
+        assert_eq!(t.final_value, lowest);
+        assert_eq!(t.starts[t.best_start].final_value, lowest);
+        assert_eq!(t.evaluations, t.starts[t.best_start].evaluations);
+        // Seeded: the same restarts again, other ones with another seed.
+        let again = fit(&data, &params).unwrap();
+        let values = |m: &StateMap| m.trace().unwrap().starts.iter().map(|s| s.final_value).collect::<Vec<_>>();
+        assert_eq!(values(&again), values(&map));
+        assert_eq!(again.projection(), map.projection());
+        let other = fit(&data, &params.clone().seed(12)).unwrap();
+        assert_ne!(values(&other)[1..], values(&map)[1..]);
+    }
+
+    #[test]
+    fn random_restart_starts_have_orthonormal_rows() {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(5);
+        let q = orthonormal_matrix(&mut rng, 3, 7);
+        let g = &q * q.transpose();
+        for i in 0..3 {
+            for j in 0..3 {
+                assert!((g[(i, j)] - if i == j { 1.0 } else { 0.0 }).abs() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn fit_stop_reads_as_before_and_round_trips() {
+        assert_eq!(FitStop::Budget.to_string(), "the budget is used up");
+        assert_eq!(FitStop::Converged.to_string(), "converged");
+        assert_eq!(FitStop::LineSearchFailed.to_string(), "the line search failed twice in a row");
+        let settled = FitStop::DirectionSettled { tol: 1e-3 };
+        assert_eq!(settled.to_string(), "the direction of A settled (moved < 1e-3 over 3 line searches)");
+        let json = serde_json::to_string(&settled).unwrap();
+        assert_eq!(serde_json::from_str::<FitStop>(&json).unwrap(), settled);
+    }
+
+    #[test]
+    fn principal_components_is_the_unfitted_start() {
+        let data = rotation_data(120, 3);
+        let pca = StateMap::principal_components(&data, 2).unwrap();
+        assert!(pca.trace().is_none());
+        assert_eq!((pca.n_features(), pca.n_components()), (5, 2));
+        // The same as [I 0] on the full whitening, to rounding.
+        let w = Whitening::fit(data.states(), KeepComponents::All).unwrap();
+        let k = w.n_components();
+        let a = Mat::from_fn(2, k, |i, j| if i == j { 1.0 } else { 0.0 });
+        let full = StateMap::from_projection(Some(w), a, data.states()).unwrap();
+        assert!(full.trace().is_none());
+        let (z, y) = (pca.transform(data.states()).unwrap(), full.transform(data.states()).unwrap());
+        assert!((0..z.nrows()).all(|i| (0..2).all(|j| (z[(i, j)] - y[(i, j)]).abs() < 1e-12)));
+        assert!(matches!(
+            StateMap::principal_components(&data, 6),
+            Err(CoreError::InvalidComponents { n_components: 6, n_features: 5 })
+        ));
+        assert!(StateMap::principal_components(&data, 0).is_err());
+    }
+
+    #[test]
+    fn from_projection_checks_its_parts() {
+        let data = rotation_data(60, 2);
+        let raw = StateMap::from_projection(None, Mat::from_fn(1, 4, |_, j| j as f64), data.states()).unwrap();
+        assert_eq!((raw.n_features(), raw.n_components()), (4, 1));
+        let z = raw.transform(data.states()).unwrap();
+        assert!((0..z.nrows()).all(|i| (0.0..=1.0).contains(&z[(i, 0)])));
+        let shape = StateMap::from_projection(None, Mat::zeros(2, 3), data.states());
+        assert!(matches!(shape, Err(CoreError::MatrixShape { cols: 4, found_cols: 3, .. })));
+        let zero = StateMap::from_projection(None, Mat::zeros(2, 4), data.states());
+        assert!(matches!(zero, Err(CoreError::DegenerateMatrix { .. })));
+        let nan = StateMap::from_projection(None, Mat::from_fn(2, 4, |_, _| f64::NAN), data.states());
+        assert!(matches!(nan, Err(CoreError::DegenerateMatrix { .. })));
+        let w = Whitening::fit(data.states(), KeepComponents::Count(3)).unwrap();
+        let wide = StateMap::from_projection(Some(w), Mat::from_fn(2, 4, |i, j| (i + j) as f64), data.states());
+        assert!(matches!(wide, Err(CoreError::MatrixShape { cols: 3, found_cols: 4, .. })));
+    }
+
+    #[test]
+    fn transform_transitions_maps_both_state_matrices() {
+        let data = rotation_data(80, 2);
+        let map = fit(&data, &FitParams::new(2).max_evals(5)).unwrap();
+        let mapped = map.transform_transitions(&data).unwrap();
+        assert_eq!(mapped.states(), map.transform(data.states()).unwrap());
+        assert_eq!(mapped.next_states(), map.transform(data.next_states()).unwrap());
+        assert_eq!((mapped.actions(), mapped.rewards()), (data.actions(), data.rewards()));
+        let narrow = rotation_data(80, 1);
+        assert!(map.transform_transitions(&narrow).is_err());
+    }
+
+    #[test]
+    fn a_fitted_whitening_keeps_the_components_asked_for() {
+        let data = rotation_data(200, 3);
+        let map = fit(&data, &FitParams::new(2).whitening(KeepComponents::Count(3)).max_evals(10)).unwrap();
+        assert_eq!(map.whitening().unwrap().n_components(), 3);
+        assert_eq!(map.projection().ncols(), 3);
+        assert!(fit(&data, &FitParams::new(4).whitening(KeepComponents::Count(3))).is_err());
+    }
+
+    /// `f` applied to the parsed JSON of `map`, written back.
+    fn corrupt(map: &StateMap, f: impl FnOnce(&mut serde_json::Value)) -> String {
+        let mut v: serde_json::Value = serde_json::from_str(&map.to_json()).unwrap();
+        f(&mut v);
+        v.to_string()
+    }
+
+    #[test]
+    fn loading_checks_that_the_parts_agree() {
+        let data = rotation_data(80, 2);
+        let map = fit(&data, &FitParams::new(2).max_evals(5)).unwrap();
+        assert!(StateMap::from_json(&map.to_json()).is_ok());
+        let pca = StateMap::principal_components(&data, 2).unwrap();
+        assert!(StateMap::from_json(&pca.to_json()).unwrap().trace().is_none());
+        let cases: Vec<(&str, String)> = vec![
+            ("mean", corrupt(&map, |v| v["whitening"]["pca"]["mean"].as_array_mut().unwrap().push(1.0.into()))),
+            (
+                "variances",
+                corrupt(&map, |v| v["whitening"]["pca"]["variances"].as_array_mut().unwrap().pop().map(drop).unwrap()),
+            ),
+            (
+                "projection",
+                corrupt(&map, |v| {
+                    v["projection"]
+                        .as_array_mut()
+                        .unwrap()
+                        .iter_mut()
+                        .for_each(|r| r.as_array_mut().unwrap().push(1.0.into()))
+                }),
+            ),
+            ("rows", corrupt(&map, |v| v["projection"].as_array_mut().unwrap().pop().map(drop).unwrap())),
+            ("scaling", corrupt(&map, |v| v["scaling"]["min"].as_array_mut().unwrap().push(0.0.into()))),
+            ("empty", corrupt(&map, |v| v["scaling"]["min"][0] = 1e9.into())),
+            ("variance", corrupt(&map, |v| v["whitening"]["pca"]["variances"][0] = (-1.0).into())),
+            ("nothing", corrupt(&map, |v| v["projection"] = serde_json::json!([]))),
+        ];
+        for (what, json) in cases {
+            match StateMap::from_json(&json) {
+                Err(CoreError::InvalidStateMap(msg)) => assert!(!msg.is_empty(), "{what}"),
+                other => panic!("{what}: {other:?}"),
+            }
+        }
+        assert!(matches!(StateMap::from_json("[1, 2]"), Err(CoreError::Serde(_))));
     }
 }

@@ -7,6 +7,7 @@
 //!   truncated with dense clusters summed on a grid);
 //! * [`minimize`](mod@minimize): Rasmussen-style nonlinear conjugate gradients over a small [`Objective`] trait;
 //! * [`fit`](mod@fit): whitening, the initial `A`, the minimisation and the resulting [`StateMap`].
+#![warn(missing_docs)]
 pub mod error;
 pub mod fit;
 pub mod kernel;
@@ -15,10 +16,10 @@ pub mod objective;
 
 pub use error::{CoreError, Result};
 pub use fit::{
-    AffineMap, DEFAULT_DIRECTION_TOL, FitParams, FitProgress, FitTrace, Init, StateMap, WarmStart, WarmStartTrace, fit,
-    fit_with_progress,
+    AffineMap, DEFAULT_DIRECTION_TOL, DEFAULT_MAX_EVALS, DEFAULT_RESTARTS, FitParams, FitProgress, FitStart,
+    FitStartSummary, FitStop, FitTrace, Init, StateMap, WarmStart, WarmStartTrace, fit, fit_with_progress,
 };
 pub use minimize::{
     CgParams, Control, Length, Minimum, Objective, Progress, StopReason, minimize, minimize_with_observer,
 };
-pub use objective::{DEFAULT_MASS, DEFAULT_TOLERANCE, Evaluation, FlatObjective, Method, PpObjective};
+pub use objective::{DEFAULT_MASS, DEFAULT_TOLERANCE, Evaluation, FlatObjective, Method, ObjectiveParams, PpObjective};

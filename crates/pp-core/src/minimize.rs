@@ -18,7 +18,7 @@
 //!   is higher than the start, a cubic otherwise, never closer than `INT` of the bracket to
 //!   either end) until the conditions hold. One line search uses at most `MAX` evaluations.
 //! * **Step sizes.** The first trial step is `red / (1 + |g|^2)`, where `red` is the expected
-//!   decrease of the first line search ([`CgParams::expected_reduction`], 1 by default). Each
+//!   decrease of the first line search ([`CgParams::red`], 1 by default). Each
 //!   later line search starts from the previous step scaled by the ratio of the slopes at the
 //!   start of the old and the new search, at most by `RATIO`.
 //! * **Failures.** If a line search cannot satisfy the conditions, the minimiser moves to the
@@ -32,7 +32,7 @@
 //!
 //! The budget ([`Length`]) counts either line searches or function evaluations, like the
 //! positive and negative `length` of the original. On top of the original's rules the run also
-//! ends when it has converged ([`CgParams::value_tolerance`], [`CgParams::gradient_tolerance`])
+//! ends when it has converged ([`CgParams::value_tol`], [`CgParams::gradient_tol`])
 //! or when an observer says so ([`minimize_with_observer`]).
 //!
 //! ## Requirements on the objective
@@ -81,12 +81,13 @@
 //! }
 //!
 //! let params = CgParams::default().length(Length::Evaluations(100));
-//! let min = minimize(&mut Bowl, &[0.0, 0.0], &params);
+//! let min = minimize(&mut Bowl, &[0.0, 0.0], &params).unwrap();
 //! assert!((min.x[0] - 1.0).abs() < 1e-8 && (min.x[1] + 2.0).abs() < 1e-8);
 //! assert!(min.value < 1e-12);
 //! assert!(min.evaluations <= 100);
 //! assert_ne!(min.stop, StopReason::Budget);
 //! ```
+use crate::error::{CoreError, Result};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -147,7 +148,7 @@ pub trait Objective {
 ///
 /// let by_evaluations = CgParams::default().length(Length::Evaluations(500));
 /// let by_line_searches = CgParams::default().length(Length::LineSearches(50));
-/// assert_ne!(by_evaluations.length, by_line_searches.length);
+/// assert_ne!(by_evaluations, by_line_searches);
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Length {
@@ -158,40 +159,24 @@ pub enum Length {
     Evaluations(usize),
 }
 
-/// Parameters of [`minimize`].
-///
-/// Fields are public; the consuming setters allow chaining from [`CgParams::default`].
+/// Parameters of [`minimize`]. Build with [`Default`] and the consuming setters; the
+/// minimiser checks them ([`CgParams::check`]) before any work.
 ///
 /// # Example
 ///
 /// ```
 /// use pp_core::{CgParams, Length};
 ///
-/// let params = CgParams::default()
-///     .length(Length::Evaluations(1000))
-///     .gradient_tolerance(1e-8);
-/// assert_eq!(params.length, Length::Evaluations(1000));
-/// assert_eq!(params.gradient_tol, 1e-8);
+/// let params = CgParams::default().length(Length::Evaluations(1000)).gradient_tol(1e-8);
+/// assert!(params.check().is_ok());
+/// assert!(CgParams::default().red(0.0).check().is_err());
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CgParams {
-    /// The budget; default `Length::Evaluations(500)`.
-    pub length: Length,
-    /// Expected decrease of the function in the first line search (`red` in the original),
-    /// which sets the first trial step `red / (1 + |g|^2)`; default 1. A value that is not finite
-    /// and positive is treated as 1.
-    pub red: f64,
-    /// Relative decrease below which an accepted line search counts as convergence: the run
-    /// stops with [`StopReason::Converged`] when `f_old - f_new <= value_tol * max(|f_old|,
-    /// |f_new|)`. Default `1e-12`; zero, a negative value or `NaN` switches the test off.
-    pub value_tol: f64,
-    /// Gradient size at which the run counts as converged: it stops with
-    /// [`StopReason::Converged`] when the largest absolute gradient entry at the current point
-    /// is at most `gradient_tol` (checked at the start, after every accepted line search and
-    /// after every restart). Default `1e-12`, which is "the gradient is zero" for most
-    /// problems; a negative value or `NaN` switches the test off, zero keeps only the test for
-    /// an exactly zero gradient.
-    pub gradient_tol: f64,
+    length: Length,
+    red: f64,
+    value_tol: f64,
+    gradient_tol: f64,
 }
 
 impl Default for CgParams {
@@ -201,32 +186,64 @@ impl Default for CgParams {
 }
 
 impl CgParams {
-    /// Sets the budget.
+    /// The budget (default `Length::Evaluations(500)`).
     #[must_use]
     pub fn length(mut self, length: Length) -> Self {
         self.length = length;
         self
     }
 
-    /// Sets the expected decrease in the first line search (see [`CgParams::red`]).
+    /// Expected decrease of the function in the first line search (`red` in the original),
+    /// which sets the first trial step `red / (1 + |g|^2)`; finite and positive (default 1).
     #[must_use]
-    pub fn expected_reduction(mut self, red: f64) -> Self {
+    pub fn red(mut self, red: f64) -> Self {
         self.red = red;
         self
     }
 
-    /// Sets the relative value-decrease tolerance (see [`CgParams::value_tol`]).
+    /// Relative decrease below which an accepted line search counts as convergence: the run
+    /// stops with [`StopReason::Converged`] when `f_old - f_new <= value_tol * max(|f_old|,
+    /// |f_new|)`. Not NaN (default `1e-12`); zero or a negative value switches the test off.
     #[must_use]
-    pub fn value_tolerance(mut self, tol: f64) -> Self {
-        self.value_tol = tol;
+    pub fn value_tol(mut self, value_tol: f64) -> Self {
+        self.value_tol = value_tol;
         self
     }
 
-    /// Sets the gradient tolerance (see [`CgParams::gradient_tol`]).
+    /// Gradient size at which the run counts as converged: it stops with
+    /// [`StopReason::Converged`] when the largest absolute gradient entry at the current point
+    /// is at most `gradient_tol` (checked at the start, after every accepted line search and
+    /// after every restart). Not NaN (default `1e-12`, which is "the gradient is zero" for
+    /// most problems); a negative value switches the test off, zero keeps only the test for
+    /// an exactly zero gradient.
     #[must_use]
-    pub fn gradient_tolerance(mut self, tol: f64) -> Self {
-        self.gradient_tol = tol;
+    pub fn gradient_tol(mut self, gradient_tol: f64) -> Self {
+        self.gradient_tol = gradient_tol;
         self
+    }
+
+    /// Checks every setting.
+    ///
+    /// Errors: [`CoreError::InvalidParameter`] for a `red` that is not finite and positive or
+    /// a tolerance that is NaN.
+    pub fn check(&self) -> Result<()> {
+        if !(self.red.is_finite() && self.red > 0.0) {
+            return Err(CoreError::InvalidParameter {
+                name: "red",
+                value: self.red.to_string(),
+                expected: "finite and positive",
+            });
+        }
+        for (name, v) in [("value_tol", self.value_tol), ("gradient_tol", self.gradient_tol)] {
+            if v.is_nan() {
+                return Err(CoreError::InvalidParameter {
+                    name,
+                    value: v.to_string(),
+                    expected: "a number (not NaN; zero or negative turns the test off)",
+                });
+            }
+        }
+        Ok(())
     }
 }
 
@@ -339,10 +356,10 @@ pub enum Control {
 ///     }
 /// }
 ///
-/// let min = minimize(&mut Weighted, &[0.0; 4], &CgParams::default());
+/// let min = minimize(&mut Weighted, &[0.0; 4], &CgParams::default()).unwrap();
 /// assert!(min.x.iter().all(|xi| (xi - 1.0).abs() < 1e-8));
 /// ```
-pub fn minimize<O: Objective + ?Sized>(f: &mut O, x0: &[f64], params: &CgParams) -> Minimum {
+pub fn minimize<O: Objective + ?Sized>(f: &mut O, x0: &[f64], params: &CgParams) -> Result<Minimum> {
     minimize_with_observer(f, x0, params, |_: &Progress<'_>| Control::Continue)
 }
 
@@ -352,10 +369,9 @@ pub fn minimize<O: Objective + ?Sized>(f: &mut O, x0: &[f64], params: &CgParams)
 /// The observer is the place for progress bars, logging and stopping rules of the caller's own
 /// (for example on the direction of a projection matrix rather than on the value).
 ///
-/// # Panics
-///
-/// If `x0.len() != f.dim()`, a programming error. Nothing else panics (unless `f` or the
-/// observer does).
+/// Errors: invalid parameters ([`CgParams::check`]) or a starting point whose length is not
+/// `f.dim()` ([`CoreError::InvalidParameter`]); nothing panics unless `f` or the observer
+/// does.
 ///
 /// # Example
 ///
@@ -381,24 +397,25 @@ pub fn minimize<O: Objective + ?Sized>(f: &mut O, x0: &[f64], params: &CgParams)
 /// let min = minimize_with_observer(&mut Bowl, &[1.0, 1.0], &CgParams::default(), |p: &Progress<'_>| {
 ///     seen.push(p.value);
 ///     if p.value < 1e-3 { Control::Stop } else { Control::Continue }
-/// });
+/// }).unwrap();
 /// assert_eq!(min.stop, StopReason::Observer);
 /// assert!(min.value < 1e-3);
 /// assert_eq!(seen.len(), min.trace.len() - 1);
 /// ```
-pub fn minimize_with_observer<O, F>(f: &mut O, x0: &[f64], params: &CgParams, observer: F) -> Minimum
+pub fn minimize_with_observer<O, F>(f: &mut O, x0: &[f64], params: &CgParams, observer: F) -> Result<Minimum>
 where
     O: Objective + ?Sized,
     F: FnMut(&Progress<'_>) -> Control,
 {
-    assert_eq!(
-        x0.len(),
-        f.dim(),
-        "minimize: the starting point has {} entries but the objective has dim() = {}; pass a starting point of the objective's dimension",
-        x0.len(),
-        f.dim()
-    );
-    Cg::new(f, x0, params).run(observer)
+    params.check()?;
+    if x0.len() != f.dim() {
+        return Err(CoreError::InvalidParameter {
+            name: "x0",
+            value: format!("a vector of {} entries (the objective's dim() is {})", x0.len(), f.dim()),
+            expected: "a starting point of the objective's dimension",
+        });
+    }
+    Ok(Cg::new(f, x0, params).run(observer))
 }
 
 /// The state of one run: the current point, its gradient, the direction and the best point.
@@ -441,7 +458,7 @@ enum Search {
 impl<'f, O: Objective + ?Sized> Cg<'f, O> {
     fn new(f: &'f mut O, x0: &[f64], params: &CgParams) -> Self {
         let n = x0.len();
-        let red = if params.red.is_finite() && params.red > 0.0 { params.red } else { 1.0 };
+        let red = params.red;
         Self {
             f,
             length: params.length,
@@ -854,7 +871,7 @@ mod tests {
     #[test]
     fn rosenbrock_2() {
         let mut f = Counted::new(Rosenbrock(2));
-        let min = minimize(&mut f, &[-1.2, 1.0], &CgParams::default().length(Length::Evaluations(2000)));
+        let min = minimize(&mut f, &[-1.2, 1.0], &CgParams::default().length(Length::Evaluations(2000))).unwrap();
         check_invariants(&mut f, &min);
         assert!(max_dist(&min.x, &[1.0; 2]) < 1e-6, "{min:?}");
         assert!(min.value < 1e-12, "{min:?}");
@@ -866,7 +883,7 @@ mod tests {
     fn rosenbrock_10() {
         let mut f = Counted::new(Rosenbrock(10));
         let x0: Vec<f64> = (0..10).map(|i| if i % 2 == 0 { -1.2 } else { 1.0 }).collect();
-        let min = minimize(&mut f, &x0, &CgParams::default().length(Length::Evaluations(2000)));
+        let min = minimize(&mut f, &x0, &CgParams::default().length(Length::Evaluations(2000))).unwrap();
         check_invariants(&mut f, &min);
         assert!(max_dist(&min.x, &[1.0; 10]) < 1e-6, "{min:?}");
         assert!(min.value < 1e-12, "{min:?}");
@@ -882,7 +899,7 @@ mod tests {
         for rotate in [false, true] {
             let mut f = Counted::new(Quadratic::ill_conditioned(20, 1e6, rotate));
             let c = f.inner.c.clone();
-            let min = minimize(&mut f, &[0.0; 20], &CgParams::default().length(Length::Evaluations(40_000)));
+            let min = minimize(&mut f, &[0.0; 20], &CgParams::default().length(Length::Evaluations(40_000))).unwrap();
             check_invariants(&mut f, &min);
             assert!(max_dist(&min.x, &c) < 1e-6, "rotate {rotate}: {min:?}");
             assert!(min.value < 1e-12, "rotate {rotate}: {min:?}");
@@ -894,7 +911,7 @@ mod tests {
     fn moderately_conditioned_quadratic_within_2000_evaluations() {
         let mut f = Counted::new(Quadratic::ill_conditioned(20, 1e3, true));
         let c = f.inner.c.clone();
-        let min = minimize(&mut f, &[0.0; 20], &CgParams::default().length(Length::Evaluations(2000)));
+        let min = minimize(&mut f, &[0.0; 20], &CgParams::default().length(Length::Evaluations(2000))).unwrap();
         check_invariants(&mut f, &min);
         assert!(max_dist(&min.x, &c) < 1e-6, "{min:?}");
         eprintln!("quadratic cond 1e3 rotated: {} evaluations, {}", min.evaluations, min.stop);
@@ -904,7 +921,8 @@ mod tests {
     fn evaluation_budget_is_exact() {
         for n in 1..=80 {
             let mut f = Counted::new(Rosenbrock(4));
-            let min = minimize(&mut f, &[-1.2, 1.0, -1.2, 1.0], &CgParams::default().length(Length::Evaluations(n)));
+            let min =
+                minimize(&mut f, &[-1.2, 1.0, -1.2, 1.0], &CgParams::default().length(Length::Evaluations(n))).unwrap();
             check_invariants(&mut f, &min);
             assert!(f.calls <= n, "budget {n}: {} calls", f.calls);
             if min.stop == StopReason::Budget {
@@ -916,7 +934,7 @@ mod tests {
     #[test]
     fn evaluations_zero_still_evaluates_the_start() {
         let mut f = Counted::new(Rosenbrock(2));
-        let min = minimize(&mut f, &[-1.2, 1.0], &CgParams::default().length(Length::Evaluations(0)));
+        let min = minimize(&mut f, &[-1.2, 1.0], &CgParams::default().length(Length::Evaluations(0))).unwrap();
         assert_eq!((f.calls, min.line_searches, min.stop), (1, 0, StopReason::Budget));
         assert_eq!(min.x, [-1.2, 1.0]);
         assert_eq!(min.trace, [min.value]);
@@ -926,7 +944,8 @@ mod tests {
     fn line_search_budget() {
         for n in 0..=30 {
             let mut f = Counted::new(Rosenbrock(4));
-            let min = minimize(&mut f, &[-1.2, 1.0, -1.2, 1.0], &CgParams::default().length(Length::LineSearches(n)));
+            let min = minimize(&mut f, &[-1.2, 1.0, -1.2, 1.0], &CgParams::default().length(Length::LineSearches(n)))
+                .unwrap();
             check_invariants(&mut f, &min);
             assert!(min.line_searches <= n);
             assert!(f.calls <= 1 + MAX * n);
@@ -943,7 +962,8 @@ mod tests {
         let min = minimize_with_observer(&mut f, &[-1.2, 1.0], &CgParams::default(), |_: &Progress<'_>| {
             calls += 1;
             Control::Stop
-        });
+        })
+        .unwrap();
         check_invariants(&mut f, &min);
         assert_eq!(calls, 1);
         assert_eq!(min.stop, StopReason::Observer);
@@ -963,7 +983,8 @@ mod tests {
             assert_eq!(g, p.gradient);
             last = (p.line_search, p.evaluations, p.value);
             Control::Continue
-        });
+        })
+        .unwrap();
         assert_eq!(last.2, *min.trace.last().unwrap());
     }
 
@@ -972,15 +993,15 @@ mod tests {
         for bad in [f64::INFINITY, f64::NAN] {
             // Rosenbrock with a large first step, which lands beyond the fence.
             let mut f = Counted::new(Fenced { bad, radius: 2.0, center: None });
-            let params = CgParams::default().length(Length::Evaluations(2000)).expected_reduction(1e3);
-            let min = minimize(&mut f, &[-1.2, 1.0], &params);
+            let params = CgParams::default().length(Length::Evaluations(2000)).red(1e3);
+            let min = minimize(&mut f, &[-1.2, 1.0], &params).unwrap();
             check_invariants(&mut f, &min);
             assert!(f.values.len() < f.calls, "the fence was never hit");
             assert!(min.value.is_finite() && min.x.iter().all(|x| x.is_finite()));
             assert!(max_dist(&min.x, &[1.0; 2]) < 1e-6, "bad {bad}: {min:?}");
             // A quadratic whose minimum is close to the fence.
             let mut f = Counted::new(Fenced { bad, radius: 2.0, center: Some([1.4, 1.4]) });
-            let min = minimize(&mut f, &[-1.0, 0.0], &params);
+            let min = minimize(&mut f, &[-1.0, 0.0], &params).unwrap();
             check_invariants(&mut f, &min);
             assert!(f.values.len() < f.calls, "the fence was never hit");
             assert!(max_dist(&min.x, &[1.4; 2]) < 1e-6, "bad {bad}: {min:?}");
@@ -1005,7 +1026,7 @@ mod tests {
             }
         }
         let mut f = Counted::new(Cliff);
-        let min = minimize(&mut f, &[-0.5], &CgParams::default().expected_reduction(1e6));
+        let min = minimize(&mut f, &[-0.5], &CgParams::default().red(1e6)).unwrap();
         check_invariants(&mut f, &min);
         assert!(f.values.len() < f.calls, "the first step should overshoot");
         assert!((min.x[0] - 0.9).abs() < 1e-8, "{min:?}");
@@ -1014,7 +1035,7 @@ mod tests {
     #[test]
     fn non_finite_start_is_reported() {
         let mut f = Fenced { bad: f64::NAN, radius: 2.0, center: None };
-        let min = minimize(&mut f, &[3.0, 0.0], &CgParams::default());
+        let min = minimize(&mut f, &[3.0, 0.0], &CgParams::default()).unwrap();
         assert_eq!((min.stop, min.evaluations, min.line_searches), (StopReason::LineSearchFailed, 1, 0));
         assert_eq!(min.x, [3.0, 0.0]);
     }
@@ -1034,7 +1055,7 @@ mod tests {
             }
         }
         let mut f = Counted::new(Uphill);
-        let min = minimize(&mut f, &[1.0, -2.0], &CgParams::default().length(Length::Evaluations(1000)));
+        let min = minimize(&mut f, &[1.0, -2.0], &CgParams::default().length(Length::Evaluations(1000))).unwrap();
         check_invariants(&mut f, &min);
         assert_eq!(min.stop, StopReason::LineSearchFailed);
         assert_eq!(min.line_searches, 2);
@@ -1046,7 +1067,7 @@ mod tests {
     #[test]
     fn zero_gradient_converges_at_once() {
         let mut f = Counted::new(Rosenbrock(3));
-        let min = minimize(&mut f, &[1.0; 3], &CgParams::default());
+        let min = minimize(&mut f, &[1.0; 3], &CgParams::default()).unwrap();
         assert_eq!((min.stop, min.evaluations, min.line_searches), (StopReason::Converged, 1, 0));
         assert_eq!(min.value, 0.0);
     }
@@ -1054,7 +1075,7 @@ mod tests {
     #[test]
     fn empty_problem_converges_at_once() {
         let mut f = Rosenbrock(1);
-        let min = minimize(&mut f, &[1.0], &CgParams::default());
+        let min = minimize(&mut f, &[1.0], &CgParams::default()).unwrap();
         assert_eq!(min.stop, StopReason::Converged);
         struct Empty;
         impl Objective for Empty {
@@ -1065,36 +1086,40 @@ mod tests {
                 7.0
             }
         }
-        let min = minimize(&mut Empty, &[], &CgParams::default());
+        let min = minimize(&mut Empty, &[], &CgParams::default()).unwrap();
         assert_eq!((min.stop, min.value, min.evaluations), (StopReason::Converged, 7.0, 1));
     }
 
     #[test]
-    #[should_panic(expected = "dim() = 2")]
-    fn dimension_mismatch_panics() {
-        let _ = minimize(&mut Rosenbrock(2), &[0.0; 3], &CgParams::default());
+    fn a_start_of_the_wrong_length_is_an_error() {
+        let err = minimize(&mut Rosenbrock(2), &[0.0; 3], &CgParams::default()).unwrap_err();
+        assert!(matches!(err, CoreError::InvalidParameter { name: "x0", .. }), "{err}");
+        assert!(err.to_string().contains("dim() is 2"), "{err}");
     }
 
     #[test]
-    fn invalid_parameters_are_harmless() {
+    fn invalid_parameters_are_errors() {
         for red in [0.0, -1.0, f64::NAN, f64::INFINITY] {
-            let params = CgParams::default()
-                .length(Length::Evaluations(2000))
-                .expected_reduction(red)
-                .value_tolerance(f64::NAN)
-                .gradient_tolerance(-1.0);
-            let mut f = Counted::new(Rosenbrock(2));
-            let min = minimize(&mut f, &[-1.2, 1.0], &params);
-            check_invariants(&mut f, &min);
-            assert!(max_dist(&min.x, &[1.0; 2]) < 1e-6, "red {red}: {min:?}");
+            let params = CgParams::default().red(red);
+            assert!(matches!(params.check(), Err(CoreError::InvalidParameter { name: "red", .. })));
+            assert!(minimize(&mut Rosenbrock(2), &[-1.2, 1.0], &params).is_err());
         }
+        for params in [CgParams::default().value_tol(f64::NAN), CgParams::default().gradient_tol(f64::NAN)] {
+            assert!(minimize(&mut Rosenbrock(2), &[-1.2, 1.0], &params).is_err());
+        }
+        // Tolerances at or below zero switch their tests off.
+        let params = CgParams::default().length(Length::Evaluations(2000)).value_tol(0.0).gradient_tol(-1.0);
+        let mut f = Counted::new(Rosenbrock(2));
+        let min = minimize(&mut f, &[-1.2, 1.0], &params).unwrap();
+        check_invariants(&mut f, &min);
+        assert!(max_dist(&min.x, &[1.0; 2]) < 1e-6, "{min:?}");
     }
 
     #[test]
     fn loose_tolerances_stop_early() {
-        let params = CgParams::default().length(Length::Evaluations(2000)).gradient_tolerance(1e-2);
+        let params = CgParams::default().length(Length::Evaluations(2000)).gradient_tol(1e-2);
         let mut f = Counted::new(Rosenbrock(2));
-        let min = minimize(&mut f, &[-1.2, 1.0], &params);
+        let min = minimize(&mut f, &[-1.2, 1.0], &params).unwrap();
         check_invariants(&mut f, &min);
         assert_eq!(min.stop, StopReason::Converged);
         let mut g = [0.0; 2];
@@ -1147,7 +1172,7 @@ mod tests {
             }
             let n = diag.len();
             let mut f = Counted::new(Diag(diag));
-            let min = minimize(&mut f, &start[..n], &CgParams::default().length(Length::Evaluations(budget)));
+            let min = minimize(&mut f, &start[..n], &CgParams::default().length(Length::Evaluations(budget))).unwrap();
             check_invariants(&mut f, &min);
             prop_assert!(f.calls <= budget.max(1));
             if min.stop != StopReason::Budget {
@@ -1169,8 +1194,8 @@ mod tests {
             // f(x0) lies within 0.5 + sqrt(10) < 4 of the origin.
             let bad = if nan { f64::NAN } else { f64::INFINITY };
             let mut f = Counted::new(Fenced { bad, radius: 4.0, center: Some(center) });
-            let params = CgParams::default().length(Length::Evaluations(2000)).expected_reduction(red);
-            let min = minimize(&mut f, &x0, &params);
+            let params = CgParams::default().length(Length::Evaluations(2000)).red(red);
+            let min = minimize(&mut f, &x0, &params).unwrap();
             check_invariants(&mut f, &min);
             prop_assert!(max_dist(&min.x, &center) < 1e-6, "{:?}", min);
         }
@@ -1191,8 +1216,8 @@ mod tests {
             let x0 = [2.0 * start_depth * start_angle.cos(), 2.0 * start_depth * start_angle.sin()];
             let bad = if nan { f64::NAN } else { f64::INFINITY };
             let mut f = Counted::new(Fenced { bad, radius: 2.0, center: Some(center) });
-            let params = CgParams::default().length(Length::Evaluations(500)).expected_reduction(red);
-            let min = minimize(&mut f, &x0, &params);
+            let params = CgParams::default().length(Length::Evaluations(500)).red(red);
+            let min = minimize(&mut f, &x0, &params).unwrap();
             check_invariants(&mut f, &min);
             prop_assert!(min.value.is_finite() && min.x.iter().all(|x| x.is_finite()));
             prop_assert!(min.value <= min.trace[0]);

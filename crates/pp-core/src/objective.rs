@@ -11,12 +11,12 @@
 //! used as given: whiten them first (the [`fit`](crate::fit()) does) if they are not already.
 //!
 //! ```
-//! use pp_core::PpObjective;
+//! use pp_core::{ObjectiveParams, PpObjective};
 //! use pp_linalg::{Mat, Transitions};
 //! let s = Mat::from_fn(6, 3, |i, j| ((i * 5 + j * 3) % 7) as f64);
 //! let s2 = Mat::from_fn(6, 3, |i, j| ((i * 2 + j) % 5) as f64);
 //! let data = Transitions::new(s, vec![0, 0, 0, 1, 1, 1], vec![0.0; 6], s2, vec![false; 6], 2).unwrap();
-//! let objective = PpObjective::new(&data, 1.0).unwrap();
+//! let objective = PpObjective::new(&data, &ObjectiveParams::default().mass(1.0)).unwrap();
 //! let a = Mat::from_fn(2, 3, |i, j| if i == j { 1.0 } else { 0.0 });
 //! let e = objective.evaluate(a.as_ref()).unwrap();
 //! assert!(e.value.is_finite() && e.gradient.nrows() == 2 && e.gradient.ncols() == 3);
@@ -87,6 +87,65 @@ pub struct Evaluation {
     pub fast_partitions: usize,
 }
 
+/// Settings of the objective: the truncation mass, how the neighbour sums are evaluated and
+/// the fast kernel's tolerance. Build with [`Default`] and the consuming setters; checked by
+/// [`PpObjective::new`] and by the fit before any work.
+///
+/// ```
+/// use pp_core::{Method, ObjectiveParams};
+/// let exact = ObjectiveParams::default().mass(1.0).method(Method::Exact);
+/// assert!(exact.check().is_ok());
+/// assert!(ObjectiveParams::default().mass(1.5).check().is_err());
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ObjectiveParams {
+    mass: f64,
+    method: Method,
+    tolerance: f64,
+}
+
+impl Default for ObjectiveParams {
+    fn default() -> Self {
+        Self { mass: DEFAULT_MASS, method: Method::Auto, tolerance: DEFAULT_TOLERANCE }
+    }
+}
+
+impl ObjectiveParams {
+    /// The fraction of each row's probability mass the sums keep, in (0, 1]; 1 is the exact
+    /// objective. Default [`DEFAULT_MASS`] (the paper's 99.9%).
+    #[must_use]
+    pub fn mass(mut self, mass: f64) -> Self {
+        self.mass = mass;
+        self
+    }
+    /// How the neighbour sums are evaluated. Default [`Method::Auto`].
+    #[must_use]
+    pub fn method(mut self, method: Method) -> Self {
+        self.method = method;
+        self
+    }
+    /// The fast kernel's tolerance, in (0, 0.1]: the relative error of the gradient it aims
+    /// for; its grid spacing grows as `tol^(1/6)`. Default [`DEFAULT_TOLERANCE`].
+    #[must_use]
+    pub fn tolerance(mut self, tolerance: f64) -> Self {
+        self.tolerance = tolerance;
+        self
+    }
+    /// Checks every setting.
+    ///
+    /// Errors: [`CoreError::InvalidMass`] for a mass outside (0, 1],
+    /// [`CoreError::InvalidTolerance`] for a tolerance outside (0, 0.1].
+    pub fn check(&self) -> Result<()> {
+        if !(self.mass > 0.0 && self.mass <= 1.0) {
+            return Err(CoreError::InvalidMass(self.mass));
+        }
+        if !(self.tolerance > 0.0 && self.tolerance <= 0.1) {
+            return Err(CoreError::InvalidTolerance(self.tolerance));
+        }
+        Ok(())
+    }
+}
+
 /// The objective over a batch of transitions, partitioned by action.
 #[derive(Debug, Clone)]
 pub struct PpObjective<'a> {
@@ -98,39 +157,18 @@ pub struct PpObjective<'a> {
 }
 
 impl<'a> PpObjective<'a> {
-    /// Prepares the objective with truncation mass `mass` in (0, 1] ([`DEFAULT_MASS`] is the
-    /// paper's; 1 is exact) and [`Method::Auto`].
+    /// Prepares the objective on `data` with the settings `params` (checked first).
     ///
-    /// Errors: `mass` outside (0, 1], or an action that occurs exactly once (it has no
-    /// neighbour to predict from). Actions that never occur are ignored.
-    pub fn new(data: &'a Transitions, mass: f64) -> Result<Self> {
-        if !(mass > 0.0 && mass <= 1.0) {
-            return Err(CoreError::InvalidMass(mass));
-        }
+    /// Errors: invalid settings ([`ObjectiveParams::check`]), or an action that occurs
+    /// exactly once (it has no neighbour to predict from). Actions that never occur are
+    /// ignored.
+    pub fn new(data: &'a Transitions, params: &ObjectiveParams) -> Result<Self> {
+        params.check()?;
         let parts: Vec<Vec<usize>> = data.partitions().into_iter().filter(|p| !p.is_empty()).collect();
         if let Some(p) = parts.iter().find(|p| p.len() < 2) {
             return Err(CoreError::PartitionTooSmall { action: data.actions()[p[0]], n: p.len() });
         }
-        Ok(Self { data, parts, mass, method: Method::Auto, tolerance: DEFAULT_TOLERANCE })
-    }
-
-    /// Chooses how the sums are evaluated.
-    #[must_use]
-    pub fn with_method(mut self, method: Method) -> Self {
-        self.method = method;
-        self
-    }
-
-    /// Sets the fast kernel's tolerance, in (0, 0.1] (default [`DEFAULT_TOLERANCE`]): the
-    /// relative error of the gradient it aims for; its grid spacing grows as `tol^(1/6)`.
-    ///
-    /// Errors: a tolerance outside (0, 0.1].
-    pub fn with_tolerance(mut self, tolerance: f64) -> Result<Self> {
-        if !(tolerance > 0.0 && tolerance <= 0.1) {
-            return Err(CoreError::InvalidTolerance(tolerance));
-        }
-        self.tolerance = tolerance;
-        Ok(self)
+        Ok(Self { data, parts, mass: params.mass, method: params.method, tolerance: params.tolerance })
     }
 
     /// The truncation mass.
@@ -340,7 +378,7 @@ mod tests {
         ) {
             let d = 1 + ((dfrac * dim as f64) as usize).min(dim - 1);
             let data = random_data(&parts, dim, seed);
-            let obj = PpObjective::new(&data, 1.0).unwrap();
+            let obj = PpObjective::new(&data, &ObjectiveParams::default().mass(1.0)).unwrap();
             let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x9e37);
             let a = Mat::from_fn(d, dim, |_, _| rng.random_range(-1.5..1.5));
             let err = max_rel_fd_error(&obj, &a);
@@ -351,11 +389,20 @@ mod tests {
     #[test]
     fn rejects_bad_inputs() {
         let data = random_data(&[5, 1], 3, 1);
-        assert!(matches!(PpObjective::new(&data, 1.0), Err(CoreError::PartitionTooSmall { action: 1, n: 1 })));
+        assert!(matches!(
+            PpObjective::new(&data, &ObjectiveParams::default().mass(1.0)),
+            Err(CoreError::PartitionTooSmall { action: 1, n: 1 })
+        ));
         let data = random_data(&[5, 4], 3, 1);
-        assert!(matches!(PpObjective::new(&data, 0.0), Err(CoreError::InvalidMass(_))));
-        assert!(matches!(PpObjective::new(&data, 1.5), Err(CoreError::InvalidMass(_))));
-        let obj = PpObjective::new(&data, 1.0).unwrap();
+        assert!(matches!(
+            PpObjective::new(&data, &ObjectiveParams::default().mass(0.0)),
+            Err(CoreError::InvalidMass(_))
+        ));
+        assert!(matches!(
+            PpObjective::new(&data, &ObjectiveParams::default().mass(1.5)),
+            Err(CoreError::InvalidMass(_))
+        ));
+        let obj = PpObjective::new(&data, &ObjectiveParams::default().mass(1.0)).unwrap();
         assert!(matches!(obj.evaluate(Mat::<f64>::zeros(2, 4).as_ref()), Err(CoreError::MatrixShape { .. })));
         assert!(matches!(obj.evaluate(Mat::<f64>::zeros(2, 3).as_ref()), Err(CoreError::DegenerateMatrix { .. })));
         let mut a = Mat::<f64>::identity(2, 3);
@@ -366,7 +413,7 @@ mod tests {
     #[test]
     fn finite_when_a_is_scaled_by_1e3() {
         let data = random_data(&[30, 30, 30], 5, 7);
-        let obj = PpObjective::new(&data, 1.0).unwrap();
+        let obj = PpObjective::new(&data, &ObjectiveParams::default().mass(1.0)).unwrap();
         let a = Mat::from_fn(2, 5, |i, j| if i == j { 1e3 } else { 0.3e3 });
         let e = obj.evaluate(a.as_ref()).unwrap();
         assert!(e.value.is_finite() && e.gradient.col_iter().all(|c| c.iter().all(|v| v.is_finite())));
@@ -378,7 +425,7 @@ mod tests {
         let a = Mat::from_fn(2, 8, |i, j| if i == j { 3.0 } else { 0.1 * (i + j) as f64 });
         let run = |threads: usize, method: Method| {
             rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(|| {
-                let obj = PpObjective::new(&data, 0.999).unwrap().with_method(method);
+                let obj = PpObjective::new(&data, &ObjectiveParams::default().mass(0.999).method(method)).unwrap();
                 let e = obj.evaluate(a.as_ref()).unwrap();
                 (
                     e.value.to_bits(),
@@ -398,7 +445,7 @@ mod tests {
     #[test]
     fn auto_truncates_as_far_as_the_scale_of_a_allows() {
         let data = random_data(&[600, 600], 3, 5);
-        let obj = PpObjective::new(&data, 0.999).unwrap();
+        let obj = PpObjective::new(&data, &ObjectiveParams::default().mass(0.999)).unwrap();
         let all = 2 * 600 * 599;
         // At the scale where fits start, truncation keeps every pair; grown, it drops many.
         let small = Mat::from_fn(2, 3, |i, j| if i == j { 1.0 } else { 0.0 });
@@ -410,8 +457,16 @@ mod tests {
         assert!(e.pairs < all * 3 / 4, "{} of {all}", e.pairs);
         // A partition of one block is always exact.
         let tiny = random_data(&[60, 60], 3, 5);
-        assert_eq!(PpObjective::new(&tiny, 0.999).unwrap().evaluate(large.as_ref()).unwrap().truncated_partitions, 0);
-        let exact = PpObjective::new(&data, 1.0).unwrap().evaluate(large.as_ref()).unwrap();
+        assert_eq!(
+            PpObjective::new(&tiny, &ObjectiveParams::default().mass(0.999))
+                .unwrap()
+                .evaluate(large.as_ref())
+                .unwrap()
+                .truncated_partitions,
+            0
+        );
+        let exact =
+            PpObjective::new(&data, &ObjectiveParams::default().mass(1.0)).unwrap().evaluate(large.as_ref()).unwrap();
         assert!((e.value - exact.value).abs() <= 1e-2 * exact.value);
     }
 
@@ -420,8 +475,9 @@ mod tests {
         // Whitened-scale data at A = [I 0]: dense, every pair a neighbour, one cluster.
         let data = random_data(&[4500, 4200], 4, 6);
         let a = Mat::from_fn(2, 4, |i, j| if i == j { 1.0 } else { 0.0 });
-        let exact = PpObjective::new(&data, 1.0).unwrap().evaluate(a.as_ref()).unwrap();
-        let obj = PpObjective::new(&data, 0.999).unwrap().with_method(Method::Fast);
+        let exact =
+            PpObjective::new(&data, &ObjectiveParams::default().mass(1.0)).unwrap().evaluate(a.as_ref()).unwrap();
+        let obj = PpObjective::new(&data, &ObjectiveParams::default().mass(0.999).method(Method::Fast)).unwrap();
         let e = obj.evaluate(a.as_ref()).unwrap();
         assert_eq!((e.fast_partitions, e.truncated_partitions), (2, 0));
         let err = (&e.gradient - &exact.gradient).norm_l2() / exact.gradient.norm_l2();
@@ -431,8 +487,10 @@ mod tests {
         let e = obj.evaluate(far.as_ref()).unwrap();
         assert_eq!((e.fast_partitions, e.truncated_partitions), (0, 2));
         // The tolerance is checked; the method parses.
-        assert!(matches!(obj.clone().with_tolerance(0.0), Err(CoreError::InvalidTolerance(_))));
-        assert!(matches!(obj.with_tolerance(0.5), Err(CoreError::InvalidTolerance(_))));
+        for tol in [0.0, 0.5, f64::NAN] {
+            let params = ObjectiveParams::default().tolerance(tol);
+            assert!(matches!(PpObjective::new(&data, &params), Err(CoreError::InvalidTolerance(_))));
+        }
         assert_eq!("fast".parse::<Method>(), Ok(Method::Fast));
         assert!("grid".parse::<Method>().unwrap_err().contains("fast"));
     }

@@ -1,5 +1,5 @@
 //! The objective and gradient against values computed independently (exact, no whitening).
-use pp_core::{Method, PpObjective};
+use pp_core::{Method, ObjectiveParams, PpObjective};
 use pp_linalg::{Mat, Transitions};
 use serde::Deserialize;
 
@@ -43,7 +43,10 @@ fn objective_and_gradient_match_reference_vectors() {
         let a = mat(&case.a);
         let want = mat(&case.gradient);
         for method in [Method::Exact, Method::Auto, Method::Truncated] {
-            let e = PpObjective::new(&data, 1.0).unwrap().with_method(method).evaluate(a.as_ref()).unwrap();
+            let e = PpObjective::new(&data, &ObjectiveParams::default().mass(1.0).method(method))
+                .unwrap()
+                .evaluate(a.as_ref())
+                .unwrap();
             let rel = (e.value - case.value).abs() / case.value.abs();
             assert!(rel <= 1e-10, "{}: value {} vs {} ({rel:e})", case.description, e.value, case.value);
             let scale = case.gradient.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));

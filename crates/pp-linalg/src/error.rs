@@ -3,6 +3,7 @@ use thiserror::Error;
 
 /// Everything that can be wrong with the data handed to this crate.
 #[derive(Debug, Error, Clone, PartialEq)]
+#[non_exhaustive]
 pub enum LinalgError {
     /// Two inputs that must have the same number of rows do not.
     #[error(
@@ -33,6 +34,9 @@ pub enum LinalgError {
         "asked for {asked} principal components but the data only span {rank} directions (of {dim}); ask for at most {rank}"
     )]
     RankTooLow { asked: usize, rank: usize, dim: usize },
+    /// A variance fraction to keep is not in (0, 1].
+    #[error("the variance fraction to keep must be in (0, 1], got {0}")]
+    InvalidVarianceFraction(f64),
     /// A matrix has a row that is (numerically) in the span of the rows before it.
     #[error("row {row} of the matrix is linearly dependent on the rows before it; Gram-Schmidt needs independent rows")]
     DependentRows { row: usize },

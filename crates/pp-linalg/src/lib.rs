@@ -29,7 +29,7 @@ pub use faer::{Accum, Mat, MatMut, MatRef};
 pub use orthonormal::gram_schmidt_rows;
 pub use scale::UnitBox;
 pub use transitions::{Transitions, TransitionsBuilder};
-pub use whiten::{Pca, Whitening};
+pub use whiten::{KeepComponents, Pca, Whitening};
 
 /// `dst = alpha * lhs * rhs` (or `dst += ...` with [`Accum::Add`]) on the calling thread, so
 /// the sums never depend on a thread count, followed by [`clear_upper_registers`].

@@ -11,6 +11,29 @@ use serde::{Deserialize, Serialize};
 /// Relative variance below which a principal direction counts as null.
 pub const NULL_VARIANCE: f64 = 1e-10;
 
+/// How many principal directions a [`Pca`] or [`Whitening`] keeps.
+///
+/// ```
+/// use pp_linalg::{KeepComponents, Mat, Whitening};
+/// let x = Mat::from_fn(50, 3, |i, j| ((i * 7 + j * 13) % 11) as f64 * (j + 1) as f64);
+/// assert_eq!(Whitening::fit(x.as_ref(), KeepComponents::Count(2)).unwrap().n_components(), 2);
+/// let all = Whitening::fit(x.as_ref(), KeepComponents::All).unwrap();
+/// let most = Whitening::fit(x.as_ref(), KeepComponents::VarianceFraction(0.5)).unwrap();
+/// assert!(most.n_components() <= all.n_components());
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum KeepComponents {
+    /// Every non-null direction (variance above [`NULL_VARIANCE`] of the largest).
+    #[default]
+    All,
+    /// Exactly this many leading directions; an error if it is 0 or the data span fewer.
+    Count(usize),
+    /// The fewest leading directions whose variances add up to at least this fraction, in
+    /// (0, 1], of the total variance (at most the non-null ones).
+    VarianceFraction(f64),
+}
+
 /// A principal component analysis fitted on the rows of a data matrix.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Pca {
@@ -24,13 +47,17 @@ pub struct Pca {
 }
 
 impl Pca {
-    /// Fits on the `n x D` rows of `x`, keeping at most `max_components` (all non-null ones
-    /// when `None`).
+    /// Fits on the `n x D` rows of `x`, keeping the leading directions that `keep` asks for.
     ///
-    /// Errors: empty input, non-finite values, no variance at all, or more components asked
-    /// for than the data span.
-    pub fn fit(x: MatRef<'_, f64>, max_components: Option<usize>) -> Result<Self> {
+    /// Errors: empty input, non-finite values, no variance at all, zero components or more
+    /// than the data span, or a variance fraction outside (0, 1].
+    pub fn fit(x: MatRef<'_, f64>, keep: KeepComponents) -> Result<Self> {
         let (n, dim) = (x.nrows(), x.ncols());
+        if let KeepComponents::VarianceFraction(f) = keep
+            && !(f > 0.0 && f <= 1.0)
+        {
+            return Err(LinalgError::InvalidVarianceFraction(f));
+        }
         if n == 0 || dim == 0 {
             return Err(LinalgError::Empty("PCA input"));
         }
@@ -58,11 +85,19 @@ impl Pca {
             return Err(LinalgError::NoVariance { n });
         }
         let rank = order.iter().filter(|&&c| lambda(c) > NULL_VARIANCE * top).count();
-        let k = match max_components {
-            Some(k) if k > rank => return Err(LinalgError::RankTooLow { asked: k, rank, dim }),
-            Some(0) => return Err(LinalgError::Empty("PCA components (asked for 0)")),
-            Some(k) => k,
-            None => rank,
+        let k = match keep {
+            KeepComponents::Count(k) if k > rank => return Err(LinalgError::RankTooLow { asked: k, rank, dim }),
+            KeepComponents::Count(0) => return Err(LinalgError::Empty("PCA components (asked for 0)")),
+            KeepComponents::Count(k) => k,
+            KeepComponents::All => rank,
+            KeepComponents::VarianceFraction(f) => {
+                let mut sum = 0.0;
+                let needed = order.iter().take(rank).position(|&c| {
+                    sum += lambda(c);
+                    sum >= f * total_variance
+                });
+                needed.map_or(rank, |i| i + 1)
+            }
         };
         let mut components = Mat::zeros(k, dim);
         let mut variances = Vec::with_capacity(k);
@@ -129,9 +164,9 @@ impl Pca {
 /// PCA whitening: `x -> (x - mean) U diag(lambda)^-1/2`, so the output has identity covariance.
 ///
 /// ```
-/// use pp_linalg::{Mat, Whitening};
+/// use pp_linalg::{KeepComponents, Mat, Whitening};
 /// let x = Mat::from_fn(50, 3, |i, j| ((i * 7 + j * 13) % 11) as f64 + j as f64);
-/// let w = Whitening::fit(x.as_ref(), None).unwrap();
+/// let w = Whitening::fit(x.as_ref(), KeepComponents::All).unwrap();
 /// let y = w.apply(x.as_ref()).unwrap();
 /// let var0: f64 = (0..50).map(|i| y[(i, 0)] * y[(i, 0)]).sum::<f64>() / 49.0;
 /// assert!((var0 - 1.0).abs() < 1e-9);
@@ -142,9 +177,9 @@ pub struct Whitening {
 }
 
 impl Whitening {
-    /// Fits on the rows of `x`, keeping at most `max_components` non-null directions.
-    pub fn fit(x: MatRef<'_, f64>, max_components: Option<usize>) -> Result<Self> {
-        Ok(Self { pca: Pca::fit(x, max_components)? })
+    /// Fits on the rows of `x`, keeping the directions `keep` asks for (see [`Pca::fit`]).
+    pub fn fit(x: MatRef<'_, f64>, keep: KeepComponents) -> Result<Self> {
+        Ok(Self { pca: Pca::fit(x, keep)? })
     }
     /// The underlying PCA (components, variances, dropped directions).
     pub fn pca(&self) -> &Pca {
@@ -193,7 +228,7 @@ mod tests {
     #[test]
     fn whitened_covariance_is_identity() {
         let x = data();
-        let w = Whitening::fit(x.as_ref(), None).unwrap();
+        let w = Whitening::fit(x.as_ref(), KeepComponents::All).unwrap();
         let y = w.apply(x.as_ref()).unwrap();
         let cov = y.transpose() * &y * faer::Scale(1.0 / 199.0);
         for a in 0..3 {
@@ -209,8 +244,8 @@ mod tests {
     fn signs_are_fixed() {
         let x = data();
         let neg = Mat::from_fn(200, 3, |i, j| -x[(i, j)]);
-        let p = Pca::fit(x.as_ref(), None).unwrap();
-        let q = Pca::fit(neg.as_ref(), None).unwrap();
+        let p = Pca::fit(x.as_ref(), KeepComponents::All).unwrap();
+        let q = Pca::fit(neg.as_ref(), KeepComponents::All).unwrap();
         for r in 0..3 {
             let c = p.components().row(r);
             let big = (0..3).map(|j| c[j]).max_by(|a, b| a.abs().total_cmp(&b.abs())).unwrap();
@@ -230,25 +265,47 @@ mod tests {
             4 => x[(i, 0)],
             _ => x[(i, j)],
         });
-        let w = Whitening::fit(y.as_ref(), None).unwrap();
+        let w = Whitening::fit(y.as_ref(), KeepComponents::All).unwrap();
         assert_eq!(w.pca().dropped(), 2);
         assert_eq!(w.n_components(), 3);
         let z = w.apply(y.as_ref()).unwrap();
         assert!((0..200).all(|i| (0..3).all(|j| z[(i, j)].is_finite())));
-        let err = Whitening::fit(y.as_ref(), Some(4)).unwrap_err();
+        let err = Whitening::fit(y.as_ref(), KeepComponents::Count(4)).unwrap_err();
         assert!(matches!(err, LinalgError::RankTooLow { asked: 4, rank: 3, dim: 5 }));
+    }
+
+    #[test]
+    fn keeps_a_count_or_a_variance_fraction() {
+        let x = data();
+        let all = Pca::fit(x.as_ref(), KeepComponents::All).unwrap();
+        let v = all.variances().to_vec();
+        let total: f64 = v.iter().sum();
+        let two = Pca::fit(x.as_ref(), KeepComponents::Count(2)).unwrap();
+        assert_eq!(two.n_components(), 2);
+        assert_eq!(two.components().row(1), all.components().row(1));
+        // Just enough for the first direction, then just over it.
+        let first = v[0] / total;
+        assert_eq!(Pca::fit(x.as_ref(), KeepComponents::VarianceFraction(first)).unwrap().n_components(), 1);
+        assert_eq!(Pca::fit(x.as_ref(), KeepComponents::VarianceFraction(first + 1e-9)).unwrap().n_components(), 2);
+        assert_eq!(Pca::fit(x.as_ref(), KeepComponents::VarianceFraction(1.0)).unwrap().n_components(), 3);
+        for f in [0.0, -0.5, 1.5, f64::NAN] {
+            assert!(matches!(
+                Pca::fit(x.as_ref(), KeepComponents::VarianceFraction(f)),
+                Err(LinalgError::InvalidVarianceFraction(_))
+            ));
+        }
     }
 
     #[test]
     fn constant_data_is_an_error() {
         let x = Mat::from_fn(10, 2, |_, _| 1.5);
-        assert!(matches!(Pca::fit(x.as_ref(), None), Err(LinalgError::NoVariance { n: 10 })));
+        assert!(matches!(Pca::fit(x.as_ref(), KeepComponents::All), Err(LinalgError::NoVariance { n: 10 })));
     }
 
     #[test]
     fn fewer_samples_than_dimensions() {
         let x = Mat::from_fn(3, 6, |i, j| ((i + 1) * (j + 2)) as f64 + (i * j * j) as f64);
-        let w = Whitening::fit(x.as_ref(), None).unwrap();
+        let w = Whitening::fit(x.as_ref(), KeepComponents::All).unwrap();
         assert!(w.n_components() <= 2);
         assert!(w.apply(x.as_ref()).unwrap().col(0).iter().all(|v| v.is_finite()));
     }

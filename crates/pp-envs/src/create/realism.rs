@@ -80,7 +80,7 @@ impl RealismReport {
         if states.nrows() != records.len() {
             return Err(crate::EnvError::invalid("records", records.len(), "one per row of the states"));
         }
-        let pca = Pca::fit(states, Some(2))?;
+        let pca = Pca::fit(states, pp_linalg::KeepComponents::Count(2))?;
         let z = pca.project(states)?;
         let pc = |c: usize| (0..z.nrows()).map(|i| z[(i, c)]).collect::<Vec<f64>>();
         let (pc1, pc2) = (pc(0), pc(1));
