@@ -10,8 +10,11 @@
 //! ball is.
 //!
 //! ```text
-//! cargo run --release --example custom_env [-- SEED]
+//! cargo run --release --example custom_env [-- SEED [RESTARTS]]
 //! ```
+//!
+//! The fit has local minima here, so it restarts twice from random orthonormal starts by
+//! default (`RESTARTS`; measured in docs/reproducing.md).
 use faer::linalg::solvers::SolveLstsq;
 use pp::core::{FitParams, StateMap, fit};
 use pp::envs::{Env, EnvError, NoisyMixed, Step, check_env, collect_episodes, evaluate_policy, uniform_random};
@@ -105,12 +108,13 @@ pub fn rollout(env: &mut impl Env, steps: usize, seed: u64) -> Result<(Mat<f64>,
 
 fn main() -> Result<(), Box<dyn Error>> {
     let seed: u64 = std::env::args().nth(1).map_or(Ok(0), |s| s.parse())?;
+    let restarts: usize = std::env::args().nth(2).map_or(Ok(2), |s| s.parse())?;
     let mut env = NoisyMixed::new(Hilltop::new(seed), 3, 1.0, seed)?;
     check_env(&mut env)?;
 
     // Random-action episodes, then a 2-D predictive projection of the 8 mixed channels.
     let data = collect_episodes(&mut env, 200, 100, seed, uniform_random(3)?)?;
-    let map = fit_best(&data, 2, seed)?;
+    let map = fit_best(&data, restarts, seed)?;
 
     // Does the learned state space hold the true (x, x')? Check on a fresh rollout.
     let (observations, truth) = rollout(&mut env, 2000, seed + 1)?;

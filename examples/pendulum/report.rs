@@ -118,6 +118,12 @@ impl Report {
             "fit: {:.3} s per run (min {:.3}, max {:.3}), {:.1} evaluations (min {}, max {}); stops: {}",
             f.mean, f.min, f.max, e.mean, e.min, e.max, self.fit_stops
         );
+        let (median, poor) = local_minima(results);
+        let restarted =
+            results.iter().filter(|r| r.fit_starts.len() > 1 && r.fit_final_value < r.fit_starts[0]).count();
+        println!(
+            "fit objective: median {median:.3}; poor local minima (over 10 x the median): {poor}/{runs} runs; a restart kept in {restarted}/{runs} runs"
+        );
         for (name, cc) in ["pp", "pca", "random_projection"].iter().zip(&self.cc) {
             let s = Summary::of(cc);
             println!(
@@ -179,6 +185,8 @@ impl Report {
                 "mean_seconds": self.fit_seconds.mean,
                 "mean_evaluations": self.fit_evaluations.mean,
                 "stops": self.fit_stops,
+                "median_final_value": local_minima(results).0,
+                "poor_local_minima": local_minima(results).1,
             },
             "smaller_canonical_correlation": {"pp": cc(0), "pca": cc(1), "random_projection": cc(2)},
             "timing": {
@@ -192,4 +200,13 @@ impl Report {
             "per_run": results,
         })
     }
+}
+
+/// The median final objective of the PP fits and the number of runs whose fit ended more than
+/// ten times above it (a poor local minimum: about 5 against thousands on the pendulum).
+fn local_minima(results: &[RunResult]) -> (f64, usize) {
+    let mut values: Vec<f64> = results.iter().map(|r| r.fit_final_value).collect();
+    values.sort_by(f64::total_cmp);
+    let median = values[values.len() / 2];
+    (median, values.iter().filter(|&&v| v > 10.0 * median).count())
 }

@@ -680,6 +680,12 @@ impl StateMap {
         Ok((0..z.ncols()).map(|j| z[(0, j)]).collect())
     }
     /// The map as JSON.
+    ///
+    /// # Panics
+    ///
+    /// Never for a map built by this crate: every part serialises (a failure would be a bug
+    /// in the derived serialisation).
+    #[track_caller]
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).expect("a state map always serialises")
     }

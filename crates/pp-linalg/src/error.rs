@@ -9,18 +9,48 @@ pub enum LinalgError {
     #[error(
         "{what}: expected {expected} rows, found {found}; every sample needs a state, an action, a reward, a next state and a terminal flag"
     )]
-    RowMismatch { what: &'static str, expected: usize, found: usize },
+    RowMismatch {
+        /// Which input.
+        what: &'static str,
+        /// The rows it must have.
+        expected: usize,
+        /// The rows it has.
+        found: usize,
+    },
     /// Two inputs that must have the same width do not.
     #[error("{what}: expected {expected} columns, found {found}")]
-    ColumnMismatch { what: &'static str, expected: usize, found: usize },
+    ColumnMismatch {
+        /// Which input.
+        what: &'static str,
+        /// The columns it must have.
+        expected: usize,
+        /// The columns it has.
+        found: usize,
+    },
     /// A value is NaN or infinite.
     #[error("{what} contains a non-finite value ({value}) at row {row}, column {col}; remove or repair that sample")]
-    NonFinite { what: &'static str, row: usize, col: usize, value: f64 },
+    NonFinite {
+        /// Which input.
+        what: &'static str,
+        /// The row of the value.
+        row: usize,
+        /// Its column.
+        col: usize,
+        /// The value.
+        value: f64,
+    },
     /// An action id is not below the number of actions.
     #[error(
         "action {action} at row {row} is not below the number of actions ({n_actions}); actions are ids 0..n_actions"
     )]
-    ActionOutOfRange { row: usize, action: usize, n_actions: usize },
+    ActionOutOfRange {
+        /// The sample.
+        row: usize,
+        /// Its action id.
+        action: usize,
+        /// The number of actions.
+        n_actions: usize,
+    },
     /// There is no data, or no column, to work with.
     #[error("{0}: the input is empty")]
     Empty(&'static str),
@@ -28,18 +58,31 @@ pub enum LinalgError {
     #[error(
         "the data have no variance in any direction (all {n} samples are the same point); whitening needs at least two distinct samples"
     )]
-    NoVariance { n: usize },
+    NoVariance {
+        /// The number of samples.
+        n: usize,
+    },
     /// Whitening/PCA was asked for more components than the data support.
     #[error(
         "asked for {asked} principal components but the data only span {rank} directions (of {dim}); ask for at most {rank}"
     )]
-    RankTooLow { asked: usize, rank: usize, dim: usize },
+    RankTooLow {
+        /// The components asked for.
+        asked: usize,
+        /// The directions the data span.
+        rank: usize,
+        /// The data width.
+        dim: usize,
+    },
     /// A variance fraction to keep is not in (0, 1].
     #[error("the variance fraction to keep must be in (0, 1], got {0}")]
     InvalidVarianceFraction(f64),
     /// A matrix has a row that is (numerically) in the span of the rows before it.
     #[error("row {row} of the matrix is linearly dependent on the rows before it; Gram-Schmidt needs independent rows")]
-    DependentRows { row: usize },
+    DependentRows {
+        /// The dependent row.
+        row: usize,
+    },
 }
 
 /// `Result` with [`LinalgError`].

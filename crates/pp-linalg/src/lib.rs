@@ -16,6 +16,7 @@
 //! let t = Transitions::new(s, vec![0, 1, 0, 1], vec![0.0; 4], s2, vec![false; 4], 2).unwrap();
 //! assert_eq!(t.partitions(), vec![vec![0, 2], vec![1, 3]]);
 //! ```
+#![warn(missing_docs)]
 pub mod error;
 pub mod orthonormal;
 pub mod scale;
@@ -71,6 +72,7 @@ pub fn to_row_major(m: MatRef<'_, f64>) -> Vec<f64> {
 ///
 /// # Panics
 /// If `values.len() != nrows * ncols` (a programming error, not a data error).
+#[track_caller]
 pub fn from_row_major(nrows: usize, ncols: usize, values: &[f64]) -> Mat<f64> {
     assert_eq!(values.len(), nrows * ncols, "row-major buffer has the wrong length");
     Mat::from_fn(nrows, ncols, |i, j| values[i * ncols + j])
