@@ -16,6 +16,7 @@
 //! let t = Transitions::new(s, vec![0, 1, 0, 1], vec![0.0; 4], s2, vec![false; 4], 2).unwrap();
 //! assert_eq!(t.partitions(), vec![vec![0, 2], vec![1, 3]]);
 //! ```
+#![warn(missing_docs)]
 pub mod error;
 pub mod orthonormal;
 pub mod scale;
@@ -29,7 +30,7 @@ pub use faer::{Accum, Mat, MatMut, MatRef};
 pub use orthonormal::gram_schmidt_rows;
 pub use scale::UnitBox;
 pub use transitions::{Transitions, TransitionsBuilder};
-pub use whiten::{Pca, Whitening};
+pub use whiten::{KeepComponents, Pca, Whitening};
 
 /// `dst = alpha * lhs * rhs` (or `dst += ...` with [`Accum::Add`]) on the calling thread, so
 /// the sums never depend on a thread count, followed by [`clear_upper_registers`].
@@ -71,6 +72,7 @@ pub fn to_row_major(m: MatRef<'_, f64>) -> Vec<f64> {
 ///
 /// # Panics
 /// If `values.len() != nrows * ncols` (a programming error, not a data error).
+#[track_caller]
 pub fn from_row_major(nrows: usize, ncols: usize, values: &[f64]) -> Mat<f64> {
     assert_eq!(values.len(), nrows * ncols, "row-major buffer has the wrong length");
     Mat::from_fn(nrows, ncols, |i, j| values[i * ncols + j])
