@@ -121,7 +121,7 @@ fn main() -> Result<(), Box<dyn Error>> {
         let r2 = |k: usize| r_squared(&z, &truth.iter().map(|s| s[k]).collect::<Vec<_>>());
         println!("{name}: explains {:.3} of the variance of x and {:.3} of x'", r2(0), r2(1));
         let policy = learn(&data, map, seed)?;
-        let act = |o: &[f64], _: &mut _| policy.act(&map.transform_one(o).expect("8 values"));
+        let act = |o: &[f64], _: &mut _| policy.act(&map.transform_one(o).expect("8 values")).expect("a 2-D state");
         let stats = evaluate_policy(&mut env, 100, 500, seed + 2, act)?;
         println!("  greedy policy: {:6.1} steps ({} rolled off)", stats.mean_steps(), stats.n_terminated());
     }

@@ -166,8 +166,9 @@ fn run_rep(args: &Args, episodes: usize, start: Start, rep: usize) -> Result<Rep
     let result = lspi(&data, basis, &params)?;
     let policy = &result.policy;
     let mut test_env = Pendulum::new();
-    let stats =
-        evaluate_policy(&mut test_env, args.test_episodes, args.max_steps, seed ^ 0x7e57, |s, _| policy.act(s))?;
+    let stats = evaluate_policy(&mut test_env, args.test_episodes, args.max_steps, seed ^ 0x7e57, |s, _| {
+        policy.act(s).expect("the pendulum's 2-D state")
+    })?;
     Ok(Rep {
         samples: data.len(),
         mean_steps: stats.mean_steps(),

@@ -28,7 +28,7 @@ fn predictive_projection_recovers_the_state_and_its_policy_beats_random() {
     }
 
     let policy = learn(&data, &map, seed).unwrap();
-    let act = |o: &[f64], _: &mut _| policy.act(&map.transform_one(o).unwrap());
+    let act = |o: &[f64], _: &mut _| policy.act(&map.transform_one(o).unwrap()).unwrap();
     let learned = evaluate_policy(&mut env, 20, 200, seed + 2, act).unwrap();
     let random = evaluate_policy(&mut env, 20, 200, seed + 2, uniform_random(3).unwrap()).unwrap();
     let (pp, rnd) = (learned.mean_steps(), random.mean_steps());

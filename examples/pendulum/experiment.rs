@@ -260,7 +260,7 @@ fn projected_method(
     let (trials, cap) = (settings.eval_trials, settings.eval_max_steps);
     let stats = evaluate_policy(&mut env, trials, cap, seeds.evaluate, |obs: &[f64], _: &mut _| {
         map.apply(obs, &mut z).expect("the state map takes the pendulum's observations");
-        result.policy.act_with(&z, &mut psi)
+        result.policy.act_with(&z, &mut psi).expect("the basis takes the 2-D projected state")
     })?;
     Ok(method_run(&result, &stats, cap, centres.len(), lspi_seconds, started))
 }
@@ -281,7 +281,7 @@ fn true_state(settings: &Settings, seeds: RunSeeds, truth: &Transitions) -> Resu
     let mut psi = Vec::new();
     let (trials, cap) = (settings.eval_trials, settings.eval_max_steps);
     let stats = evaluate_policy(&mut Pendulum::new(), trials, cap, seeds.evaluate, |obs: &[f64], _: &mut _| {
-        result.policy.act_with(obs, &mut psi)
+        result.policy.act_with(obs, &mut psi).expect("the basis takes the pendulum's 2-D state")
     })?;
     Ok(method_run(&result, &stats, cap, centres, lspi_seconds, started))
 }

@@ -37,6 +37,9 @@ use std::error::Error;
 use std::path::PathBuf;
 use std::time::Instant;
 
+/// Why a learned policy takes the mapped observations: both live in the 2-D projected space.
+const PROJECTED: &str = "the policy's basis takes the 2-D projected state";
+
 #[derive(Parser, Debug)]
 #[command(about = "Sprague (2009) §3.2: the Create robot learns to drive from camera images")]
 struct Args {
@@ -332,8 +335,9 @@ fn main() -> Result<(), Box<dyn Error>> {
         methods.insert(name, m);
         behaviour.insert(name, b);
     };
-    let pp_trials =
-        run_trials(&mut robot, trials, max_steps, seed, "pp", |o, _, _, _| pp_policy.act(&pp_features.apply(o)))?;
+    let pp_trials = run_trials(&mut robot, trials, max_steps, seed, "pp", |o, _, _, _| {
+        pp_policy.act(&pp_features.apply(o)).expect(PROJECTED)
+    })?;
     record("pp", summarise(&pp_trials));
     let rich_trials = run_trials(
         &mut robot,
@@ -341,11 +345,12 @@ fn main() -> Result<(), Box<dyn Error>> {
         max_steps,
         seed,
         "pp_rich",
-        no_reverse(|o| pp_policy.act(&pp_features.apply(o))),
+        no_reverse(|o| pp_policy.act(&pp_features.apply(o)).expect(PROJECTED)),
     )?;
     record("pp_rich", summarise(&rich_trials));
-    let pca_trials =
-        run_trials(&mut robot, trials, max_steps, seed, "pca", |o, _, _, _| pca_policy.act(&pca_features.apply(o)))?;
+    let pca_trials = run_trials(&mut robot, trials, max_steps, seed, "pca", |o, _, _, _| {
+        pca_policy.act(&pca_features.apply(o)).expect(PROJECTED)
+    })?;
     record("pca", summarise(&pca_trials));
     let random_trials =
         run_trials(&mut robot, trials, max_steps, seed, "random", |_, _, _, rng| rng.random_range(0..3))?;
@@ -372,8 +377,8 @@ fn main() -> Result<(), Box<dyn Error>> {
 
     let t = Instant::now();
     figures::frames(&mut robot, &args.out)?;
-    let pp_actions: Vec<usize> = pp_points.iter().map(|z| pp_policy.act(z)).collect();
-    let pca_actions: Vec<usize> = pca_points.iter().map(|z| pca_policy.act(z)).collect();
+    let pp_actions = pp_points.iter().map(|z| pp_policy.act(z)).collect::<Result<Vec<usize>, _>>()?;
+    let pca_actions = pca_points.iter().map(|z| pca_policy.act(z)).collect::<Result<Vec<usize>, _>>()?;
     let poses: Vec<Pose> = data.states.iter().map(|r| r.pose).collect();
     figures::figure4(&mut robot, &args.out, &poses, [(&pca_points, &pca_actions), (&pp_points, &pp_actions)])?;
     figures::figure5(&args.out, &methods)?;

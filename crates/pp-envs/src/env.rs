@@ -115,6 +115,7 @@ impl<E: Env + ?Sized> Env for Box<E> {
 
 /// A property that [`check_env`] found broken.
 #[derive(Debug, Error)]
+#[non_exhaustive]
 pub enum CheckError {
     /// The environment returned an error where it should have worked.
     #[error("the environment failed during {during}: {source}")]

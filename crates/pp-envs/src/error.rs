@@ -8,6 +8,7 @@ use thiserror::Error;
 /// Implementors of [`Env`](crate::Env) for real hardware report device failures as
 /// [`Io`](EnvError::Io) (serial ports, sockets) or [`Device`](EnvError::Device) (anything else).
 #[derive(Debug, Error)]
+#[non_exhaustive]
 pub enum EnvError {
     /// The action id is not below the number of actions.
     #[error("action {action} is not valid: this environment has {n_actions} actions, ids 0..{n_actions}")]

@@ -58,14 +58,22 @@ impl NoisyMixed<Pendulum> {
 impl<E: Env> NoisyMixed<E> {
     /// Wraps `inner` with `n_noise` noise dimensions of variance `variance`; the mixing matrix
     /// is drawn from a `Xoshiro256PlusPlus` seeded with `seed`, which then drives the noise
-    /// until the first seeded reset. Errors if `variance` is negative or not finite.
+    /// until the first seeded reset. Errors if `variance` is negative or not finite, or if
+    /// `n_noise` is too large for the mixing matrix to fit in memory.
     pub fn new(inner: E, n_noise: usize, variance: f64, seed: u64) -> Result<Self> {
         if !(variance.is_finite() && variance >= 0.0) {
             return Err(EnvError::invalid("noise variance", variance, "finite and >= 0"));
         }
         let noise = Normal::new(0.0, variance.sqrt())
             .map_err(|_| EnvError::invalid("noise variance", variance, "finite and >= 0"))?;
-        let width = inner.obs_dim() + n_noise;
+        let fits = |w: &usize| w.checked_mul(*w).is_some_and(|n| n <= isize::MAX as usize / 8);
+        let width = inner.obs_dim().checked_add(n_noise).filter(fits).ok_or_else(|| {
+            EnvError::invalid(
+                "n_noise",
+                n_noise,
+                "small enough for the (D + k) x (D + k) mixing matrix to fit in memory",
+            )
+        })?;
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
         let mixing = (0..width * width).map(|_| rng.random_range(-1.0..=1.0)).collect();
         Ok(Self { inner, n_noise, variance, noise, mixing, rng })
@@ -209,6 +217,8 @@ mod tests {
             let err = NoisyMixed::new(Pendulum::new(), 6, bad, 0).unwrap_err();
             assert!(err.to_string().contains("noise variance"), "{err}");
         }
+        let err = NoisyMixed::new(Pendulum::new(), usize::MAX, 1.0, 0).unwrap_err();
+        assert!(err.to_string().contains("n_noise"), "{err}");
         let err = NoisyMixed::pendulum(0).mix(&[1.0]).unwrap_err();
         assert!(matches!(err, EnvError::ObservationWidth { expected: 2, found: 1 }));
     }

@@ -25,6 +25,9 @@ pub const ALPHA: f64 = 1.0 / (PENDULUM_MASS + CART_MASS);
 pub const FORCES: [f64; 3] = [-50.0, 0.0, 50.0];
 /// The default half-width of the uniform noise added to the force, N.
 pub const FORCE_NOISE: f64 = 10.0;
+/// The largest force noise amplitude [`Pendulum::with_noise`] accepts, N (far beyond any
+/// useful value; the bound keeps the noise's range a finite number).
+pub const MAX_FORCE_NOISE: f64 = 1e9;
 /// How long each action's force is held, s.
 pub const STEP_SECONDS: f64 = 0.1;
 /// The discount factor of the task.
@@ -107,11 +110,12 @@ impl Pendulum {
         Self { noise: FORCE_NOISE, state: None, rng: Xoshiro256PlusPlus::seed_from_u64(0) }
     }
 
-    /// A pendulum whose force noise is uniform in `[-amplitude, amplitude]` N (0: noise-free).
-    /// Errors if `amplitude` is negative or not finite.
+    /// A pendulum whose force noise is uniform in `[-amplitude, amplitude]` N (0: noise-free;
+    /// the paper's is [`FORCE_NOISE`], 10 N). Errors if `amplitude` is negative, not finite, or
+    /// above [`MAX_FORCE_NOISE`].
     pub fn with_noise(amplitude: f64) -> Result<Self> {
-        if !(amplitude.is_finite() && amplitude >= 0.0) {
-            return Err(EnvError::invalid("force noise amplitude", amplitude, "finite and >= 0 (N)"));
+        if !(amplitude.is_finite() && (0.0..=MAX_FORCE_NOISE).contains(&amplitude)) {
+            return Err(EnvError::invalid("force noise amplitude", amplitude, "finite, >= 0 and at most 1e9 (N)"));
         }
         Ok(Self { noise: amplitude, ..Self::new() })
     }
@@ -256,7 +260,7 @@ mod tests {
 
     #[test]
     fn rejects_bad_noise_and_start() {
-        for bad in [-1.0, f64::NAN, f64::INFINITY] {
+        for bad in [-1.0, f64::NAN, f64::INFINITY, 1e308] {
             let err = Pendulum::with_noise(bad).unwrap_err();
             assert!(err.to_string().contains("force noise amplitude"), "{err}");
         }

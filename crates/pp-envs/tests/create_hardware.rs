@@ -133,7 +133,7 @@ fn invalid_actions_and_parameters_are_errors() {
     assert!(matches!(robot.step(0), Err(EnvError::NeedsReset)));
     robot.reset(None).unwrap();
     assert!(matches!(robot.step(3), Err(EnvError::InvalidAction { action: 3, n_actions: 3 })));
-    let bad = CreateParams { speed: 900, ..CreateParams::default() };
+    let bad = CreateParams::default().speed(900);
     assert!(Create::with_clock(sim.port(), sim.camera(), sim.clock(), bad).is_err());
 }
 

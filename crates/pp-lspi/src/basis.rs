@@ -3,7 +3,7 @@
 //!
 //! A [`Basis`] only computes the action-independent block `psi(s)` (length
 //! [`block_len`](Basis::block_len)); `phi(s, a)` places it at offset `a * block_len` of a vector
-//! of length [`n_features`](Basis::n_features). LSTDQ uses that structure directly, so a sample
+//! of length [`n_basis_functions`](Basis::n_basis_functions). LSTDQ uses that structure directly, so a sample
 //! touches one `k x k` block of the LSTDQ matrix instead of the whole of it.
 //!
 //! Two bases are provided: [`RbfBasis`] (the paper's radial basis functions, on a grid or on a
@@ -19,18 +19,21 @@ use serde::{Deserialize, Serialize};
 ///
 /// The block is the same function of the state for every action; `phi(s, a)` is zero
 /// everywhere except at `a * block_len() .. (a + 1) * block_len()`, where it equals `psi(s)`.
-/// Weight vectors use the same layout.
+/// Weight vectors use the same layout, [`n_basis_functions`](Self::n_basis_functions) long.
 ///
 /// ```
-/// use pp_lspi::{Basis, RbfBasis};
-/// let basis = RbfBasis::new(vec![vec![0.0], vec![1.0]], 0.5, 2).unwrap();
-/// assert_eq!((basis.block_len(), basis.n_features()), (3, 6));
-/// let phi = basis.features(&[0.0], 1);
+/// use pp_lspi::{Basis, LspiError, RbfBasis};
+/// let basis = RbfBasis::new(vec![vec![0.0], vec![1.0]], 0.5, 2)?;
+/// assert_eq!((basis.block_len(), basis.n_basis_functions()), (3, 6));
+/// let phi = basis.features(&[0.0], 1)?;
 /// assert_eq!(&phi[..3], &[0.0; 3]);
 /// assert_eq!(phi[3], 1.0); // the constant feature
+/// assert_eq!(basis.features(&[0.0, 1.0], 0), Err(LspiError::StateLength { expected: 1, found: 2 }));
+/// # Ok::<(), LspiError>(())
 /// ```
 pub trait Basis {
-    /// Width `D` of the states the basis takes.
+    /// Width of the states the basis takes (in the predictive-projections pipeline, the
+    /// projected width `n_components`).
     fn state_dim(&self) -> usize;
     /// Number of actions (blocks).
     fn n_actions(&self) -> usize;
@@ -39,27 +42,58 @@ pub trait Basis {
     /// Writes `psi(state)` into `out`.
     ///
     /// Callers guarantee `state.len() == self.state_dim()` and `out.len() == self.block_len()`
-    /// (this crate checks the data's width once, before any feature is computed).
+    /// (this crate checks the data's width once, before any feature is computed, and
+    /// [`check_state`](Self::check_state) checks a single state); an implementation may
+    /// panic otherwise.
     fn block(&self, state: &[f64], out: &mut [f64]);
 
-    /// Total number of features, `block_len() * n_actions()`.
-    fn n_features(&self) -> usize {
+    /// Total number of basis functions, the length of `phi(s, a)` and of a weight vector:
+    /// `block_len() * n_actions()`.
+    fn n_basis_functions(&self) -> usize {
         self.block_len() * self.n_actions()
     }
 
-    /// The full feature vector `phi(state, action)` (length [`n_features`](Self::n_features)).
-    ///
-    /// # Panics
-    /// If `state` does not have [`state_dim`](Self::state_dim) values or `action` is not below
-    /// [`n_actions`](Self::n_actions) (programming errors, like indexing out of bounds).
-    fn features(&self, state: &[f64], action: usize) -> Vec<f64> {
-        assert_eq!(state.len(), self.state_dim(), "state has the wrong width for this basis");
-        assert!(action < self.n_actions(), "action {action} is not below n_actions = {}", self.n_actions());
-        let k = self.block_len();
-        let mut phi = vec![0.0; self.n_features()];
-        self.block(state, &mut phi[action * k..(action + 1) * k]);
-        phi
+    /// Checks that `state` has [`state_dim`](Self::state_dim) finite values.
+    fn check_state(&self, state: &[f64]) -> Result<()> {
+        if state.len() != self.state_dim() {
+            return Err(LspiError::StateLength { expected: self.state_dim(), found: state.len() });
+        }
+        match state.iter().position(|v| !v.is_finite()) {
+            Some(index) => Err(LspiError::NonFiniteState { index }),
+            None => Ok(()),
+        }
     }
+
+    /// The full feature vector `phi(state, action)` (length
+    /// [`n_basis_functions`](Self::n_basis_functions)).
+    ///
+    /// Errors if `state` does not have [`state_dim`](Self::state_dim) finite values
+    /// ([`LspiError::StateLength`], [`LspiError::NonFiniteState`]) or `action` is not below
+    /// [`n_actions`](Self::n_actions) ([`LspiError::InvalidAction`]).
+    fn features(&self, state: &[f64], action: usize) -> Result<Vec<f64>> {
+        self.check_state(state)?;
+        if action >= self.n_actions() {
+            return Err(LspiError::InvalidAction { action, n_actions: self.n_actions() });
+        }
+        let k = self.block_len();
+        let mut phi = vec![0.0; self.n_basis_functions()];
+        self.block(state, &mut phi[action * k..(action + 1) * k]);
+        Ok(phi)
+    }
+}
+
+/// Checks that `per_action * n_actions` features fit in a vector of `f64`.
+fn check_size(per_action: usize, n_actions: usize) -> Result<()> {
+    let limit = isize::MAX as usize / std::mem::size_of::<f64>();
+    match per_action.checked_mul(n_actions) {
+        Some(n) if n <= limit => Ok(()),
+        _ => Err(LspiError::TooManyFeatures { per_action, n_actions }),
+    }
+}
+
+/// Parses JSON into `T` with the crate's error.
+pub(crate) fn parse_json<T: serde::de::DeserializeOwned>(json: &str) -> Result<T> {
+    serde_json::from_str(json).map_err(|e| LspiError::Json(e.to_string()))
 }
 
 /// Gaussian radial basis functions with a constant feature, the same for every action:
@@ -69,14 +103,17 @@ pub trait Basis {
 /// [`random_cover`] of the projected training points (pendulum) and the grid `{.2,.4,.6,.8}^2`
 /// with `sigma^2 = .03` (robot).
 ///
-/// Deserialising validates the basis like [`RbfBasis::new`].
+/// Serialises as `{"centres": [[..], ..], "sigma": .., "n_actions": ..}`; deserialising
+/// validates like [`RbfBasis::new`], and [`RbfBasis::from_json`] reads a saved basis with
+/// the crate's error.
 ///
 /// ```
 /// use pp_lspi::{Basis, RbfBasis};
 /// let levels = [0.2, 0.4, 0.6, 0.8];
-/// let basis = RbfBasis::grid(&[levels.to_vec(), levels.to_vec()], 0.03f64.sqrt(), 3).unwrap();
+/// let basis = RbfBasis::grid(&[levels.to_vec(), levels.to_vec()], 0.03f64.sqrt(), 3)?;
 /// assert_eq!(basis.block_len(), 17); // 16 RBFs and the constant
-/// assert_eq!(basis.centre(1), &[0.2, 0.4]); // the last dimension varies fastest
+/// assert_eq!(basis.centre(1), Some(&[0.2, 0.4][..])); // the last dimension varies fastest
+/// # Ok::<(), pp_lspi::LspiError>(())
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "RbfBasisRepr", into = "RbfBasisRepr")]
@@ -90,6 +127,7 @@ pub struct RbfBasis {
 
 /// The serialised form of an [`RbfBasis`]: centres as a list of points.
 #[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 struct RbfBasisRepr {
     centres: Vec<Vec<f64>>,
     sigma: f64,
@@ -110,10 +148,10 @@ impl From<RbfBasis> for RbfBasisRepr {
 }
 
 impl RbfBasis {
-    /// RBFs at the given centres (all of the same, non-zero width, finite) with width
-    /// `sigma > 0`, for `n_actions >= 1` actions.
+    /// RBFs at the given centres (at least one, all of the same non-zero width, finite) with
+    /// width `sigma > 0` (with `sigma^2` a normal number), for `n_actions >= 1` actions.
     pub fn new(centres: Vec<Vec<f64>>, sigma: f64, n_actions: usize) -> Result<Self> {
-        if !(sigma > 0.0 && sigma.is_finite()) {
+        if !(sigma > 0.0 && sigma.is_finite() && (sigma * sigma).is_normal()) {
             return Err(LspiError::InvalidSigma(sigma));
         }
         if n_actions == 0 {
@@ -123,6 +161,7 @@ impl RbfBasis {
         if dim == 0 {
             return Err(LspiError::ZeroWidthCentres);
         }
+        check_size(centres.len() + 1, n_actions)?;
         let mut flat = Vec::with_capacity(centres.len() * dim);
         for (index, c) in centres.iter().enumerate() {
             if c.len() != dim {
@@ -146,6 +185,8 @@ impl RbfBasis {
         if let Some(dim) = levels.iter().position(Vec::is_empty) {
             return Err(LspiError::EmptyLevels { dim });
         }
+        let n_centres = levels.iter().try_fold(1usize, |n, l| n.checked_mul(l.len()));
+        check_size(n_centres.and_then(|n| n.checked_mul(levels.len())).unwrap_or(usize::MAX), 1)?;
         let mut centres = vec![Vec::new()];
         for level in levels {
             centres = centres.iter().flat_map(|c| level.iter().map(move |&v| [c.as_slice(), &[v]].concat())).collect();
@@ -153,17 +194,30 @@ impl RbfBasis {
         Self::new(centres, sigma, n_actions)
     }
 
+    /// Reads a basis saved as JSON (the [`Serialize`] form), validating it like
+    /// [`new`](Self::new): a file that is not JSON or lacks a field gives
+    /// [`LspiError::Json`], and an invalid basis the error of [`new`](Self::new).
+    ///
+    /// ```
+    /// use pp_lspi::{LspiError, RbfBasis};
+    /// let basis = RbfBasis::from_json(r#"{"centres": [[0.0, 1.0]], "sigma": 0.5, "n_actions": 3}"#)?;
+    /// assert_eq!(basis.n_centres(), 1);
+    /// let err = RbfBasis::from_json(r#"{"centres": [[0.0, 1.0], [2.0]], "sigma": 0.5, "n_actions": 3}"#);
+    /// assert_eq!(err, Err(LspiError::CentreWidth { index: 1, expected: 2, found: 1 }));
+    /// # Ok::<(), LspiError>(())
+    /// ```
+    pub fn from_json(json: &str) -> Result<Self> {
+        Self::try_from(parse_json::<RbfBasisRepr>(json)?)
+    }
+
     /// Number of RBF centres (the block has one more feature, the constant).
     pub fn n_centres(&self) -> usize {
         self.centres.len() / self.dim
     }
 
-    /// Centre `i` (`i < n_centres()`).
-    ///
-    /// # Panics
-    /// If `i >= n_centres()`.
-    pub fn centre(&self, i: usize) -> &[f64] {
-        &self.centres[i * self.dim..(i + 1) * self.dim]
+    /// Centre `i`, or `None` if `i >= n_centres()`.
+    pub fn centre(&self, i: usize) -> Option<&[f64]> {
+        self.centres.chunks_exact(self.dim).nth(i)
     }
 
     /// The RBF width `sigma`.
@@ -245,10 +299,14 @@ fn squared_distance(a: &[f64], b: &[f64]) -> f64 {
 /// A state that is not an integer in `0..n_states` has an all-zero block: no feature, so every
 /// action's value there is 0.
 ///
+/// Deserialising validates like [`TabularBasis::new`]; [`TabularBasis::from_json`] reads a
+/// saved basis with the crate's error.
+///
 /// ```
 /// use pp_lspi::{Basis, TabularBasis};
-/// let basis = TabularBasis::new(4, 2).unwrap();
-/// assert_eq!(basis.features(&[2.0], 1), vec![0., 0., 0., 0., 0., 0., 1., 0.]);
+/// let basis = TabularBasis::new(4, 2)?;
+/// assert_eq!(basis.features(&[2.0], 1)?, vec![0., 0., 0., 0., 0., 0., 1., 0.]);
+/// # Ok::<(), pp_lspi::LspiError>(())
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(try_from = "TabularBasisRepr", into = "TabularBasisRepr")]
@@ -258,6 +316,7 @@ pub struct TabularBasis {
 }
 
 #[derive(Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 struct TabularBasisRepr {
     n_states: usize,
     n_actions: usize,
@@ -285,7 +344,14 @@ impl TabularBasis {
         if n_actions == 0 {
             return Err(LspiError::ZeroCount("the number of actions"));
         }
+        check_size(n_states, n_actions)?;
         Ok(Self { n_states, n_actions })
+    }
+
+    /// Reads a basis saved as JSON (`{"n_states": .., "n_actions": ..}`), validating it like
+    /// [`new`](Self::new).
+    pub fn from_json(json: &str) -> Result<Self> {
+        Self::try_from(parse_json::<TabularBasisRepr>(json)?)
     }
 
     /// Number of states.
@@ -330,7 +396,7 @@ mod tests {
         assert_eq!(out[0], 1.0);
         assert_relative_eq!(out[1], (-1.0f64 / 0.5).exp(), max_relative = 1e-15);
         assert_relative_eq!(out[2], (-1.0f64 / 0.5).exp(), max_relative = 1e-15);
-        let phi = basis.features(&[0.0, 0.0], 1);
+        let phi = basis.features(&[0.0, 0.0], 1).unwrap();
         assert_eq!(phi.len(), 6);
         assert_eq!(&phi[..3], &[0.0; 3]);
         assert_eq!(phi[4], 1.0);
@@ -340,9 +406,10 @@ mod tests {
     fn grid_is_row_major_product() {
         let b = RbfBasis::grid(&[vec![0.0, 1.0], vec![5.0, 6.0, 7.0]], 1.0, 1).unwrap();
         assert_eq!(b.n_centres(), 6);
-        assert_eq!(b.centre(0), &[0.0, 5.0]);
-        assert_eq!(b.centre(2), &[0.0, 7.0]);
-        assert_eq!(b.centre(3), &[1.0, 5.0]);
+        assert_eq!(b.centre(0), Some(&[0.0, 5.0][..]));
+        assert_eq!(b.centre(2), Some(&[0.0, 7.0][..]));
+        assert_eq!(b.centre(3), Some(&[1.0, 5.0][..]));
+        assert_eq!(b.centre(6), None);
     }
 
     #[test]
@@ -359,6 +426,86 @@ mod tests {
         assert!(matches!(RbfBasis::new(vec![vec![0.0]], 1.0, 0), Err(LspiError::ZeroCount(_))));
         assert_eq!(RbfBasis::grid(&[vec![0.0], vec![]], 1.0, 1), Err(LspiError::EmptyLevels { dim: 1 }));
         assert!(TabularBasis::new(0, 1).is_err());
+        // sigma^2 underflows or overflows: the features would be NaN.
+        for sigma in [1e-160, 1e160] {
+            assert_eq!(RbfBasis::new(vec![vec![0.0]], sigma, 1), Err(LspiError::InvalidSigma(sigma)));
+        }
+        assert_eq!(
+            RbfBasis::new(vec![vec![0.0]], 1.0, usize::MAX),
+            Err(LspiError::TooManyFeatures { per_action: 2, n_actions: usize::MAX })
+        );
+        assert!(matches!(TabularBasis::new(usize::MAX, 2), Err(LspiError::TooManyFeatures { .. })));
+    }
+
+    #[test]
+    fn features_reject_wrong_states_and_actions() {
+        let basis = RbfBasis::new(vec![vec![0.0, 0.0]], 0.5, 2).unwrap();
+        assert_eq!(basis.features(&[0.0], 0), Err(LspiError::StateLength { expected: 2, found: 1 }));
+        assert_eq!(basis.features(&[0.0, f64::NAN], 0), Err(LspiError::NonFiniteState { index: 1 }));
+        assert_eq!(basis.features(&[0.0, 0.0], 2), Err(LspiError::InvalidAction { action: 2, n_actions: 2 }));
+        let tabular = TabularBasis::new(3, 1).unwrap();
+        assert_eq!(tabular.features(&[1.0, 1.0], 0), Err(LspiError::StateLength { expected: 1, found: 2 }));
+        // Huge but finite states give finite features.
+        let phi = basis.features(&[1e300, -1e300], 1).unwrap();
+        assert!(phi.iter().all(|v| v.is_finite()));
+    }
+
+    #[test]
+    fn corrupted_rbf_json_is_a_typed_error() {
+        let ok = r#"{"centres":[[0.0,1.0],[2.0,3.0]],"sigma":0.5,"n_actions":3}"#;
+        assert_eq!(RbfBasis::from_json(ok).unwrap().n_centres(), 2);
+        let cases: [(&str, LspiError); 7] = [
+            (
+                r#"{"centres":[[0.0,1.0],[2.0]],"sigma":0.5,"n_actions":3}"#,
+                LspiError::CentreWidth { index: 1, expected: 2, found: 1 },
+            ),
+            (r#"{"centres":[],"sigma":0.5,"n_actions":3}"#, LspiError::NoCentres),
+            (r#"{"centres":[[]],"sigma":0.5,"n_actions":3}"#, LspiError::ZeroWidthCentres),
+            (r#"{"centres":[[0.0]],"sigma":0.0,"n_actions":3}"#, LspiError::InvalidSigma(0.0)),
+            (r#"{"centres":[[0.0]],"sigma":-2.0,"n_actions":3}"#, LspiError::InvalidSigma(-2.0)),
+            (r#"{"centres":[[0.0]],"sigma":0.5,"n_actions":0}"#, LspiError::ZeroCount("the number of actions")),
+            (r#"{"centres":[[1e999]],"sigma":0.5,"n_actions":1}"#, LspiError::Json(String::new())),
+        ];
+        for (json, want) in cases {
+            let got = RbfBasis::from_json(json).unwrap_err();
+            match want {
+                LspiError::Json(_) => assert!(matches!(got, LspiError::Json(_)), "{json}: {got}"),
+                want => assert_eq!(got, want, "{json}"),
+            }
+            // Through serde the same checks apply (the message is the crate's).
+            let serde = serde_json::from_str::<RbfBasis>(json).unwrap_err().to_string();
+            assert!(!serde.is_empty());
+        }
+        for bad in [
+            "",
+            "{",
+            "[]",
+            "null",
+            r#"{"centres":[[0.0]],"sigma":0.5}"#,
+            r#"{"centres":[[0.0]],"sigma":"x","n_actions":1}"#,
+            r#"{"centres":[[0.0]],"sigma":0.5,"n_actions":-1}"#,
+            r#"{"centres":[[0.0]],"sigma":0.5,"n_actions":1,"extra":1}"#,
+            r#"{"centres":[[null]],"sigma":0.5,"n_actions":1}"#,
+        ] {
+            assert!(matches!(RbfBasis::from_json(bad), Err(LspiError::Json(_))), "{bad}");
+        }
+    }
+
+    #[test]
+    fn corrupted_tabular_json_is_a_typed_error() {
+        assert_eq!(TabularBasis::from_json(r#"{"n_states":4,"n_actions":2}"#), TabularBasis::new(4, 2));
+        assert_eq!(
+            TabularBasis::from_json(r#"{"n_states":0,"n_actions":2}"#),
+            Err(LspiError::ZeroCount("the number of states"))
+        );
+        assert_eq!(
+            TabularBasis::from_json(r#"{"n_states":3,"n_actions":0}"#),
+            Err(LspiError::ZeroCount("the number of actions"))
+        );
+        let huge = format!(r#"{{"n_states":{},"n_actions":2}}"#, usize::MAX);
+        assert!(matches!(TabularBasis::from_json(&huge), Err(LspiError::TooManyFeatures { .. })));
+        assert!(serde_json::from_str::<TabularBasis>(&huge).is_err());
+        assert!(matches!(TabularBasis::from_json(r#"{"n_states":3}"#), Err(LspiError::Json(_))));
     }
 
     #[test]

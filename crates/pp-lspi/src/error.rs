@@ -2,14 +2,19 @@
 use pp_linalg::LinalgError;
 use thiserror::Error;
 
-/// Everything that can be wrong with the bases, parameters and data handed to this crate.
+/// Everything that can be wrong with the bases, parameters, data and files handed to this
+/// crate.
 #[derive(Debug, Error, Clone, PartialEq)]
+#[non_exhaustive]
 pub enum LspiError {
     /// An error from the shared data types (for example invalid transitions).
     #[error(transparent)]
     Linalg(#[from] LinalgError),
-    /// The RBF width is zero, negative or not finite.
-    #[error("RBF width sigma = {0} is invalid; it must be positive and finite (the paper's pendulum works with 0.05)")]
+    /// The RBF width is zero, negative, not finite, or so small or large that `sigma^2` is
+    /// not a normal floating-point number.
+    #[error(
+        "RBF width sigma = {0} is invalid; it must be positive and finite with sigma^2 a normal number (about 1e-154 < sigma < 1e154; the paper's pendulum works with 0.05)"
+    )]
     InvalidSigma(f64),
     /// The random-cover radius is zero, negative or not finite.
     #[error("cover radius {0} is invalid; it must be positive and finite (the paper uses 0.05 in the unit square)")]
@@ -58,6 +63,16 @@ pub enum LspiError {
     /// A basis or a tabular state space was given zero actions or zero states.
     #[error("{0} must be at least 1")]
     ZeroCount(&'static str),
+    /// A basis would have more features than a vector can hold.
+    #[error(
+        "a basis of {per_action} features per action and {n_actions} actions is too large to hold in memory; use fewer centres, states or actions"
+    )]
+    TooManyFeatures {
+        /// Features per action block.
+        per_action: usize,
+        /// Number of actions.
+        n_actions: usize,
+    },
     /// The discount is outside `[0, 1)`.
     #[error("discount gamma = {0} is invalid; it must lie in [0, 1) (L&P use 0.9 on the chain, 0.95 on the pendulum)")]
     InvalidGamma(f64),
@@ -92,10 +107,34 @@ pub enum LspiError {
         /// Actions of the data.
         data: usize,
     },
+    /// A state handed to a basis or a policy has the wrong number of values.
+    #[error(
+        "the state has {found} values but the basis takes {expected}; give the state in the space the basis was built in (after the projection)"
+    )]
+    StateLength {
+        /// Width the basis takes ([`Basis::state_dim`](crate::Basis::state_dim)).
+        expected: usize,
+        /// Length of the state given.
+        found: usize,
+    },
+    /// A state handed to a basis or a policy has a NaN or infinite value.
+    #[error("state value {index} is not finite; a state must be finite numbers")]
+    NonFiniteState {
+        /// Which value.
+        index: usize,
+    },
+    /// An action id handed to a basis is not below its number of actions.
+    #[error("action {action} is not valid: the basis has {n_actions} actions, ids 0..{n_actions}")]
+    InvalidAction {
+        /// The action given.
+        action: usize,
+        /// Number of actions of the basis.
+        n_actions: usize,
+    },
     /// A weight vector has the wrong length for its basis.
     #[error("expected {expected} weights (features per action x actions), found {found}")]
     WeightCount {
-        /// Number of features of the basis.
+        /// Number of basis functions of the basis.
         expected: usize,
         /// Length given.
         found: usize,
@@ -123,6 +162,10 @@ pub enum LspiError {
         "the LSTDQ system could not be solved ({0}); check the features for huge values or add a ridge (LspiParams::ridge)"
     )]
     SolveFailed(&'static str),
+    /// A JSON text (a saved basis, policy or parameter set) is not valid JSON, does not have
+    /// the expected fields, or describes an invalid value (the message says which).
+    #[error("invalid JSON: {0}")]
+    Json(String),
 }
 
 /// `Result` with [`LspiError`].

@@ -39,7 +39,7 @@
 //! let data = samples.build().unwrap();
 //! let result = lspi(&data, TabularBasis::new(4, 2).unwrap(), &LspiParams::new(0.9)).unwrap();
 //! assert!(matches!(result.termination, Termination::Converged { .. }));
-//! let policy: Vec<usize> = (0..4).map(|s| result.policy.act(&[s as f64])).collect();
+//! let policy: Vec<usize> = (0..4).map(|s| result.policy.act(&[s as f64]).unwrap()).collect();
 //! assert_eq!(policy, vec![1, 1, 0, 0]);
 //! println!("{:?} after {} iterations", result.termination, result.iterations.len());
 //! ```
@@ -59,6 +59,8 @@ mod testing;
 
 pub use basis::{Basis, RbfBasis, TabularBasis, random_cover};
 pub use error::{LspiError, Result};
-pub use lspi::{InitialPolicy, Iteration, LspiParams, LspiResult, Termination, lspi};
-pub use lstdq::{LstdqParams, LstdqSolution, PIVOT_TOLERANCE, SolveMethod, lstdq};
+pub use lspi::{
+    DEFAULT_EPSILON, DEFAULT_MAX_ITERATIONS, InitialPolicy, Iteration, LspiParams, LspiResult, Termination, lspi,
+};
+pub use lstdq::{DEFAULT_RIDGE, LstdqParams, LstdqSolution, PIVOT_TOLERANCE, SolveMethod, lstdq};
 pub use policy::GreedyPolicy;

@@ -2,12 +2,17 @@
 //! policy of the last weights, repeated until the weights stop changing.
 use crate::basis::Basis;
 use crate::error::{LspiError, Result};
-use crate::lstdq::{LstdqParams, LstdqSystem, SolveMethod};
+use crate::lstdq::{DEFAULT_RIDGE, LstdqParams, LstdqSystem, SolveMethod};
 use crate::policy::{GreedyPolicy, check_weights};
 use pp_linalg::Transitions;
 use serde::{Deserialize, Serialize};
 use std::collections::hash_map::DefaultHasher;
 use std::hash::{Hash, Hasher};
+
+/// The default stopping threshold `epsilon` of [`LspiParams`] on `||w - w'||`.
+pub const DEFAULT_EPSILON: f64 = 1e-5;
+/// The default maximum number of LSTDQ solves of [`LspiParams`] (L&P use 20).
+pub const DEFAULT_MAX_ITERATIONS: usize = 20;
 
 /// The weights policy iteration starts from.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -15,14 +20,21 @@ pub enum InitialPolicy {
     /// All-zero weights (the default): the first policy evaluated always takes action 0.
     #[default]
     Zero,
-    /// Given weights (length `basis.n_features()`, finite), for example from an earlier run.
+    /// Given weights (length `basis.n_basis_functions()`, finite), for example from an
+    /// earlier run.
     Weights(Vec<f64>),
 }
 
 /// Parameters of [`lspi`](crate::lspi()).
 ///
-/// `gamma` is required; the rest default to L&P's choices: no ridge, `epsilon = 1e-5`,
-/// at most 20 iterations, zero initial weights.
+/// `gamma` is required; the rest default to L&P's choices: no ridge ([`DEFAULT_RIDGE`]),
+/// `epsilon = 1e-5` ([`DEFAULT_EPSILON`]), at most 20 iterations
+/// ([`DEFAULT_MAX_ITERATIONS`]), zero initial weights. [`lspi`](crate::lspi()) calls
+/// [`check`](Self::check) before any work.
+///
+/// Serialises as `{"gamma": .., "ridge": .., "epsilon": .., "max_iterations": .., "init": ..}`
+/// (fields other than `gamma` may be left out for their defaults); deserialising validates
+/// like [`check`](Self::check).
 ///
 /// ```
 /// use pp_lspi::LspiParams;
@@ -31,55 +43,104 @@ pub enum InitialPolicy {
 /// assert!(LspiParams::new(0.95).epsilon(0.0).check().is_err());
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[non_exhaustive]
+#[serde(try_from = "LspiParamsRepr", into = "LspiParamsRepr")]
 pub struct LspiParams {
-    /// Discount `gamma` in `[0, 1)`.
-    pub gamma: f64,
-    /// Ridge `delta >= 0` of each LSTDQ solve (see the [`lstdq`](mod@crate::lstdq) module).
-    /// Default 0; wide RBF bases need about `1e-2` to stop cycling between policies.
-    pub ridge: f64,
-    /// Stop once the Euclidean norm of the weight change is below `epsilon > 0`.
-    pub epsilon: f64,
-    /// Stop after this many LSTDQ solves (at least 1).
-    pub max_iterations: usize,
-    /// The initial weights.
-    pub init: InitialPolicy,
+    gamma: f64,
+    ridge: f64,
+    epsilon: f64,
+    max_iterations: usize,
+    init: InitialPolicy,
+}
+
+/// The serialised form of [`LspiParams`].
+#[derive(Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LspiParamsRepr {
+    gamma: f64,
+    #[serde(default)]
+    ridge: f64,
+    #[serde(default = "default_epsilon")]
+    epsilon: f64,
+    #[serde(default = "default_max_iterations")]
+    max_iterations: usize,
+    #[serde(default)]
+    init: InitialPolicy,
+}
+
+fn default_epsilon() -> f64 {
+    DEFAULT_EPSILON
+}
+
+fn default_max_iterations() -> usize {
+    DEFAULT_MAX_ITERATIONS
+}
+
+impl TryFrom<LspiParamsRepr> for LspiParams {
+    type Error = LspiError;
+    fn try_from(r: LspiParamsRepr) -> Result<Self> {
+        let params = Self::new(r.gamma).ridge(r.ridge).epsilon(r.epsilon).max_iterations(r.max_iterations).init(r.init);
+        params.check()?;
+        Ok(params)
+    }
+}
+
+impl From<LspiParams> for LspiParamsRepr {
+    fn from(p: LspiParams) -> Self {
+        Self { gamma: p.gamma, ridge: p.ridge, epsilon: p.epsilon, max_iterations: p.max_iterations, init: p.init }
+    }
 }
 
 impl LspiParams {
-    /// Discount `gamma` and the defaults.
+    /// Discount `gamma` in `[0, 1)` and the defaults.
     pub fn new(gamma: f64) -> Self {
-        Self { gamma, ridge: 0.0, epsilon: 1e-5, max_iterations: 20, init: InitialPolicy::Zero }
+        Self {
+            gamma,
+            ridge: DEFAULT_RIDGE,
+            epsilon: DEFAULT_EPSILON,
+            max_iterations: DEFAULT_MAX_ITERATIONS,
+            init: InitialPolicy::Zero,
+        }
     }
-    /// Sets the ridge `delta`.
+    /// Sets the discount `gamma`, in `[0, 1)` (required by [`new`](Self::new)).
     #[must_use]
-    pub fn ridge(mut self, delta: f64) -> Self {
-        self.ridge = delta;
+    pub fn gamma(mut self, gamma: f64) -> Self {
+        self.gamma = gamma;
         self
     }
-    /// Sets the stopping threshold on `||w - w'||`.
+    /// Sets the ridge `delta >= 0` of each LSTDQ solve (see the [`lstdq`](mod@crate::lstdq)
+    /// module). Default [`DEFAULT_RIDGE`], 0; wide RBF bases need about `1e-2` to stop cycling
+    /// between policies.
+    #[must_use]
+    pub fn ridge(mut self, ridge: f64) -> Self {
+        self.ridge = ridge;
+        self
+    }
+    /// Sets the stopping threshold `epsilon > 0`: stop once the Euclidean norm of the weight
+    /// change is below it. Default [`DEFAULT_EPSILON`], `1e-5`.
     #[must_use]
     pub fn epsilon(mut self, epsilon: f64) -> Self {
         self.epsilon = epsilon;
         self
     }
-    /// Sets the maximum number of iterations.
+    /// Sets the maximum number of LSTDQ solves (at least 1). Default
+    /// [`DEFAULT_MAX_ITERATIONS`], 20.
     #[must_use]
-    pub fn max_iterations(mut self, n: usize) -> Self {
-        self.max_iterations = n;
+    pub fn max_iterations(mut self, max_iterations: usize) -> Self {
+        self.max_iterations = max_iterations;
         self
     }
-    /// Sets the initial weights.
+    /// Sets the initial weights. Default [`InitialPolicy::Zero`].
     #[must_use]
     pub fn init(mut self, init: InitialPolicy) -> Self {
         self.init = init;
         self
     }
-    /// The parameters of each LSTDQ solve.
+    /// The parameters of each LSTDQ solve (this discount and ridge).
     pub fn lstdq(&self) -> LstdqParams {
         LstdqParams::new(self.gamma).ridge(self.ridge)
     }
-    /// Checks every parameter (the initial weights are checked against the basis by `lspi`).
+    /// Checks every parameter; initial weights must be finite (their length is checked
+    /// against the basis by [`lspi`](crate::lspi())).
     pub fn check(&self) -> Result<()> {
         self.lstdq().check()?;
         if !(self.epsilon > 0.0 && self.epsilon.is_finite()) {
@@ -87,6 +148,11 @@ impl LspiParams {
         }
         if self.max_iterations == 0 {
             return Err(LspiError::ZeroIterations);
+        }
+        if let InitialPolicy::Weights(w) = &self.init
+            && let Some(index) = w.iter().position(|v| !v.is_finite())
+        {
+            return Err(LspiError::NonFiniteWeight { index });
         }
         Ok(())
     }
@@ -113,9 +179,13 @@ pub enum Termination {
     },
 }
 
-/// What one iteration did.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+/// What one iteration (one LSTDQ solve) did.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[non_exhaustive]
 pub struct Iteration {
+    /// The weights the solve gave, action block after action block (length
+    /// `basis.n_basis_functions()`): the policy evaluated next is their greedy policy.
+    pub weights: Vec<f64>,
     /// `||w_new - w_old||` (Euclidean).
     pub weight_change: f64,
     /// How its LSTDQ system was solved.
@@ -123,14 +193,28 @@ pub struct Iteration {
 }
 
 /// The outcome of [`lspi`](crate::lspi()).
+///
+/// Every iteration's weights are kept, so a caller can choose among the policies of a cycle
+/// ([`Termination::PolicyCycle`]) or of a run that did not converge: [`policy_at`](Self::policy_at).
 #[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
 pub struct LspiResult<B> {
-    /// The greedy policy of the final weights.
+    /// The greedy policy of the final weights (those of the last iteration).
     pub policy: GreedyPolicy<B>,
     /// Why it stopped.
     pub termination: Termination,
-    /// One entry per LSTDQ solve, in order.
+    /// One entry per LSTDQ solve, in order (at least one).
     pub iterations: Vec<Iteration>,
+}
+
+impl<B: Basis + Clone> LspiResult<B> {
+    /// The greedy policy of the weights of iteration `i` (0-based, `i < iterations.len()`),
+    /// or `None` if there is no such iteration. `policy_at(iterations.len() - 1)` is
+    /// [`policy`](Self::policy).
+    pub fn policy_at(&self, i: usize) -> Option<GreedyPolicy<B>> {
+        let weights = self.iterations.get(i)?.weights.clone();
+        GreedyPolicy::new(self.policy.basis().clone(), weights).ok()
+    }
 }
 
 /// Least-squares policy iteration over the samples `data` with features `basis`.
@@ -141,7 +225,7 @@ pub struct LspiResult<B> {
 /// ([`Termination::PolicyCycle`]) or `params.max_iterations` solves ran
 /// ([`Termination::MaxIterations`]). The features of the samples and the policy-independent
 /// part of LSTDQ are computed once; an iteration costs one pass over the next-state features
-/// and one `n_features x n_features` solve.
+/// and one `n_basis_functions x n_basis_functions` solve.
 ///
 /// Errors: invalid parameters, a basis whose state width or number of actions differs from the
 /// data's, initial weights that do not fit the basis, or an unsolvable system; all are found
@@ -164,14 +248,15 @@ pub struct LspiResult<B> {
 /// }
 /// let data = b.build().unwrap();
 /// let basis = RbfBasis::grid(&[vec![0.0, 0.25, 0.5, 0.75, 1.0]], 0.2, 2).unwrap();
-/// let result = lspi(&data, basis, &LspiParams::new(0.9).ridge(1e-6)).unwrap();
+/// let result = lspi(&data, basis, &LspiParams::new(0.9).ridge(1e-6))?;
 /// assert!(matches!(result.termination, Termination::Converged { .. }));
-/// assert_eq!(result.policy.act(&[0.3]), 1);
+/// assert_eq!(result.policy.act(&[0.3])?, 1);
+/// # Ok::<(), pp_lspi::LspiError>(())
 /// ```
 pub fn lspi<B: Basis + Sync>(data: &Transitions, basis: B, params: &LspiParams) -> Result<LspiResult<B>> {
     params.check()?;
     let mut weights = match &params.init {
-        InitialPolicy::Zero => vec![0.0; basis.n_features()],
+        InitialPolicy::Zero => vec![0.0; basis.n_basis_functions()],
         InitialPolicy::Weights(w) => {
             check_weights(&basis, w)?;
             w.clone()
@@ -196,7 +281,7 @@ pub fn lspi<B: Basis + Sync>(data: &Transitions, basis: B, params: &LspiParams) 
         let solution = system.solve(&next_actions, &lstdq)?;
         let weight_change = solution.weights.iter().zip(&weights).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt();
         weights = solution.weights;
-        iterations.push(Iteration { weight_change, solve: solution.solve });
+        iterations.push(Iteration { weights: weights.clone(), weight_change, solve: solution.solve });
         if weight_change < params.epsilon {
             termination = Termination::Converged { iterations: it };
             break;
@@ -231,7 +316,7 @@ mod tests {
         let Termination::Converged { iterations } = result.termination else { panic!("{:?}", result.termination) };
         assert_eq!(iterations, result.iterations.len());
         assert!(result.iterations.iter().all(|it| it.solve == SolveMethod::Lu));
-        let policy: Vec<usize> = (0..N).map(|s| result.policy.act(&[s as f64])).collect();
+        let policy: Vec<usize> = (0..N).map(|s| result.policy.act(&[s as f64]).unwrap()).collect();
         assert_eq!(policy, vec![1, 1, 0, 0]);
         // With tabular features and the exact model, LSPI is exact policy iteration: Q*.
         let (got, want) = (as_table(result.policy.weights()), optimal_q(0.9));
@@ -325,5 +410,52 @@ mod tests {
         assert_eq!(again.termination, Termination::PolicyCycle { iterations: 2, period: 2 });
         assert_eq!(again.policy.weights(), &final_weights[..]);
         assert_eq!(again.iterations[0].weight_change, result.iterations[iterations - 1].weight_change);
+        // Every iteration's weights are kept: the restart steps back to the other policy of
+        // the cycle, the one before last.
+        assert_eq!(result.policy_at(iterations - 1).unwrap(), result.policy);
+        assert_eq!(again.iterations[0].weights, result.iterations[iterations - 2].weights);
+        assert_eq!(again.policy_at(0).unwrap(), result.policy_at(iterations - 2).unwrap());
+        assert!(result.policy_at(iterations).is_none());
+    }
+
+    #[test]
+    fn keeps_every_iterations_weights() {
+        let data = chain_samples(&[0, 1]);
+        let result = lspi(&data, tabular(), &LspiParams::new(0.9)).unwrap();
+        assert!(result.iterations.len() >= 2);
+        assert_eq!(result.iterations.last().unwrap().weights, result.policy.weights());
+        let mut previous = vec![0.0; 2 * N];
+        for (i, it) in result.iterations.iter().enumerate() {
+            let change = it.weights.iter().zip(&previous).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt();
+            assert_eq!(change, it.weight_change);
+            assert_eq!(result.policy_at(i).unwrap().weights(), &it.weights[..]);
+            previous.clone_from(&it.weights);
+        }
+    }
+
+    #[test]
+    fn params_json_round_trips_and_validates() {
+        let params = LspiParams::new(0.95).ridge(1e-2).max_iterations(7).init(InitialPolicy::Weights(vec![1.0, 2.0]));
+        let json = serde_json::to_string(&params).unwrap();
+        assert_eq!(serde_json::from_str::<LspiParams>(&json).unwrap(), params);
+        // Left-out fields take the defaults.
+        assert_eq!(serde_json::from_str::<LspiParams>(r#"{"gamma":0.9}"#).unwrap(), LspiParams::new(0.9));
+        let zero = r#"{"gamma":0.9,"init":"Zero"}"#;
+        assert_eq!(serde_json::from_str::<LspiParams>(zero).unwrap(), LspiParams::new(0.9));
+        for (bad, needle) in [
+            (r#"{"gamma":1.5}"#, "gamma = 1.5"),
+            (r#"{"gamma":0.9,"epsilon":0}"#, "epsilon = 0"),
+            (r#"{"gamma":0.9,"max_iterations":0}"#, "max_iterations"),
+            (r#"{"gamma":0.9,"ridge":-1}"#, "ridge"),
+            (r#"{"ridge":0.1}"#, "gamma"),
+            (r#"{"gamma":0.9,"iters":3}"#, "iters"),
+            (r#"{"gamma":0.9,"init":{"Weights":[1,1e999]}}"#, "number out of range"),
+            (r#"{"gamma":0.9,"init":"Random"}"#, "Random"),
+        ] {
+            let err = serde_json::from_str::<LspiParams>(bad).unwrap_err().to_string();
+            assert!(err.contains(needle), "{bad}: {err}");
+        }
+        let nan = LspiParams::new(0.9).init(InitialPolicy::Weights(vec![0.0, f64::NAN]));
+        assert_eq!(nan.check(), Err(LspiError::NonFiniteWeight { index: 1 }));
     }
 }

@@ -65,7 +65,14 @@ const CHUNK: usize = 2048;
 /// [module docs](self)).
 pub const PIVOT_TOLERANCE: f64 = 1e-12;
 
-/// Parameters of one LSTDQ solve.
+/// The default ridge `delta` of [`LstdqParams`] and [`LspiParams`](crate::LspiParams): 0,
+/// plain LSTDQ as Lagoudakis & Parr define it.
+pub const DEFAULT_RIDGE: f64 = 0.0;
+
+/// Parameters of one LSTDQ solve: the discount `gamma` (required) and the ridge `delta`
+/// (default [`DEFAULT_RIDGE`]). [`lstdq`](crate::lstdq()) checks them before any work.
+///
+/// Deserialising validates like [`check`](Self::check).
 ///
 /// ```
 /// use pp_lspi::LstdqParams;
@@ -74,24 +81,54 @@ pub const PIVOT_TOLERANCE: f64 = 1e-12;
 /// assert!(LstdqParams::new(1.0).check().is_err());
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[non_exhaustive]
+#[serde(try_from = "LstdqParamsRepr", into = "LstdqParamsRepr")]
 pub struct LstdqParams {
-    /// Discount `gamma` in `[0, 1)`.
-    pub gamma: f64,
-    /// Ridge `delta >= 0` added to the diagonal of `A` (default 0).
-    pub ridge: f64,
+    gamma: f64,
+    ridge: f64,
+}
+
+/// The serialised form of [`LstdqParams`].
+#[derive(Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LstdqParamsRepr {
+    gamma: f64,
+    #[serde(default)]
+    ridge: f64,
+}
+
+impl TryFrom<LstdqParamsRepr> for LstdqParams {
+    type Error = LspiError;
+    fn try_from(r: LstdqParamsRepr) -> Result<Self> {
+        let params = Self::new(r.gamma).ridge(r.ridge);
+        params.check()?;
+        Ok(params)
+    }
+}
+
+impl From<LstdqParams> for LstdqParamsRepr {
+    fn from(p: LstdqParams) -> Self {
+        Self { gamma: p.gamma, ridge: p.ridge }
+    }
 }
 
 impl LstdqParams {
-    /// Discount `gamma`, no ridge.
+    /// Discount `gamma` in `[0, 1)` and the default ridge.
     pub fn new(gamma: f64) -> Self {
-        Self { gamma, ridge: 0.0 }
+        Self { gamma, ridge: DEFAULT_RIDGE }
     }
 
-    /// Sets the ridge `delta`.
+    /// Sets the discount `gamma`, in `[0, 1)` (required by [`new`](Self::new)).
     #[must_use]
-    pub fn ridge(mut self, delta: f64) -> Self {
-        self.ridge = delta;
+    pub fn gamma(mut self, gamma: f64) -> Self {
+        self.gamma = gamma;
+        self
+    }
+
+    /// Sets the ridge `delta >= 0` added to the diagonal of `A` (default [`DEFAULT_RIDGE`],
+    /// 0; see the [module docs](self)).
+    #[must_use]
+    pub fn ridge(mut self, ridge: f64) -> Self {
+        self.ridge = ridge;
         self
     }
 
@@ -123,7 +160,7 @@ pub enum SolveMethod {
 /// The weights found by LSTDQ and how the system was solved.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LstdqSolution {
-    /// Weights, action block after action block (length `basis.n_features()`).
+    /// Weights, action block after action block (length `basis.n_basis_functions()`).
     pub weights: Vec<f64>,
     /// Whether the system was regular or needed the least-squares fallback.
     pub solve: SolveMethod,
@@ -203,7 +240,7 @@ impl<'a> LstdqSystem<'a> {
     pub(crate) fn new<B: Basis + Sync + ?Sized>(data: &'a Transitions, basis: &B) -> Result<Self> {
         check_compatible(data, basis)?;
         let k = basis.block_len();
-        let nf = basis.n_features();
+        let nf = basis.n_basis_functions();
         let psi = blocks(basis, data.states(), None);
         let psi_next = blocks(basis, data.next_states(), Some(data.terminal()));
         let actions = data.actions();
@@ -500,6 +537,20 @@ mod tests {
     }
 
     #[test]
+    fn params_json_round_trips_and_validates() {
+        let params = LstdqParams::new(0.9).ridge(1e-3);
+        let json = serde_json::to_string(&params).unwrap();
+        assert_eq!(json, r#"{"gamma":0.9,"ridge":0.001}"#);
+        assert_eq!(serde_json::from_str::<LstdqParams>(&json).unwrap(), params);
+        assert_eq!(serde_json::from_str::<LstdqParams>(r#"{"gamma":0.5}"#).unwrap(), LstdqParams::new(0.5));
+        for bad in [r#"{"gamma":1.0}"#, r#"{"gamma":0.5,"ridge":-1}"#, r#"{"ridge":0}"#, r#"{"gamma":0.5,"x":0}"#] {
+            assert!(serde_json::from_str::<LstdqParams>(bad).is_err(), "{bad}");
+        }
+        let err = serde_json::from_str::<LstdqParams>(r#"{"gamma":-0.5}"#).unwrap_err().to_string();
+        assert!(err.contains("gamma = -0.5"), "{err}");
+    }
+
+    #[test]
     fn bit_identical_for_any_number_of_threads() {
         let data = random_samples(3 * CHUNK + 100, 5);
         let levels = vec![0.0, 0.33, 0.67, 1.0];
@@ -525,13 +576,13 @@ mod tests {
         let params = LstdqParams::new(0.8);
         let sol = lstdq(&data, &basis, pi, &params).unwrap();
         // The textbook form: dense phi vectors and outer products.
-        let nf = basis.n_features();
+        let nf = basis.n_basis_functions();
         let (mut a, mut b) = (Mat::<f64>::zeros(nf, nf), Mat::<f64>::zeros(nf, 1));
         for i in 0..data.len() {
             let s = [data.states()[(i, 0)], data.states()[(i, 1)]];
             let s2 = [data.next_states()[(i, 0)], data.next_states()[(i, 1)]];
-            let phi = basis.features(&s, data.actions()[i]);
-            let next = if data.terminal()[i] { vec![0.0; nf] } else { basis.features(&s2, pi(&s2)) };
+            let phi = basis.features(&s, data.actions()[i]).unwrap();
+            let next = if data.terminal()[i] { vec![0.0; nf] } else { basis.features(&s2, pi(&s2)).unwrap() };
             for p in 0..nf {
                 b[(p, 0)] += phi[p] * data.rewards()[i];
                 for q in 0..nf {

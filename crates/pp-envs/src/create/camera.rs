@@ -114,28 +114,79 @@ impl<C: Camera + ?Sized> Camera for Box<C> {
     }
 }
 
-/// The webcam's intrinsics and mounting on the robot.
+/// The webcam's intrinsics and mounting on the robot: a parameter type, checked by
+/// [`Renderer::new`] (and by deserialisation, where left-out fields take the defaults).
 ///
 /// The defaults are those of the prototype that worked: a 160 x 120 camera with a 58 degree
 /// horizontal field of view, 45 cm above the floor (above the 40 cm walls), pitched 12 degrees
 /// down, above the robot's centre, with the robot's front covering up to the bottom 20 rows.
+///
+/// ```
+/// use pp_envs::create::PinholeCamera;
+/// let camera = PinholeCamera::default().pitch(0.3).body_rows(10);
+/// assert!(camera.check().is_ok());
+/// assert!(PinholeCamera::default().horizontal_fov(0.0).check().is_err());
+/// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "PinholeCameraRepr", into = "PinholeCameraRepr")]
 pub struct PinholeCamera {
-    /// Image width, pixels.
-    pub width: usize,
-    /// Image height, pixels.
-    pub height: usize,
-    /// Horizontal field of view, radians, in `(0, pi)`.
-    pub horizontal_fov: f64,
-    /// Height of the optical centre above the floor, m.
-    pub mount_height: f64,
-    /// Downward pitch of the optical axis, radians, in `(-pi/2, pi/2)`.
-    pub pitch: f64,
-    /// How far ahead of the robot's centre the camera sits, m (must keep it inside the robot).
-    pub forward_offset: f64,
-    /// How many bottom rows the robot's own front covers at the image's centre column (a
-    /// shallow arc, half as many at the sides); 0 for none.
-    pub body_rows: usize,
+    pub(crate) width: usize,
+    pub(crate) height: usize,
+    pub(crate) horizontal_fov: f64,
+    pub(crate) mount_height: f64,
+    pub(crate) pitch: f64,
+    pub(crate) forward_offset: f64,
+    pub(crate) body_rows: usize,
+}
+
+/// The serialised form of [`PinholeCamera`] (every field optional, defaulting to [`PinholeCamera::default`]).
+#[derive(Clone, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct PinholeCameraRepr {
+    width: usize,
+    height: usize,
+    horizontal_fov: f64,
+    mount_height: f64,
+    pitch: f64,
+    forward_offset: f64,
+    body_rows: usize,
+}
+
+impl Default for PinholeCameraRepr {
+    fn default() -> Self {
+        PinholeCamera::default().into()
+    }
+}
+
+impl TryFrom<PinholeCameraRepr> for PinholeCamera {
+    type Error = EnvError;
+    fn try_from(r: PinholeCameraRepr) -> Result<Self> {
+        let value = Self {
+            width: r.width,
+            height: r.height,
+            horizontal_fov: r.horizontal_fov,
+            mount_height: r.mount_height,
+            pitch: r.pitch,
+            forward_offset: r.forward_offset,
+            body_rows: r.body_rows,
+        };
+        value.check()?;
+        Ok(value)
+    }
+}
+
+impl From<PinholeCamera> for PinholeCameraRepr {
+    fn from(v: PinholeCamera) -> Self {
+        Self {
+            width: v.width,
+            height: v.height,
+            horizontal_fov: v.horizontal_fov,
+            mount_height: v.mount_height,
+            pitch: v.pitch,
+            forward_offset: v.forward_offset,
+            body_rows: v.body_rows,
+        }
+    }
 }
 
 impl Default for PinholeCamera {
@@ -153,12 +204,59 @@ impl Default for PinholeCamera {
 }
 
 impl PinholeCamera {
+    /// Sets the image width, pixels, 1 to 4096 (default 160).
+    #[must_use]
+    pub fn width(mut self, width: usize) -> Self {
+        self.width = width;
+        self
+    }
+    /// Sets the image height, pixels, 1 to 4096 (default 120).
+    #[must_use]
+    pub fn height(mut self, height: usize) -> Self {
+        self.height = height;
+        self
+    }
+    /// Sets the horizontal field of view, radians, in `(0, 3)` (default 58 degrees).
+    #[must_use]
+    pub fn horizontal_fov(mut self, horizontal_fov: f64) -> Self {
+        self.horizontal_fov = horizontal_fov;
+        self
+    }
+    /// Sets the height of the optical centre above the floor, m, positive (default 0.45).
+    #[must_use]
+    pub fn mount_height(mut self, mount_height: f64) -> Self {
+        self.mount_height = mount_height;
+        self
+    }
+    /// Sets the downward pitch of the optical axis, radians, in `(-1.5, 1.5)` (default 12 degrees).
+    #[must_use]
+    pub fn pitch(mut self, pitch: f64) -> Self {
+        self.pitch = pitch;
+        self
+    }
+    /// Sets how far ahead of the robot's centre the camera sits, m; it must stay inside the
+    /// robot, `|offset| <` [`ROBOT_RADIUS`](super::ROBOT_RADIUS) (default 0).
+    #[must_use]
+    pub fn forward_offset(mut self, forward_offset: f64) -> Self {
+        self.forward_offset = forward_offset;
+        self
+    }
+    /// Sets how many bottom rows the robot's own front covers at the image's centre column (a
+    /// shallow arc, half as many at the sides), at most the height; 0 for none (default 20).
+    #[must_use]
+    pub fn body_rows(mut self, body_rows: usize) -> Self {
+        self.body_rows = body_rows;
+        self
+    }
+
     /// The focal length in pixels, `(width / 2) / tan(horizontal_fov / 2)`.
     pub fn focal_length(&self) -> f64 {
         self.width as f64 / 2.0 / (self.horizontal_fov / 2.0).tan()
     }
 
-    fn check(&self, robot_radius: f64) -> Result<()> {
+    /// Checks every field against the range its setter states.
+    pub fn check(&self) -> Result<()> {
+        let robot_radius = super::ROBOT_RADIUS;
         if self.width == 0 || self.height == 0 || self.width > 4096 || self.height > 4096 {
             return Err(EnvError::invalid(
                 "camera size",
@@ -189,16 +287,50 @@ impl PinholeCamera {
     }
 }
 
-/// The enclosure and the room around it.
+/// The enclosure and the room around it: a parameter type, checked by [`Renderer::new`] (and
+/// by deserialisation, where left-out fields take the defaults).
+///
+/// ```
+/// use pp_envs::create::Enclosure;
+/// assert!(Enclosure::default().room_size(8.0).check().is_ok());
+/// assert!(Enclosure::default().room_size(1.0).check().is_err()); // smaller than the enclosure
+/// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "EnclosureRepr", into = "EnclosureRepr")]
 pub struct Enclosure {
-    /// Side of the square enclosure, m.
-    pub size: f64,
-    /// Height of its walls, m.
-    pub wall_height: f64,
-    /// Side of the square room around it (same centre), m; its walls are seen above the
-    /// enclosure's.
-    pub room_size: f64,
+    pub(crate) size: f64,
+    pub(crate) wall_height: f64,
+    pub(crate) room_size: f64,
+}
+
+/// The serialised form of [`Enclosure`] (every field optional, defaulting to [`Enclosure::default`]).
+#[derive(Clone, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct EnclosureRepr {
+    size: f64,
+    wall_height: f64,
+    room_size: f64,
+}
+
+impl Default for EnclosureRepr {
+    fn default() -> Self {
+        Enclosure::default().into()
+    }
+}
+
+impl TryFrom<EnclosureRepr> for Enclosure {
+    type Error = EnvError;
+    fn try_from(r: EnclosureRepr) -> Result<Self> {
+        let value = Self { size: r.size, wall_height: r.wall_height, room_size: r.room_size };
+        value.check()?;
+        Ok(value)
+    }
+}
+
+impl From<Enclosure> for EnclosureRepr {
+    fn from(v: Enclosure) -> Self {
+        Self { size: v.size, wall_height: v.wall_height, room_size: v.room_size }
+    }
 }
 
 impl Default for Enclosure {
@@ -209,7 +341,30 @@ impl Default for Enclosure {
 }
 
 impl Enclosure {
-    fn check(&self, robot_radius: f64) -> Result<()> {
+    /// Sets the side of the square enclosure, m, finite and wider than the robot (default
+    /// [`ARENA_SIZE`](super::ARENA_SIZE), 1.32).
+    #[must_use]
+    pub fn size(mut self, size: f64) -> Self {
+        self.size = size;
+        self
+    }
+    /// Sets the height of its walls, m, positive (default [`WALL_HEIGHT`](super::WALL_HEIGHT), 0.40).
+    #[must_use]
+    pub fn wall_height(mut self, wall_height: f64) -> Self {
+        self.wall_height = wall_height;
+        self
+    }
+    /// Sets the side of the square room around it (same centre), m, larger than the enclosure;
+    /// its walls are seen above the enclosure's (default 6).
+    #[must_use]
+    pub fn room_size(mut self, room_size: f64) -> Self {
+        self.room_size = room_size;
+        self
+    }
+
+    /// Checks every field against the range its setter states.
+    pub fn check(&self) -> Result<()> {
+        let robot_radius = super::ROBOT_RADIUS;
         if !(self.size > 2.0 * robot_radius && self.size.is_finite()) {
             return Err(EnvError::invalid("enclosure size", self.size, "finite and wider than the robot (m)"));
         }
@@ -232,18 +387,67 @@ impl Enclosure {
 /// variation entirely, 0 leaves it. Each channel of each pixel then gets zero-mean triangular
 /// noise of standard deviation `pixel_noise` (in units of the full scale) and is quantised to
 /// 8 bits.
+///
+/// A parameter type, checked by [`Renderer::new`] (and by deserialisation, where left-out
+/// fields take the defaults).
+///
+/// ```
+/// use pp_envs::create::Lighting;
+/// assert!(Lighting::default().room_sd(0.5).compensation(0.5).check().is_ok());
+/// assert!(Lighting::default().compensation(1.5).check().is_err());
+/// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "LightingRepr", into = "LightingRepr")]
 pub struct Lighting {
-    /// Standard deviation of the log of the room's light level.
-    pub room_sd: f64,
-    /// How much of the metered brightness the auto-exposure compensates, in `[0, 1]`.
-    pub compensation: f64,
-    /// The brightness the auto-exposure aims for, in `(0, 1]`.
-    pub target: f64,
-    /// Standard deviation of the log of the auto-exposure's own jitter.
-    pub jitter_sd: f64,
-    /// Standard deviation of each pixel's noise, in units of the full scale.
-    pub pixel_noise: f64,
+    room_sd: f64,
+    compensation: f64,
+    target: f64,
+    jitter_sd: f64,
+    pixel_noise: f64,
+}
+
+/// The serialised form of [`Lighting`] (every field optional, defaulting to [`Lighting::default`]).
+#[derive(Clone, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct LightingRepr {
+    room_sd: f64,
+    compensation: f64,
+    target: f64,
+    jitter_sd: f64,
+    pixel_noise: f64,
+}
+
+impl Default for LightingRepr {
+    fn default() -> Self {
+        Lighting::default().into()
+    }
+}
+
+impl TryFrom<LightingRepr> for Lighting {
+    type Error = EnvError;
+    fn try_from(r: LightingRepr) -> Result<Self> {
+        let value = Self {
+            room_sd: r.room_sd,
+            compensation: r.compensation,
+            target: r.target,
+            jitter_sd: r.jitter_sd,
+            pixel_noise: r.pixel_noise,
+        };
+        value.check()?;
+        Ok(value)
+    }
+}
+
+impl From<Lighting> for LightingRepr {
+    fn from(v: Lighting) -> Self {
+        Self {
+            room_sd: v.room_sd,
+            compensation: v.compensation,
+            target: v.target,
+            jitter_sd: v.jitter_sd,
+            pixel_noise: v.pixel_noise,
+        }
+    }
 }
 
 impl Default for Lighting {
@@ -259,7 +463,42 @@ impl Lighting {
         Self { room_sd: 0.0, compensation: 0.0, target: 0.5, jitter_sd: 0.0, pixel_noise: 0.0 }
     }
 
-    fn check(&self) -> Result<()> {
+    /// Sets the standard deviation of the log of the room's light level, in `[0, 2]` (default 0.3).
+    #[must_use]
+    pub fn room_sd(mut self, room_sd: f64) -> Self {
+        self.room_sd = room_sd;
+        self
+    }
+    /// Sets how much of the metered brightness the auto-exposure compensates, in `[0, 1]`
+    /// (default 0.8).
+    #[must_use]
+    pub fn compensation(mut self, compensation: f64) -> Self {
+        self.compensation = compensation;
+        self
+    }
+    /// Sets the brightness the auto-exposure aims for, in `(0, 1]` (default 0.5).
+    #[must_use]
+    pub fn target(mut self, target: f64) -> Self {
+        self.target = target;
+        self
+    }
+    /// Sets the standard deviation of the log of the auto-exposure's own jitter, in `[0, 2]`
+    /// (default 0.05).
+    #[must_use]
+    pub fn jitter_sd(mut self, jitter_sd: f64) -> Self {
+        self.jitter_sd = jitter_sd;
+        self
+    }
+    /// Sets the standard deviation of each pixel's noise, in units of the full scale, in
+    /// `[0, 2]` (default 0.02).
+    #[must_use]
+    pub fn pixel_noise(mut self, pixel_noise: f64) -> Self {
+        self.pixel_noise = pixel_noise;
+        self
+    }
+
+    /// Checks every field against the range its setter states.
+    pub fn check(&self) -> Result<()> {
         for (name, v) in [("room_sd", self.room_sd), ("jitter_sd", self.jitter_sd), ("pixel_noise", self.pixel_noise)] {
             if !(0.0..=2.0).contains(&v) {
                 return Err(EnvError::invalid(name, v, "in [0, 2]"));
@@ -334,8 +573,8 @@ impl Renderer {
     /// parameters (sizes 0 or above 4096, a field of view outside `(0, 3)`, a camera not above
     /// the floor or outside the robot, negative noise levels, compensation outside `[0, 1]`).
     pub fn new(camera: PinholeCamera, enclosure: Enclosure, lighting: Lighting) -> Result<Self> {
-        camera.check(super::ROBOT_RADIUS)?;
-        enclosure.check(super::ROBOT_RADIUS)?;
+        camera.check()?;
+        enclosure.check()?;
         lighting.check()?;
         let (w, h) = (camera.width, camera.height);
         let f = camera.focal_length();
@@ -683,7 +922,7 @@ mod tests {
 
     #[test]
     fn exposure_compensates_part_of_the_room_light() {
-        let mut r = renderer(Lighting { room_sd: 0.5, jitter_sd: 0.0, compensation: 0.5, ..Lighting::default() });
+        let mut r = renderer(Lighting::default().room_sd(0.5).jitter_sd(0.0).compensation(0.5));
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(1);
         let pose = Pose::new(0.66, 0.66, 0.3);
         for _ in 0..20 {
@@ -707,11 +946,64 @@ mod tests {
 
     #[test]
     fn invalid_parameters_are_errors() {
-        let bad = PinholeCamera { horizontal_fov: 0.0, ..PinholeCamera::default() };
+        let bad = PinholeCamera::default().horizontal_fov(0.0);
         assert!(Renderer::new(bad, Enclosure::default(), Lighting::default()).is_err());
-        let bad = Lighting { compensation: 1.5, ..Lighting::default() };
+        let bad = Lighting::default().compensation(1.5);
         assert!(Renderer::new(PinholeCamera::default(), Enclosure::default(), bad).is_err());
-        let bad = Enclosure { room_size: 1.0, ..Enclosure::default() };
+        let bad = Enclosure::default().room_size(1.0);
         assert!(Renderer::new(PinholeCamera::default(), bad, Lighting::default()).is_err());
+    }
+
+    #[test]
+    fn config_json_round_trips_and_fills_defaults() {
+        let camera = PinholeCamera::default().width(80).height(60).body_rows(10);
+        let json = serde_json::to_string(&camera).unwrap();
+        assert_eq!(serde_json::from_str::<PinholeCamera>(&json).unwrap(), camera);
+        assert_eq!(serde_json::from_str::<PinholeCamera>("{}").unwrap(), PinholeCamera::default());
+        assert_eq!(
+            serde_json::from_str::<Enclosure>(r#"{"room_size":8.0}"#).unwrap(),
+            Enclosure::default().room_size(8.0)
+        );
+        let lighting = Lighting::constant();
+        let back: Lighting = serde_json::from_str(&serde_json::to_string(&lighting).unwrap()).unwrap();
+        assert_eq!(back, lighting);
+    }
+
+    #[test]
+    fn corrupted_config_json_is_an_error() {
+        for (bad, needle) in [
+            (r#"{"width":0}"#, "camera size"),
+            (r#"{"width":100000}"#, "camera size"),
+            (r#"{"horizontal_fov":3.5}"#, "horizontal_fov"),
+            (r#"{"mount_height":-1}"#, "mount_height"),
+            (r#"{"pitch":2.0}"#, "pitch"),
+            (r#"{"forward_offset":0.5}"#, "forward_offset"),
+            (r#"{"body_rows":500}"#, "body_rows"),
+            (r#"{"widht":10}"#, "widht"),
+            (r#"{"width":-1}"#, "invalid value"),
+            (r#"{"pitch":1e999}"#, "out of range"),
+        ] {
+            let err = serde_json::from_str::<PinholeCamera>(bad).unwrap_err().to_string();
+            assert!(err.contains(needle), "{bad}: {err}");
+        }
+        for (bad, needle) in [
+            (r#"{"size":0.2}"#, "enclosure size"),
+            (r#"{"wall_height":0}"#, "wall_height"),
+            (r#"{"room_size":1.0}"#, "room_size"),
+        ] {
+            let err = serde_json::from_str::<Enclosure>(bad).unwrap_err().to_string();
+            assert!(err.contains(needle), "{bad}: {err}");
+        }
+        for (bad, needle) in [
+            (r#"{"room_sd":-0.1}"#, "room_sd"),
+            (r#"{"compensation":1.5}"#, "compensation"),
+            (r#"{"target":0}"#, "target"),
+            (r#"{"pixel_noise":3}"#, "pixel_noise"),
+            (r#"true"#, "expected"),
+            (r#"[1,2]"#, "compensation"),
+        ] {
+            let err = serde_json::from_str::<Lighting>(bad).unwrap_err().to_string();
+            assert!(err.contains(needle), "{bad}: {err}");
+        }
     }
 }

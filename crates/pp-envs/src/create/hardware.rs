@@ -94,6 +94,7 @@ impl Clock for ManualClock {
 
 /// Something went wrong talking to the robot.
 #[derive(Debug, Error)]
+#[non_exhaustive]
 pub enum CreateError {
     /// No reply byte arrived before the deadline.
     #[error(
@@ -161,28 +162,25 @@ impl From<CreateError> for EnvError {
     }
 }
 
-/// How [`Create`] moves and waits.
+/// How [`Create`] moves and waits: a parameter type, checked by [`Create::with_clock`].
+///
+/// ```
+/// use pp_envs::create::CreateParams;
+/// use std::time::Duration;
+/// assert!(CreateParams::default().speed(300).reply_timeout(Duration::from_millis(500)).check().is_ok());
+/// assert!(CreateParams::default().speed(900).check().is_err());
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct CreateParams {
-    /// Wheel speed of a forward move, mm/s (1 to 500).
-    pub speed: i16,
-    /// Wheel speed of a turn in place, mm/s (1 to 500).
-    pub turn_speed: i16,
-    /// Distance between the wheels, mm (the Create's is 258): a turn in place at wheel speed
-    /// `v` turns at `2 v / wheel_base` rad/s.
-    pub wheel_base: f64,
-    /// Distance of a forward move, m.
-    pub forward: f64,
-    /// Angle of a turn, radians.
-    pub turn: f64,
-    /// How often the bumper is polled while driving forward.
-    pub poll: Duration,
-    /// How long a reply may take.
-    pub reply_timeout: Duration,
-    /// How long to wait after Start and Safe, and after a stop before the picture.
-    pub settle: Duration,
-    /// The image pipeline applied to every frame.
-    pub pipeline: Pipeline,
+    speed: i16,
+    turn_speed: i16,
+    wheel_base: f64,
+    forward: f64,
+    turn: f64,
+    poll: Duration,
+    reply_timeout: Duration,
+    settle: Duration,
+    pipeline: Pipeline,
 }
 
 impl Default for CreateParams {
@@ -204,7 +202,68 @@ impl Default for CreateParams {
 }
 
 impl CreateParams {
-    fn check(&self) -> Result<()> {
+    /// Sets the wheel speed of a forward move, mm/s, 1 to 500 (default 200).
+    #[must_use]
+    pub fn speed(mut self, speed: i16) -> Self {
+        self.speed = speed;
+        self
+    }
+    /// Sets the wheel speed of a turn in place, mm/s, 1 to 500 (default 100).
+    #[must_use]
+    pub fn turn_speed(mut self, turn_speed: i16) -> Self {
+        self.turn_speed = turn_speed;
+        self
+    }
+    /// Sets the distance between the wheels, mm, positive (default 258, the Create's): a turn in
+    /// place at wheel speed `v` turns at `2 v / wheel_base` rad/s.
+    #[must_use]
+    pub fn wheel_base(mut self, wheel_base: f64) -> Self {
+        self.wheel_base = wheel_base;
+        self
+    }
+    /// Sets the distance of a forward move, m, positive (default
+    /// [`FORWARD_DISTANCE`](super::FORWARD_DISTANCE), 7.5 cm).
+    #[must_use]
+    pub fn forward(mut self, forward: f64) -> Self {
+        self.forward = forward;
+        self
+    }
+    /// Sets the angle of a turn, radians, positive (default [`TURN_ANGLE`](super::TURN_ANGLE),
+    /// 18 degrees).
+    #[must_use]
+    pub fn turn(mut self, turn: f64) -> Self {
+        self.turn = turn;
+        self
+    }
+    /// Sets how often the bumper is polled while driving forward, positive (default 25 ms).
+    #[must_use]
+    pub fn poll(mut self, poll: Duration) -> Self {
+        self.poll = poll;
+        self
+    }
+    /// Sets how long a reply may take, positive (default 200 ms).
+    #[must_use]
+    pub fn reply_timeout(mut self, reply_timeout: Duration) -> Self {
+        self.reply_timeout = reply_timeout;
+        self
+    }
+    /// Sets how long to wait after Start and Safe, and after a stop before the picture (default
+    /// 100 ms).
+    #[must_use]
+    pub fn settle(mut self, settle: Duration) -> Self {
+        self.settle = settle;
+        self
+    }
+    /// Sets the image pipeline applied to every frame (default [`Pipeline::default`], the
+    /// paper's).
+    #[must_use]
+    pub fn pipeline(mut self, pipeline: Pipeline) -> Self {
+        self.pipeline = pipeline;
+        self
+    }
+
+    /// Checks every field against the range its setter states.
+    pub fn check(&self) -> Result<()> {
         for (name, v) in [("speed", self.speed), ("turn_speed", self.turn_speed)] {
             if !(1..=oi::MAX_VELOCITY).contains(&v) {
                 return Err(EnvError::invalid(name, v, "in 1..=500 (mm/s)"));
@@ -218,7 +277,7 @@ impl CreateParams {
         if self.poll.is_zero() || self.reply_timeout.is_zero() {
             return Err(EnvError::invalid("poll / reply_timeout", (self.poll, self.reply_timeout), "positive"));
         }
-        self.pipeline.check()
+        Ok(())
     }
 }
 

@@ -65,7 +65,7 @@ pub mod sim;
 pub use camera::{Camera, Enclosure, Frame, FrameInfo, Lighting, PinholeCamera, Renderer};
 pub use hardware::{Clock, Create, CreateError, CreateParams, ManualClock, Odometry, SystemClock};
 
-pub use pipeline::Pipeline;
+pub use pipeline::{Pipeline, PipelineParams};
 pub use protocol::{Recorded, collect_with_recovery};
 pub use realism::{FrameRecord, RealismReport};
 pub use sim::{MotionNoise, SimCreate};

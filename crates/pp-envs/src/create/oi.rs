@@ -47,6 +47,7 @@ pub const MAX_RADIUS: i16 = 2000;
 
 /// What can be wrong with a command or a reply.
 #[derive(Debug, Clone, PartialEq, Eq, Error)]
+#[non_exhaustive]
 pub enum OiError {
     /// A velocity outside `[-500, 500]` mm/s.
     #[error("velocity {0} mm/s is outside the Open Interface's range -500..=500")]

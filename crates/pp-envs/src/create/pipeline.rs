@@ -132,43 +132,61 @@ pub fn flatten_planar(image: &FloatImage) -> Vec<f64> {
     (0..3).flat_map(|c| image.pixels.iter().map(move |p| p[c])).collect()
 }
 
-/// The whole pipeline: keep the top `crop_rows` rows, resize to `out_width x out_height` by
-/// area averaging, flatten channel after channel. [`Default`] is the paper's (160 x 120 in,
-/// top 100 rows, 20 x 20, 1200 values).
+/// The sizes of a [`Pipeline`]: a parameter type, checked by [`Pipeline::new`]. [`Default`]
+/// is the paper's (160 x 120 in, top 100 rows, 20 x 20 out).
 ///
 /// ```
-/// use pp_envs::create::{Frame, Pipeline};
-/// let p = Pipeline::default();
-/// let v = p.process(&Frame::new(160, 120, vec![51; 160 * 120 * 3])?)?;
-/// assert_eq!((v.len(), p.output_len()), (1200, 1200));
-/// assert!(v.iter().all(|&x| (x - 0.2).abs() < 1e-12));
-/// assert!(p.process(&Frame::new(80, 60, vec![0; 80 * 60 * 3])?).is_err()); // wrong size
+/// use pp_envs::create::{Pipeline, PipelineParams};
+/// let pipeline = Pipeline::new(PipelineParams::default().crop_rows(90).out_width(10))?;
+/// assert_eq!(pipeline.output_len(), 3 * 10 * 20);
+/// assert!(Pipeline::new(PipelineParams::default().crop_rows(121)).is_err());
 /// # Ok::<(), pp_envs::EnvError>(())
 /// ```
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Pipeline {
-    /// Width of the frames the pipeline takes.
-    pub in_width: usize,
-    /// Height of the frames the pipeline takes.
-    pub in_height: usize,
-    /// How many rows to keep, from the top.
-    pub crop_rows: usize,
-    /// Output width.
-    pub out_width: usize,
-    /// Output height.
-    pub out_height: usize,
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PipelineParams {
+    in_width: usize,
+    in_height: usize,
+    crop_rows: usize,
+    out_width: usize,
+    out_height: usize,
 }
 
-impl Default for Pipeline {
+impl Default for PipelineParams {
     fn default() -> Self {
         Self { in_width: 160, in_height: 120, crop_rows: 100, out_width: 20, out_height: 20 }
     }
 }
 
-impl Pipeline {
-    /// Number of values [`process`](Self::process) returns: `3 * out_width * out_height`.
-    pub fn output_len(&self) -> usize {
-        3 * self.out_width * self.out_height
+impl PipelineParams {
+    /// Sets the width of the frames the pipeline takes, pixels, positive (default 160).
+    #[must_use]
+    pub fn in_width(mut self, in_width: usize) -> Self {
+        self.in_width = in_width;
+        self
+    }
+    /// Sets the height of the frames the pipeline takes, pixels, positive (default 120).
+    #[must_use]
+    pub fn in_height(mut self, in_height: usize) -> Self {
+        self.in_height = in_height;
+        self
+    }
+    /// Sets how many rows to keep, from the top, in `1..=in_height` (default 100).
+    #[must_use]
+    pub fn crop_rows(mut self, crop_rows: usize) -> Self {
+        self.crop_rows = crop_rows;
+        self
+    }
+    /// Sets the output width, pixels, positive (default 20).
+    #[must_use]
+    pub fn out_width(mut self, out_width: usize) -> Self {
+        self.out_width = out_width;
+        self
+    }
+    /// Sets the output height, pixels, positive (default 20).
+    #[must_use]
+    pub fn out_height(mut self, out_height: usize) -> Self {
+        self.out_height = out_height;
+        self
     }
 
     /// Checks the sizes: all positive, `crop_rows <= in_height`.
@@ -183,22 +201,120 @@ impl Pipeline {
         if self.out_width == 0 || self.out_height == 0 {
             return Err(EnvError::invalid("pipeline output size", (self.out_width, self.out_height), "positive"));
         }
+        // The output length, 3 * out_width * out_height, must be a possible vector length.
+        if self
+            .out_width
+            .checked_mul(self.out_height)
+            .and_then(|n| n.checked_mul(3 * 8))
+            .is_none_or(|b| b > isize::MAX as usize)
+        {
+            return Err(EnvError::invalid(
+                "pipeline output size",
+                (self.out_width, self.out_height),
+                "small enough to hold in memory",
+            ));
+        }
         Ok(())
+    }
+}
+
+/// The whole pipeline: keep the top `crop_rows` rows, resize to `out_width x out_height` by
+/// area averaging, flatten channel after channel. [`Default`] is the paper's (160 x 120 in,
+/// top 100 rows, 20 x 20, 1200 values); [`Pipeline::new`] builds any other from checked
+/// [`PipelineParams`], so a pipeline is always valid.
+///
+/// Serialises as its sizes (`{"in_width": .., "in_height": .., "crop_rows": .., "out_width":
+/// .., "out_height": ..}`, left-out fields taking the paper's values); deserialising checks
+/// them like [`Pipeline::new`].
+///
+/// ```
+/// use pp_envs::create::{Frame, Pipeline};
+/// let p = Pipeline::default();
+/// let v = p.process(&Frame::new(160, 120, vec![51; 160 * 120 * 3])?)?;
+/// assert_eq!((v.len(), p.output_len()), (1200, 1200));
+/// assert!(v.iter().all(|&x| (x - 0.2).abs() < 1e-12));
+/// assert!(p.process(&Frame::new(80, 60, vec![0; 80 * 60 * 3])?).is_err()); // wrong size
+/// # Ok::<(), pp_envs::EnvError>(())
+/// ```
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(try_from = "PipelineRepr", into = "PipelineRepr")]
+pub struct Pipeline {
+    params: PipelineParams,
+}
+
+/// The serialised form of a [`Pipeline`].
+#[derive(Clone, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct PipelineRepr {
+    in_width: usize,
+    in_height: usize,
+    crop_rows: usize,
+    out_width: usize,
+    out_height: usize,
+}
+
+impl Default for PipelineRepr {
+    fn default() -> Self {
+        Pipeline::default().into()
+    }
+}
+
+impl TryFrom<PipelineRepr> for Pipeline {
+    type Error = EnvError;
+    fn try_from(r: PipelineRepr) -> Result<Self> {
+        let PipelineRepr { in_width, in_height, crop_rows, out_width, out_height } = r;
+        Pipeline::new(PipelineParams { in_width, in_height, crop_rows, out_width, out_height })
+    }
+}
+
+impl From<Pipeline> for PipelineRepr {
+    fn from(p: Pipeline) -> Self {
+        let PipelineParams { in_width, in_height, crop_rows, out_width, out_height } = p.params;
+        Self { in_width, in_height, crop_rows, out_width, out_height }
+    }
+}
+
+impl Pipeline {
+    /// A pipeline of the sizes `params`. Errors if they do not pass
+    /// [`PipelineParams::check`].
+    pub fn new(params: PipelineParams) -> Result<Self> {
+        params.check()?;
+        Ok(Self { params })
+    }
+
+    /// The sizes.
+    pub fn params(&self) -> &PipelineParams {
+        &self.params
+    }
+
+    /// Width of the frames the pipeline takes.
+    pub fn in_width(&self) -> usize {
+        self.params.in_width
+    }
+
+    /// Height of the frames the pipeline takes.
+    pub fn in_height(&self) -> usize {
+        self.params.in_height
+    }
+
+    /// Number of values [`process`](Self::process) returns: `3 * out_width * out_height`.
+    pub fn output_len(&self) -> usize {
+        3 * self.params.out_width * self.params.out_height
     }
 
     /// Crops, resizes and flattens `frame`. Errors if the frame is not `in_width x in_height`.
     pub fn process(&self, frame: &Frame) -> Result<Vec<f64>> {
-        self.check()?;
-        if (frame.width(), frame.height()) != (self.in_width, self.in_height) {
+        let p = &self.params;
+        if (frame.width(), frame.height()) != (p.in_width, p.in_height) {
             return Err(EnvError::Device(format!(
                 "the camera gave a {}x{} frame but the pipeline takes {}x{}; set the camera's resolution or the pipeline's in_width/in_height",
                 frame.width(),
                 frame.height(),
-                self.in_width,
-                self.in_height
+                p.in_width,
+                p.in_height
             )));
         }
-        let small = resize_rect(frame, (0, 0, self.in_width, self.crop_rows), self.out_width, self.out_height)?;
+        let small = resize_rect(frame, (0, 0, p.in_width, p.crop_rows), p.out_width, p.out_height)?;
         Ok(flatten_planar(&small))
     }
 
@@ -208,9 +324,10 @@ impl Pipeline {
         if values.len() != self.output_len() {
             return Err(EnvError::ObservationWidth { expected: self.output_len(), found: values.len() });
         }
-        let n = self.out_width * self.out_height;
+        let (w, h) = (self.params.out_width, self.params.out_height);
+        let n = w * h;
         let pixels = (0..n).map(|i| [values[i], values[n + i], values[2 * n + i]]).collect();
-        Ok(FloatImage { width: self.out_width, height: self.out_height, pixels })
+        Ok(FloatImage { width: w, height: h, pixels })
     }
 }
 
@@ -276,5 +393,24 @@ mod tests {
         assert!(crop(&f, 0, 0, 0, 5).is_err());
         assert!(crop(&f, usize::MAX, 0, 2, 2).is_err());
         assert_eq!(crop(&f, 0, 0, 10, 10).unwrap(), f);
+    }
+
+    #[test]
+    fn pipeline_json_round_trips_and_validates() {
+        let p = Pipeline::new(PipelineParams::default().out_width(10).out_height(5)).unwrap();
+        let json = serde_json::to_string(&p).unwrap();
+        assert_eq!(json, r#"{"in_width":160,"in_height":120,"crop_rows":100,"out_width":10,"out_height":5}"#);
+        assert_eq!(serde_json::from_str::<Pipeline>(&json).unwrap(), p);
+        assert_eq!(serde_json::from_str::<Pipeline>("{}").unwrap(), Pipeline::default());
+        for (bad, needle) in [
+            (r#"{"crop_rows":121}"#, "crop_rows"),
+            (r#"{"in_width":0}"#, "in_width"),
+            (r#"{"out_width":0}"#, "output size"),
+            (r#"{"out_width":18446744073709551615,"out_height":2}"#, "memory"),
+            (r#"{"crop":1}"#, "crop"),
+        ] {
+            let err = serde_json::from_str::<Pipeline>(bad).unwrap_err().to_string();
+            assert!(err.contains(needle), "{bad}: {err}");
+        }
     }
 }

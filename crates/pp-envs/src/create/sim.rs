@@ -14,14 +14,51 @@ use std::f64::consts::PI;
 /// The turning and driving noise of a real robot: every turn is off by `N(0, turn_sd)`,
 /// every forward move drives `N(0, drive_sd)` more or less than 7.5 cm and veers by
 /// `N(0, drift_sd)`.
+///
+/// A parameter type, checked by [`SimCreate::with_parts`] (and by deserialisation, where
+/// left-out fields take the defaults).
+///
+/// ```
+/// use pp_envs::create::MotionNoise;
+/// assert!(MotionNoise::default().turn_sd(0.05).check().is_ok());
+/// assert!(MotionNoise::none().drive_sd(-1.0).check().is_err());
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "MotionNoiseRepr", into = "MotionNoiseRepr")]
 pub struct MotionNoise {
-    /// Standard deviation of a turn's error, radians.
-    pub turn_sd: f64,
-    /// Standard deviation of a forward move's length error, m.
-    pub drive_sd: f64,
-    /// Standard deviation of a forward move's change of heading, radians.
-    pub drift_sd: f64,
+    turn_sd: f64,
+    drive_sd: f64,
+    drift_sd: f64,
+}
+
+/// The serialised form of [`MotionNoise`] (every field optional, defaulting to [`MotionNoise::default`]).
+#[derive(Clone, Copy, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct MotionNoiseRepr {
+    turn_sd: f64,
+    drive_sd: f64,
+    drift_sd: f64,
+}
+
+impl Default for MotionNoiseRepr {
+    fn default() -> Self {
+        MotionNoise::default().into()
+    }
+}
+
+impl TryFrom<MotionNoiseRepr> for MotionNoise {
+    type Error = EnvError;
+    fn try_from(r: MotionNoiseRepr) -> Result<Self> {
+        let value = Self { turn_sd: r.turn_sd, drive_sd: r.drive_sd, drift_sd: r.drift_sd };
+        value.check()?;
+        Ok(value)
+    }
+}
+
+impl From<MotionNoise> for MotionNoiseRepr {
+    fn from(v: MotionNoise) -> Self {
+        Self { turn_sd: v.turn_sd, drive_sd: v.drive_sd, drift_sd: v.drift_sd }
+    }
 }
 
 impl Default for MotionNoise {
@@ -37,7 +74,30 @@ impl MotionNoise {
         Self { turn_sd: 0.0, drive_sd: 0.0, drift_sd: 0.0 }
     }
 
-    fn check(&self) -> Result<()> {
+    /// Sets the standard deviation of a turn's error, radians, in `[0, 0.5]` (default 1.5
+    /// degrees).
+    #[must_use]
+    pub fn turn_sd(mut self, turn_sd: f64) -> Self {
+        self.turn_sd = turn_sd;
+        self
+    }
+    /// Sets the standard deviation of a forward move's length error, m, in `[0, 0.05]` (default
+    /// 4 mm).
+    #[must_use]
+    pub fn drive_sd(mut self, drive_sd: f64) -> Self {
+        self.drive_sd = drive_sd;
+        self
+    }
+    /// Sets the standard deviation of a forward move's change of heading, radians, in
+    /// `[0, 0.5]` (default 1 degree).
+    #[must_use]
+    pub fn drift_sd(mut self, drift_sd: f64) -> Self {
+        self.drift_sd = drift_sd;
+        self
+    }
+
+    /// Checks every field against the range its setter states.
+    pub fn check(&self) -> Result<()> {
         for (name, v, max) in
             [("turn_sd", self.turn_sd, 0.5), ("drive_sd", self.drive_sd, 0.05), ("drift_sd", self.drift_sd, 0.5)]
         {
@@ -156,15 +216,14 @@ impl SimCreate {
 
     /// A robot with its own camera, scene and lighting (`renderer`), image pipeline and
     /// motion noise. Errors if the pipeline does not take the camera's frame size or a noise
-    /// level is negative or implausibly large.
+    /// level is negative or implausibly large ([`MotionNoise::check`]).
     pub fn with_parts(renderer: Renderer, pipeline: Pipeline, noise: MotionNoise) -> Result<Self> {
-        pipeline.check()?;
         noise.check()?;
         let camera = renderer.camera();
-        if (camera.width, camera.height) != (pipeline.in_width, pipeline.in_height) {
+        if (camera.width, camera.height) != (pipeline.in_width(), pipeline.in_height()) {
             return Err(EnvError::invalid(
                 "pipeline input size",
-                (pipeline.in_width, pipeline.in_height),
+                (pipeline.in_width(), pipeline.in_height()),
                 "the camera's frame size",
             ));
         }
@@ -396,9 +455,24 @@ mod tests {
         assert!(robot.reset_to(Pose::new(0.1, 0.66, 0.0)).is_err());
         assert!(robot.reset_to(Pose::new(f64::NAN, 0.66, 0.0)).is_err());
         assert!(matches!(robot.step(0), Err(EnvError::NeedsReset)));
-        let small = Pipeline { in_width: 80, ..Pipeline::default() };
+        let small = Pipeline::new(crate::create::PipelineParams::default().in_width(80)).unwrap();
         assert!(SimCreate::with_parts(robot.renderer.clone(), small, MotionNoise::default()).is_err());
-        let noisy = MotionNoise { turn_sd: -1.0, ..MotionNoise::default() };
+        let noisy = MotionNoise::default().turn_sd(-1.0);
         assert!(SimCreate::with_parts(robot.renderer.clone(), Pipeline::default(), noisy).is_err());
+    }
+
+    #[test]
+    fn motion_noise_json_validates() {
+        let noise = MotionNoise::default().drive_sd(0.01);
+        let json = serde_json::to_string(&noise).unwrap();
+        assert_eq!(serde_json::from_str::<MotionNoise>(&json).unwrap(), noise);
+        assert_eq!(serde_json::from_str::<MotionNoise>("{}").unwrap(), MotionNoise::default());
+        for (bad, needle) in
+            [(r#"{"turn_sd":-1}"#, "turn_sd"), (r#"{"drive_sd":1}"#, "drive_sd"), (r#"{"drift_sd":0.6}"#, "drift_sd")]
+        {
+            let err = serde_json::from_str::<MotionNoise>(bad).unwrap_err().to_string();
+            assert!(err.contains(needle), "{bad}: {err}");
+        }
+        assert!(serde_json::from_str::<MotionNoise>(r#"{"turn":0.1}"#).is_err());
     }
 }
