@@ -222,13 +222,13 @@ impl CreateParams {
         self
     }
     /// Sets the distance of a forward move, m, positive (default
-    /// [`FORWARD_DISTANCE`](super::FORWARD_DISTANCE), 7.5 cm).
+    /// [`FORWARD_DISTANCE`], 7.5 cm).
     #[must_use]
     pub fn forward(mut self, forward: f64) -> Self {
         self.forward = forward;
         self
     }
-    /// Sets the angle of a turn, radians, positive (default [`TURN_ANGLE`](super::TURN_ANGLE),
+    /// Sets the angle of a turn, radians, positive (default [`TURN_ANGLE`],
     /// 18 degrees).
     #[must_use]
     pub fn turn(mut self, turn: f64) -> Self {
