@@ -132,7 +132,7 @@ fn report(
             a.singular_values().map_err(|e| format!("{e:?}"))?.iter().map(|s| format!("{s:.4}")).collect();
         let z = map.project(observed.states())?;
         let cc = canonical_correlations(z.as_ref(), truth.states());
-        let t = map.trace();
+        let t = map.trace().ok_or("a fitted map has a trace")?;
         println!(
             "| {task} | {seed} | {} | {} | {} | {:.4} | {:.1} | {} |",
             if orthonormal { "orthonormal" } else { "plain" },

@@ -1,7 +1,7 @@
 //! The paper's §3.2 experiment: a simulated iRobot Create learns to drive around its
 //! enclosure from camera images.
 //!
-//! Protocol (Sprague 2009 §3.2; DESIGN §3.2): 6000 steps of a random policy, turning 180
+//! Protocol (Sprague 2009 §3.2; docs/reproducing.md): 6000 steps of a random policy, turning 180
 //! degrees after each collision; images cropped to 160 x 100, resized to 20 x 20, flattened
 //! to 1200 values, reduced to 25 dimensions by PCA and whitened; predictive projections find
 //! a 2 x 25 `A` from `[I 0]`, orthonormalised by Gram-Schmidt, the projections scaled to the
@@ -22,12 +22,12 @@ mod structure;
 
 use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
-use pp::core::{FitParams, FitTrace, StateMap, fit_with_progress};
+use pp::core::{AffineMap, FitParams, FitTrace, StateMap, fit_with_progress};
 use pp::envs::create::{
     Action, FrameRecord, Pose, RealismReport, Recorded, SimCreate, collect_with_recovery, wall_ahead,
 };
 use pp::envs::{Env, PolicyRng, uniform_random};
-use pp::linalg::{Mat, Transitions, Whitening};
+use pp::linalg::{KeepComponents, Transitions};
 use pp::lspi::{GreedyPolicy, LspiParams, RbfBasis, lspi};
 use pp::report::Summary;
 use rand::{RngExt, SeedableRng};
@@ -36,6 +36,9 @@ use std::collections::BTreeMap;
 use std::error::Error;
 use std::path::PathBuf;
 use std::time::Instant;
+
+/// Why a learned policy takes the mapped observations: both live in the 2-D projected space.
+const PROJECTED: &str = "the policy's basis takes the 2-D projected state";
 
 #[derive(Parser, Debug)]
 #[command(about = "Sprague (2009) §3.2: the Create robot learns to drive from camera images")]
@@ -159,9 +162,11 @@ fn run_trials(
     Ok(out)
 }
 
-fn summarise(trials: &[Trial]) -> (MethodResult, Behaviour) {
+/// `max_steps`: the trials' step limit (a trial's reward, one per step at most, lies in
+/// `[0, max_steps]`).
+fn summarise(trials: &[Trial], max_steps: usize) -> (MethodResult, Behaviour) {
     let rewards: Vec<f64> = trials.iter().map(|t| t.reward).collect();
-    let s = Summary::of(&rewards);
+    let s = Summary::bounded(&rewards, 0.0, max_steps as f64);
     let (mut undo, mut pairs) = (0usize, 0usize);
     for t in trials {
         for w in t.actions.windows(2) {
@@ -182,30 +187,16 @@ fn summarise(trials: &[Trial]) -> (MethodResult, Behaviour) {
 /// Row `i` of a 2-column matrix.
 /// The whole map from a processed image to the unit square, `whitening` then `map`, which is
 /// affine: `z = scale(M x + c)`, evaluated with one 2 x 1200 product per observation.
-struct Affine {
-    m: Vec<[f64; 2]>,
-    c: [f64; 2],
-    map: StateMap,
-}
+struct Affine(AffineMap);
 
 impl Affine {
-    fn new(whitening: &Whitening, map: &StateMap) -> Result<Self, Box<dyn Error>> {
-        let d = whitening.n_features();
-        // Row 0 is the zero image, row 1 + j the unit image e_j.
-        let x = Mat::from_fn(d + 1, d, |i, j| if i == j + 1 { 1.0 } else { 0.0 });
-        let z = map.project(whitening.apply(x.as_ref())?.as_ref())?;
-        let c = row2(z.as_ref(), 0);
-        let m = (0..d).map(|j| [z[(j + 1, 0)] - c[0], z[(j + 1, 1)] - c[1]]).collect();
-        Ok(Self { m, c, map: map.clone() })
+    fn new(map: &StateMap) -> Self {
+        Self(map.affine())
     }
 
     fn apply(&self, obs: &[f64]) -> Vec<f64> {
-        let mut z = self.c.to_vec();
-        for (x, m) in obs.iter().zip(&self.m) {
-            z[0] += x * m[0];
-            z[1] += x * m[1];
-        }
-        self.map.scaling().apply_row(&mut z);
+        let mut z = vec![0.0; 2];
+        self.0.apply(obs, &mut z).expect("a camera frame has the width the map was fitted on");
         z
     }
 }
@@ -259,31 +250,29 @@ fn main() -> Result<(), Box<dyn Error>> {
     let t = Instant::now();
     let realism = RealismReport::from_samples(raw.states(), &data.states, robot.size())?;
     println!("\nRealism check (paper: PC1 follows the wall in view, PC2 the lighting):\n{realism}");
+    seconds.insert("realism", t.elapsed().as_secs_f64());
 
-    // 3. PCA to 25 dimensions, whitened.
-    let whitening = Whitening::fit(raw.states(), Some(25))?;
-    let explained = whitening.pca().explained_variance_ratio();
-    println!("PCA: 25 components explain {:.1}% of the variance (paper: about 91%)", 100.0 * explained);
-    let white = raw.map_states(|m| whitening.apply(m).expect("the width the whitening was fitted on"))?;
-    seconds.insert("pca", t.elapsed().as_secs_f64());
-
-    // 4. Predictive projection: 2 x 25 from [I 0], orthonormalised, unit square.
+    // 3-4. PCA to 25 dimensions, whitened; predictive projection: 2 x 25 from [I 0],
+    // orthonormalised, unit square. 150 evaluations, or until the direction of A moves by
+    // less than the default 1e-3 over three line searches (1e-2 stops too early here).
     let t = Instant::now();
-    // 150 evaluations, or until the direction of A moves by less than the default 1e-3 over
-    // three line searches (1e-2 stops too early here).
-    let params = FitParams::new(2).orthonormal(false).gram_schmidt(true).whiten(false).max_evals(150);
+    let params =
+        FitParams::new(2).orthonormal(false).whitening(KeepComponents::Count(25)).gram_schmidt(true).max_evals(150);
     let fit_bar = bar(150, "PP fit");
-    let pp_map = fit_with_progress(&white, &params, &mut |p| fit_bar.set_position(p.evaluations as u64))?;
+    let pp_map = fit_with_progress(raw, &params, &mut |p| fit_bar.set_position(p.evaluations as u64))?;
     fit_bar.finish();
     seconds.insert("pp_fit", t.elapsed().as_secs_f64());
-    let trace = pp_map.trace().clone();
+    let whitening = pp_map.whitening().ok_or("the fit whitens")?;
+    let explained = whitening.pca().explained_variance_ratio();
+    println!("PCA: 25 components explain {:.1}% of the variance (paper: about 91%)", 100.0 * explained);
+    let trace = pp_map.trace().ok_or("a fitted map has a trace")?.clone();
     println!(
         "PP fit: objective {:.4} -> {:.4} in {} evaluations, {:.1} s ({})",
         trace.initial_value, trace.final_value, trace.evaluations, trace.seconds, trace.stop
     );
     // The same fit with orthonormal rows and a learned width (`pp_orthonormal`).
-    let ortho_map = fit_with_progress(&white, &params.clone().orthonormal(true), &mut |_| {})?;
-    let ortho_trace = ortho_map.trace();
+    let ortho_map = fit_with_progress(raw, &params.clone().orthonormal(true), &mut |_| {})?;
+    let ortho_trace = ortho_map.trace().ok_or("a fitted map has a trace")?;
     println!(
         "PP orthonormal fit: objective {:.4} -> {:.4} in {} evaluations, {:.1} s, width {:.2} ({})",
         ortho_trace.initial_value,
@@ -294,16 +283,12 @@ fn main() -> Result<(), Box<dyn Error>> {
         ortho_trace.stop
     );
     // The baseline: the first two (whitened) principal components, scaled the same way.
-    let identity = Mat::from_fn(2, white.n_features(), |i, j| if i == j { 1.0 } else { 0.0 });
-    let mut none = trace.clone();
-    none.values.clear();
-    (none.evaluations, none.initial_value, none.final_value, none.seconds) = (0, f64::NAN, f64::NAN, 0.0);
-    none.stop = "no minimisation: the first two principal components".into();
-    let pca_map = StateMap::from_parts(None, identity, white.states(), none)?;
-    let project = |map: &StateMap| -> Result<Transitions, Box<dyn Error>> {
-        Ok(white.map_states(|m| map.transform(m).expect("the map's width"))?)
-    };
-    let (pp_data, pca_data, ortho_data) = (project(&pp_map)?, project(&pca_map)?, project(&ortho_map)?);
+    let pca_map = StateMap::principal_components(raw, 2)?;
+    let (pp_data, pca_data, ortho_data) = (
+        pp_map.transform_transitions(raw)?,
+        pca_map.transform_transitions(raw)?,
+        ortho_map.transform_transitions(raw)?,
+    );
 
     // 5. Structure: how well each 2-D projection predicts the true distance and angle.
     let t = Instant::now();
@@ -339,39 +324,40 @@ fn main() -> Result<(), Box<dyn Error>> {
 
     // 7. Tests: the same 80 starts for every method.
     let t = Instant::now();
-    let pp_features = Affine::new(&whitening, &pp_map)?;
-    let pca_features = Affine::new(&whitening, &pca_map)?;
-    let ortho_features = Affine::new(&whitening, &ortho_map)?;
+    let (pp_features, pca_features) = (Affine::new(&pp_map), Affine::new(&pca_map));
+    let ortho_features = Affine::new(&ortho_map);
     let (trials, max_steps, seed) = (args.trials, args.max_steps, args.seed);
     let (mut methods, mut behaviour) = (BTreeMap::new(), BTreeMap::new());
     let mut record = |name: &'static str, (m, b): (MethodResult, Behaviour)| {
         methods.insert(name, m);
         behaviour.insert(name, b);
     };
-    let pp_trials =
-        run_trials(&mut robot, trials, max_steps, seed, "pp", |o, _, _, _| pp_policy.act(&pp_features.apply(o)))?;
-    record("pp", summarise(&pp_trials));
+    let pp_trials = run_trials(&mut robot, trials, max_steps, seed, "pp", |o, _, _, _| {
+        pp_policy.act(&pp_features.apply(o)).expect(PROJECTED)
+    })?;
+    record("pp", summarise(&pp_trials, max_steps));
     let rich_trials = run_trials(
         &mut robot,
         trials,
         max_steps,
         seed,
         "pp_rich",
-        no_reverse(|o| pp_policy.act(&pp_features.apply(o))),
+        no_reverse(|o| pp_policy.act(&pp_features.apply(o)).expect(PROJECTED)),
     )?;
-    record("pp_rich", summarise(&rich_trials));
+    record("pp_rich", summarise(&rich_trials, max_steps));
     let ortho_trials = run_trials(&mut robot, trials, max_steps, seed, "pp_orthonormal", |o, _, _, _| {
-        ortho_policy.act(&ortho_features.apply(o))
+        ortho_policy.act(&ortho_features.apply(o)).expect(PROJECTED)
     })?;
-    record("pp_orthonormal", summarise(&ortho_trials));
-    let pca_trials =
-        run_trials(&mut robot, trials, max_steps, seed, "pca", |o, _, _, _| pca_policy.act(&pca_features.apply(o)))?;
-    record("pca", summarise(&pca_trials));
+    record("pp_orthonormal", summarise(&ortho_trials, max_steps));
+    let pca_trials = run_trials(&mut robot, trials, max_steps, seed, "pca", |o, _, _, _| {
+        pca_policy.act(&pca_features.apply(o)).expect(PROJECTED)
+    })?;
+    record("pca", summarise(&pca_trials, max_steps));
     let random_trials =
         run_trials(&mut robot, trials, max_steps, seed, "random", |_, _, _, rng| rng.random_range(0..3))?;
-    record("random", summarise(&random_trials));
+    record("random", summarise(&random_trials, max_steps));
     let oracle_trials = run_trials(&mut robot, trials, max_steps, seed, "oracle", |_, pose, _, _| oracle.act(pose))?;
-    record("oracle", summarise(&oracle_trials));
+    record("oracle", summarise(&oracle_trials, max_steps));
     seconds.insert("trials", t.elapsed().as_secs_f64());
     // 8. Report.
     println!(
@@ -392,8 +378,8 @@ fn main() -> Result<(), Box<dyn Error>> {
 
     let t = Instant::now();
     figures::frames(&mut robot, &args.out)?;
-    let pp_actions: Vec<usize> = pp_points.iter().map(|z| pp_policy.act(z)).collect();
-    let pca_actions: Vec<usize> = pca_points.iter().map(|z| pca_policy.act(z)).collect();
+    let pp_actions = pp_points.iter().map(|z| pp_policy.act(z)).collect::<Result<Vec<usize>, _>>()?;
+    let pca_actions = pca_points.iter().map(|z| pca_policy.act(z)).collect::<Result<Vec<usize>, _>>()?;
     let poses: Vec<Pose> = data.states.iter().map(|r| r.pose).collect();
     figures::figure4(&mut robot, &args.out, &poses, [(&pca_points, &pca_actions), (&pp_points, &pp_actions)])?;
     figures::figure5(&args.out, &methods)?;
@@ -412,7 +398,7 @@ fn main() -> Result<(), Box<dyn Error>> {
             pca_explained_variance: explained,
             realism,
             pp_fit: trace,
-            pp_orthonormal_fit: ortho_map.trace().clone(),
+            pp_orthonormal_fit: ortho_trace.clone(),
             seconds: seconds.clone(),
         },
     };

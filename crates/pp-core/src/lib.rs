@@ -9,6 +9,7 @@
 //! * [`stiefel`]: the same kind of minimiser over `A = w Q` with orthonormal rows `Q` and one
 //!   width `w` (the paper's remedy for a rank-deficient `A`);
 //! * [`fit`](mod@fit): whitening, the initial `A`, the minimisation and the resulting [`StateMap`].
+#![warn(missing_docs)]
 pub mod error;
 pub mod fit;
 pub mod kernel;
@@ -18,13 +19,13 @@ pub mod stiefel;
 
 pub use error::{CoreError, Result};
 pub use fit::{
-    AffineMap, DEFAULT_DIRECTION_TOL, DEFAULT_ORTHONORMAL, FitParams, FitProgress, FitTrace, Init, StateMap, WarmStart,
-    WarmStartTrace, fit, fit_with_progress,
+    AffineMap, DEFAULT_DIRECTION_TOL, DEFAULT_MAX_EVALS, DEFAULT_ORTHONORMAL, DEFAULT_RESTARTS, FitParams, FitProgress,
+    FitStart, FitStartSummary, FitStop, FitTrace, Init, StateMap, WarmStart, WarmStartTrace, fit, fit_with_progress,
 };
 pub use minimize::{
     CgParams, Control, Length, Minimum, Objective, Progress, StopReason, minimize, minimize_with_observer,
 };
-pub use objective::{DEFAULT_MASS, DEFAULT_TOLERANCE, Evaluation, FlatObjective, Method, PpObjective};
+pub use objective::{DEFAULT_MASS, DEFAULT_TOLERANCE, Evaluation, FlatObjective, Method, ObjectiveParams, PpObjective};
 pub use stiefel::{
     DEFAULT_MAX_LOG_STEP, DEFAULT_MAX_STEP, DEFAULT_STIEFEL_EVALS, StiefelMinimum, StiefelParams, StiefelProgress,
     minimize_stiefel, minimize_stiefel_with_observer,

@@ -181,7 +181,7 @@ impl StiefelParams {
             ("max_step", self.max_step, self.max_step > 0.0 && self.max_step.is_finite(), bound),
         ] {
             if !ok {
-                return Err(CoreError::InvalidParameter { name, value, expected });
+                return Err(CoreError::InvalidParameter { name, value: value.to_string(), expected });
             }
         }
         Ok(())
@@ -717,7 +717,7 @@ mod tests {
         ) {
             let d = 1 + ((dfrac * dim as f64) as usize).min(dim - 1);
             let data = random_data(&parts, dim, seed);
-            let obj = PpObjective::new(&data, 1.0).unwrap();
+            let obj = PpObjective::new(&data, &crate::ObjectiveParams::default().mass(1.0)).unwrap();
             let mut flat = obj.flat(d);
             let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x51);
             let q = random_orthonormal(d, dim, &mut rng);
@@ -732,7 +732,7 @@ mod tests {
     #[test]
     fn the_pp_objective_falls_and_the_width_steps_are_bounded() {
         let data = random_data(&[120, 110], 5, 9);
-        let obj = PpObjective::new(&data, 1.0).unwrap();
+        let obj = PpObjective::new(&data, &crate::ObjectiveParams::default().mass(1.0)).unwrap();
         let mut flat = obj.flat(2);
         let q0 = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0];
         let params = StiefelParams::default().max_evals(80).max_log_step(0.25);
