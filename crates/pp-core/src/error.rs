@@ -36,6 +36,18 @@ pub enum CoreError {
     /// The evaluation budget is zero.
     #[error("the evaluation budget must be at least 1, got {0}")]
     InvalidBudget(usize),
+    /// The least squares of the linear predictive projection is singular for one action.
+    #[error(
+        "action {action} has {n_samples} samples whose (whitened) states do not span all {n_features} directions, so its linear least squares is singular; collect more varied samples of that action (at least {n_features} + 2) or drop it"
+    )]
+    SingularRegression {
+        /// The action.
+        action: usize,
+        /// Its samples.
+        n_samples: usize,
+        /// The whitened state width.
+        n_features: usize,
+    },
     /// The serialised state map could not be read.
     #[error("state map: {0}")]
     Serde(String),

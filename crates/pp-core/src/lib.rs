@@ -6,7 +6,9 @@
 //! * [`kernel`]: the pairwise sums behind it (exact, truncated to a probability mass, and fast:
 //!   truncated with dense clusters summed on a grid);
 //! * [`minimize`](mod@minimize): Rasmussen-style nonlinear conjugate gradients over a small [`Objective`] trait;
+//! * [`baseline`]: the closed-form linear baselines (TICA, the linear predictive projection);
 //! * [`fit`](mod@fit): whitening, the initial `A`, the minimisation and the resulting [`StateMap`].
+pub mod baseline;
 pub mod error;
 pub mod fit;
 pub mod kernel;

@@ -8,6 +8,8 @@
 //! * [`pendulum`]: the inverted pendulum of Lagoudakis and Parr (2003);
 //! * [`noisy`]: [`NoisyMixed`], which hides any environment's observation among Gaussian noise
 //!   dimensions behind a random linear mixing (the paper's noisy-mixed pendulum);
+//! * [`tasks`]: CartPole-v1, the velocity-set-by-action cart and a chaotic map beside a
+//!   controlled coordinate, for comparing predictive projections with linear methods;
 //! * [`create`]: the paper's robot with a camera: the simulated [`SimCreate`], the image
 //!   pipeline, the robot's data protocol, and the real iRobot Create over the Open Interface.
 //!
@@ -42,6 +44,7 @@ pub mod env;
 pub mod error;
 pub mod noisy;
 pub mod pendulum;
+pub mod tasks;
 
 pub use collect::{Episode, EpisodeStats, PolicyRng, collect_episodes, collect_steps, evaluate_policy, uniform_random};
 pub use create::SimCreate;

@@ -56,6 +56,13 @@ impl NoisyMixed<Pendulum> {
 }
 
 impl<E: Env> NoisyMixed<E> {
+    /// `inner` behind the paper's noise setting (§3.1): six noise dimensions of variance 10,
+    /// mixed by a matrix drawn from `seed` (for the [`tasks`](crate::tasks), or any
+    /// environment).
+    pub fn task(inner: E, seed: u64) -> Self {
+        Self::new(inner, 6, 10.0, seed).expect("the paper's setting is valid")
+    }
+
     /// Wraps `inner` with `n_noise` noise dimensions of variance `variance`; the mixing matrix
     /// is drawn from a `Xoshiro256PlusPlus` seeded with `seed`, which then drives the noise
     /// until the first seeded reset. Errors if `variance` is negative or not finite.

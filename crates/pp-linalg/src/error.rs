@@ -36,6 +36,14 @@ pub enum LinalgError {
     /// A matrix has a row that is (numerically) in the span of the rows before it.
     #[error("row {row} of the matrix is linearly dependent on the rows before it; Gram-Schmidt needs independent rows")]
     DependentRows { row: usize },
+    /// A matrix that must be positive definite is (numerically) singular.
+    #[error(
+        "{what} is singular: its smallest eigenvalue {smallest:e} is negligible against its largest {largest:e}; some direction of the data has no variance (drop constant or duplicated columns, or collect more varied samples)"
+    )]
+    Singular { what: &'static str, smallest: f64, largest: f64 },
+    /// An iterative decomposition did not converge.
+    #[error("{0} did not converge (the input is finite; please report it with the data)")]
+    NoConvergence(&'static str),
 }
 
 /// `Result` with [`LinalgError`].

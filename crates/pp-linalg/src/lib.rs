@@ -5,6 +5,8 @@
 //! * [`transitions`]: a validated batch of `(s, a, r, s', terminal)` samples and its action partitions;
 //! * [`whiten`]: PCA and PCA whitening (components by decreasing variance, fixed signs,
 //!   rank deficiency handled explicitly);
+//! * [`eigen`]: symmetric and generalised symmetric eigenproblems (decreasing eigenvalues,
+//!   fixed signs), for the linear baselines;
 //! * [`orthonormal`]: Gram-Schmidt orthonormalisation of the rows of a matrix;
 //! * [`scale`]: unit-box scaling fitted on training points and applied to new ones;
 //! * [`serde_mat`]: (de)serialisation of faer matrices as nested row arrays.
@@ -16,6 +18,7 @@
 //! let t = Transitions::new(s, vec![0, 1, 0, 1], vec![0.0; 4], s2, vec![false; 4], 2).unwrap();
 //! assert_eq!(t.partitions(), vec![vec![0, 2], vec![1, 3]]);
 //! ```
+pub mod eigen;
 pub mod error;
 pub mod orthonormal;
 pub mod scale;
@@ -23,6 +26,7 @@ pub mod serde_mat;
 pub mod transitions;
 pub mod whiten;
 
+pub use eigen::{SymmetricEigen, generalized_symmetric_eigen, symmetric_eigen};
 pub use error::{LinalgError, Result};
 use faer::Par;
 pub use faer::{Accum, Mat, MatMut, MatRef};
