@@ -1,4 +1,4 @@
-//! The subcommands: [`objective`], [`fit`] and [`transform`], each taking its parsed flags.
+//! The subcommands: [`objective`], [`fit`], [`baseline`] and [`transform`], each taking its parsed flags.
 use crate::error::{CliError, Result};
 use crate::io::{self, Format};
 use clap::Args;
@@ -62,8 +62,9 @@ pub struct FitArgs {
     /// Budget of objective evaluations.
     #[arg(long, value_name = "N", default_value_t = 300)]
     pub max_evals: usize,
-    /// Initial A: `identity` ([I_d 0]), `random` (seeded by --seed) or a d x D matrix file.
-    #[arg(long, value_name = "identity|random|FILE", default_value = "identity")]
+    /// Initial A: `identity` ([I_d 0]), `linear` (the linear predictive projection, as `pp
+    /// baseline linear` computes it), `random` (seeded by --seed) or a d x D matrix file.
+    #[arg(long, value_name = "identity|linear|random|FILE", default_value = "identity")]
     pub init: String,
     /// Seed of `--init random` (default 0).
     #[arg(long, value_name = "K")]
@@ -72,6 +73,42 @@ pub struct FitArgs {
     #[arg(long)]
     pub gram_schmidt: bool,
     /// Where to write the fitted state map (JSON).
+    #[arg(long, value_name = "MAP.json")]
+    pub out: PathBuf,
+}
+
+/// The closed-form projections of `pp baseline`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum BaselineMethod {
+    /// The first d principal components of the states (whitened).
+    Pca,
+    /// TICA: the top-d eigenvectors of the symmetrised lag-one covariance of the whitened
+    /// states (slow directions; the actions are ignored).
+    Tica,
+    /// The linear predictive projection: the d directions of the next state that a linear
+    /// model of each action predicts best, applied to the current state.
+    Linear,
+}
+
+/// Flags of `pp baseline`.
+#[derive(Debug, Args)]
+pub struct BaselineArgs {
+    /// Which projection.
+    #[arg(value_enum)]
+    pub method: BaselineMethod,
+    /// States, n x D (.npy or .csv).
+    #[arg(long, value_name = "FILE")]
+    pub states: PathBuf,
+    /// Next states, n x D, row i following row i of --states.
+    #[arg(long, value_name = "FILE")]
+    pub next_states: PathBuf,
+    /// Action of each sample: n integer ids 0, 1, ...
+    #[arg(long, value_name = "FILE")]
+    pub actions: PathBuf,
+    /// Output dimension d (1 <= d <= D).
+    #[arg(long, value_name = "D")]
+    pub dim: usize,
+    /// Where to write the state map (JSON; apply it with `pp transform`).
     #[arg(long, value_name = "MAP.json")]
     pub out: PathBuf,
 }
@@ -125,12 +162,23 @@ fn core_error(e: CoreError, data: &DataArgs, matrix: Option<&Path>) -> CliError 
     CliError::Core { context, source: e }
 }
 
+/// The three data files of [`DataArgs`] (without the objective's settings).
+struct DataFiles<'a> {
+    states: &'a Path,
+    next_states: &'a Path,
+    actions: &'a Path,
+}
+
+fn read_transitions(data: &DataArgs) -> Result<Transitions> {
+    read_files(&DataFiles { states: &data.states, next_states: &data.next_states, actions: &data.actions })
+}
+
 /// Reads the three data files, checks that they fit together and builds the transitions
 /// (rewards and terminal flags are not used by the objective: zeros and `false`).
-fn read_transitions(data: &DataArgs) -> Result<Transitions> {
-    let states = io::read_matrix(&data.states)?;
-    let next_states = io::read_matrix(&data.next_states)?;
-    let actions = io::read_actions(&data.actions)?;
+fn read_files(data: &DataFiles<'_>) -> Result<Transitions> {
+    let states = io::read_matrix(data.states)?;
+    let next_states = io::read_matrix(data.next_states)?;
+    let actions = io::read_actions(data.actions)?;
     let (n, dim) = (states.nrows(), states.ncols());
     let mismatch = |path: &Path, what: &str, found: usize, expected: usize, why: &str| CliError::Shape {
         path: shown(path),
@@ -138,11 +186,11 @@ fn read_transitions(data: &DataArgs) -> Result<Transitions> {
     };
     let per_sample = "every sample needs a state, an action and a next state";
     if next_states.nrows() != n {
-        return Err(mismatch(&data.next_states, "rows", next_states.nrows(), n, per_sample));
+        return Err(mismatch(data.next_states, "rows", next_states.nrows(), n, per_sample));
     }
     if next_states.ncols() != dim {
         return Err(mismatch(
-            &data.next_states,
+            data.next_states,
             "columns",
             next_states.ncols(),
             dim,
@@ -150,12 +198,12 @@ fn read_transitions(data: &DataArgs) -> Result<Transitions> {
         ));
     }
     if actions.len() != n {
-        return Err(mismatch(&data.actions, "rows", actions.len(), n, per_sample));
+        return Err(mismatch(data.actions, "rows", actions.len(), n, per_sample));
     }
     let n_actions = actions.iter().max().map_or(0, |&a| a + 1);
     Transitions::new(states, actions, vec![0.0; n], next_states, vec![false; n], n_actions).map_err(|source| {
         CliError::Linalg {
-            context: format!("{}, {}, {}", shown(&data.states), shown(&data.next_states), shown(&data.actions)),
+            context: format!("{}, {}, {}", shown(data.states), shown(data.next_states), shown(data.actions)),
             source,
         }
     })
@@ -238,6 +286,7 @@ pub fn objective(args: &ObjectiveArgs) -> Result<String> {
 fn parse_init(args: &FitArgs) -> Result<Init> {
     let init = match args.init.as_str() {
         "identity" => Init::Identity,
+        "linear" => Init::Linear,
         "random" => return Ok(Init::Random { seed: args.seed.unwrap_or(0) }),
         path => Init::Given(io::read_matrix(Path::new(path))?),
     };
@@ -315,6 +364,57 @@ pub fn fit(args: &FitArgs) -> Result<()> {
     }
     eprintln!("wrote {}", shown(&args.out));
     Ok(())
+}
+
+/// `pp baseline`: computes a closed-form projection, writes its state map to `--out` and
+/// prints a summary on stderr.
+pub fn baseline(args: &BaselineArgs) -> Result<()> {
+    let files = DataFiles { states: &args.states, next_states: &args.next_states, actions: &args.actions };
+    let transitions = read_files(&files)?;
+    let dim = transitions.n_features();
+    let map = match args.method {
+        BaselineMethod::Pca => pca_map(&transitions, args.dim),
+        BaselineMethod::Tica => StateMap::tica(&transitions, args.dim),
+        BaselineMethod::Linear => StateMap::linear_predictive(&transitions, args.dim),
+    }
+    .map_err(|e| {
+        let context = match &e {
+            CoreError::InvalidComponents { n_features: k, .. } => {
+                return CliError::Shape {
+                    path: "--dim".to_string(),
+                    message: format!("{e}{}", whitening_note(*k, dim)),
+                };
+            }
+            CoreError::SingularRegression { .. } => shown(&args.actions),
+            CoreError::Linalg(LinalgError::Singular { .. }) => shown(&args.next_states),
+            CoreError::Linalg(LinalgError::NoVariance { .. } | LinalgError::RankTooLow { .. }) => shown(&args.states),
+            _ => format!("{}, {}, {}", shown(&args.states), shown(&args.next_states), shown(&args.actions)),
+        };
+        CliError::Core { context, source: e }
+    })?;
+    io::write_text(&args.out, &map.to_json())?;
+    eprintln!("baseline {:?}: d = {} of D = {dim}; {}", args.method, map.n_components(), map.trace().stop);
+    if map.trace().whitening_dropped > 0 {
+        eprintln!("note: whitening dropped {} state direction(s) with no variance", map.trace().whitening_dropped);
+    }
+    eprintln!("wrote {}", shown(&args.out));
+    Ok(())
+}
+
+/// The first `d` whitened principal components as a state map (`[I_d 0]` after whitening).
+fn pca_map(data: &Transitions, d: usize) -> pp_core::Result<StateMap> {
+    let w = Whitening::fit(data.states(), None)?;
+    let k = w.n_components();
+    if d == 0 || d > k {
+        return Err(CoreError::InvalidComponents { n_components: d, n_features: k });
+    }
+    let a = Mat::from_fn(d, k, |i, j| if i == j { 1.0 } else { 0.0 });
+    let trace = pp_core::FitTrace {
+        stop: "closed form (PCA); no minimisation".to_string(),
+        whitening_dropped: w.pca().dropped(),
+        ..pp_core::FitTrace::default()
+    };
+    StateMap::from_parts(Some(w), a, data.states(), trace)
 }
 
 /// `pp transform`: maps `--states` through a fitted state map and writes the result.

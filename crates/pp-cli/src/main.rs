@@ -4,6 +4,7 @@
 //! ```text
 //! pp objective --states S --next-states S2 --actions A --matrix M [--repeat N]   # JSON on stdout
 //! pp fit --states S --next-states S2 --actions A --dim 2 --out map.json
+//! pp baseline linear --states S --next-states S2 --actions A --dim 2 --out map.json  # or pca, tica
 //! pp transform --map map.json --states S --out z.csv
 //! ```
 //!
@@ -33,6 +34,9 @@ enum Command {
     Objective(commands::ObjectiveArgs),
     /// Fit a projection and write the state map (whitening, A, scaling) as JSON.
     Fit(commands::FitArgs),
+    /// Compute a closed-form linear projection (PCA, TICA or the linear predictive
+    /// projection) and write its state map as JSON, for `pp transform`.
+    Baseline(commands::BaselineArgs),
     /// Map states through a fitted state map; writes n x d.
     Transform(commands::TransformArgs),
 }
@@ -71,6 +75,7 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Objective(args) => commands::objective(args).and_then(print_line),
         Command::Fit(args) => commands::fit(args),
+        Command::Baseline(args) => commands::baseline(args),
         Command::Transform(args) => commands::transform(args),
     };
     match result {

@@ -324,3 +324,115 @@ fn bad_inputs_exit_2_with_one_line() {
     expect_error(&["transform", "--map", &map, "--states", &arg("narrow.csv"), "--out", &z], "has 3 columns but");
     expect_error(&["transform", "--map", &map, "--states", &s, "--out", &arg("z.txt")], "z.txt: unsupported file");
 }
+
+/// Residual sum of squares of the least-squares fit of `y` on `[x0, x1, 1]`.
+fn residual_on_first_two(states: &[Vec<f64>], y: &[f64]) -> f64 {
+    // Normal equations, 3 x 3, by Gaussian elimination.
+    let rows: Vec<[f64; 3]> = states.iter().map(|s| [s[0], s[1], 1.0]).collect();
+    let mut m = [[0.0; 4]; 3];
+    for (r, &t) in rows.iter().zip(y) {
+        for i in 0..3 {
+            for j in 0..3 {
+                m[i][j] += r[i] * r[j];
+            }
+            m[i][3] += r[i] * t;
+        }
+    }
+    for p in 0..3 {
+        for i in p + 1..3 {
+            let f = m[i][p] / m[p][p];
+            for j in p..4 {
+                m[i][j] -= f * m[p][j];
+            }
+        }
+    }
+    let mut b = [0.0; 3];
+    for i in (0..3).rev() {
+        b[i] = (m[i][3] - (i + 1..3).map(|j| m[i][j] * b[j]).sum::<f64>()) / m[i][i];
+    }
+    rows.iter().zip(y).map(|(r, t)| (t - (0..3).map(|j| r[j] * b[j]).sum::<f64>()).powi(2)).sum()
+}
+
+#[test]
+fn baselines_then_transform() {
+    let (dir, d) = setup("baseline");
+    let (s, s2, a) = (dir.arg("s.csv"), dir.arg("s2.csv"), dir.arg("a.npy"));
+    for method in ["pca", "tica", "linear"] {
+        let (map, z) = (dir.arg(&format!("{method}.json")), dir.arg(&format!("{method}.csv")));
+        let out = pp(&[
+            "baseline",
+            method,
+            "--states",
+            &s,
+            "--next-states",
+            &s2,
+            "--actions",
+            &a,
+            "--dim",
+            "2",
+            "--out",
+            &map,
+        ]);
+        assert_eq!(out.code, Some(0), "{method}: {}", out.stderr);
+        assert!(out.stderr.contains("closed form"), "{}", out.stderr);
+        let out = pp(&["transform", "--map", &map, "--states", &s, "--out", &z]);
+        assert_eq!(out.code, Some(0), "{method}: {}", out.stderr);
+        let text = fs::read_to_string(&z).unwrap();
+        let cols: Vec<Vec<f64>> = text.lines().map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+        assert_eq!((cols.len(), cols[0].len()), (N, 2));
+        assert!(cols.iter().flatten().all(|v| (-1e-12..=1.0 + 1e-12).contains(v)), "{method}");
+        if method == "linear" {
+            // The first two coordinates follow an exact linear law per action: the linear
+            // predictive projection is an affine function of them alone.
+            for c in 0..2 {
+                let y: Vec<f64> = cols.iter().map(|r| r[c]).collect();
+                let var: f64 = {
+                    let mean = y.iter().sum::<f64>() / N as f64;
+                    y.iter().map(|v| (v - mean).powi(2)).sum()
+                };
+                assert!(residual_on_first_two(&d.states, &y) < 1e-12 * var, "component {c}");
+            }
+        }
+    }
+    // The linear start of the fit.
+    let map = dir.arg("fit.json");
+    let out = pp(&[
+        "fit",
+        "--states",
+        &s,
+        "--next-states",
+        &s2,
+        "--actions",
+        &a,
+        "--dim",
+        "2",
+        "--max-evals",
+        "10",
+        "--init",
+        "linear",
+        "--out",
+        &map,
+    ]);
+    assert_eq!(out.code, Some(0), "{}", out.stderr);
+    // Errors name what to fix.
+    let base = |dim: &'static str| {
+        vec!["baseline", "tica", "--states", &s, "--next-states", &s2, "--actions", &a, "--dim", dim, "--out", &map]
+    };
+    expect_error(&base("5"), "--dim");
+    expect_error(&base("0"), "n_components");
+    let out = pp(&[
+        "baseline",
+        "nonsense",
+        "--states",
+        &s,
+        "--next-states",
+        &s2,
+        "--actions",
+        &a,
+        "--dim",
+        "2",
+        "--out",
+        &map,
+    ]);
+    assert_eq!(out.code, Some(2));
+}

@@ -47,6 +47,10 @@ pub enum Init {
     },
     /// A given `d x k` matrix (`k` = the width after whitening).
     Given(Mat<f64>),
+    /// The linear predictive projection of the (whitened) training data
+    /// ([`baseline::linear_predictive_projection`](crate::baseline::linear_predictive_projection)):
+    /// the directions a per-action linear model predicts best, unit rows.
+    Linear,
 }
 
 /// Parameters of [`fit`]. Build with [`FitParams::new`] and the consuming setters; they are
@@ -426,9 +430,10 @@ pub fn fit(data: &Transitions, params: &FitParams) -> Result<StateMap> {
     fit_with_progress(data, params, &mut |_| {})
 }
 
-fn initial(params: &FitParams, k: usize) -> Result<Mat<f64>> {
-    let d = params.n_components;
+fn initial(params: &FitParams, white: &Transitions) -> Result<Mat<f64>> {
+    let (d, k) = (params.n_components, white.n_features());
     Ok(match &params.init {
+        Init::Linear => crate::baseline::linear_predictive_projection(white, d)?,
         Init::Identity => Mat::from_fn(d, k, |i, j| if i == j { 1.0 } else { 0.0 }),
         Init::Random { seed } => {
             let mut rng = Xoshiro256PlusPlus::seed_from_u64(*seed);
@@ -558,7 +563,7 @@ pub fn fit_with_progress(
     if params.n_components > k {
         return Err(CoreError::InvalidComponents { n_components: params.n_components, n_features: k });
     }
-    let a0 = initial(params, k)?;
+    let a0 = initial(params, &white)?;
     let x0 = pp_linalg::to_row_major(a0.as_ref());
     let started = Instant::now();
     let mut stages = Vec::new();
