@@ -115,8 +115,16 @@ fn main() -> Result<(), Box<dyn Error>> {
     // Does the learned state space hold the true (x, x')? Check on a fresh rollout.
     let (observations, truth) = rollout(&mut env, 2000, seed + 1)?;
     let pca = fit(&data, &FitParams::new(2).max_evals(1))?; // the first two principal components
+    // The closed-form linear baselines (docs/linear-baselines.md).
+    let linear = StateMap::linear_predictive(&data, 2)?;
+    let tica = StateMap::tica(&data, 2)?;
     println!("mean steps on the hill over 100 episodes (at most 500), by state space:");
-    for (name, map) in [("predictive projection", &map), ("first two principal components", &pca)] {
+    for (name, map) in [
+        ("predictive projection", &map),
+        ("first two principal components", &pca),
+        ("linear predictive projection", &linear),
+        ("TICA", &tica),
+    ] {
         let z = map.transform(observations.as_ref())?;
         let r2 = |k: usize| r_squared(&z, &truth.iter().map(|s| s[k]).collect::<Vec<_>>());
         println!("{name}: explains {:.3} of the variance of x and {:.3} of x'", r2(0), r2(1));

@@ -1,6 +1,6 @@
 //! One run of the §3.1 protocol: data, fit, and the five methods learned and evaluated on it.
 use crate::stats::canonical_correlations;
-use pp::core::{AffineMap, FitParams, FitTrace, StateMap, WarmStart, fit};
+use pp::core::{AffineMap, FitParams, FitTrace, StateMap, WarmStart, baseline, fit};
 use pp::envs::{Env, EpisodeStats, NoisyMixed, Pendulum, collect_episodes, evaluate_policy, uniform_random};
 use pp::linalg::{Mat, Transitions};
 use pp::lspi::{Basis, InitialPolicy, LspiParams, LspiResult, RbfBasis, Termination, lspi, lstdq, random_cover};
@@ -24,11 +24,22 @@ pub enum Method {
     Pca,
     /// A seeded random 2 x 8 projection of the whitened observations.
     RandomProjection,
+    /// The linear predictive projection (closed form; docs/linear-baselines.md).
+    Linear,
+    /// TICA, the linear slow features (closed form).
+    Tica,
 }
 
 impl Method {
-    pub const ALL: [Method; 5] =
-        [Method::Pp, Method::PpPaperSigma, Method::TrueState, Method::Pca, Method::RandomProjection];
+    pub const ALL: [Method; 7] = [
+        Method::Pp,
+        Method::PpPaperSigma,
+        Method::TrueState,
+        Method::Pca,
+        Method::RandomProjection,
+        Method::Linear,
+        Method::Tica,
+    ];
 
     /// The key in `results.json`.
     pub fn key(self) -> &'static str {
@@ -38,6 +49,8 @@ impl Method {
             Method::TrueState => "true_state",
             Method::Pca => "pca",
             Method::RandomProjection => "random_projection",
+            Method::Linear => "linear",
+            Method::Tica => "tica",
         }
     }
 }
@@ -165,6 +178,10 @@ pub struct RunResult {
     pub pca_canonical_correlations: Vec<f64>,
     /// The same for the random projection.
     pub random_canonical_correlations: Vec<f64>,
+    /// The same for the linear predictive projection.
+    pub linear_canonical_correlations: Vec<f64>,
+    /// The same for TICA.
+    pub tica_canonical_correlations: Vec<f64>,
     pub methods: Vec<MethodRun>,
     #[serde(skip)]
     pub figure: Option<FigureData>,
@@ -336,16 +353,27 @@ pub fn run(settings: &Settings, r: usize, keep_figure: bool) -> Result<RunResult
     let pca = StateMap::from_parts(whitening.clone(), identity, data.states(), no_fit_trace())?;
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seeds.random_a);
     let random_a = Mat::from_fn(2, k, |_, _| rng.random_range(-1.0..=1.0));
-    let random = StateMap::from_parts(whitening, random_a, data.states(), no_fit_trace())?;
+    let random = StateMap::from_parts(whitening.clone(), random_a, data.states(), no_fit_trace())?;
+    // The closed-form linear baselines, in the same whitened coordinates.
+    let white = match &whitening {
+        Some(w) => data.try_map_states(|m| w.apply(m))?,
+        None => data.clone(),
+    };
+    let linear_a = baseline::linear_predictive_projection(&white, 2)?;
+    let linear = StateMap::from_parts(whitening.clone(), linear_a, data.states(), no_fit_trace())?;
+    let tica_a = baseline::tica_projection(&white, 2)?;
+    let tica = StateMap::from_parts(whitening, tica_a, data.states(), no_fit_trace())?;
 
     // 4-5. For each map: project and scale to the unit square, cover the projected training
     // states with RBF centres (the same cover seed for every map), LSPI, evaluate.
-    let mut by_map = Vec::with_capacity(3);
+    let mut by_map = Vec::with_capacity(5);
     let mut figure = None;
     for (state_map, sigmas) in [
         (&map, vec![settings.sigma, settings.paper_sigma]),
         (&pca, vec![settings.sigma]),
         (&random, vec![settings.sigma]),
+        (&linear, vec![settings.sigma]),
+        (&tica, vec![settings.sigma]),
     ] {
         let fast_map = state_map.affine();
         let projected = data.try_map_states(|m| state_map.transform(m))?;
@@ -363,13 +391,20 @@ pub fn run(settings: &Settings, r: usize, keep_figure: bool) -> Result<RunResult
         }
         by_map.push((runs, cc));
     }
-    let [(pp_runs, pp_cc), (pca_runs, pca_cc), (random_runs, random_cc)]: [_; 3] =
-        by_map.try_into().expect("three maps");
+    let [
+        (pp_runs, pp_cc),
+        (pca_runs, pca_cc),
+        (random_runs, random_cc),
+        (linear_runs, linear_cc),
+        (tica_runs, tica_cc),
+    ]: [_; 5] = by_map.try_into().expect("five maps");
     // The table's order: pp, pp_paper_sigma, true_state, pca, random_projection.
     let mut methods = pp_runs;
     methods.push(true_state(settings, seeds, &truth)?);
     methods.extend(pca_runs);
     methods.extend(random_runs);
+    methods.extend(linear_runs);
+    methods.extend(tica_runs);
     for (m, key) in methods.iter_mut().zip(Method::ALL.map(Method::key)) {
         m.method = key;
     }
@@ -388,6 +423,8 @@ pub fn run(settings: &Settings, r: usize, keep_figure: bool) -> Result<RunResult
         pp_canonical_correlations: pp_cc,
         pca_canonical_correlations: pca_cc,
         random_canonical_correlations: random_cc,
+        linear_canonical_correlations: linear_cc,
+        tica_canonical_correlations: tica_cc,
         methods,
         figure,
     })

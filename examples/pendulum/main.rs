@@ -204,5 +204,7 @@ fn label(m: Method, s: &Settings) -> String {
         Method::TrueState => "true state (L&P)".into(),
         Method::Pca => "first 2 PCs".into(),
         Method::RandomProjection => "random 2 x 8 A".into(),
+        Method::Linear => "linear predictive".into(),
+        Method::Tica => "TICA".into(),
     }
 }

@@ -43,7 +43,7 @@ pub struct Report {
     fit_seconds: Summary,
     fit_evaluations: Summary,
     fit_stops: String,
-    cc: [Vec<f64>; 3],
+    cc: [Vec<f64>; 5],
     total_seconds: f64,
     threads: usize,
 }
@@ -78,6 +78,8 @@ impl Report {
                 smallest(results, |r| &r.pp_canonical_correlations),
                 smallest(results, |r| &r.pca_canonical_correlations),
                 smallest(results, |r| &r.random_canonical_correlations),
+                smallest(results, |r| &r.linear_canonical_correlations),
+                smallest(results, |r| &r.tica_canonical_correlations),
             ],
             total_seconds,
             threads,
@@ -118,7 +120,7 @@ impl Report {
             "fit: {:.3} s per run (min {:.3}, max {:.3}), {:.1} evaluations (min {}, max {}); stops: {}",
             f.mean, f.min, f.max, e.mean, e.min, e.max, self.fit_stops
         );
-        for (name, cc) in ["pp", "pca", "random_projection"].iter().zip(&self.cc) {
+        for (name, cc) in ["pp", "pca", "random_projection", "linear", "tica"].iter().zip(&self.cc) {
             let s = Summary::of(cc);
             println!(
                 "smaller canonical correlation with (theta, theta'), {name}: mean {:.6}, lowest {:.6}, above 0.9995 in {}/{} runs",
@@ -146,7 +148,7 @@ impl Report {
         for m in &self.methods {
             let s = &m.summary;
             let sigma = match m.method {
-                Method::Pp | Method::Pca | Method::RandomProjection => settings.sigma,
+                Method::Pp | Method::Pca | Method::RandomProjection | Method::Linear | Method::Tica => settings.sigma,
                 Method::PpPaperSigma => settings.paper_sigma,
                 Method::TrueState => settings.true_state_sigma,
             };
@@ -180,7 +182,7 @@ impl Report {
                 "mean_evaluations": self.fit_evaluations.mean,
                 "stops": self.fit_stops,
             },
-            "smaller_canonical_correlation": {"pp": cc(0), "pca": cc(1), "random_projection": cc(2)},
+            "smaller_canonical_correlation": {"pp": cc(0), "pca": cc(1), "random_projection": cc(2), "linear": cc(3), "tica": cc(4)},
             "timing": {
                 "total_seconds": self.total_seconds,
                 "threads": self.threads,

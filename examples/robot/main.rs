@@ -22,7 +22,7 @@ mod structure;
 
 use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
-use pp::core::{FitParams, FitTrace, StateMap, fit_with_progress};
+use pp::core::{FitParams, FitTrace, StateMap, baseline, fit_with_progress};
 use pp::envs::create::{
     Action, FrameRecord, Pose, RealismReport, Recorded, SimCreate, collect_with_recovery, wall_ahead,
 };
@@ -285,11 +285,21 @@ fn main() -> Result<(), Box<dyn Error>> {
     none.values.clear();
     (none.evaluations, none.initial_value, none.final_value, none.seconds) = (0, f64::NAN, f64::NAN, 0.0);
     none.stop = "no minimisation: the first two principal components".into();
-    let pca_map = StateMap::from_parts(None, identity, white.states(), none)?;
+    let pca_map = StateMap::from_parts(None, identity, white.states(), none.clone())?;
     let project = |map: &StateMap| -> Result<Transitions, Box<dyn Error>> {
         Ok(white.map_states(|m| map.transform(m).expect("the map's width"))?)
     };
     let (pp_data, pca_data) = (project(&pp_map)?, project(&pca_map)?);
+    // The closed-form linear baselines on the same whitened data (docs/linear-baselines.md).
+    let closed_form = |a: Mat<f64>, name: &str| -> Result<StateMap, Box<dyn Error>> {
+        let mut t = none.clone();
+        t.stop = format!("no minimisation: {name}");
+        Ok(StateMap::from_parts(None, a, white.states(), t)?)
+    };
+    let linear_map =
+        closed_form(baseline::linear_predictive_projection(&white, 2)?, "the linear predictive projection")?;
+    let tica_map = closed_form(baseline::tica_projection(&white, 2)?, "TICA")?;
+    let (linear_data, tica_data) = (project(&linear_map)?, project(&tica_map)?);
 
     // 5. Structure: how well each 2-D projection predicts the true distance and angle.
     let t = Instant::now();
@@ -297,8 +307,9 @@ fn main() -> Result<(), Box<dyn Error>> {
     let angle: Vec<f64> = data.states.iter().map(|r| wall_ahead(r.pose, robot.size()).angle).collect();
     let points = |d: &Transitions| (0..d.len()).map(|i| row2(d.states(), i)).collect::<Vec<_>>();
     let (pp_points, pca_points) = (points(&pp_data), points(&pca_data));
+    let (linear_points, tica_points) = (points(&linear_data), points(&tica_data));
     let mut structure_out = BTreeMap::new();
-    for (name, pts) in [("pp", &pp_points), ("pca", &pca_points)] {
+    for (name, pts) in [("pp", &pp_points), ("pca", &pca_points), ("linear", &linear_points), ("tica", &tica_points)] {
         let s = StructureResult {
             r2_distance: structure::knn_r2(pts, &distance, 10, 5),
             r2_angle: structure::knn_r2(pts, &angle, 10, 5),
@@ -319,6 +330,8 @@ fn main() -> Result<(), Box<dyn Error>> {
     };
     let pp_policy = learn(&pp_data, "PP")?;
     let pca_policy = learn(&pca_data, "PCA")?;
+    let linear_policy = learn(&linear_data, "the linear predictive projection")?;
+    let tica_policy = learn(&tica_data, "TICA")?;
     let oracle = oracle::Oracle::new(robot.size(), 0.98);
     seconds.insert("policies", t.elapsed().as_secs_f64());
 
@@ -326,6 +339,8 @@ fn main() -> Result<(), Box<dyn Error>> {
     let t = Instant::now();
     let pp_features = Affine::new(&whitening, &pp_map)?;
     let pca_features = Affine::new(&whitening, &pca_map)?;
+    let linear_features = Affine::new(&whitening, &linear_map)?;
+    let tica_features = Affine::new(&whitening, &tica_map)?;
     let (trials, max_steps, seed) = (args.trials, args.max_steps, args.seed);
     let (mut methods, mut behaviour) = (BTreeMap::new(), BTreeMap::new());
     let mut record = |name: &'static str, (m, b): (MethodResult, Behaviour)| {
@@ -347,6 +362,13 @@ fn main() -> Result<(), Box<dyn Error>> {
     let pca_trials =
         run_trials(&mut robot, trials, max_steps, seed, "pca", |o, _, _, _| pca_policy.act(&pca_features.apply(o)))?;
     record("pca", summarise(&pca_trials));
+    let linear_trials = run_trials(&mut robot, trials, max_steps, seed, "linear", |o, _, _, _| {
+        linear_policy.act(&linear_features.apply(o))
+    })?;
+    record("linear", summarise(&linear_trials));
+    let tica_trials =
+        run_trials(&mut robot, trials, max_steps, seed, "tica", |o, _, _, _| tica_policy.act(&tica_features.apply(o)))?;
+    record("tica", summarise(&tica_trials));
     let random_trials =
         run_trials(&mut robot, trials, max_steps, seed, "random", |_, _, _, rng| rng.random_range(0..3))?;
     record("random", summarise(&random_trials));
@@ -358,7 +380,7 @@ fn main() -> Result<(), Box<dyn Error>> {
         "\n{:<9} {:>7} {:>17} {:>5} {:>5} {:>8} {:>7}",
         "method", "reward", "95% CI", "min", "max", "crashes", "dither"
     );
-    for name in ["pp", "pp_rich", "pca", "random", "oracle"] {
+    for name in ["pp", "pp_rich", "pca", "linear", "tica", "random", "oracle"] {
         let (m, b) = (&methods[name], &behaviour[name]);
         println!(
             "{name:<9} {:>7.2} [{:>6.2}, {:>6.2}] {:>5} {:>5} {:>5}/{:<2} {:>7.2}",
