@@ -182,7 +182,7 @@ fn read_files(data: &DataFiles<'_>) -> Result<Transitions> {
     let (n, dim) = (states.nrows(), states.ncols());
     let mismatch = |path: &Path, what: &str, found: usize, expected: usize, why: &str| CliError::Shape {
         path: shown(path),
-        message: format!("has {found} {what} but {} has {expected}; {why}", shown(&data.states)),
+        message: format!("has {found} {what} but {} has {expected}; {why}", shown(data.states)),
     };
     let per_sample = "every sample needs a state, an action and a next state";
     if next_states.nrows() != n {

@@ -326,6 +326,7 @@ fn bad_inputs_exit_2_with_one_line() {
 }
 
 /// Residual sum of squares of the least-squares fit of `y` on `[x0, x1, 1]`.
+#[allow(clippy::needless_range_loop)] // a textbook elimination reads best with indices
 fn residual_on_first_two(states: &[Vec<f64>], y: &[f64]) -> f64 {
     // Normal equations, 3 x 3, by Gaussian elimination.
     let rows: Vec<[f64; 3]> = states.iter().map(|s| [s[0], s[1], 1.0]).collect();

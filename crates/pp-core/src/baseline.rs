@@ -117,7 +117,7 @@ pub fn linear_predictive_projection(white: &Transitions, n_components: usize) ->
         let gram = cross(x.as_ref(), x.as_ref(), m as f64);
         let ge = symmetric_eigen(gram.as_ref())?;
         let (top, low) = (ge.values()[0], ge.values()[k - 1]);
-        if !(top > 0.0) || low <= SINGULAR * top {
+        if top.is_nan() || top <= 0.0 || low <= SINGULAR * top {
             return Err(CoreError::SingularRegression { action, n_samples: m, n_features: k });
         }
         // B = G^{-1} X^T Y / m through the eigendecomposition of G (already at hand, and

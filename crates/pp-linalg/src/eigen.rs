@@ -125,7 +125,7 @@ pub fn generalized_symmetric_eigen(
     let te = symmetric_eigen(t)?;
     let top = te.values[0];
     let smallest = te.values[k - 1];
-    if !(top > 0.0) || smallest <= SINGULAR_EIGENVALUE * top {
+    if top.is_nan() || top <= 0.0 || smallest <= SINGULAR_EIGENVALUE * top {
         return Err(LinalgError::Singular { what, smallest, largest: top });
     }
     // T^{-1/2} = Q diag(lambda^{-1/2}) Q^T, with Q's columns the rows of te.vectors.
