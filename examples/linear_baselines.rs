@@ -24,7 +24,7 @@ use clap::Parser;
 use pp::core::{FitParams, Init, StateMap, fit};
 use pp::envs::tasks::{CartPole, ChaoticMap, VelocityCart};
 use pp::envs::{Env, NoisyMixed, Pendulum, collect_episodes, uniform_random};
-use pp::linalg::{Mat, Transitions, Whitening};
+use pp::linalg::Transitions;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -158,11 +158,7 @@ fn state_map(method: &str, data: &Transitions, d: usize) -> Result<StateMap, Err
         "pp_linear_start" => fit(data, &FitParams::new(d).init(Init::Linear))?,
         "linear" => StateMap::linear_predictive(data, d)?,
         "tica" => StateMap::tica(data, d)?,
-        "pca" => {
-            let w = Whitening::fit(data.states(), None)?;
-            let a = Mat::from_fn(d, w.n_components(), |i, j| if i == j { 1.0 } else { 0.0 });
-            StateMap::from_parts(Some(w), a, data.states(), pp::core::FitTrace::default())?
-        }
+        "pca" => StateMap::principal_components(data, d)?,
         other => return Err(format!("unknown method {other:?}").into()),
     })
 }
@@ -184,8 +180,8 @@ fn run_one(task: &Task, seed: usize, args: &Args) -> Result<Vec<Record>, Error> 
             samples: data.len(),
             canonical_correlations,
             singular_values,
-            evaluations: map.trace().evaluations,
-            final_value: map.trace().final_value,
+            evaluations: map.trace().map_or(0, |t| t.evaluations),
+            final_value: map.trace().map_or(f64::NAN, |t| t.final_value),
             seconds,
         });
     }

@@ -35,14 +35,15 @@
 //! let data = Transitions::new(s, vec![0; n], vec![0.0; n], s2, vec![false; n], 1)?;
 //! let map = StateMap::linear_predictive(&data, 1)?;
 //! assert_eq!(map.n_components(), 1);
-//! let a = baseline::linear_predictive_projection(&data.map_states(|m| map.whitening().unwrap().apply(m).unwrap())?, 1)?;
+//! let white = data.try_map_states(|m| map.whitening().expect("whitened").apply(m))?;
+//! let a = baseline::linear_predictive_projection(&white, 1)?;
 //! assert_eq!(a.nrows(), 1);
 //! # Ok::<(), pp_core::CoreError>(())
 //! ```
 use crate::error::{CoreError, Result};
-use crate::fit::{FitTrace, StateMap};
+use crate::fit::StateMap;
 use faer::{Mat, MatRef};
-use pp_linalg::{Transitions, Whitening, generalized_symmetric_eigen, symmetric_eigen};
+use pp_linalg::{KeepComponents, Transitions, Whitening, generalized_symmetric_eigen, symmetric_eigen};
 
 /// Relative eigenvalue of an action's state covariance below which its least squares is
 /// singular (see [`CoreError::SingularRegression`]).
@@ -139,46 +140,38 @@ pub fn linear_predictive_projection(white: &Transitions, n_components: usize) ->
 }
 
 fn whiten(data: &Transitions) -> Result<(Whitening, Transitions)> {
-    let w = Whitening::fit(data.states(), None)?;
-    let white = data.map_states(|m| w.apply(m).expect("width checked by the whitening fit"))?;
+    let w = Whitening::fit(data.states(), KeepComponents::All)?;
+    let white = data.try_map_states(|m| w.apply(m))?;
     Ok((w, white))
 }
 
 fn closed_form(
     data: &Transitions,
     n_components: usize,
-    name: &str,
     solve: fn(&Transitions, usize) -> Result<Mat<f64>>,
 ) -> Result<StateMap> {
-    let started = std::time::Instant::now();
     let (w, white) = whiten(data)?;
     let a = solve(&white, n_components)?;
-    let trace = FitTrace {
-        seconds: started.elapsed().as_secs_f64(),
-        stop: format!("closed form ({name}); no minimisation"),
-        whitening_dropped: w.pca().dropped(),
-        ..FitTrace::default()
-    };
-    StateMap::from_parts(Some(w), a, data.states(), trace)
+    StateMap::from_projection(Some(w), a, data.states())
 }
 
 impl StateMap {
     /// TICA as a state map: whitening (fitted on `data`'s states), [`tica_projection`] and the
-    /// unit-box scaling of the projected states. Nothing is minimised; the trace records no
-    /// evaluations.
+    /// unit-box scaling of the projected states. Nothing is minimised, so the map has no
+    /// [`trace`](StateMap::trace).
     ///
     /// Errors: those of the whitening and of [`tica_projection`].
     pub fn tica(data: &Transitions, n_components: usize) -> Result<Self> {
-        closed_form(data, n_components, "TICA", tica_projection)
+        closed_form(data, n_components, tica_projection)
     }
 
     /// The linear predictive projection as a state map: whitening (fitted on `data`'s
     /// states), [`linear_predictive_projection`] and the unit-box scaling of the projected
-    /// states. Nothing is minimised; the trace records no evaluations.
+    /// states. Nothing is minimised, so the map has no [`trace`](StateMap::trace).
     ///
     /// Errors: those of the whitening and of [`linear_predictive_projection`].
     pub fn linear_predictive(data: &Transitions, n_components: usize) -> Result<Self> {
-        closed_form(data, n_components, "linear predictive projection", linear_predictive_projection)
+        closed_form(data, n_components, linear_predictive_projection)
     }
 }
 
@@ -274,7 +267,7 @@ mod tests {
                 .collect();
             let am = Mat::from_fn(1, 4, |_, c| (0..4).map(|r| a[(0, r)] * m[r][c]).sum::<f64>());
             assert!(alignment(am.as_ref(), 0, 0) > 1.0 - 1e-10, "{am:?}");
-            assert_eq!(map.trace().evaluations, 0);
+            assert!(map.trace().is_none());
         }
     }
 
