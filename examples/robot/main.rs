@@ -1,7 +1,7 @@
 //! The paper's §3.2 experiment: a simulated iRobot Create learns to drive around its
 //! enclosure from camera images.
 //!
-//! Protocol (Sprague 2009 §3.2; DESIGN §3.2): 6000 steps of a random policy, turning 180
+//! Protocol (Sprague 2009 §3.2; docs/reproducing.md): 6000 steps of a random policy, turning 180
 //! degrees after each collision; images cropped to 160 x 100, resized to 20 x 20, flattened
 //! to 1200 values, reduced to 25 dimensions by PCA and whitened; predictive projections find
 //! a 2 x 25 `A` from `[I 0]`, orthonormalised by Gram-Schmidt, the projections scaled to the
@@ -36,6 +36,9 @@ use std::collections::BTreeMap;
 use std::error::Error;
 use std::path::PathBuf;
 use std::time::Instant;
+
+/// Why a learned policy takes the mapped observations: both live in the 2-D projected space.
+const PROJECTED: &str = "the policy's basis takes the 2-D projected state";
 
 #[derive(Parser, Debug)]
 #[command(about = "Sprague (2009) §3.2: the Create robot learns to drive from camera images")]
@@ -157,9 +160,11 @@ fn run_trials(
     Ok(out)
 }
 
-fn summarise(trials: &[Trial]) -> (MethodResult, Behaviour) {
+/// `max_steps`: the trials' step limit (a trial's reward, one per step at most, lies in
+/// `[0, max_steps]`).
+fn summarise(trials: &[Trial], max_steps: usize) -> (MethodResult, Behaviour) {
     let rewards: Vec<f64> = trials.iter().map(|t| t.reward).collect();
-    let s = Summary::of(&rewards);
+    let s = Summary::bounded(&rewards, 0.0, max_steps as f64);
     let (mut undo, mut pairs) = (0usize, 0usize);
     for t in trials {
         for w in t.actions.windows(2) {
@@ -316,33 +321,36 @@ fn main() -> Result<(), Box<dyn Error>> {
         methods.insert(name, m);
         behaviour.insert(name, b);
     };
-    let pp_trials =
-        run_trials(&mut robot, trials, max_steps, seed, "pp", |o, _, _, _| pp_policy.act(&pp_features.apply(o)))?;
-    record("pp", summarise(&pp_trials));
+    let pp_trials = run_trials(&mut robot, trials, max_steps, seed, "pp", |o, _, _, _| {
+        pp_policy.act(&pp_features.apply(o)).expect(PROJECTED)
+    })?;
+    record("pp", summarise(&pp_trials, max_steps));
     let rich_trials = run_trials(
         &mut robot,
         trials,
         max_steps,
         seed,
         "pp_rich",
-        no_reverse(|o| pp_policy.act(&pp_features.apply(o))),
+        no_reverse(|o| pp_policy.act(&pp_features.apply(o)).expect(PROJECTED)),
     )?;
-    record("pp_rich", summarise(&rich_trials));
-    let pca_trials =
-        run_trials(&mut robot, trials, max_steps, seed, "pca", |o, _, _, _| pca_policy.act(&pca_features.apply(o)))?;
-    record("pca", summarise(&pca_trials));
-    let linear_trials = run_trials(&mut robot, trials, max_steps, seed, "linear", |o, _, _, _| {
-        linear_policy.act(&linear_features.apply(o))
+    record("pp_rich", summarise(&rich_trials, max_steps));
+    let pca_trials = run_trials(&mut robot, trials, max_steps, seed, "pca", |o, _, _, _| {
+        pca_policy.act(&pca_features.apply(o)).expect(PROJECTED)
     })?;
-    record("linear", summarise(&linear_trials));
-    let tica_trials =
-        run_trials(&mut robot, trials, max_steps, seed, "tica", |o, _, _, _| tica_policy.act(&tica_features.apply(o)))?;
-    record("tica", summarise(&tica_trials));
+    record("pca", summarise(&pca_trials, max_steps));
+    let linear_trials = run_trials(&mut robot, trials, max_steps, seed, "linear", |o, _, _, _| {
+        linear_policy.act(&linear_features.apply(o)).expect(PROJECTED)
+    })?;
+    record("linear", summarise(&linear_trials, max_steps));
+    let tica_trials = run_trials(&mut robot, trials, max_steps, seed, "tica", |o, _, _, _| {
+        tica_policy.act(&tica_features.apply(o)).expect(PROJECTED)
+    })?;
+    record("tica", summarise(&tica_trials, max_steps));
     let random_trials =
         run_trials(&mut robot, trials, max_steps, seed, "random", |_, _, _, rng| rng.random_range(0..3))?;
-    record("random", summarise(&random_trials));
+    record("random", summarise(&random_trials, max_steps));
     let oracle_trials = run_trials(&mut robot, trials, max_steps, seed, "oracle", |_, pose, _, _| oracle.act(pose))?;
-    record("oracle", summarise(&oracle_trials));
+    record("oracle", summarise(&oracle_trials, max_steps));
     seconds.insert("trials", t.elapsed().as_secs_f64());
     // 8. Report.
     println!(
@@ -363,8 +371,8 @@ fn main() -> Result<(), Box<dyn Error>> {
 
     let t = Instant::now();
     figures::frames(&mut robot, &args.out)?;
-    let pp_actions: Vec<usize> = pp_points.iter().map(|z| pp_policy.act(z)).collect();
-    let pca_actions: Vec<usize> = pca_points.iter().map(|z| pca_policy.act(z)).collect();
+    let pp_actions = pp_points.iter().map(|z| pp_policy.act(z)).collect::<Result<Vec<usize>, _>>()?;
+    let pca_actions = pca_points.iter().map(|z| pca_policy.act(z)).collect::<Result<Vec<usize>, _>>()?;
     let poses: Vec<Pose> = data.states.iter().map(|r| r.pose).collect();
     figures::figure4(&mut robot, &args.out, &poses, [(&pca_points, &pca_actions), (&pp_points, &pp_actions)])?;
     figures::figure5(&args.out, &methods)?;
