@@ -1,6 +1,6 @@
 //! One run of the §3.1 protocol: data, fit, and the five methods learned and evaluated on it.
 use crate::stats::canonical_correlations;
-use pp::core::{AffineMap, FitParams, StateMap, WarmStart, fit};
+use pp::core::{AffineMap, FitParams, StateMap, WarmStart, baseline, fit};
 use pp::envs::{Env, EpisodeStats, NoisyMixed, Pendulum, collect_episodes, evaluate_policy, uniform_random};
 use pp::linalg::{Mat, Transitions};
 use pp::lspi::{Basis, InitialPolicy, LspiParams, LspiResult, RbfBasis, Termination, lspi, lstdq, random_cover};
@@ -27,16 +27,22 @@ pub enum Method {
     Pca,
     /// A seeded random 2 x 8 projection of the whitened observations.
     RandomProjection,
+    /// The linear predictive projection (closed form; docs/linear-baselines.md).
+    Linear,
+    /// TICA, the linear slow features (closed form).
+    Tica,
 }
 
 impl Method {
-    pub const ALL: [Method; 6] = [
+    pub const ALL: [Method; 8] = [
         Method::Pp,
         Method::PpPaperSigma,
         Method::PpOrthonormal,
         Method::TrueState,
         Method::Pca,
         Method::RandomProjection,
+        Method::Linear,
+        Method::Tica,
     ];
 
     /// The key in `results.json`.
@@ -48,6 +54,8 @@ impl Method {
             Method::TrueState => "true_state",
             Method::Pca => "pca",
             Method::RandomProjection => "random_projection",
+            Method::Linear => "linear",
+            Method::Tica => "tica",
         }
     }
 }
@@ -186,6 +194,10 @@ pub struct RunResult {
     pub pca_canonical_correlations: Vec<f64>,
     /// The same for the random projection.
     pub random_canonical_correlations: Vec<f64>,
+    /// The same for the linear predictive projection.
+    pub linear_canonical_correlations: Vec<f64>,
+    /// The same for TICA.
+    pub tica_canonical_correlations: Vec<f64>,
     pub methods: Vec<MethodRun>,
     #[serde(skip)]
     pub figure: Option<FigureData>,
@@ -369,17 +381,28 @@ pub fn run(settings: &Settings, r: usize, keep_figure: bool) -> Result<RunResult
     let k = whitening.as_ref().map_or(data.n_features(), |w| w.n_components());
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seeds.random_a);
     let random_a = Mat::from_fn(2, k, |_, _| rng.random_range(-1.0..=1.0));
-    let random = StateMap::from_projection(whitening, random_a, data.states())?;
+    let random = StateMap::from_projection(whitening.clone(), random_a, data.states())?;
+    // The closed-form linear baselines, in the same whitened coordinates.
+    let white = match &whitening {
+        Some(w) => data.try_map_states(|m| w.apply(m))?,
+        None => data.clone(),
+    };
+    let linear_a = baseline::linear_predictive_projection(&white, 2)?;
+    let linear = StateMap::from_projection(whitening.clone(), linear_a, data.states())?;
+    let tica_a = baseline::tica_projection(&white, 2)?;
+    let tica = StateMap::from_projection(whitening, tica_a, data.states())?;
 
     // 4-5. For each map: project and scale to the unit square, cover the projected training
     // states with RBF centres (the same cover seed for every map), LSPI, evaluate.
-    let mut by_map = Vec::with_capacity(4);
+    let mut by_map = Vec::with_capacity(6);
     let mut figure = None;
     for (state_map, sigmas) in [
         (&map, vec![settings.sigma, settings.paper_sigma]),
         (&ortho, vec![settings.sigma]),
         (&pca, vec![settings.sigma]),
         (&random, vec![settings.sigma]),
+        (&linear, vec![settings.sigma]),
+        (&tica, vec![settings.sigma]),
     ] {
         let fast_map = state_map.affine();
         let projected = state_map.transform_transitions(&data)?;
@@ -397,14 +420,23 @@ pub fn run(settings: &Settings, r: usize, keep_figure: bool) -> Result<RunResult
         }
         by_map.push((runs, cc));
     }
-    let [(pp_runs, pp_cc), (ortho_runs, ortho_cc), (pca_runs, pca_cc), (random_runs, random_cc)]: [_; 4] =
-        by_map.try_into().expect("four maps");
-    // The table's order: pp, pp_paper_sigma, pp_orthonormal, true_state, pca, random_projection.
+    let [
+        (pp_runs, pp_cc),
+        (ortho_runs, ortho_cc),
+        (pca_runs, pca_cc),
+        (random_runs, random_cc),
+        (linear_runs, linear_cc),
+        (tica_runs, tica_cc),
+    ]: [_; 6] = by_map.try_into().expect("six maps");
+    // The table's order: pp, pp_paper_sigma, pp_orthonormal, true_state, pca, random_projection,
+    // linear, tica.
     let mut methods = pp_runs;
     methods.extend(ortho_runs);
     methods.push(true_state(settings, seeds, &truth)?);
     methods.extend(pca_runs);
     methods.extend(random_runs);
+    methods.extend(linear_runs);
+    methods.extend(tica_runs);
     for (m, key) in methods.iter_mut().zip(Method::ALL.map(Method::key)) {
         m.method = key;
     }
@@ -429,6 +461,8 @@ pub fn run(settings: &Settings, r: usize, keep_figure: bool) -> Result<RunResult
         orthonormal_width: ortho_trace.width.unwrap_or(f64::NAN),
         pca_canonical_correlations: pca_cc,
         random_canonical_correlations: random_cc,
+        linear_canonical_correlations: linear_cc,
+        tica_canonical_correlations: tica_cc,
         methods,
         figure,
     })

@@ -43,7 +43,7 @@ pub struct Report {
     fit_seconds: Summary,
     fit_evaluations: Summary,
     fit_stops: String,
-    cc: [Vec<f64>; 4],
+    cc: [Vec<f64>; 6],
     ortho_fit: (Summary, Summary, String, Summary),
     total_seconds: f64,
     threads: usize,
@@ -81,6 +81,8 @@ impl Report {
                 smallest(results, |r| &r.pp_orthonormal_canonical_correlations),
                 smallest(results, |r| &r.pca_canonical_correlations),
                 smallest(results, |r| &r.random_canonical_correlations),
+                smallest(results, |r| &r.linear_canonical_correlations),
+                smallest(results, |r| &r.tica_canonical_correlations),
             ],
             ortho_fit: (
                 Summary::of(&results.iter().map(|r| r.orthonormal_fit_seconds).collect::<Vec<_>>()),
@@ -138,7 +140,7 @@ impl Report {
         println!(
             "fit objective: median {median:.3}; poor local minima (over 10 x the median): {poor}/{runs} runs; a restart kept in {restarted}/{runs} runs"
         );
-        for (name, cc) in ["pp", "pp_orthonormal", "pca", "random_projection"].iter().zip(&self.cc) {
+        for (name, cc) in ["pp", "pp_orthonormal", "pca", "random_projection", "linear", "tica"].iter().zip(&self.cc) {
             let s = Summary::of(cc);
             println!(
                 "smaller canonical correlation with (theta, theta'), {name}: mean {:.6}, lowest {:.6}, above 0.9995 in {}/{} runs",
@@ -166,7 +168,12 @@ impl Report {
         for m in &self.methods {
             let s = &m.summary;
             let sigma = match m.method {
-                Method::Pp | Method::PpOrthonormal | Method::Pca | Method::RandomProjection => settings.sigma,
+                Method::Pp
+                | Method::PpOrthonormal
+                | Method::Pca
+                | Method::RandomProjection
+                | Method::Linear
+                | Method::Tica => settings.sigma,
                 Method::PpPaperSigma => settings.paper_sigma,
                 Method::TrueState => settings.true_state_sigma,
             };
@@ -212,7 +219,9 @@ impl Report {
                 "pp": cc(0),
                 "pp_orthonormal": cc(1),
                 "pca": cc(2),
-                "random_projection": cc(3)
+                "random_projection": cc(3),
+                "linear": cc(4),
+                "tica": cc(5)
             },
             "timing": {
                 "total_seconds": self.total_seconds,

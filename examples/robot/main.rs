@@ -22,7 +22,7 @@ mod structure;
 
 use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
-use pp::core::{AffineMap, FitParams, FitTrace, StateMap, fit_with_progress};
+use pp::core::{AffineMap, FitParams, FitTrace, StateMap, baseline, fit_with_progress};
 use pp::envs::create::{
     Action, FrameRecord, Pose, RealismReport, Recorded, SimCreate, collect_with_recovery, wall_ahead,
 };
@@ -289,6 +289,12 @@ fn main() -> Result<(), Box<dyn Error>> {
         pca_map.transform_transitions(raw)?,
         ortho_map.transform_transitions(raw)?,
     );
+    // The closed-form linear baselines in the fit's whitened coordinates (docs/linear-baselines.md).
+    let white = raw.try_map_states(|m| whitening.apply(m))?;
+    let closed_form = |a| StateMap::from_projection(Some(whitening.clone()), a, raw.states());
+    let linear_map = closed_form(baseline::linear_predictive_projection(&white, 2)?)?;
+    let tica_map = closed_form(baseline::tica_projection(&white, 2)?)?;
+    let (linear_data, tica_data) = (linear_map.transform_transitions(raw)?, tica_map.transform_transitions(raw)?);
 
     // 5. Structure: how well each 2-D projection predicts the true distance and angle.
     let t = Instant::now();
@@ -296,8 +302,9 @@ fn main() -> Result<(), Box<dyn Error>> {
     let angle: Vec<f64> = data.states.iter().map(|r| wall_ahead(r.pose, robot.size()).angle).collect();
     let points = |d: &Transitions| (0..d.len()).map(|i| row2(d.states(), i)).collect::<Vec<_>>();
     let (pp_points, pca_points, ortho_points) = (points(&pp_data), points(&pca_data), points(&ortho_data));
+    let (linear_points, tica_points) = (points(&linear_data), points(&tica_data));
     let mut structure_out = BTreeMap::new();
-    for (name, pts) in [("pp", &pp_points), ("pca", &pca_points), ("pp_orthonormal", &ortho_points)] {
+    for (name, pts) in [("pp", &pp_points), ("pca", &pca_points), ("pp_orthonormal", &ortho_points), ("linear", &linear_points), ("tica", &tica_points)] {
         let s = StructureResult {
             r2_distance: structure::knn_r2(pts, &distance, 10, 5),
             r2_angle: structure::knn_r2(pts, &angle, 10, 5),
@@ -319,6 +326,8 @@ fn main() -> Result<(), Box<dyn Error>> {
     let pp_policy = learn(&pp_data, "PP")?;
     let pca_policy = learn(&pca_data, "PCA")?;
     let ortho_policy = learn(&ortho_data, "PP orthonormal")?;
+    let linear_policy = learn(&linear_data, "the linear predictive projection")?;
+    let tica_policy = learn(&tica_data, "TICA")?;
     let oracle = oracle::Oracle::new(robot.size(), 0.98);
     seconds.insert("policies", t.elapsed().as_secs_f64());
 
@@ -326,6 +335,7 @@ fn main() -> Result<(), Box<dyn Error>> {
     let t = Instant::now();
     let (pp_features, pca_features) = (Affine::new(&pp_map), Affine::new(&pca_map));
     let ortho_features = Affine::new(&ortho_map);
+    let (linear_features, tica_features) = (Affine::new(&linear_map), Affine::new(&tica_map));
     let (trials, max_steps, seed) = (args.trials, args.max_steps, args.seed);
     let (mut methods, mut behaviour) = (BTreeMap::new(), BTreeMap::new());
     let mut record = |name: &'static str, (m, b): (MethodResult, Behaviour)| {
@@ -353,6 +363,14 @@ fn main() -> Result<(), Box<dyn Error>> {
         pca_policy.act(&pca_features.apply(o)).expect(PROJECTED)
     })?;
     record("pca", summarise(&pca_trials, max_steps));
+    let linear_trials = run_trials(&mut robot, trials, max_steps, seed, "linear", |o, _, _, _| {
+        linear_policy.act(&linear_features.apply(o)).expect(PROJECTED)
+    })?;
+    record("linear", summarise(&linear_trials, max_steps));
+    let tica_trials = run_trials(&mut robot, trials, max_steps, seed, "tica", |o, _, _, _| {
+        tica_policy.act(&tica_features.apply(o)).expect(PROJECTED)
+    })?;
+    record("tica", summarise(&tica_trials, max_steps));
     let random_trials =
         run_trials(&mut robot, trials, max_steps, seed, "random", |_, _, _, rng| rng.random_range(0..3))?;
     record("random", summarise(&random_trials, max_steps));
@@ -364,7 +382,7 @@ fn main() -> Result<(), Box<dyn Error>> {
         "\n{:<9} {:>7} {:>17} {:>5} {:>5} {:>8} {:>7}",
         "method", "reward", "95% CI", "min", "max", "crashes", "dither"
     );
-    for name in ["pp", "pp_rich", "pp_orthonormal", "pca", "random", "oracle"] {
+    for name in ["pp", "pp_rich", "pp_orthonormal", "pca", "linear", "tica", "random", "oracle"] {
         let (m, b) = (&methods[name], &behaviour[name]);
         println!(
             "{name:<14} {:>7.2} [{:>6.2}, {:>6.2}] {:>5} {:>5} {:>5}/{:<2} {:>7.2}",

@@ -1,4 +1,4 @@
-//! The subcommands: [`objective`], [`fit`] and [`transform`], each taking its parsed flags.
+//! The subcommands: [`objective`], [`fit`], [`baseline`] and [`transform`], each taking its parsed flags.
 use crate::error::{CliError, Result};
 use crate::io::{self, Format};
 use clap::Args;
@@ -73,8 +73,9 @@ pub struct FitArgs {
     /// fit with the lowest objective is kept.
     #[arg(long, value_name = "N", default_value_t = pp_core::DEFAULT_RESTARTS)]
     pub restarts: usize,
-    /// Initial A: `identity` ([I_d 0]), `random` (seeded by --seed) or a d x D matrix file.
-    #[arg(long, value_name = "identity|random|FILE", default_value = "identity")]
+    /// Initial A: `identity` ([I_d 0]), `linear` (the linear predictive projection, as `pp
+    /// baseline linear` computes it), `random` (seeded by --seed) or a d x D matrix file.
+    #[arg(long, value_name = "identity|linear|random|FILE", default_value = "identity")]
     pub init: String,
     /// Seed of `--init random` and of the restarts (default 0).
     #[arg(long, value_name = "K")]
@@ -88,6 +89,42 @@ pub struct FitArgs {
           default_value_t = pp_core::DEFAULT_ORTHONORMAL)]
     pub orthonormal: bool,
     /// Where to write the fitted state map (JSON).
+    #[arg(long, value_name = "MAP.json")]
+    pub out: PathBuf,
+}
+
+/// The closed-form projections of `pp baseline`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum BaselineMethod {
+    /// The first d principal components of the states (whitened).
+    Pca,
+    /// TICA: the top-d eigenvectors of the symmetrised lag-one covariance of the whitened
+    /// states (slow directions; the actions are ignored).
+    Tica,
+    /// The linear predictive projection: the d directions of the next state that a linear
+    /// model of each action predicts best, applied to the current state.
+    Linear,
+}
+
+/// Flags of `pp baseline`.
+#[derive(Debug, Args)]
+pub struct BaselineArgs {
+    /// Which projection.
+    #[arg(value_enum)]
+    pub method: BaselineMethod,
+    /// States, n x D (.npy or .csv).
+    #[arg(long, value_name = "FILE")]
+    pub states: PathBuf,
+    /// Next states, n x D, row i following row i of --states.
+    #[arg(long, value_name = "FILE")]
+    pub next_states: PathBuf,
+    /// Action of each sample: n integer ids 0, 1, ...
+    #[arg(long, value_name = "FILE")]
+    pub actions: PathBuf,
+    /// Output dimension d (1 <= d <= D).
+    #[arg(long, value_name = "D")]
+    pub dim: usize,
+    /// Where to write the state map (JSON; apply it with `pp transform`).
     #[arg(long, value_name = "MAP.json")]
     pub out: PathBuf,
 }
@@ -144,24 +181,35 @@ fn core_error(e: CoreError, data: &DataArgs, matrix: Option<&Path>) -> CliError 
     CliError::Core { context, source: e }
 }
 
+/// The three data files of [`DataArgs`] (without the objective's settings).
+struct DataFiles<'a> {
+    states: &'a Path,
+    next_states: &'a Path,
+    actions: &'a Path,
+}
+
+fn read_transitions(data: &DataArgs) -> Result<Transitions> {
+    read_files(&DataFiles { states: &data.states, next_states: &data.next_states, actions: &data.actions })
+}
+
 /// Reads the three data files, checks that they fit together and builds the transitions
 /// (rewards and terminal flags are not used by the objective: zeros and `false`).
-fn read_transitions(data: &DataArgs) -> Result<Transitions> {
-    let states = io::read_matrix(&data.states)?;
-    let next_states = io::read_matrix(&data.next_states)?;
-    let actions = io::read_actions(&data.actions)?;
+fn read_files(data: &DataFiles<'_>) -> Result<Transitions> {
+    let states = io::read_matrix(data.states)?;
+    let next_states = io::read_matrix(data.next_states)?;
+    let actions = io::read_actions(data.actions)?;
     let (n, dim) = (states.nrows(), states.ncols());
     let mismatch = |path: &Path, what: &str, found: usize, expected: usize, why: &str| CliError::Shape {
         path: shown(path),
-        message: format!("has {found} {what} but {} has {expected}; {why}", shown(&data.states)),
+        message: format!("has {found} {what} but {} has {expected}; {why}", shown(data.states)),
     };
     let per_sample = "every sample needs a state, an action and a next state";
     if next_states.nrows() != n {
-        return Err(mismatch(&data.next_states, "rows", next_states.nrows(), n, per_sample));
+        return Err(mismatch(data.next_states, "rows", next_states.nrows(), n, per_sample));
     }
     if next_states.ncols() != dim {
         return Err(mismatch(
-            &data.next_states,
+            data.next_states,
             "columns",
             next_states.ncols(),
             dim,
@@ -169,12 +217,12 @@ fn read_transitions(data: &DataArgs) -> Result<Transitions> {
         ));
     }
     if actions.len() != n {
-        return Err(mismatch(&data.actions, "rows", actions.len(), n, per_sample));
+        return Err(mismatch(data.actions, "rows", actions.len(), n, per_sample));
     }
     let n_actions = actions.iter().max().map_or(0, |&a| a + 1);
     Transitions::new(states, actions, vec![0.0; n], next_states, vec![false; n], n_actions).map_err(|source| {
         CliError::Linalg {
-            context: format!("{}, {}, {}", shown(&data.states), shown(&data.next_states), shown(&data.actions)),
+            context: format!("{}, {}, {}", shown(data.states), shown(data.next_states), shown(data.actions)),
             source,
         }
     })
@@ -254,6 +302,7 @@ pub fn objective(args: &ObjectiveArgs) -> Result<String> {
 fn parse_init(args: &FitArgs) -> Result<Init> {
     let init = match args.init.as_str() {
         "identity" => Init::Identity,
+        "linear" => Init::Linear,
         "random" => return Ok(Init::Random { seed: args.seed.unwrap_or(0) }),
         path => Init::Given(io::read_matrix(Path::new(path))?),
     };
@@ -346,6 +395,42 @@ pub fn fit(args: &FitArgs) -> Result<()> {
         if t.whitening_dropped > 0 {
             eprintln!("note: whitening dropped {} state direction(s) with no variance", t.whitening_dropped);
         }
+    }
+    eprintln!("wrote {}", shown(&args.out));
+    Ok(())
+}
+
+/// `pp baseline`: computes a closed-form projection, writes its state map to `--out` and
+/// prints a summary on stderr.
+pub fn baseline(args: &BaselineArgs) -> Result<()> {
+    let files = DataFiles { states: &args.states, next_states: &args.next_states, actions: &args.actions };
+    let transitions = read_files(&files)?;
+    let dim = transitions.n_features();
+    let map = match args.method {
+        BaselineMethod::Pca => StateMap::principal_components(&transitions, args.dim),
+        BaselineMethod::Tica => StateMap::tica(&transitions, args.dim),
+        BaselineMethod::Linear => StateMap::linear_predictive(&transitions, args.dim),
+    }
+    .map_err(|e| {
+        let context = match &e {
+            CoreError::InvalidComponents { n_features: k, .. } => {
+                return CliError::Shape {
+                    path: "--dim".to_string(),
+                    message: format!("{e}{}", whitening_note(*k, dim)),
+                };
+            }
+            CoreError::SingularRegression { .. } => shown(&args.actions),
+            CoreError::Linalg(LinalgError::Singular { .. }) => shown(&args.next_states),
+            CoreError::Linalg(LinalgError::NoVariance { .. } | LinalgError::RankTooLow { .. }) => shown(&args.states),
+            _ => format!("{}, {}, {}", shown(&args.states), shown(&args.next_states), shown(&args.actions)),
+        };
+        CliError::Core { context, source: e }
+    })?;
+    io::write_text(&args.out, &map.to_json())?;
+    eprintln!("baseline {:?}: d = {} of D = {dim}, closed form (no minimisation)", args.method, map.n_components());
+    let dropped = map.whitening().map_or(0, |w| w.pca().dropped());
+    if dropped > 0 {
+        eprintln!("note: whitening dropped {dropped} state direction(s) with no variance");
     }
     eprintln!("wrote {}", shown(&args.out));
     Ok(())

@@ -54,6 +54,10 @@ pub enum Init {
     },
     /// A given `d x k` matrix (`k` = the width after whitening).
     Given(Mat<f64>),
+    /// The linear predictive projection of the (whitened) training data
+    /// ([`baseline::linear_predictive_projection`](crate::baseline::linear_predictive_projection)):
+    /// the directions a per-action linear model predicts best, unit rows.
+    Linear,
 }
 
 /// Parameters of [`fit`]. Build with [`FitParams::new`] and the consuming setters; the fit
@@ -336,6 +340,8 @@ pub enum FitStart {
     },
     /// A given matrix ([`Init::Given`]).
     Given,
+    /// The linear predictive projection ([`Init::Linear`]).
+    Linear,
     /// Restart number `restart` (from 1): random orthonormal rows ([`FitParams::restarts`]).
     Orthonormal {
         /// Which restart.
@@ -771,9 +777,10 @@ pub fn fit(data: &Transitions, params: &FitParams) -> Result<StateMap> {
     fit_with_progress(data, params, &mut |_| {})
 }
 
-fn initial(params: &FitParams, k: usize) -> Result<Mat<f64>> {
-    let d = params.n_components;
+fn initial(params: &FitParams, white: &Transitions) -> Result<Mat<f64>> {
+    let (d, k) = (params.n_components, white.n_features());
     Ok(match &params.init {
+        Init::Linear => crate::baseline::linear_predictive_projection(white, d)?,
         Init::Identity => Mat::from_fn(d, k, |i, j| if i == j { 1.0 } else { 0.0 }),
         Init::Random { seed } => uniform_matrix(&mut Xoshiro256PlusPlus::seed_from_u64(*seed), d, k),
         Init::Given(a) => {
@@ -1055,7 +1062,7 @@ pub fn fit_with_progress(
     };
     let k = white.n_features();
     params.check_width(k)?;
-    let a0 = initial(params, k)?;
+    let a0 = initial(params, &white)?;
     let sub = params.warm_start.and_then(|w| warm_start_sample(&white, w));
     let total = params.start_budget() * (1 + params.restarts);
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(params.seed);
@@ -1067,6 +1074,7 @@ pub fn fit_with_progress(
                 Init::Identity => FitStart::Identity,
                 Init::Random { seed } => FitStart::Random { seed: *seed },
                 Init::Given(_) => FitStart::Given,
+                Init::Linear => FitStart::Linear,
             };
             (kind, a0.clone())
         } else {

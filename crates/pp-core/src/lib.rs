@@ -8,8 +8,10 @@
 //! * [`minimize`](mod@minimize): Rasmussen-style nonlinear conjugate gradients over a small [`Objective`] trait;
 //! * [`stiefel`]: the same kind of minimiser over `A = w Q` with orthonormal rows `Q` and one
 //!   width `w` (the paper's remedy for a rank-deficient `A`);
+//! * [`baseline`]: the closed-form linear baselines (TICA, the linear predictive projection);
 //! * [`fit`](mod@fit): whitening, the initial `A`, the minimisation and the resulting [`StateMap`].
 #![warn(missing_docs)]
+pub mod baseline;
 pub mod error;
 pub mod fit;
 pub mod kernel;

@@ -83,6 +83,21 @@ pub enum LinalgError {
         /// The dependent row.
         row: usize,
     },
+    /// A matrix that must be positive definite is (numerically) singular.
+    #[error(
+        "{what} is singular: its smallest eigenvalue {smallest:e} is negligible against its largest {largest:e}; some direction of the data has no variance (drop constant or duplicated columns, or collect more varied samples)"
+    )]
+    Singular {
+        /// Which matrix.
+        what: &'static str,
+        /// Its smallest eigenvalue.
+        smallest: f64,
+        /// Its largest eigenvalue.
+        largest: f64,
+    },
+    /// An iterative decomposition did not converge.
+    #[error("{0} did not converge (the input is finite; please report it with the data)")]
+    NoConvergence(&'static str),
 }
 
 /// `Result` with [`LinalgError`].
