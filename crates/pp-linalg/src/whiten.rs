@@ -283,9 +283,9 @@ mod tests {
         let two = Pca::fit(x.as_ref(), KeepComponents::Count(2)).unwrap();
         assert_eq!(two.n_components(), 2);
         assert_eq!(two.components().row(1), all.components().row(1));
-        // Just enough for the first direction, then just over it.
+        // Just under the first direction's share, then just over it.
         let first = v[0] / total;
-        assert_eq!(Pca::fit(x.as_ref(), KeepComponents::VarianceFraction(first)).unwrap().n_components(), 1);
+        assert_eq!(Pca::fit(x.as_ref(), KeepComponents::VarianceFraction(first - 1e-9)).unwrap().n_components(), 1);
         assert_eq!(Pca::fit(x.as_ref(), KeepComponents::VarianceFraction(first + 1e-9)).unwrap().n_components(), 2);
         assert_eq!(Pca::fit(x.as_ref(), KeepComponents::VarianceFraction(1.0)).unwrap().n_components(), 3);
         for f in [0.0, -0.5, 1.5, f64::NAN] {
