@@ -26,7 +26,7 @@ use std::fmt;
 use std::time::Instant;
 
 /// Default tolerance of the direction stopping rule ([`FitParams::direction_tol`]); how it
-/// was chosen is measured in `docs/performance.md`.
+/// was chosen is measured in docs/performance.md, section "The fit's stopping rule".
 pub const DEFAULT_DIRECTION_TOL: f64 = 1e-3;
 
 /// Default evaluation budget of a fit ([`FitParams::max_evals`]), for the library and `pp fit`.
@@ -141,8 +141,8 @@ impl FitParams {
     /// (where every evaluation is cheap and the direction of `A` settles), then scale `A` by
     /// `(n / samples)^(1/d)` (so each point keeps about as many effective neighbours as in
     /// the subsample) and refine on all the data for at most `refine_evals` evaluations (by
-    /// then the direction has long settled; docs/performance.md measures both stages). `None`
-    /// always fits on all the data from the start.
+    /// then the direction has long settled; docs/performance.md, section "A million
+    /// transitions", measures both stages). `None` always fits on all the data from the start.
     #[must_use]
     pub fn warm_start(mut self, warm_start: Option<WarmStart>) -> Self {
         self.warm_start = warm_start;
@@ -176,7 +176,7 @@ impl FitParams {
     /// line searches in a row (default `Some(`[`DEFAULT_DIRECTION_TOL`]`)`); `None` runs to the
     /// budget or to convergence of the value. The objective keeps falling as `A` grows
     /// (sharper neighbourhoods) long after the direction, which is all the state map uses
-    /// after scaling, has settled (docs/algorithm.md).
+    /// after scaling, has settled (docs/algorithm.md, section "Stopping the fit").
     #[must_use]
     pub fn direction_tol(mut self, direction_tol: Option<f64>) -> Self {
         self.direction_tol = direction_tol;

@@ -4,7 +4,7 @@
 //!
 //! Every sum the objective needs is a Gauss transform `sum_l K(z_k - z_l) q_l` or its first
 //! moment `sum_l K(z_k - z_l) (z_k - z_l) q_l`, for per-point weights `q_l` built from `w_l`,
-//! `1 / Z_l` and `mu_l / Z_l` (DESIGN §1.2 expanded in `w`; the `z_k - z_l` factors stay inside
+//! `1 / Z_l` and `mu_l / Z_l` (the gradient expanded in `w`, docs/algorithm.md; the `z_k - z_l` factors stay inside
 //! the kernel, so nothing cancels in `z`). Within a cluster each is evaluated as FIt-SNE
 //! evaluates its sums:
 //!
@@ -78,8 +78,8 @@ fn cell(p: &Projected, i: usize) -> Cell {
 /// Which points are dense: those with at least `0.1 e^(2.25 d)` others in the `3^d` cells of
 /// side [`FINE`] around their own. Every such point lies within squared distance `d`, so
 /// `Z_i >= 0.1 e^(1.25 d) > 0.1`; the count is stricter than that bound needs because thinly
-/// dense points make clusters that do not pay (measured: with `0.1 e^d` the fitted
-/// million-sample evaluation took 6.6 s instead of 2.6 s).
+/// dense points make clusters that do not pay (see docs/performance.md, section "The fast
+/// kernel's settings").
 fn dense_points(p: &Projected) -> Vec<bool> {
     let need = (0.1 * (2.25 * p.d as f64).exp()).ceil() as usize + 1;
     let mut count: HashMap<Cell, usize> = HashMap::new();
