@@ -3,13 +3,13 @@
 //!
 //! * [`objective`]: `f(A) = (1/||A||_F^2) sum_i mu_i`, the expected squared error of
 //!   predicting projected next states by soft nearest neighbours in the projected space;
-//! * [`kernel`]: the pairwise sums behind it (exact, truncated to a probability mass, and fast:
-//!   truncated with dense clusters summed on a grid);
+//! * the pairwise sums behind it, internal to the crate and chosen by [`Method`]: exact,
+//!   truncated to a probability mass, and fast (truncated with dense clusters summed on a grid);
 //! * [`minimize`](mod@minimize): Rasmussen-style nonlinear conjugate gradients over a small [`Objective`] trait;
 //! * [`fit`](mod@fit): whitening, the initial `A`, the minimisation and the resulting [`StateMap`].
 pub mod error;
 pub mod fit;
-pub mod kernel;
+mod kernel;
 pub mod minimize;
 pub mod objective;
 

@@ -46,7 +46,9 @@ pub fn exp_nonpos(x: f64) -> f64 {
 }
 
 /// [`exp_nonpos`] with separate multiplies and adds, for code compiled without FMA (where
-/// `f64::mul_add` is a slow library call). Differs from it in the last bits only.
+/// `f64::mul_add` is a slow library call). Differs from it in the last bits only; only the
+/// tests use it.
+#[cfg(test)]
 #[inline(always)]
 pub fn exp_nonpos_unfused(x: f64) -> f64 {
     exp_impl::<false>(x)

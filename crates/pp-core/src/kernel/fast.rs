@@ -36,7 +36,7 @@
 //! The result does not depend on the number of threads: spreading runs in one fixed order,
 //! the convolution and the interpolation write disjoint outputs, and the block pairs run as
 //! the truncated kernel's do.
-use super::exact::{B, Extra, NEAR};
+use super::engine::{B, Extra, NEAR};
 use super::truncated::{blocked, order, truncated};
 use super::{Projected, Sums};
 use rayon::prelude::*;
@@ -47,10 +47,10 @@ const P: usize = 6;
 /// The kernel's stencils end where `exp(-r^2) < exp(-CUT2)`.
 const CUT2: f64 = 40.0;
 /// Largest grid the fast kernel builds.
-pub const MAX_NODES: usize = 1 << 22;
+const MAX_NODES: usize = 1 << 22;
 /// A cluster's grid has at most this many nodes per point (denser than that, each point has
 /// thousands of neighbours within the truncation radius and the grid pays).
-pub const NODES_PER_POINT: usize = 1;
+const NODES_PER_POINT: usize = 1;
 /// Points of a cluster below which it stays with the block pairs (they are as fast there).
 pub const MIN_CLUSTER: usize = 4096;
 /// Points per chunk of the parallel interpolation.

@@ -21,25 +21,30 @@
 //! * [`fast`](fn@fast) (`d <= 3`): the Gaussian sums interpolated through a regular grid, in
 //!   time linear in `n`, to a tolerance (grid spacing) with a measured gradient error; it
 //!   declines where the points are sparse at the kernel's scale.
-pub mod exp;
-
+//!
+//! All three run on one block engine ([`engine`]: the shifts, the pair schedule and the two
+//! passes), whose vector code [`isa`] compiles for each instruction set. The module is internal
+//! to the crate: users choose a kernel through [`Method`](crate::Method) on the objective.
+mod engine;
 mod exact;
+mod exp;
 mod fast;
+mod isa;
 mod simd;
 mod truncated;
 
-pub use exact::exact;
-pub use fast::{MAX_NODES, MIN_CLUSTER, NODES_PER_POINT, fast};
-pub use truncated::truncated;
+pub(crate) use exact::exact;
+pub(crate) use fast::{MIN_CLUSTER, fast};
+pub(crate) use truncated::truncated;
 
 /// Points per block in both kernels' pair schedules (a partition of at most this many points
 /// is one block, and truncation cannot drop any of its pairs).
-pub const BLOCK: usize = exact::B;
+pub(crate) const BLOCK: usize = engine::B;
 
 /// The projected points of one partition, coordinate-major (`z[c * n + i]` is coordinate `c`
 /// of point `i`).
 #[derive(Debug, Clone)]
-pub struct Projected {
+pub(crate) struct Projected {
     n: usize,
     d: usize,
     z: Vec<f64>,
@@ -51,21 +56,13 @@ impl Projected {
     ///
     /// # Panics
     /// If the lengths are not `d * n` (a programming error inside the crate).
-    pub fn new(n: usize, d: usize, z: Vec<f64>, w: Vec<f64>) -> Self {
+    pub(crate) fn new(n: usize, d: usize, z: Vec<f64>, w: Vec<f64>) -> Self {
         assert!(z.len() == n * d && w.len() == n * d, "projected buffers must hold d * n values");
         Self { n, d, z, w }
     }
     /// Number of points.
-    pub fn len(&self) -> usize {
+    pub(crate) fn len(&self) -> usize {
         self.n
-    }
-    /// Whether there are no points.
-    pub fn is_empty(&self) -> bool {
-        self.n == 0
-    }
-    /// Projected dimension.
-    pub fn dim(&self) -> usize {
-        self.d
     }
     fn zc(&self, c: usize) -> &[f64] {
         &self.z[c * self.n..(c + 1) * self.n]
@@ -85,7 +82,7 @@ impl Projected {
 
 /// The kernel's output for one partition.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Sums {
+pub(crate) struct Sums {
     /// `U = sum_i mu_i`.
     pub u: f64,
     /// `dU/dz_i`, row-major `n x d`.
@@ -99,7 +96,7 @@ pub struct Sums {
 }
 
 /// The plain scalar form of the exact kernel: the reference the fast paths are tested against.
-pub fn reference(p: &Projected) -> Sums {
+pub(crate) fn reference(p: &Projected) -> Sums {
     let (n, d) = (p.n, p.d);
     let mut shift = vec![0.0; n];
     let mut log_z = vec![0.0; n];

@@ -15,7 +15,7 @@
 //! symmetric block pairs, which the exact kernel's code evaluates as it evaluates every pair:
 //! each unordered pair once, vectorised, in a fixed order (so the result does not depend on the
 //! number of threads), with the same sets for the value and the gradient.
-use super::exact::{B, Extra, NoExtra, Visit, run_extra};
+use super::engine::{B, Extra, NoExtra, Visit, run_extra};
 use super::{Projected, Sums};
 
 /// Points above which the k-d split runs its halves in parallel.
