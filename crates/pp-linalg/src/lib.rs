@@ -7,6 +7,7 @@
 //!   rank deficiency handled explicitly);
 //! * [`orthonormal`]: Gram-Schmidt orthonormalisation of the rows of a matrix;
 //! * [`scale`]: unit-box scaling fitted on training points and applied to new ones;
+//! * [`decompose`]: LU and SVD of small square systems, on the calling thread;
 //! * [`serde_mat`]: (de)serialisation of faer matrices as nested row arrays.
 //!
 //! ```
@@ -16,6 +17,7 @@
 //! let t = Transitions::new(s, vec![0, 1, 0, 1], vec![0.0; 4], s2, vec![false; 4], 2).unwrap();
 //! assert_eq!(t.partitions(), vec![vec![0, 2], vec![1, 3]]);
 //! ```
+pub mod decompose;
 pub mod error;
 pub mod orthonormal;
 pub mod scale;
@@ -23,6 +25,7 @@ pub mod serde_mat;
 pub mod transitions;
 pub mod whiten;
 
+pub use decompose::{Lu, Svd};
 pub use error::{LinalgError, Result};
 use faer::Par;
 pub use faer::{Accum, Mat, MatMut, MatRef};
@@ -32,7 +35,8 @@ pub use transitions::{Transitions, TransitionsBuilder};
 pub use whiten::{Pca, Whitening};
 
 /// `dst = alpha * lhs * rhs` (or `dst += ...` with [`Accum::Add`]) on the calling thread, so
-/// the sums never depend on a thread count, followed by [`clear_upper_registers`].
+/// the sums never depend on a thread count; afterwards the AVX registers' upper halves are
+/// marked clean, so that the scalar code that follows runs at full speed (see [`decompose`]).
 pub fn matmul(dst: MatMut<'_, f64>, accum: Accum, lhs: MatRef<'_, f64>, rhs: MatRef<'_, f64>, alpha: f64) {
     faer::linalg::matmul::matmul(dst, accum, lhs, rhs, alpha, Par::Seq);
     clear_upper_registers();
@@ -42,11 +46,12 @@ pub fn matmul(dst: MatMut<'_, f64>, accum: Accum, lhs: MatRef<'_, f64>, rhs: Mat
 ///
 /// faer's vectorised routines can return with those halves in use; until they are cleared,
 /// every scalar floating-point instruction that follows on the same thread carries a false
-/// dependency and runs several times slower (measured here: scalar `exp`/`ln` loops 20-30x,
-/// the whole objective 30%). Call it after faer's products, factorisations and
-/// decompositions, before scalar work; it costs a few cycles.
+/// dependency and runs several times slower (docs/performance.md has the measurements). Every
+/// wrapper of a faer product, factorisation or decomposition in this crate ([`matmul`],
+/// [`Lu`], [`Svd`], PCA) calls it before returning to scalar work; it costs a few cycles.
+/// Other crates reach faer's routines through those wrappers, so this stays internal.
 #[inline]
-pub fn clear_upper_registers() {
+pub(crate) fn clear_upper_registers() {
     #[cfg(target_arch = "x86_64")]
     if std::is_x86_feature_detected!("avx") {
         // SAFETY: the CPU has AVX, which is all `vzeroupper` needs; it changes no values that

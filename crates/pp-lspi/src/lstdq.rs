@@ -46,13 +46,9 @@
 use crate::basis::Basis;
 use crate::error::{LspiError, Result};
 use crate::policy::greedy_action;
-use faer::diag::Diag;
-use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
-use faer::linalg::lu::partial_pivoting::{factor as lu_factor, solve as lu_solve};
-use faer::linalg::svd::{self, ComputeSvdVectors};
 use faer::reborrow::ReborrowMut;
-use faer::{Accum, Mat, MatMut, MatRef, Par};
-use pp_linalg::{Transitions, clear_upper_registers, matmul};
+use faer::{Accum, Mat, MatMut, MatRef};
+use pp_linalg::{Lu, Svd, Transitions, matmul};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::ops::Range;
@@ -137,7 +133,7 @@ pub struct LstdqSolution {
 ///
 /// ```
 /// use pp_lspi::{lstdq, LstdqParams, TabularBasis};
-/// use pp_linalg::{Transitions, clear_upper_registers, matmul};
+/// use pp_linalg::Transitions;
 /// // One state, one action, reward 1 forever: Q = 1 / (1 - gamma).
 /// let mut b = Transitions::builder(1, 1);
 /// b.push(&[0.0], 0, 1.0, &[0.0], false).unwrap();
@@ -343,24 +339,13 @@ fn solve_system(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Result<LstdqSolution>
 /// is not finite.
 fn solve_lu(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Option<Vec<f64>> {
     let n = a.nrows();
-    let par = Par::Seq;
-    let mut lu = a.to_owned();
-    let (mut perm, mut perm_inv) = (vec![0usize; n], vec![0usize; n]);
-    let mut mem = MemBuffer::new(StackReq::any_of(&[
-        lu_factor::lu_in_place_scratch::<usize, f64>(n, n, par, Default::default()),
-        lu_solve::solve_in_place_scratch::<usize, f64>(n, 1, par),
-    ]));
-    let (_, p) =
-        lu_factor::lu_in_place(lu.as_mut(), &mut perm, &mut perm_inv, par, MemStack::new(&mut mem), Default::default());
-    clear_upper_registers();
-    let pivots = (0..n).map(|i| lu[(i, i)].abs());
+    let lu = Lu::new(a);
+    let pivots = lu.pivots().into_iter().map(f64::abs);
     let largest = pivots.clone().fold(0.0, f64::max);
     if !pivots.into_iter().all(|v| v > PIVOT_TOLERANCE * largest) {
         return None;
     }
-    let mut x = b.to_owned();
-    lu_solve::solve_in_place(lu.as_ref(), lu.as_ref(), p, x.as_mut(), par, MemStack::new(&mut mem));
-    clear_upper_registers();
+    let x = lu.solve(b);
     let x: Vec<f64> = (0..n).map(|i| x[(i, 0)]).collect();
     x.iter().all(|v| v.is_finite()).then_some(x)
 }
@@ -368,20 +353,7 @@ fn solve_lu(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Option<Vec<f64>> {
 /// Minimum-norm least-squares solution by SVD (sequential) and the rank used.
 fn solve_min_norm(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Result<(Vec<f64>, usize)> {
     let n = a.nrows();
-    let par = Par::Seq;
-    let (mut s, mut u, mut v) = (Diag::<f64>::zeros(n), Mat::<f64>::zeros(n, n), Mat::<f64>::zeros(n, n));
-    let mut mem = MemBuffer::new(svd::svd_scratch::<f64>(
-        n,
-        n,
-        ComputeSvdVectors::Full,
-        ComputeSvdVectors::Full,
-        par,
-        Default::default(),
-    ));
-    svd::svd(a, s.as_mut(), Some(u.as_mut()), Some(v.as_mut()), par, MemStack::new(&mut mem), Default::default())
-        .map_err(|_| LspiError::SolveFailed("the SVD did not converge"))?;
-    clear_upper_registers();
-    let s = s.column_vector();
+    let Svd { s, u, v } = Svd::new(a).ok_or(LspiError::SolveFailed("the SVD did not converge"))?;
     let largest = (0..n).map(|i| s[i]).fold(0.0, f64::max);
     let mut w = vec![0.0f64; n];
     let mut rank = 0;

@@ -285,7 +285,13 @@ fn exclude_self<S: Simd>(s: S, v: S::V, k: usize, j: usize) -> S::V {
 /// so a row whose own block holds a point within `NEAR` gets 0; only the others need their
 /// smallest distance over every block the schedule pairs with `r`.
 #[inline(always)]
-pub(super) fn shift_rows<S: Simd, const D: usize>(s: S, p: &Padded<D>, visit: &Visit, own: &[f64], r: usize) -> Vec<f64> {
+pub(super) fn shift_rows<S: Simd, const D: usize>(
+    s: S,
+    p: &Padded<D>,
+    visit: &Visit,
+    own: &[f64],
+    r: usize,
+) -> Vec<f64> {
     let mut out = Vec::with_capacity(B);
     let mut far: Option<Vec<std::ops::Range<usize>>> = None;
     for k in p.rows(r) {
@@ -634,14 +640,11 @@ pub(super) fn run_with<const D: usize, E: Extra>(
 
     // Pass 0: each row's nearest point in its own block, the schedule, the shifts. Padding
     // gets shift 0: its weights are 0 through its distance alone.
-    let own: Vec<f64> =
-        (0..nb).into_par_iter().flat_map_iter(|r| isa::own_rows(isa, &pad, r)).collect();
+    let own: Vec<f64> = (0..nb).into_par_iter().flat_map_iter(|r| isa::own_rows(isa, &pad, r)).collect();
     let (visit, mut extra) = schedule(&own);
     let visit = &visit;
-    let mut shift: Vec<f64> = (0..nb)
-        .into_par_iter()
-        .flat_map_iter(|r| isa::shift_rows(isa, &pad, visit, &own, r))
-        .collect();
+    let mut shift: Vec<f64> =
+        (0..nb).into_par_iter().flat_map_iter(|r| isa::shift_rows(isa, &pad, visit, &own, r)).collect();
     shift.resize(len, 0.0);
     let spread = Spread::new(&shift, nb, n);
     let plan = plan(visit, nb);

@@ -188,13 +188,89 @@ struct Clusters {
     parts: Vec<Cluster>,
 }
 
+/// Pass 1's channels per point (`d + 2` of them): `1`, the centred next state `w` (`d`
+/// coordinates) and `|w|^2`. Their Gauss transforms give `Z_k` and `sum_l K_kl u_kl`.
+#[derive(Clone, Copy)]
+struct StatsChannels {
+    d: usize,
+}
+
+impl StatsChannels {
+    fn one(self) -> usize {
+        0
+    }
+    fn w(self, c: usize) -> usize {
+        1 + c
+    }
+    fn w2(self) -> usize {
+        self.d + 1
+    }
+    fn len(self) -> usize {
+        self.d + 2
+    }
+}
+
+/// Pass 2's channels for the plain Gauss transform (`d + 1` of them), with `c_l = 1 / Z_l`
+/// (`exp` of the engine's `c_l` for a row with shift 0): `c` and `c w` (`d` coordinates).
+#[derive(Clone, Copy)]
+struct KernelChannels {
+    d: usize,
+}
+
+impl KernelChannels {
+    fn c(self) -> usize {
+        0
+    }
+    fn c_w(self, e: usize) -> usize {
+        1 + e
+    }
+    fn len(self) -> usize {
+        self.d + 1
+    }
+}
+
+/// Pass 2's channels for the first-moment transforms (`2 d + 5` of them), with `c_l = 1 / Z_l`
+/// and `b_l = mu_l / Z_l`: `1`, `b`, `w` (`d` coordinates), `|w|^2`, `c`, `c w` (`d`
+/// coordinates), `c |w|^2`.
+#[derive(Clone, Copy)]
+struct MomentChannels {
+    d: usize,
+}
+
+impl MomentChannels {
+    fn one(self) -> usize {
+        0
+    }
+    fn b(self) -> usize {
+        1
+    }
+    fn w(self, e: usize) -> usize {
+        2 + e
+    }
+    fn w2(self) -> usize {
+        2 + self.d
+    }
+    fn c(self) -> usize {
+        3 + self.d
+    }
+    fn c_w(self, e: usize) -> usize {
+        4 + self.d + e
+    }
+    fn c_w2(self) -> usize {
+        4 + 2 * self.d
+    }
+    fn len(self) -> usize {
+        5 + 2 * self.d
+    }
+}
+
 /// One cluster: its points (in block order), their next states (centred) and grid.
 struct Cluster {
     idx: Vec<usize>,
     w: Vec<f64>,
     grid: Grid,
     loc: Vec<Loc>,
-    /// Pass 1's grid sums (`1, w, |w|^2` per point), kept for pass 2.
+    /// Pass 1's grid sums ([`StatsChannels`] per point), kept for pass 2.
     s1: Vec<f64>,
 }
 
@@ -251,21 +327,23 @@ impl Cluster {
     /// of the terms to the result, so the spacing is set for `tol` divided by it.
     fn pass1(&mut self, q: &Projected, tol: f64) {
         let (m, d) = (self.idx.len(), q.d);
-        let c1 = d + 2;
+        let ch = StatsChannels { d };
+        let c1 = ch.len();
         let mut weights = vec![0.0; m * c1];
         for (i, row) in weights.chunks_mut(c1).enumerate() {
-            row[0] = 1.0;
+            row[ch.one()] = 1.0;
             for c in 0..d {
-                row[1 + c] = self.wc(i, c);
+                row[ch.w(c)] = self.wc(i, c);
             }
-            row[d + 1] = self.w2(i, d);
+            row[ch.w2()] = self.w2(i, d);
         }
         self.s1 = self.grid.transform(&self.loc, &weights, c1, None);
         let (mut terms, mut result) = (0.0, 0.0);
         for i in 0..m {
             let g = &self.s1[i * c1..(i + 1) * c1];
-            terms += self.w2(i, d) * g[0] + g[d + 1];
-            result += self.w2(i, d) * g[0] - 2.0 * (0..d).map(|c| self.wc(i, c) * g[1 + c]).sum::<f64>() + g[d + 1];
+            terms += self.w2(i, d) * g[ch.one()] + g[ch.w2()];
+            result += self.w2(i, d) * g[ch.one()] - 2.0 * (0..d).map(|c| self.wc(i, c) * g[ch.w(c)]).sum::<f64>()
+                + g[ch.w2()];
         }
         let ratio = terms / result.max(f64::MIN_POSITIVE);
         if ratio > 2.0
@@ -281,43 +359,43 @@ impl Cluster {
 impl Extra for Clusters {
     fn stats(&mut self, zs: &mut [f64], ms: &mut [f64]) {
         let d = self.d;
-        let c1 = d + 2;
+        let ch = StatsChannels { d };
+        let c1 = ch.len();
         for part in &self.parts {
             for (r, &k) in part.idx.iter().enumerate() {
                 let g = &part.s1[r * c1..(r + 1) * c1];
                 // The point itself: K(0) = 1 in Z; its terms cancel in sum K u.
-                zs[k] += g[0] - 1.0;
+                zs[k] += g[ch.one()] - 1.0;
                 let wk = |c: usize| part.wc(r, c);
-                ms[k] += part.w2(r, d) * g[0] - 2.0 * (0..d).map(|c| wk(c) * g[1 + c]).sum::<f64>() + g[d + 1];
+                ms[k] +=
+                    part.w2(r, d) * g[ch.one()] - 2.0 * (0..d).map(|c| wk(c) * g[ch.w(c)]).sum::<f64>() + g[ch.w2()];
             }
         }
     }
 
     fn gradient(&mut self, cl: &[f64], mu: &[f64], g: &mut [f64], len: usize) {
         let d = self.d;
-        let c1 = d + 2;
+        let (sc, kc, mc) = (StatsChannels { d }, KernelChannels { d }, MomentChannels { d });
+        let (c1, ck, cm) = (sc.len(), kc.len(), mc.len());
         for part in &self.parts {
             let m = part.idx.len();
-            // Weights: c = 1/Z, b = mu/Z. K channels: c, c w. Moment channels: 1, b, w, |w|^2,
-            // c, c w, c |w|^2.
-            let (ck, cm) = (d + 1, 5 + 2 * d);
             let mut qk = vec![0.0; m * ck];
             let mut qm = vec![0.0; m * cm];
             for (r, &i) in part.idx.iter().enumerate() {
                 let (cc, ww) = (cl[i].exp(), part.w2(r, d));
                 let rk = &mut qk[r * ck..(r + 1) * ck];
-                rk[0] = cc;
+                rk[kc.c()] = cc;
                 let rm = &mut qm[r * cm..(r + 1) * cm];
-                rm[0] = 1.0;
-                rm[1] = mu[i] * cc;
+                rm[mc.one()] = 1.0;
+                rm[mc.b()] = mu[i] * cc;
                 for c in 0..d {
-                    rk[1 + c] = cc * part.wc(r, c);
-                    rm[2 + c] = part.wc(r, c);
-                    rm[4 + d + c] = cc * part.wc(r, c);
+                    rk[kc.c_w(c)] = cc * part.wc(r, c);
+                    rm[mc.w(c)] = part.wc(r, c);
+                    rm[mc.c_w(c)] = cc * part.wc(r, c);
                 }
-                rm[2 + d] = ww;
-                rm[3 + d] = cc;
-                rm[4 + 2 * d] = cc * ww;
+                rm[mc.w2()] = ww;
+                rm[mc.c()] = cc;
+                rm[mc.c_w2()] = cc * ww;
             }
             let t = part.grid.transform(&part.loc, &qk, ck, None);
             let v: Vec<Vec<f64>> = (0..d).map(|axis| part.grid.transform(&part.loc, &qm, cm, Some(axis))).collect();
@@ -329,14 +407,15 @@ impl Extra for Clusters {
                 let tk = &t[r * ck..(r + 1) * ck];
                 for c in 0..d {
                     let vk = &v[c][r * cm..(r + 1) * cm];
-                    let wv: f64 = (0..d).map(|e| wk(e) * vk[2 + e]).sum();
-                    let cwv: f64 = (0..d).map(|e| wk(e) * vk[4 + d + e]).sum();
-                    let u_part = ww * vk[0] - 2.0 * wv + vk[2 + d];
-                    let cu_part = ww * vk[3 + d] - 2.0 * cwv + vk[4 + 2 * d];
+                    let wv: f64 = (0..d).map(|e| wk(e) * vk[mc.w(e)]).sum();
+                    let cwv: f64 = (0..d).map(|e| wk(e) * vk[mc.c_w(e)]).sum();
+                    let u_part = ww * vk[mc.one()] - 2.0 * wv + vk[mc.w2()];
+                    let cu_part = ww * vk[mc.c()] - 2.0 * cwv + vk[mc.c_w2()];
                     // Halved, as the block pairs' sums are.
-                    g[c * len + k] += ak * vk[0] + vk[1] - ckk * u_part - cu_part;
+                    g[c * len + k] += ak * vk[mc.one()] + vk[mc.b()] - ckk * u_part - cu_part;
                     // gw = 2 sum_l K (c_k + c_l) (w_k - w_l); the point itself cancels.
-                    g[(d + c) * len + k] += ckk * (wk(c) * sk[0] - sk[1 + c]) + wk(c) * tk[0] - tk[1 + c];
+                    g[(d + c) * len + k] +=
+                        ckk * (wk(c) * sk[sc.one()] - sk[sc.w(c)]) + wk(c) * tk[kc.c()] - tk[kc.c_w(c)];
                 }
             }
         }

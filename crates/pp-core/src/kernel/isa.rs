@@ -7,7 +7,7 @@
 //! no wrapper. [`detect`] picks the best back end the CPU has, once per kernel call, and the
 //! functions below run a pass on the back end they are given. Every back end performs the
 //! same operations, so the choice changes the speed, never the bits (tested).
-use super::engine::{self, Group, Padded, Part, StatsInputs, GradientInputs, Visit};
+use super::engine::{self, GradientInputs, Group, Padded, Part, StatsInputs, Visit};
 use super::simd::Scalar;
 #[cfg(target_arch = "x86_64")]
 use super::simd::{Avx2, Avx512};
