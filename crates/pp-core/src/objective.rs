@@ -7,7 +7,7 @@
 //! df/dA = (sum_partitions Gz^T S + Gw^T S') / F - 2 U A / F^2
 //! ```
 //!
-//! where `Gz`, `Gw` are the per-row gradients from [`kernel`]. The states are
+//! where `Gz`, `Gw` are the per-row gradients from the kernels ([`Method`]). The states are
 //! used as given: whiten them first (the [`fit`](crate::fit()) does) if they are not already.
 //!
 //! ```
@@ -41,7 +41,7 @@ pub const DEFAULT_TOLERANCE: f64 = 1e-4;
 pub enum Method {
     /// Chooses per partition and evaluation, from its size `n`, the dimension `d` and the
     /// current scale of `A`: exact when `mass = 1` or the partition fits in one block
-    /// ([`kernel::BLOCK`] points); for `d <= 3` and at least [`kernel::MIN_CLUSTER`] points
+    /// (64 points); for `d <= 3` and at least 4096 points
     /// the fast kernel, which is the truncated one except inside clusters of points dense at
     /// the kernel's scale (there it sums on a grid); the truncated kernel otherwise. While `A`
     /// is small (the start of a fit) a large partition is one dense cluster; once `A` has
@@ -53,7 +53,7 @@ pub enum Method {
     Exact,
     /// Truncated to `mass` (with `mass = 1` this is the exact objective).
     Truncated,
-    /// The fast kernel ([`kernel::fast`], `d <= 3`): truncated to `mass`, with the pairs inside
+    /// The fast kernel (`d <= 3`): truncated to `mass`, with the pairs inside
     /// dense clusters summed on a grid at the objective's tolerance (`d > 3`: truncated).
     Fast,
 }

@@ -1,6 +1,6 @@
 //! A branch-free `exp` for non-positive arguments that the compiler can vectorise.
 //!
-//! Every exponent in the kernel is `shift - distance <= 0` (DESIGN §1.2's log-sum-exp shift),
+//! Every exponent in the kernel is `shift - distance <= 0` (the log-sum-exp shift of docs/algorithm.md, Gradient),
 //! so only `x <= 0` matters. Range reduction `x = n ln 2 + r`, `|r| <= ln 2 / 2`, then a
 //! degree-10 Taylor polynomial (truncation error below 3e-13 relative, far inside the
 //! kernel's 1e-10 budget) and `2^n` built from

@@ -4,7 +4,7 @@
 //!
 //! Every sum the objective needs is a Gauss transform `sum_l K(z_k - z_l) q_l` or its first
 //! moment `sum_l K(z_k - z_l) (z_k - z_l) q_l`, for per-point weights `q_l` built from `w_l`,
-//! `1 / Z_l` and `mu_l / Z_l` (DESIGN §1.2 expanded in `w`; the `z_k - z_l` factors stay inside
+//! `1 / Z_l` and `mu_l / Z_l` (the gradient of docs/algorithm.md expanded in `w`; the `z_k - z_l` factors stay inside
 //! the kernel, so nothing cancels in `z`). Within a cluster each is evaluated as FIt-SNE
 //! evaluates its sums:
 //!

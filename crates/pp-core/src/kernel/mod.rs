@@ -1,7 +1,7 @@
 //! The pairwise sums of one action partition, in the projected space.
 //!
 //! For projected states `z_i` and projected next states `w_i` (`i = 1..n`) the kernel returns
-//! `U = sum_i mu_i` and the per-row gradients `gz`, `gw` of DESIGN §1.2:
+//! `U = sum_i mu_i` and the per-row gradients `gz`, `gw` (docs/algorithm.md, Gradient):
 //!
 //! ```text
 //! p_ij = exp(-|z_i - z_j|^2) / Z_i,  mu_i = sum_j p_ij |w_i - w_j|^2
@@ -16,7 +16,7 @@
 //! * [`exact`](fn@exact): every pair; each unordered pair visited once and eight at a time (AVX-512 or
 //!   AVX2 with FMA where the CPU has them, the same bits either way);
 //! * [`truncated`](fn@truncated): only the block pairs that hold the neighbours carrying a fraction `mass` of
-//!   each row's probability (DESIGN §1.3), found through a k-d tree in the projected space, and
+//!   each row's probability (docs/algorithm.md, Kernels), found through a k-d tree in the projected space, and
 //!   evaluated by the exact kernel's code;
 //! * [`fast`](fn@fast) (`d <= 3`): the Gaussian sums interpolated through a regular grid, in
 //!   time linear in `n`, to a tolerance (grid spacing) with a measured gradient error; it
@@ -144,6 +144,12 @@ mod tests {
 
     fn rel(a: f64, b: f64) -> f64 {
         (a - b).abs() / b.abs().max(1e-300)
+    }
+
+    #[test]
+    fn sizes_are_the_ones_the_method_docs_state() {
+        // `Method::Auto`'s documentation states these two numbers.
+        assert_eq!((BLOCK, MIN_CLUSTER), (64, 4096));
     }
 
     #[test]

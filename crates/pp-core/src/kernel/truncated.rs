@@ -1,4 +1,4 @@
-//! The truncated kernel (DESIGN §1.3): each row sums over (at least) the neighbours that carry
+//! The truncated kernel (docs/algorithm.md, Kernels): each row sums over (at least) the neighbours that carry
 //! a fraction `mass` of its probability.
 //!
 //! For row `i` with nearest squared distance `s_i`, every point farther than
