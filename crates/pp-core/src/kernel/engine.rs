@@ -9,9 +9,9 @@
 //! minus the pairs inside its grid clusters, whose sums it adds through [`Extra`].
 //!
 //! # Three passes
-//! 0. each row's log-sum-exp shift (docs/algorithm.md, Gradient): 0 when its own block holds a point within
-//!    [`NEAR`] (then its largest weight `exp(-d)` is still a normal number), else its smallest
-//!    squared distance over all points (outliers, or `A` scaled far up);
+//! 0. each row's log-sum-exp shift (docs/algorithm.md, Gradient): 0 when its own block holds a
+//!    point within [`NEAR`] (then its largest weight `exp(-d)` is still a normal number), else
+//!    its smallest squared distance over all points (outliers, or `A` scaled far up);
 //! 1. each row's `Z_i` and `mu_i`;
 //! 2. each row's gradient terms.
 //!

@@ -16,8 +16,8 @@
 //! * [`exact`](fn@exact): every pair; each unordered pair visited once and eight at a time (AVX-512 or
 //!   AVX2 with FMA where the CPU has them, the same bits either way);
 //! * [`truncated`](fn@truncated): only the block pairs that hold the neighbours carrying a fraction `mass` of
-//!   each row's probability (docs/algorithm.md, Kernels), found through a k-d tree in the projected space, and
-//!   evaluated by the exact kernel's code;
+//!   each row's probability (docs/algorithm.md, Kernels), found through a k-d tree in the
+//!   projected space, and evaluated by the block engine;
 //! * [`fast`](fn@fast) (`d <= 3`): the Gaussian sums interpolated through a regular grid, in
 //!   time linear in `n`, to a tolerance (grid spacing) with a measured gradient error; it
 //!   declines where the points are sparse at the kernel's scale.
