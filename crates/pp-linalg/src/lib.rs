@@ -17,6 +17,7 @@
 //! let t = Transitions::new(s, vec![0, 1, 0, 1], vec![0.0; 4], s2, vec![false; 4], 2).unwrap();
 //! assert_eq!(t.partitions(), vec![vec![0, 2], vec![1, 3]]);
 //! ```
+#![warn(missing_docs)]
 pub mod decompose;
 pub mod error;
 pub mod orthonormal;
@@ -32,7 +33,7 @@ pub use faer::{Accum, Mat, MatMut, MatRef};
 pub use orthonormal::gram_schmidt_rows;
 pub use scale::UnitBox;
 pub use transitions::{Transitions, TransitionsBuilder};
-pub use whiten::{Pca, Whitening};
+pub use whiten::{KeepComponents, Pca, Whitening};
 
 /// `dst = alpha * lhs * rhs` (or `dst += ...` with [`Accum::Add`]) on the calling thread, so
 /// the sums never depend on a thread count; afterwards the AVX registers' upper halves are
@@ -46,10 +47,10 @@ pub fn matmul(dst: MatMut<'_, f64>, accum: Accum, lhs: MatRef<'_, f64>, rhs: Mat
 ///
 /// faer's vectorised routines can return with those halves in use; until they are cleared,
 /// every scalar floating-point instruction that follows on the same thread carries a false
-/// dependency and runs several times slower (docs/performance.md has the measurements). Every
-/// wrapper of a faer product, factorisation or decomposition in this crate ([`matmul`],
-/// [`Lu`], [`Svd`], PCA) calls it before returning to scalar work; it costs a few cycles.
-/// Other crates reach faer's routines through those wrappers, so this stays internal.
+/// dependency and runs several times slower (see docs/performance.md, section "Objective +
+/// gradient"). Every wrapper of a faer product, factorisation or decomposition in this crate
+/// ([`matmul`], [`Lu`], [`Svd`], PCA) calls it before returning to scalar work; it costs a few
+/// cycles. Other crates reach faer's routines through those wrappers, so this stays internal.
 #[inline]
 pub(crate) fn clear_upper_registers() {
     #[cfg(target_arch = "x86_64")]
@@ -76,6 +77,7 @@ pub fn to_row_major(m: MatRef<'_, f64>) -> Vec<f64> {
 ///
 /// # Panics
 /// If `values.len() != nrows * ncols` (a programming error, not a data error).
+#[track_caller]
 pub fn from_row_major(nrows: usize, ncols: usize, values: &[f64]) -> Mat<f64> {
     assert_eq!(values.len(), nrows * ncols, "row-major buffer has the wrong length");
     Mat::from_fn(nrows, ncols, |i, j| values[i * ncols + j])
