@@ -3,8 +3,8 @@
 //!
 //! * [`objective`]: `f(A) = (1/||A||_F^2) sum_i mu_i`, the expected squared error of
 //!   predicting projected next states by soft nearest neighbours in the projected space;
-//! * [`kernel`]: the pairwise sums behind it (exact, truncated to a probability mass, and fast:
-//!   truncated with dense clusters summed on a grid);
+//! * the pairwise sums behind it, internal to the crate and chosen by [`Method`]: exact,
+//!   truncated to a probability mass, and fast (truncated with dense clusters summed on a grid);
 //! * [`minimize`](mod@minimize): Rasmussen-style nonlinear conjugate gradients over a small [`Objective`] trait;
 //! * [`stiefel`]: the same kind of minimiser over `A = w Q` with orthonormal rows `Q` and one
 //!   width `w` (the paper's remedy for a rank-deficient `A`);
@@ -14,7 +14,7 @@
 pub mod baseline;
 pub mod error;
 pub mod fit;
-pub mod kernel;
+mod kernel;
 pub mod minimize;
 pub mod objective;
 pub mod stiefel;

@@ -9,6 +9,7 @@
 //!   fixed signs), for the linear baselines;
 //! * [`orthonormal`]: Gram-Schmidt orthonormalisation of the rows of a matrix;
 //! * [`scale`]: unit-box scaling fitted on training points and applied to new ones;
+//! * [`decompose`]: LU and SVD of small square systems, on the calling thread;
 //! * [`serde_mat`]: (de)serialisation of faer matrices as nested row arrays.
 //!
 //! ```
@@ -19,6 +20,7 @@
 //! assert_eq!(t.partitions(), vec![vec![0, 2], vec![1, 3]]);
 //! ```
 #![warn(missing_docs)]
+pub mod decompose;
 pub mod eigen;
 pub mod error;
 pub mod orthonormal;
@@ -27,6 +29,7 @@ pub mod serde_mat;
 pub mod transitions;
 pub mod whiten;
 
+pub use decompose::{Lu, Svd};
 pub use eigen::{SymmetricEigen, generalized_symmetric_eigen, symmetric_eigen};
 pub use error::{LinalgError, Result};
 use faer::Par;
@@ -37,7 +40,8 @@ pub use transitions::{Transitions, TransitionsBuilder};
 pub use whiten::{KeepComponents, Pca, Whitening};
 
 /// `dst = alpha * lhs * rhs` (or `dst += ...` with [`Accum::Add`]) on the calling thread, so
-/// the sums never depend on a thread count, followed by [`clear_upper_registers`].
+/// the sums never depend on a thread count; afterwards the AVX registers' upper halves are
+/// marked clean, so that the scalar code that follows runs at full speed (see [`decompose`]).
 pub fn matmul(dst: MatMut<'_, f64>, accum: Accum, lhs: MatRef<'_, f64>, rhs: MatRef<'_, f64>, alpha: f64) {
     faer::linalg::matmul::matmul(dst, accum, lhs, rhs, alpha, Par::Seq);
     clear_upper_registers();
@@ -48,10 +52,11 @@ pub fn matmul(dst: MatMut<'_, f64>, accum: Accum, lhs: MatRef<'_, f64>, rhs: Mat
 /// faer's vectorised routines can return with those halves in use; until they are cleared,
 /// every scalar floating-point instruction that follows on the same thread carries a false
 /// dependency and runs several times slower (see docs/performance.md, section "Objective +
-/// gradient"). Call it after faer's products, factorisations and
-/// decompositions, before scalar work; it costs a few cycles.
+/// gradient"). Every wrapper of a faer product, factorisation or decomposition in this crate
+/// ([`matmul`], [`Lu`], [`Svd`], PCA) calls it before returning to scalar work; it costs a few
+/// cycles. Other crates reach faer's routines through those wrappers, so this stays internal.
 #[inline]
-pub fn clear_upper_registers() {
+pub(crate) fn clear_upper_registers() {
     #[cfg(target_arch = "x86_64")]
     if std::is_x86_feature_detected!("avx") {
         // SAFETY: the CPU has AVX, which is all `vzeroupper` needs; it changes no values that
