@@ -3,23 +3,54 @@ use thiserror::Error;
 
 /// Everything that can be wrong with the data handed to this crate.
 #[derive(Debug, Error, Clone, PartialEq)]
+#[non_exhaustive]
 pub enum LinalgError {
     /// Two inputs that must have the same number of rows do not.
     #[error(
         "{what}: expected {expected} rows, found {found}; every sample needs a state, an action, a reward, a next state and a terminal flag"
     )]
-    RowMismatch { what: &'static str, expected: usize, found: usize },
+    RowMismatch {
+        /// The input with the wrong number of rows.
+        what: &'static str,
+        /// The number of rows it needs (the number of samples).
+        expected: usize,
+        /// The number of rows it has.
+        found: usize,
+    },
     /// Two inputs that must have the same width do not.
     #[error("{what}: expected {expected} columns, found {found}")]
-    ColumnMismatch { what: &'static str, expected: usize, found: usize },
+    ColumnMismatch {
+        /// The input with the wrong width.
+        what: &'static str,
+        /// The width it needs.
+        expected: usize,
+        /// The width it has.
+        found: usize,
+    },
     /// A value is NaN or infinite.
     #[error("{what} contains a non-finite value ({value}) at row {row}, column {col}; remove or repair that sample")]
-    NonFinite { what: &'static str, row: usize, col: usize, value: f64 },
+    NonFinite {
+        /// The input that holds the value.
+        what: &'static str,
+        /// Its row (sample), from 0.
+        row: usize,
+        /// Its column, from 0.
+        col: usize,
+        /// The value.
+        value: f64,
+    },
     /// An action id is not below the number of actions.
     #[error(
         "action {action} at row {row} is not below the number of actions ({n_actions}); actions are ids 0..n_actions"
     )]
-    ActionOutOfRange { row: usize, action: usize, n_actions: usize },
+    ActionOutOfRange {
+        /// The sample, from 0.
+        row: usize,
+        /// Its action id.
+        action: usize,
+        /// The number of actions.
+        n_actions: usize,
+    },
     /// There is no data, or no column, to work with.
     #[error("{0}: the input is empty")]
     Empty(&'static str),
@@ -27,15 +58,66 @@ pub enum LinalgError {
     #[error(
         "the data have no variance in any direction (all {n} samples are the same point); whitening needs at least two distinct samples"
     )]
-    NoVariance { n: usize },
+    NoVariance {
+        /// The number of samples.
+        n: usize,
+    },
     /// Whitening/PCA was asked for more components than the data support.
     #[error(
         "asked for {asked} principal components but the data only span {rank} directions (of {dim}); ask for at most {rank}"
     )]
-    RankTooLow { asked: usize, rank: usize, dim: usize },
+    RankTooLow {
+        /// The number of components asked for.
+        asked: usize,
+        /// The number of non-null directions of the data.
+        rank: usize,
+        /// The data's width.
+        dim: usize,
+    },
     /// A matrix has a row that is (numerically) in the span of the rows before it.
     #[error("row {row} of the matrix is linearly dependent on the rows before it; Gram-Schmidt needs independent rows")]
-    DependentRows { row: usize },
+    DependentRows {
+        /// The first dependent row, from 0.
+        row: usize,
+    },
+    /// Two parts of a deserialised value disagree in size (for example a PCA mean one entry
+    /// longer than its components are wide).
+    #[error("{what}: found {found}, expected {expected} ({rule}); the parts of a saved value must agree")]
+    ShapeMismatch {
+        /// The size that disagrees, e.g. `"PCA mean length"`.
+        what: &'static str,
+        /// The size found.
+        found: usize,
+        /// The size the other parts require.
+        expected: usize,
+        /// Which part requires it, e.g. `"one entry per column of the components"`.
+        rule: &'static str,
+    },
+    /// A number in a deserialised value is outside what it can be (NaN, infinite, a variance
+    /// that is not positive).
+    #[error("{what}{at} is {value}; it must be {expected}")]
+    InvalidValue {
+        /// The part that holds the number, e.g. `"PCA variances"`.
+        what: &'static str,
+        /// Where in it: `"[2]"` in a vector, `"[1, 0]"` in a matrix, empty for a single number.
+        at: String,
+        /// The number.
+        value: f64,
+        /// What it must be, e.g. `"positive and finite"`.
+        expected: &'static str,
+    },
+    /// A deserialised unit-box scaling has a coordinate whose minimum exceeds its maximum.
+    #[error(
+        "unit-box coordinate {coordinate} has the range [{min}, {max}], which is empty; the minimum must not exceed the maximum"
+    )]
+    EmptyRange {
+        /// The coordinate, from 0.
+        coordinate: usize,
+        /// Its minimum.
+        min: f64,
+        /// Its maximum.
+        max: f64,
+    },
 }
 
 /// `Result` with [`LinalgError`].

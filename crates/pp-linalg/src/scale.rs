@@ -8,10 +8,51 @@ use serde::{Deserialize, Serialize};
 /// A coordinate that is constant on the training points maps to `0.5` (there is no scale to
 /// fit; dividing by zero would give NaN). New points outside the training range map outside
 /// `[0, 1]`; they are not clipped.
+///
+/// Deserialising checks what [`fit`](Self::fit) guarantees: as many minima as maxima, every
+/// bound finite, and no minimum above its maximum ([`LinalgError::ShapeMismatch`],
+/// [`LinalgError::InvalidValue`], [`LinalgError::EmptyRange`]).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(try_from = "UnitBoxParts")]
 pub struct UnitBox {
     min: Vec<f64>,
     max: Vec<f64>,
+}
+
+/// A [`UnitBox`] as stored, before its checks.
+#[derive(Deserialize)]
+struct UnitBoxParts {
+    min: Vec<f64>,
+    max: Vec<f64>,
+}
+
+impl TryFrom<UnitBoxParts> for UnitBox {
+    type Error = LinalgError;
+    fn try_from(parts: UnitBoxParts) -> Result<Self> {
+        let UnitBoxParts { min, max } = parts;
+        if max.len() != min.len() {
+            return Err(LinalgError::ShapeMismatch {
+                what: "unit-box maxima",
+                found: max.len(),
+                expected: min.len(),
+                rule: "one per minimum",
+            });
+        }
+        for (what, bounds) in [("unit-box minima", &min), ("unit-box maxima", &max)] {
+            if let Some(j) = bounds.iter().position(|v| !v.is_finite()) {
+                return Err(LinalgError::InvalidValue {
+                    what,
+                    at: format!("[{j}]"),
+                    value: bounds[j],
+                    expected: "finite",
+                });
+            }
+        }
+        if let Some(j) = (0..min.len()).find(|&j| min[j] > max[j]) {
+            return Err(LinalgError::EmptyRange { coordinate: j, min: min[j], max: max[j] });
+        }
+        Ok(Self { min, max })
+    }
 }
 
 impl UnitBox {
@@ -90,5 +131,14 @@ mod tests {
         assert_eq!(y[(4, 0)], 1.0);
         assert_eq!(y[(2, 1)], 0.5);
         assert!(b.apply(Mat::<f64>::zeros(1, 3).as_ref()).is_err());
+    }
+
+    #[test]
+    fn fitted_and_identity_boxes_pass_their_own_checks() {
+        let x = Mat::from_fn(5, 2, |i, j| if j == 0 { i as f64 * 2.0 - 3.0 } else { 7.0 });
+        for b in [UnitBox::fit(x.as_ref()).unwrap(), UnitBox::identity(3), UnitBox::identity(0)] {
+            let parts = UnitBoxParts { min: b.min.clone(), max: b.max.clone() };
+            assert_eq!(UnitBox::try_from(parts).unwrap(), b);
+        }
     }
 }

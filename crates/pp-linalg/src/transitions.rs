@@ -7,8 +7,10 @@ use serde::{Deserialize, Serialize};
 ///
 /// States and next states are `n x D` matrices (row `i` is sample `i`). Construction checks
 /// that every part has `n` rows, that the state matrices have the same width, that every
-/// value is finite and that every action id is below `n_actions`.
+/// value is finite and that every action id is below `n_actions`; deserialising runs the
+/// same checks.
 #[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(try_from = "TransitionsParts")]
 pub struct Transitions {
     #[serde(with = "crate::serde_mat")]
     states: Mat<f64>,
@@ -18,6 +20,26 @@ pub struct Transitions {
     next_states: Mat<f64>,
     terminal: Vec<bool>,
     n_actions: usize,
+}
+
+/// A [`Transitions`] as stored, before its checks.
+#[derive(Deserialize)]
+struct TransitionsParts {
+    #[serde(with = "crate::serde_mat")]
+    states: Mat<f64>,
+    actions: Vec<usize>,
+    rewards: Vec<f64>,
+    #[serde(with = "crate::serde_mat")]
+    next_states: Mat<f64>,
+    terminal: Vec<bool>,
+    n_actions: usize,
+}
+
+impl TryFrom<TransitionsParts> for Transitions {
+    type Error = LinalgError;
+    fn try_from(p: TransitionsParts) -> Result<Self> {
+        Self::new(p.states, p.actions, p.rewards, p.next_states, p.terminal, p.n_actions)
+    }
 }
 
 fn check_finite(what: &'static str, m: MatRef<'_, f64>) -> Result<()> {

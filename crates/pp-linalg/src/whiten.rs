@@ -12,7 +12,14 @@ use serde::{Deserialize, Serialize};
 pub const NULL_VARIANCE: f64 = 1e-10;
 
 /// A principal component analysis fitted on the rows of a data matrix.
+///
+/// Deserialising checks what [`fit`](Self::fit) guarantees, so a corrupted file is a
+/// [`LinalgError`] rather than a panic or NaN later: at least one component; a mean with one
+/// entry per column of the components; one variance per component, each positive and finite;
+/// every number finite; a total variance at least the kept variances' sum; no more kept and
+/// dropped directions than the input width.
 #[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(try_from = "PcaParts")]
 pub struct Pca {
     mean: Vec<f64>,
     /// `k x D`: row `c` is the `c`-th unit eigenvector.
@@ -128,6 +135,8 @@ impl Pca {
 
 /// PCA whitening: `x -> (x - mean) U diag(lambda)^-1/2`, so the output has identity covariance.
 ///
+/// Deserialising checks the [`Pca`] inside (see there).
+///
 /// ```
 /// use pp_linalg::{Mat, Whitening};
 /// let x = Mat::from_fn(50, 3, |i, j| ((i * 7 + j * 13) % 11) as f64 + j as f64);
@@ -168,6 +177,85 @@ impl Whitening {
             }
         }
         Ok(y)
+    }
+}
+
+/// A [`Pca`] as stored, before its checks.
+#[derive(Deserialize)]
+struct PcaParts {
+    mean: Vec<f64>,
+    #[serde(with = "crate::serde_mat")]
+    components: Mat<f64>,
+    variances: Vec<f64>,
+    total_variance: f64,
+    dropped: usize,
+}
+
+impl TryFrom<PcaParts> for Pca {
+    type Error = LinalgError;
+    fn try_from(parts: PcaParts) -> Result<Self> {
+        let PcaParts { mean, components, variances, total_variance, dropped } = parts;
+        let (k, dim) = (components.nrows(), mean.len());
+        if dim == 0 {
+            return Err(LinalgError::Empty("PCA mean"));
+        }
+        if k == 0 {
+            return Err(LinalgError::Empty("PCA components"));
+        }
+        let shapes = [
+            ("PCA components width", components.ncols(), dim, "one column per entry of the mean"),
+            ("PCA variances length", variances.len(), k, "one per component (row of the components)"),
+        ];
+        for (what, found, expected, rule) in shapes {
+            if found != expected {
+                return Err(LinalgError::ShapeMismatch { what, found, expected, rule });
+            }
+        }
+        if k.saturating_add(dropped) > dim {
+            return Err(LinalgError::ShapeMismatch {
+                what: "PCA kept plus dropped directions",
+                found: k.saturating_add(dropped),
+                expected: dim,
+                rule: "at most the mean's length, the input width",
+            });
+        }
+        if let Some(j) = mean.iter().position(|v| !v.is_finite()) {
+            return Err(LinalgError::InvalidValue {
+                what: "PCA mean",
+                at: format!("[{j}]"),
+                value: mean[j],
+                expected: "finite",
+            });
+        }
+        for i in 0..k {
+            if let Some(j) = (0..dim).find(|&j| !components[(i, j)].is_finite()) {
+                return Err(LinalgError::InvalidValue {
+                    what: "PCA components",
+                    at: format!("[{i}, {j}]"),
+                    value: components[(i, j)],
+                    expected: "finite",
+                });
+            }
+        }
+        if let Some(c) = variances.iter().position(|v| !(v.is_finite() && *v > 0.0)) {
+            return Err(LinalgError::InvalidValue {
+                what: "PCA variances",
+                at: format!("[{c}]"),
+                value: variances[c],
+                expected: "positive and finite",
+            });
+        }
+        // The kept variances are part of the total; allow for the two sums' rounding.
+        let kept: f64 = variances.iter().sum();
+        if !(total_variance.is_finite() && total_variance >= kept * (1.0 - 1e-9)) {
+            return Err(LinalgError::InvalidValue {
+                what: "PCA total variance",
+                at: String::new(),
+                value: total_variance,
+                expected: "finite and at least the sum of the kept variances",
+            });
+        }
+        Ok(Self { mean, components, variances, total_variance, dropped })
     }
 }
 
