@@ -6,6 +6,7 @@ use thiserror::Error;
 
 /// What is wrong with one input or output file (the file's name is added by [`CliError::File`]).
 #[derive(Debug, Error)]
+#[non_exhaustive]
 pub enum FileError {
     /// The file could not be opened, read or written.
     #[error("cannot {action} the file: {source}")]
@@ -82,6 +83,7 @@ pub enum FileError {
 
 /// Everything that makes a `pp` command fail. All of them exit with status 2.
 #[derive(Debug, Error)]
+#[non_exhaustive]
 pub enum CliError {
     /// A problem with one file.
     #[error("{path}: {source}")]

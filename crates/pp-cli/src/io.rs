@@ -189,19 +189,22 @@ fn parse_npy(bytes: &[u8]) -> std::result::Result<Table, FileError> {
     Ok(Table { format: Format::Npy, shape, rows, cols, numbers, lines: Vec::new() })
 }
 
-fn read_table(path: &Path) -> Result<Table> {
-    let format = Format::of(path)?;
-    let bytes = read_bytes(path).map_err(|e| CliError::file(path, e))?;
-    let table = match format {
-        Format::Csv => match std::str::from_utf8(&bytes) {
+fn parse_table(format: Format, bytes: &[u8]) -> std::result::Result<Table, FileError> {
+    match format {
+        Format::Csv => match std::str::from_utf8(bytes) {
             Ok(text) => parse_csv(text),
             Err(e) => {
                 Err(FileError::Parse { at: format!("byte {}", e.valid_up_to()), text: "<not UTF-8 text>".to_string() })
             }
         },
-        Format::Npy => parse_npy(&bytes),
-    };
-    table.map_err(|e| CliError::file(path, e))
+        Format::Npy => parse_npy(bytes),
+    }
+}
+
+fn read_table(path: &Path) -> Result<Table> {
+    let format = Format::of(path)?;
+    let bytes = read_bytes(path).map_err(|e| CliError::file(path, e))?;
+    parse_table(format, &bytes).map_err(|e| CliError::file(path, e))
 }
 
 fn table_to_matrix(table: &Table) -> std::result::Result<Mat<f64>, FileError> {
@@ -263,6 +266,23 @@ pub fn read_matrix(path: &Path) -> Result<Mat<f64>> {
 pub fn read_actions(path: &Path) -> Result<Vec<usize>> {
     let table = read_table(path)?;
     table_to_actions(&table).map_err(|e| CliError::file(path, e))
+}
+
+/// [`read_matrix`] on a file's contents: `bytes` in `format`. The error does not name a file.
+///
+/// ```
+/// use pp_cli::io::{Format, parse_matrix};
+/// let m = parse_matrix(Format::Csv, b"1, 2\n3, 4\n").unwrap();
+/// assert_eq!((m.nrows(), m.ncols(), m[(1, 0)]), (2, 2, 3.0));
+/// assert!(parse_matrix(Format::Npy, b"not numpy").is_err());
+/// ```
+pub fn parse_matrix(format: Format, bytes: &[u8]) -> std::result::Result<Mat<f64>, FileError> {
+    table_to_matrix(&parse_table(format, bytes)?)
+}
+
+/// [`read_actions`] on a file's contents: `bytes` in `format`. The error does not name a file.
+pub fn parse_actions(format: Format, bytes: &[u8]) -> std::result::Result<Vec<usize>, FileError> {
+    table_to_actions(&parse_table(format, bytes)?)
 }
 
 fn write_csv(out: &mut impl Write, m: MatRef<'_, f64>) -> std::io::Result<()> {

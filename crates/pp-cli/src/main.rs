@@ -9,8 +9,8 @@
 //!
 //! Every error is one line on stderr naming the file or flag it concerns, with exit status 2.
 mod commands;
-mod error;
-mod io;
+
+use pp_cli::{error, io};
 
 use clap::{Parser, Subcommand};
 use std::io::Write;
