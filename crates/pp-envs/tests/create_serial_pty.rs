@@ -137,7 +137,7 @@ impl Drop for PtyRobot {
 /// The parameters of every test: replies may take half a second (a loaded machine must not
 /// turn a prompt reply into a timeout).
 fn params() -> CreateParams {
-    CreateParams { reply_timeout: Duration::from_millis(500), ..CreateParams::default() }
+    CreateParams::default().reply_timeout(Duration::from_millis(500))
 }
 
 #[test]

@@ -10,31 +10,31 @@ pub enum LinalgError {
         "{what}: expected {expected} rows, found {found}; every sample needs a state, an action, a reward, a next state and a terminal flag"
     )]
     RowMismatch {
-        /// The input with the wrong number of rows.
+        /// Which input.
         what: &'static str,
-        /// The number of rows it needs (the number of samples).
+        /// The rows it must have.
         expected: usize,
-        /// The number of rows it has.
+        /// The rows it has.
         found: usize,
     },
     /// Two inputs that must have the same width do not.
     #[error("{what}: expected {expected} columns, found {found}")]
     ColumnMismatch {
-        /// The input with the wrong width.
+        /// Which input.
         what: &'static str,
-        /// The width it needs.
+        /// The columns it must have.
         expected: usize,
-        /// The width it has.
+        /// The columns it has.
         found: usize,
     },
     /// A value is NaN or infinite.
     #[error("{what} contains a non-finite value ({value}) at row {row}, column {col}; remove or repair that sample")]
     NonFinite {
-        /// The input that holds the value.
+        /// Which input.
         what: &'static str,
-        /// Its row (sample), from 0.
+        /// The row of the value.
         row: usize,
-        /// Its column, from 0.
+        /// Its column.
         col: usize,
         /// The value.
         value: f64,
@@ -44,7 +44,7 @@ pub enum LinalgError {
         "action {action} at row {row} is not below the number of actions ({n_actions}); actions are ids 0..n_actions"
     )]
     ActionOutOfRange {
-        /// The sample, from 0.
+        /// The sample.
         row: usize,
         /// Its action id.
         action: usize,
@@ -67,17 +67,20 @@ pub enum LinalgError {
         "asked for {asked} principal components but the data only span {rank} directions (of {dim}); ask for at most {rank}"
     )]
     RankTooLow {
-        /// The number of components asked for.
+        /// The components asked for.
         asked: usize,
-        /// The number of non-null directions of the data.
+        /// The directions the data span.
         rank: usize,
-        /// The data's width.
+        /// The data width.
         dim: usize,
     },
+    /// A variance fraction to keep is not in (0, 1].
+    #[error("the variance fraction to keep must be in (0, 1], got {0}")]
+    InvalidVarianceFraction(f64),
     /// A matrix has a row that is (numerically) in the span of the rows before it.
     #[error("row {row} of the matrix is linearly dependent on the rows before it; Gram-Schmidt needs independent rows")]
     DependentRows {
-        /// The first dependent row, from 0.
+        /// The dependent row.
         row: usize,
     },
     /// Two parts of a deserialised value disagree in size (for example a PCA mean one entry

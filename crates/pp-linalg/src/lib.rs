@@ -30,7 +30,7 @@ pub use faer::{Accum, Mat, MatMut, MatRef};
 pub use orthonormal::gram_schmidt_rows;
 pub use scale::UnitBox;
 pub use transitions::{Transitions, TransitionsBuilder};
-pub use whiten::{Pca, Whitening};
+pub use whiten::{KeepComponents, Pca, Whitening};
 
 /// `dst = alpha * lhs * rhs` (or `dst += ...` with [`Accum::Add`]) on the calling thread, so
 /// the sums never depend on a thread count, followed by [`clear_upper_registers`].
@@ -72,6 +72,7 @@ pub fn to_row_major(m: MatRef<'_, f64>) -> Vec<f64> {
 ///
 /// # Panics
 /// If `values.len() != nrows * ncols` (a programming error, not a data error).
+#[track_caller]
 pub fn from_row_major(nrows: usize, ncols: usize, values: &[f64]) -> Mat<f64> {
     assert_eq!(values.len(), nrows * ncols, "row-major buffer has the wrong length");
     Mat::from_fn(nrows, ncols, |i, j| values[i * ncols + j])

@@ -1,7 +1,7 @@
 //! Every serde type of the crate checks itself when it is read: a file whose parts disagree,
 //! or whose numbers cannot be right, is an error that says what disagrees, never a value that
 //! panics or computes NaN later.
-use pp_linalg::{Mat, Pca, Transitions, UnitBox, Whitening};
+use pp_linalg::{KeepComponents, Mat, Pca, Transitions, UnitBox, Whitening};
 use serde::de::DeserializeOwned;
 use serde_json::{Value, json};
 
@@ -147,7 +147,7 @@ fn fitted_values_pass_their_checks() {
     });
     let wide = Mat::from_fn(3, 6, |i, j| ((i + 1) * (j + 2)) as f64 + (i * j * j) as f64);
     for x in [full, deficient, wide] {
-        let w = Whitening::fit(x.as_ref(), None).unwrap();
+        let w = Whitening::fit(x.as_ref(), KeepComponents::All).unwrap();
         let back: Whitening = serde_json::from_str(&serde_json::to_string(&w).unwrap()).unwrap();
         assert_eq!(back.pca().variances(), w.pca().variances());
         let b = UnitBox::fit(x.as_ref()).unwrap();
