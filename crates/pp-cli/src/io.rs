@@ -160,7 +160,28 @@ fn read_npy_numbers(file: NpyFile<&[u8]>) -> std::result::Result<Numbers, FileEr
     Err(FileError::Dtype(file.dtype().descr()))
 }
 
+/// Checks that the header length an `.npy` file announces fits in the file. The reader
+/// allocates that length before it reads, so a few corrupted bytes (a version 2 length is 32
+/// bits) would otherwise ask for gigabytes.
+fn check_npy_header_len(bytes: &[u8]) -> std::result::Result<(), FileError> {
+    let (len, start) = match bytes {
+        [0x93, b'N', b'U', b'M', b'P', b'Y', 1, _, a, b, ..] => (usize::from(u16::from_le_bytes([*a, *b])), 10),
+        [0x93, b'N', b'U', b'M', b'P', b'Y', 2 | 3, _, a, b, c, d, ..] => {
+            (usize::try_from(u32::from_le_bytes([*a, *b, *c, *d])).unwrap_or(usize::MAX), 12)
+        }
+        _ => return Ok(()), // not a header we know: the reader's own error describes it
+    };
+    if len > bytes.len() - start {
+        return Err(FileError::Npy(format!(
+            "the header announces {len} bytes but the file has only {} after the length field",
+            bytes.len() - start
+        )));
+    }
+    Ok(())
+}
+
 fn parse_npy(bytes: &[u8]) -> std::result::Result<Table, FileError> {
+    check_npy_header_len(bytes)?;
     let file = NpyFile::new(bytes).map_err(|e| FileError::Npy(e.to_string()))?;
     let shape = file.shape().to_vec();
     let order = file.order();
@@ -486,6 +507,23 @@ mod tests {
         let p = dir.file("bool.npy");
         write_npy_raw(&p, &[2], Order::C, &[true, false]);
         assert!(err_text(read_matrix(&p)).contains("unsupported .npy dtype"));
+    }
+
+    /// Found by the `npy` fuzz target: a version 2 header whose length field announces about
+    /// 4 GB in a 96-byte file made the reader allocate it before failing.
+    #[test]
+    fn a_header_length_beyond_the_file_is_an_error_before_any_allocation() {
+        let bytes = include_bytes!("../tests/data/npy_header_length_4gb.bin");
+        assert_eq!(bytes.len(), 96);
+        for r in [parse_matrix(Format::Npy, bytes).map(|_| ()), parse_actions(Format::Npy, bytes).map(|_| ())] {
+            let e = r.unwrap_err().to_string();
+            assert!(e.contains("the header announces 4177002614 bytes but the file has only 84"), "{e}");
+        }
+        // Version 1 (a 16-bit length) and a header one byte short of what it announces.
+        let mut v1 = b"\x93NUMPY\x01\x00\x10\x00".to_vec();
+        v1.extend(b"{'descr': '<f8'");
+        let e = parse_matrix(Format::Npy, &v1).unwrap_err().to_string();
+        assert!(e.contains("announces 16 bytes but the file has only 15"), "{e}");
     }
 
     #[test]

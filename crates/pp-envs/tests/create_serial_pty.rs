@@ -9,7 +9,9 @@
 //! binary if a test hangs.
 #![cfg(all(feature = "serial", unix))]
 use pp_envs::create::loopback::{Fault, Loopback, LoopbackCamera};
-use pp_envs::create::{Action, Clock, Create, CreateError, CreateParams, Pose, ROBOT_RADIUS, serial, wrap_angle};
+use pp_envs::create::{
+    Action, Clock, Create, CreateError, CreateParams, Pose, ROBOT_RADIUS, Recover, serial, wrap_angle,
+};
 use pp_envs::{Env, EnvError};
 use std::fs::File;
 use std::io::{ErrorKind, Read, Write};
@@ -163,8 +165,11 @@ fn an_episode_over_a_terminal_drives_to_the_wall_and_the_bump_ends_it() {
     assert!((end.x - (SIZE - ROBOT_RADIUS)).abs() < 0.01, "{end:?}");
     assert!(matches!(create.step(0), Err(EnvError::NeedsReset)));
 
-    // A turn: the robot's odometry (read over the terminal) agrees with the simulated heading.
-    create.reset(None).unwrap();
+    // Turning about lets it go on; then a turn, whose odometry (read over the terminal) agrees
+    // with the simulated heading.
+    create.recover().unwrap();
+    let about = wrap_angle(robot.sim.pose().heading).abs().to_degrees();
+    assert!((about - 180.0).abs() < 10.0, "{about}");
     let before = robot.sim.pose().heading;
     let step = create.step(Action::Left.id()).unwrap();
     assert!(!step.terminated);
