@@ -165,7 +165,7 @@ fn run(args: Args) -> Result<(), experiment::Error> {
     bar.finish_and_clear();
     let total = started.elapsed().as_secs_f64();
 
-    let report = Report::new(&results, total, threads);
+    let report = Report::new(&results, total, threads, settings.eval_max_steps);
     report.print(&results);
     let path = args.out.join("results.json");
     std::fs::write(&path, serde_json::to_string_pretty(&report.json(&results, &settings))? + "\n")?;
@@ -206,6 +206,7 @@ fn label(m: Method, s: &Settings) -> String {
     match m {
         Method::Pp => format!("PP (sigma {})", s.sigma),
         Method::PpPaperSigma => format!("PP (sigma {})", s.paper_sigma),
+        Method::PpOrthonormal => format!("PP orthonormal (sigma {})", s.sigma),
         Method::TrueState => "true state (L&P)".into(),
         Method::Pca => "first 2 PCs".into(),
         Method::RandomProjection => "random 2 x 8 A".into(),

@@ -43,13 +43,15 @@ pub struct Report {
     fit_seconds: Summary,
     fit_evaluations: Summary,
     fit_stops: String,
-    cc: [Vec<f64>; 3],
+    cc: [Vec<f64>; 4],
+    ortho_fit: (Summary, Summary, String, Summary),
     total_seconds: f64,
     threads: usize,
 }
 
 impl Report {
-    pub fn new(results: &[RunResult], total_seconds: f64, threads: usize) -> Self {
+    /// `cap`: the evaluation trials' step limit (every run's mean steps lie in `[0, cap]`).
+    pub fn new(results: &[RunResult], total_seconds: f64, threads: usize, cap: usize) -> Self {
         let methods = Method::ALL
             .iter()
             .enumerate()
@@ -58,7 +60,7 @@ impl Report {
                 let run_means: Vec<f64> = runs.iter().map(|m| m.mean_steps).collect();
                 MethodSummary {
                     method,
-                    summary: Summary::of(&run_means),
+                    summary: Summary::bounded(&run_means, 0.0, cap as f64),
                     run_means,
                     runs_all_balanced: runs.iter().filter(|m| m.all_balanced()).count(),
                     mean_centres: mean(runs.iter().map(|m| m.centres as f64)),
@@ -76,9 +78,16 @@ impl Report {
             fit_stops: tally(results.iter().map(|r| r.fit_stop.as_str())),
             cc: [
                 smallest(results, |r| &r.pp_canonical_correlations),
+                smallest(results, |r| &r.pp_orthonormal_canonical_correlations),
                 smallest(results, |r| &r.pca_canonical_correlations),
                 smallest(results, |r| &r.random_canonical_correlations),
             ],
+            ortho_fit: (
+                Summary::of(&results.iter().map(|r| r.orthonormal_fit_seconds).collect::<Vec<_>>()),
+                Summary::of(&results.iter().map(|r| r.orthonormal_fit_evaluations as f64).collect::<Vec<_>>()),
+                tally(results.iter().map(|r| r.orthonormal_fit_stop.as_str())),
+                Summary::of(&results.iter().map(|r| r.orthonormal_width).collect::<Vec<_>>()),
+            ),
             total_seconds,
             threads,
         }
@@ -118,13 +127,18 @@ impl Report {
             "fit: {:.3} s per run (min {:.3}, max {:.3}), {:.1} evaluations (min {}, max {}); stops: {}",
             f.mean, f.min, f.max, e.mean, e.min, e.max, self.fit_stops
         );
+        let (of, oe, stops, w) = &self.ortho_fit;
+        println!(
+            "orthonormal fit: {:.3} s per run (min {:.3}, max {:.3}), {:.1} evaluations (min {}, max {}), width {:.1} (min {:.1}, max {:.1}); stops: {}",
+            of.mean, of.min, of.max, oe.mean, oe.min, oe.max, w.mean, w.min, w.max, stops
+        );
         let (median, poor) = local_minima(results);
         let restarted =
             results.iter().filter(|r| r.fit_starts.len() > 1 && r.fit_final_value < r.fit_starts[0]).count();
         println!(
             "fit objective: median {median:.3}; poor local minima (over 10 x the median): {poor}/{runs} runs; a restart kept in {restarted}/{runs} runs"
         );
-        for (name, cc) in ["pp", "pca", "random_projection"].iter().zip(&self.cc) {
+        for (name, cc) in ["pp", "pp_orthonormal", "pca", "random_projection"].iter().zip(&self.cc) {
             let s = Summary::of(cc);
             println!(
                 "smaller canonical correlation with (theta, theta'), {name}: mean {:.6}, lowest {:.6}, above 0.9995 in {}/{} runs",
@@ -152,7 +166,7 @@ impl Report {
         for m in &self.methods {
             let s = &m.summary;
             let sigma = match m.method {
-                Method::Pp | Method::Pca | Method::RandomProjection => settings.sigma,
+                Method::Pp | Method::PpOrthonormal | Method::Pca | Method::RandomProjection => settings.sigma,
                 Method::PpPaperSigma => settings.paper_sigma,
                 Method::TrueState => settings.true_state_sigma,
             };
@@ -188,7 +202,18 @@ impl Report {
                 "median_final_value": local_minima(results).0,
                 "poor_local_minima": local_minima(results).1,
             },
-            "smaller_canonical_correlation": {"pp": cc(0), "pca": cc(1), "random_projection": cc(2)},
+            "orthonormal_fit": {
+                "mean_seconds": self.ortho_fit.0.mean,
+                "mean_evaluations": self.ortho_fit.1.mean,
+                "stops": self.ortho_fit.2,
+                "mean_width": self.ortho_fit.3.mean,
+            },
+            "smaller_canonical_correlation": {
+                "pp": cc(0),
+                "pp_orthonormal": cc(1),
+                "pca": cc(2),
+                "random_projection": cc(3)
+            },
             "timing": {
                 "total_seconds": self.total_seconds,
                 "threads": self.threads,

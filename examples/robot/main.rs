@@ -1,7 +1,7 @@
 //! The paper's §3.2 experiment: a simulated iRobot Create learns to drive around its
 //! enclosure from camera images.
 //!
-//! Protocol (Sprague 2009 §3.2; DESIGN §3.2): 6000 steps of a random policy, turning 180
+//! Protocol (Sprague 2009 §3.2; docs/reproducing.md): 6000 steps of a random policy, turning 180
 //! degrees after each collision; images cropped to 160 x 100, resized to 20 x 20, flattened
 //! to 1200 values, reduced to 25 dimensions by PCA and whitened; predictive projections find
 //! a 2 x 25 `A` from `[I 0]`, orthonormalised by Gram-Schmidt, the projections scaled to the
@@ -106,6 +106,8 @@ struct Diagnostics {
     pca_explained_variance: f64,
     realism: RealismReport,
     pp_fit: FitTrace,
+    /// The orthonormal fit's trace (`pp_orthonormal`).
+    pp_orthonormal_fit: FitTrace,
     seconds: BTreeMap<&'static str, f64>,
 }
 
@@ -160,9 +162,11 @@ fn run_trials(
     Ok(out)
 }
 
-fn summarise(trials: &[Trial]) -> (MethodResult, Behaviour) {
+/// `max_steps`: the trials' step limit (a trial's reward, one per step at most, lies in
+/// `[0, max_steps]`).
+fn summarise(trials: &[Trial], max_steps: usize) -> (MethodResult, Behaviour) {
     let rewards: Vec<f64> = trials.iter().map(|t| t.reward).collect();
-    let s = Summary::of(&rewards);
+    let s = Summary::bounded(&rewards, 0.0, max_steps as f64);
     let (mut undo, mut pairs) = (0usize, 0usize);
     for t in trials {
         for w in t.actions.windows(2) {
@@ -252,7 +256,8 @@ fn main() -> Result<(), Box<dyn Error>> {
     // orthonormalised, unit square. 150 evaluations, or until the direction of A moves by
     // less than the default 1e-3 over three line searches (1e-2 stops too early here).
     let t = Instant::now();
-    let params = FitParams::new(2).whitening(KeepComponents::Count(25)).gram_schmidt(true).max_evals(150);
+    let params =
+        FitParams::new(2).orthonormal(false).whitening(KeepComponents::Count(25)).gram_schmidt(true).max_evals(150);
     let fit_bar = bar(150, "PP fit");
     let pp_map = fit_with_progress(raw, &params, &mut |p| fit_bar.set_position(p.evaluations as u64))?;
     fit_bar.finish();
@@ -265,18 +270,34 @@ fn main() -> Result<(), Box<dyn Error>> {
         "PP fit: objective {:.4} -> {:.4} in {} evaluations, {:.1} s ({})",
         trace.initial_value, trace.final_value, trace.evaluations, trace.seconds, trace.stop
     );
+    // The same fit with orthonormal rows and a learned width (`pp_orthonormal`).
+    let ortho_map = fit_with_progress(raw, &params.clone().orthonormal(true), &mut |_| {})?;
+    let ortho_trace = ortho_map.trace().ok_or("a fitted map has a trace")?;
+    println!(
+        "PP orthonormal fit: objective {:.4} -> {:.4} in {} evaluations, {:.1} s, width {:.2} ({})",
+        ortho_trace.initial_value,
+        ortho_trace.final_value,
+        ortho_trace.evaluations,
+        ortho_trace.seconds,
+        ortho_trace.width.unwrap_or(f64::NAN),
+        ortho_trace.stop
+    );
     // The baseline: the first two (whitened) principal components, scaled the same way.
     let pca_map = StateMap::principal_components(raw, 2)?;
-    let (pp_data, pca_data) = (pp_map.transform_transitions(raw)?, pca_map.transform_transitions(raw)?);
+    let (pp_data, pca_data, ortho_data) = (
+        pp_map.transform_transitions(raw)?,
+        pca_map.transform_transitions(raw)?,
+        ortho_map.transform_transitions(raw)?,
+    );
 
     // 5. Structure: how well each 2-D projection predicts the true distance and angle.
     let t = Instant::now();
     let distance: Vec<f64> = data.states.iter().map(|r| wall_ahead(r.pose, robot.size()).distance).collect();
     let angle: Vec<f64> = data.states.iter().map(|r| wall_ahead(r.pose, robot.size()).angle).collect();
     let points = |d: &Transitions| (0..d.len()).map(|i| row2(d.states(), i)).collect::<Vec<_>>();
-    let (pp_points, pca_points) = (points(&pp_data), points(&pca_data));
+    let (pp_points, pca_points, ortho_points) = (points(&pp_data), points(&pca_data), points(&ortho_data));
     let mut structure_out = BTreeMap::new();
-    for (name, pts) in [("pp", &pp_points), ("pca", &pca_points)] {
+    for (name, pts) in [("pp", &pp_points), ("pca", &pca_points), ("pp_orthonormal", &ortho_points)] {
         let s = StructureResult {
             r2_distance: structure::knn_r2(pts, &distance, 10, 5),
             r2_angle: structure::knn_r2(pts, &angle, 10, 5),
@@ -297,12 +318,14 @@ fn main() -> Result<(), Box<dyn Error>> {
     };
     let pp_policy = learn(&pp_data, "PP")?;
     let pca_policy = learn(&pca_data, "PCA")?;
+    let ortho_policy = learn(&ortho_data, "PP orthonormal")?;
     let oracle = oracle::Oracle::new(robot.size(), 0.98);
     seconds.insert("policies", t.elapsed().as_secs_f64());
 
     // 7. Tests: the same 80 starts for every method.
     let t = Instant::now();
     let (pp_features, pca_features) = (Affine::new(&pp_map), Affine::new(&pca_map));
+    let ortho_features = Affine::new(&ortho_map);
     let (trials, max_steps, seed) = (args.trials, args.max_steps, args.seed);
     let (mut methods, mut behaviour) = (BTreeMap::new(), BTreeMap::new());
     let mut record = |name: &'static str, (m, b): (MethodResult, Behaviour)| {
@@ -312,7 +335,7 @@ fn main() -> Result<(), Box<dyn Error>> {
     let pp_trials = run_trials(&mut robot, trials, max_steps, seed, "pp", |o, _, _, _| {
         pp_policy.act(&pp_features.apply(o)).expect(PROJECTED)
     })?;
-    record("pp", summarise(&pp_trials));
+    record("pp", summarise(&pp_trials, max_steps));
     let rich_trials = run_trials(
         &mut robot,
         trials,
@@ -321,32 +344,36 @@ fn main() -> Result<(), Box<dyn Error>> {
         "pp_rich",
         no_reverse(|o| pp_policy.act(&pp_features.apply(o)).expect(PROJECTED)),
     )?;
-    record("pp_rich", summarise(&rich_trials));
+    record("pp_rich", summarise(&rich_trials, max_steps));
+    let ortho_trials = run_trials(&mut robot, trials, max_steps, seed, "pp_orthonormal", |o, _, _, _| {
+        ortho_policy.act(&ortho_features.apply(o)).expect(PROJECTED)
+    })?;
+    record("pp_orthonormal", summarise(&ortho_trials, max_steps));
     let pca_trials = run_trials(&mut robot, trials, max_steps, seed, "pca", |o, _, _, _| {
         pca_policy.act(&pca_features.apply(o)).expect(PROJECTED)
     })?;
-    record("pca", summarise(&pca_trials));
+    record("pca", summarise(&pca_trials, max_steps));
     let random_trials =
         run_trials(&mut robot, trials, max_steps, seed, "random", |_, _, _, rng| rng.random_range(0..3))?;
-    record("random", summarise(&random_trials));
+    record("random", summarise(&random_trials, max_steps));
     let oracle_trials = run_trials(&mut robot, trials, max_steps, seed, "oracle", |_, pose, _, _| oracle.act(pose))?;
-    record("oracle", summarise(&oracle_trials));
+    record("oracle", summarise(&oracle_trials, max_steps));
     seconds.insert("trials", t.elapsed().as_secs_f64());
     // 8. Report.
     println!(
         "\n{:<9} {:>7} {:>17} {:>5} {:>5} {:>8} {:>7}",
         "method", "reward", "95% CI", "min", "max", "crashes", "dither"
     );
-    for name in ["pp", "pp_rich", "pca", "random", "oracle"] {
+    for name in ["pp", "pp_rich", "pp_orthonormal", "pca", "random", "oracle"] {
         let (m, b) = (&methods[name], &behaviour[name]);
         println!(
-            "{name:<9} {:>7.2} [{:>6.2}, {:>6.2}] {:>5} {:>5} {:>5}/{:<2} {:>7.2}",
+            "{name:<14} {:>7.2} [{:>6.2}, {:>6.2}] {:>5} {:>5} {:>5}/{:<2} {:>7.2}",
             m.mean_reward, m.ci95[0], m.ci95[1], m.min, m.max, b.crashes, trials, b.dither
         );
     }
     println!("\nStructure (cross-validated 10-NN R^2 from the 2-D projection):");
     for (name, s) in &structure_out {
-        println!("{name:<4} distance {:.3}  angle {:.3}", s.r2_distance, s.r2_angle);
+        println!("{name:<14} distance {:.3}  angle {:.3}", s.r2_distance, s.r2_angle);
     }
 
     let t = Instant::now();
@@ -371,6 +398,7 @@ fn main() -> Result<(), Box<dyn Error>> {
             pca_explained_variance: explained,
             realism,
             pp_fit: trace,
+            pp_orthonormal_fit: ortho_trace.clone(),
             seconds: seconds.clone(),
         },
     };

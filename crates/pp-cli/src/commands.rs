@@ -82,6 +82,11 @@ pub struct FitArgs {
     /// Orthonormalise the rows of A after the fit (Gram-Schmidt; not the constrained fit).
     #[arg(long)]
     pub gram_schmidt: bool,
+    /// Fit with orthonormal rows and one learned width, A = w Q (cannot lose a dimension);
+    /// `--orthonormal false` is the paper's unconstrained fit.
+    #[arg(long, value_name = "BOOL", num_args = 0..=1, default_missing_value = "true",
+          default_value_t = pp_core::DEFAULT_ORTHONORMAL)]
+    pub orthonormal: bool,
     /// Where to write the fitted state map (JSON).
     #[arg(long, value_name = "MAP.json")]
     pub out: PathBuf,
@@ -104,8 +109,11 @@ pub struct TransformArgs {
 /// What `pp objective` prints.
 #[derive(Debug, Serialize)]
 struct ObjectiveOutput {
+    /// `f(A)`.
     value: f64,
+    /// `df/dA`, d rows of k.
     gradient: Vec<Vec<f64>>,
+    /// Mean wall-clock seconds of one evaluation over `--repeat`.
     seconds_per_evaluation: f64,
     /// Partitions the truncated and the fast kernel evaluated (the rest: exact).
     truncated_partitions: usize,
@@ -284,6 +292,7 @@ pub fn fit(args: &FitArgs) -> Result<()> {
         .seed(args.seed.unwrap_or(0))
         .init(init)
         .gram_schmidt(args.gram_schmidt)
+        .orthonormal(args.orthonormal)
         .whiten(!data.no_whiten);
     let bar = progress_bar(args.max_evals);
     let result = pp_core::fit_with_progress(&transitions, &params, &mut |p: &FitProgress| {
@@ -330,6 +339,9 @@ pub fn fit(args: &FitArgs) -> Result<()> {
                 t.starts.len(),
                 values.join(", ")
             );
+        }
+        if let Some(w) = t.width {
+            eprintln!("orthonormal fit: A = w Q with width w = {w:.6}");
         }
         if t.whitening_dropped > 0 {
             eprintln!("note: whitening dropped {} state direction(s) with no variance", t.whitening_dropped);
