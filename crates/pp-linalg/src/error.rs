@@ -98,6 +98,44 @@ pub enum LinalgError {
     /// An iterative decomposition did not converge.
     #[error("{0} did not converge (the input is finite; please report it with the data)")]
     NoConvergence(&'static str),
+    /// Two parts of a deserialised value disagree in size (for example a PCA mean one entry
+    /// longer than its components are wide).
+    #[error("{what}: found {found}, expected {expected} ({rule}); the parts of a saved value must agree")]
+    ShapeMismatch {
+        /// The size that disagrees, e.g. `"PCA mean length"`.
+        what: &'static str,
+        /// The size found.
+        found: usize,
+        /// The size the other parts require.
+        expected: usize,
+        /// Which part requires it, e.g. `"one entry per column of the components"`.
+        rule: &'static str,
+    },
+    /// A number in a deserialised value is outside what it can be (NaN, infinite, a variance
+    /// that is not positive).
+    #[error("{what}{at} is {value}; it must be {expected}")]
+    InvalidValue {
+        /// The part that holds the number, e.g. `"PCA variances"`.
+        what: &'static str,
+        /// Where in it: `"[2]"` in a vector, `"[1, 0]"` in a matrix, empty for a single number.
+        at: String,
+        /// The number.
+        value: f64,
+        /// What it must be, e.g. `"positive and finite"`.
+        expected: &'static str,
+    },
+    /// A deserialised unit-box scaling has a coordinate whose minimum exceeds its maximum.
+    #[error(
+        "unit-box coordinate {coordinate} has the range [{min}, {max}], which is empty; the minimum must not exceed the maximum"
+    )]
+    EmptyRange {
+        /// The coordinate, from 0.
+        coordinate: usize,
+        /// Its minimum.
+        min: f64,
+        /// Its maximum.
+        max: f64,
+    },
 }
 
 /// `Result` with [`LinalgError`].
