@@ -304,7 +304,13 @@ fn main() -> Result<(), Box<dyn Error>> {
     let (pp_points, pca_points, ortho_points) = (points(&pp_data), points(&pca_data), points(&ortho_data));
     let (linear_points, tica_points) = (points(&linear_data), points(&tica_data));
     let mut structure_out = BTreeMap::new();
-    for (name, pts) in [("pp", &pp_points), ("pca", &pca_points), ("pp_orthonormal", &ortho_points), ("linear", &linear_points), ("tica", &tica_points)] {
+    for (name, pts) in [
+        ("pp", &pp_points),
+        ("pca", &pca_points),
+        ("pp_orthonormal", &ortho_points),
+        ("linear", &linear_points),
+        ("tica", &tica_points),
+    ] {
         let s = StructureResult {
             r2_distance: structure::knn_r2(pts, &distance, 10, 5),
             r2_angle: structure::knn_r2(pts, &angle, 10, 5),

@@ -333,14 +333,14 @@ fn bad_inputs_exit_2_with_one_line() {
     fs::write(arg("long_mean.json"), long_mean.to_string()).unwrap();
     expect_error(
         &["transform", "--map", &arg("long_mean.json"), "--states", &s, "--out", &z],
-        "long_mean.json: state map: the whitening's mean has 5 entries but its components have 4 columns",
+        "long_mean.json: state map: PCA components width: found 4, expected 5 (one column per entry of the mean)",
     );
     let mut wide_scaling = good;
     wide_scaling["scaling"]["max"].as_array_mut().unwrap().push(1.0.into());
     fs::write(arg("wide_scaling.json"), wide_scaling.to_string()).unwrap();
     expect_error(
         &["transform", "--map", &arg("wide_scaling.json"), "--states", &s, "--out", &z],
-        "wide_scaling.json: state map: the scaling has 1 minima and 2 maxima",
+        "wide_scaling.json: state map: unit-box maxima: found 2, expected 1 (one per minimum)",
     );
 }
 

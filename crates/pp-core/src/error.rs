@@ -76,11 +76,12 @@ pub enum CoreError {
         /// The whitened state width.
         n_features: usize,
     },
-    /// The serialised state map could not be read.
+    /// The serialised state map is not JSON (or ends early).
     #[error("state map: {0}")]
     Serde(String),
-    /// A serialised state map reads as JSON but its parts do not agree (a corrupted or
-    /// hand-edited file); the message says what disagrees.
+    /// A serialised state map reads as JSON but is not a valid map: a part is missing or of the
+    /// wrong type, fails its own checks, or disagrees with another part (a corrupted or
+    /// hand-edited file); the message says what is wrong.
     #[error("state map: {0}; the file is corrupted, fit the map again")]
     InvalidStateMap(String),
 }

@@ -467,10 +467,6 @@ impl TryFrom<StateMapParts> for StateMap {
     }
 }
 
-fn all_finite(values: &[f64]) -> bool {
-    values.iter().all(|v| v.is_finite())
-}
-
 impl StateMap {
     /// A map with a given projection `a` (`d x k`, `k` the whitening's output width, or the
     /// raw width without whitening) and no fit: the unit-box scaling is fitted on the
@@ -552,35 +548,10 @@ impl StateMap {
         if d > k {
             return bad(format!("the projection is {d} x {k}; it cannot have more rows than columns"));
         }
-        if !all_finite(&pp_linalg::to_row_major(self.projection.as_ref())) {
-            return bad("the projection holds a value that is not finite".into());
-        }
+        // Each part has checked itself while it was read (pp-linalg's `Pca` and `UnitBox`
+        // validate their own shapes and numbers); what is left is that they agree.
         if let Some(w) = &self.whitening {
-            let pca = w.pca();
-            let u = pca.components();
-            if pca.mean().len() != u.ncols() {
-                return bad(format!(
-                    "the whitening's mean has {} entries but its components have {} columns",
-                    pca.mean().len(),
-                    u.ncols()
-                ));
-            }
-            if pca.variances().len() != u.nrows() {
-                return bad(format!(
-                    "the whitening has {} variances but {} components",
-                    pca.variances().len(),
-                    u.nrows()
-                ));
-            }
-            if u.ncols() == 0 || u.nrows() == 0 {
-                return bad(format!("the whitening's components are {} x {}", u.nrows(), u.ncols()));
-            }
-            if !all_finite(pca.mean()) || !all_finite(&pp_linalg::to_row_major(u)) {
-                return bad("the whitening holds a value that is not finite".into());
-            }
-            if !pca.variances().iter().all(|v| v.is_finite() && *v > 0.0) {
-                return bad("the whitening's variances must be finite and positive".into());
-            }
+            let u = w.pca().components();
             if u.nrows() != k {
                 return bad(format!(
                     "the whitening has {} components but the projection has {k} columns; they must agree",
@@ -595,12 +566,6 @@ impl StateMap {
                 lo.len(),
                 hi.len()
             ));
-        }
-        if !all_finite(lo) || !all_finite(hi) {
-            return bad("the scaling holds a value that is not finite".into());
-        }
-        if let Some(j) = (0..d).find(|&j| lo[j] > hi[j]) {
-            return bad(format!("the scaling's range {j} is empty (minimum {} above maximum {})", lo[j], hi[j]));
         }
         Ok(())
     }
@@ -728,7 +693,12 @@ impl StateMap {
     /// Errors: [`CoreError::Serde`] for text that is not a state map,
     /// [`CoreError::InvalidStateMap`] (saying what disagrees) for one whose parts do not fit.
     pub fn from_json(s: &str) -> Result<Self> {
-        let parts: StateMapParts = serde_json::from_str(s).map_err(|e| CoreError::Serde(e.to_string()))?;
+        // A part that reads as JSON but fails its own checks (a whitening whose mean and
+        // components disagree, say) is a corrupted map, like parts that disagree with each other.
+        let parts: StateMapParts = serde_json::from_str(s).map_err(|e| match e.classify() {
+            serde_json::error::Category::Data => CoreError::InvalidStateMap(e.to_string()),
+            _ => CoreError::Serde(e.to_string()),
+        })?;
         Self::try_from(parts)
     }
 }
@@ -1475,6 +1445,8 @@ mod tests {
                 other => panic!("{what}: {other:?}"),
             }
         }
-        assert!(matches!(StateMap::from_json("[1, 2]"), Err(CoreError::Serde(_))));
+        // JSON of the wrong shape is a corrupted map too; text that is not JSON is a read error.
+        assert!(matches!(StateMap::from_json("[1, 2]"), Err(CoreError::InvalidStateMap(_))));
+        assert!(matches!(StateMap::from_json("{\"projection\": [[1"), Err(CoreError::Serde(_))));
     }
 }
