@@ -148,14 +148,15 @@ impl Record {
 }
 
 /// The methods, in the table's order.
-const METHODS: [&str; 5] = ["pp", "pp_linear_start", "linear", "tica", "pca"];
-// The orthonormal fit (`FitParams::orthonormal(true)`, issue 11) goes here as
-// "pp_orthonormal" once it exists: one entry above and one arm in `state_map`.
+const METHODS: [&str; 7] =
+    ["pp", "pp_linear_start", "pp_orthonormal", "pp_orthonormal_linear_start", "linear", "tica", "pca"];
 
 fn state_map(method: &str, data: &Transitions, d: usize) -> Result<StateMap, Error> {
     Ok(match method {
         "pp" => fit(data, &FitParams::new(d))?,
         "pp_linear_start" => fit(data, &FitParams::new(d).init(Init::Linear))?,
+        "pp_orthonormal" => fit(data, &FitParams::new(d).orthonormal(true))?,
+        "pp_orthonormal_linear_start" => fit(data, &FitParams::new(d).orthonormal(true).init(Init::Linear))?,
         "linear" => StateMap::linear_predictive(data, d)?,
         "tica" => StateMap::tica(data, d)?,
         "pca" => StateMap::principal_components(data, d)?,

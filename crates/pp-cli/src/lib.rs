@@ -3,6 +3,5 @@
 //!
 //! * [`io`]: matrices and action vectors as `.npy` or `.csv` files;
 //! * [`error`]: the command's errors, each one line naming the file or flag it concerns.
-#![warn(missing_docs)]
 pub mod error;
 pub mod io;

@@ -10,7 +10,6 @@
 //!   width `w` (the paper's remedy for a rank-deficient `A`);
 //! * [`baseline`]: the closed-form linear baselines (TICA, the linear predictive projection);
 //! * [`fit`](mod@fit): whitening, the initial `A`, the minimisation and the resulting [`StateMap`].
-#![warn(missing_docs)]
 pub mod baseline;
 pub mod error;
 pub mod fit;

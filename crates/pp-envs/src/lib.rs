@@ -36,7 +36,6 @@
 //! assert_eq!((stats.mean_steps(), stats.n_terminated()), (3000.0, 0));
 //! # Ok::<(), pp_envs::EnvError>(())
 //! ```
-#![warn(missing_docs)]
 
 pub mod collect;
 pub mod create;

@@ -19,7 +19,6 @@
 //! let t = Transitions::new(s, vec![0, 1, 0, 1], vec![0.0; 4], s2, vec![false; 4], 2).unwrap();
 //! assert_eq!(t.partitions(), vec![vec![0, 2], vec![1, 3]]);
 //! ```
-#![warn(missing_docs)]
 pub mod decompose;
 pub mod eigen;
 pub mod error;

@@ -47,7 +47,6 @@
 //! # Reference
 //! M. G. Lagoudakis and R. Parr, "Least-Squares Policy Iteration", Journal of Machine Learning
 //! Research 4 (2003) 1107-1149.
-#![warn(missing_docs)]
 
 pub mod basis;
 pub mod error;
