@@ -1,6 +1,6 @@
 //! One run of the §3.1 protocol: data, fit, and the five methods learned and evaluated on it.
 use crate::stats::canonical_correlations;
-use pp::core::{AffineMap, FitParams, StateMap, WarmStart, baseline, fit};
+use pp::core::{AffineMap, FitParams, Init, StateMap, WarmStart, baseline, fit};
 use pp::envs::{Env, EpisodeStats, NoisyMixed, Pendulum, collect_episodes, evaluate_policy, uniform_random};
 use pp::linalg::{Mat, Transitions};
 use pp::lspi::{Basis, InitialPolicy, LspiParams, LspiResult, RbfBasis, Termination, lspi, lstdq, random_cover};
@@ -96,6 +96,8 @@ pub struct Settings {
     pub fit_subsample: Option<usize>,
     /// Random restarts of the fit (`FitParams::restarts`; default: the library's).
     pub fit_restarts: Option<usize>,
+    /// Start the orthonormal fit from the linear predictive projection (else from `[I 0]`).
+    pub orthonormal_linear_start: bool,
     pub true_state_sigma: f64,
 }
 
@@ -370,7 +372,11 @@ pub fn run(settings: &Settings, r: usize, keep_figure: bool) -> Result<RunResult
     let a = map.projection();
     let fit_norm = (0..a.nrows()).flat_map(|i| (0..a.ncols()).map(move |j| a[(i, j)] * a[(i, j)])).sum::<f64>().sqrt();
     let started = Instant::now();
-    let ortho = fit(&data, &fit_params(settings, seeds).orthonormal(true))?;
+    let mut ortho_params = fit_params(settings, seeds).orthonormal(true);
+    if settings.orthonormal_linear_start {
+        ortho_params = ortho_params.init(Init::Linear);
+    }
+    let ortho = fit(&data, &ortho_params)?;
     let orthonormal_fit_seconds = started.elapsed().as_secs_f64();
     let ortho_trace = ortho.trace().expect("a fitted map has a trace");
 

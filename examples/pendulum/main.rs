@@ -82,6 +82,10 @@ struct Args {
     /// (`FitParams::restarts`; default: the library's).
     #[arg(long)]
     restarts: Option<usize>,
+    /// Start of the orthonormal fit (the `pp_orthonormal` row): `linear` (the linear
+    /// predictive projection, `Init::Linear`) or `identity` (`[I 0]`, as the plain fit).
+    #[arg(long, default_value = "linear", value_parser = ["linear", "identity"])]
+    orthonormal_start: String,
     /// Evaluation trials per method and run.
     #[arg(long, default_value_t = 100)]
     eval_trials: usize,
@@ -120,6 +124,7 @@ fn run(args: Args) -> Result<(), experiment::Error> {
         fit_direction_tol: args.direction_tol.map(|t| (t > 0.0).then_some(t)),
         fit_subsample: args.fit_subsample,
         fit_restarts: args.restarts,
+        orthonormal_linear_start: args.orthonormal_start == "linear",
         true_state_sigma: 1.0,
     };
     std::fs::create_dir_all(&args.out)?;

@@ -22,7 +22,7 @@ mod structure;
 
 use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
-use pp::core::{AffineMap, FitParams, FitTrace, StateMap, baseline, fit_with_progress};
+use pp::core::{AffineMap, FitParams, FitTrace, Init, StateMap, baseline, fit_with_progress};
 use pp::envs::create::{
     Action, FrameRecord, Pose, RealismReport, Recorded, SimCreate, collect_with_recovery, wall_ahead,
 };
@@ -55,6 +55,10 @@ struct Args {
     /// Test trials per method.
     #[arg(long, default_value_t = 80)]
     trials: usize,
+    /// Start of the orthonormal fit (the `pp_orthonormal` row): `linear` (the linear
+    /// predictive projection, `Init::Linear`) or `identity` (`[I 0]`, as the plain fit).
+    #[arg(long, default_value = "linear", value_parser = ["linear", "identity"])]
+    orthonormal_start: String,
     /// Steps per trial at most.
     #[arg(long, default_value_t = 50)]
     max_steps: usize,
@@ -271,7 +275,11 @@ fn main() -> Result<(), Box<dyn Error>> {
         trace.initial_value, trace.final_value, trace.evaluations, trace.seconds, trace.stop
     );
     // The same fit with orthonormal rows and a learned width (`pp_orthonormal`).
-    let ortho_map = fit_with_progress(raw, &params.clone().orthonormal(true), &mut |_| {})?;
+    let mut ortho_params = params.clone().orthonormal(true);
+    if args.orthonormal_start == "linear" {
+        ortho_params = ortho_params.init(Init::Linear);
+    }
+    let ortho_map = fit_with_progress(raw, &ortho_params, &mut |_| {})?;
     let ortho_trace = ortho_map.trace().ok_or("a fitted map has a trace")?;
     println!(
         "PP orthonormal fit: objective {:.4} -> {:.4} in {} evaluations, {:.1} s, width {:.2} ({})",
