@@ -200,6 +200,26 @@ mod tests {
         Mat::from_fn(raw.len(), mix.len(), |i, r| (0..mix.len()).map(|c| mix[r][c] * raw[i][c]).sum())
     }
 
+    /// The fixed mixing `M` of the test data (raw `x = M u`): a well-conditioned
+    /// deterministic matrix, or the identity when `mix` is false.
+    fn mixing(dim: usize, mix: bool) -> Vec<Vec<f64>> {
+        (0..dim)
+            .map(|r| {
+                (0..dim)
+                    .map(|c| {
+                        if mix {
+                            ((r * 3 + c * 5) % 7) as f64 / 3.0 - 1.0 + if r == c { 2.0 } else { 0.0 }
+                        } else if r == c {
+                            1.0
+                        } else {
+                            0.0
+                        }
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
     /// Coordinate 0 follows `x0' = rho x0 + shift[a]` exactly; the others are fresh standard
     /// normal noise each step. Returns the raw transitions (optionally mixed).
     fn predictable(n: usize, dim: usize, n_actions: usize, seed: u64, mix: bool) -> Transitions {
@@ -224,21 +244,7 @@ mod tests {
             actions.push(a);
             x0 = next0;
         }
-        let m: Vec<Vec<f64>> = (0..dim)
-            .map(|r| {
-                (0..dim)
-                    .map(|c| {
-                        if mix {
-                            ((r * 3 + c * 5) % 7) as f64 / 3.0 - 1.0 + if r == c { 2.0 } else { 0.0 }
-                        } else if r == c {
-                            1.0
-                        } else {
-                            0.0
-                        }
-                    })
-                    .collect()
-            })
-            .collect();
+        let m = mixing(dim, mix);
         Transitions::new(mixed(&s, &m), actions, vec![0.0; n], mixed(&s2, &m), vec![false; n], n_actions).unwrap()
     }
 
@@ -250,21 +256,7 @@ mod tests {
             // The raw functional must be the one that is exactly predictable: in the unmixed
             // coordinates, e_0. Undo the mixing: rows of A W M, where the raw x = M u.
             let a = raw_rows(&map);
-            let m: Vec<Vec<f64>> = (0..4)
-                .map(|r| {
-                    (0..4)
-                        .map(|c| {
-                            if mix {
-                                ((r * 3 + c * 5) % 7) as f64 / 3.0 - 1.0 + if r == c { 2.0 } else { 0.0 }
-                            } else if r == c {
-                                1.0
-                            } else {
-                                0.0
-                            }
-                        })
-                        .collect()
-                })
-                .collect();
+            let m = mixing(4, mix);
             let am = Mat::from_fn(1, 4, |_, c| (0..4).map(|r| a[(0, r)] * m[r][c]).sum::<f64>());
             assert!(alignment(am.as_ref(), 0, 0) > 1.0 - 1e-10, "{am:?}");
             assert!(map.trace().is_none());

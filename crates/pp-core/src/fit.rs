@@ -812,40 +812,22 @@ fn run_stage(
         return run_orthonormal_stage(&mut flat, params, x0, budget, (offset, total), progress);
     }
     let cg = CgParams::default().length(Length::Evaluations(budget));
-    let mut previous: Option<Vec<f64>> = None;
-    let mut calm = 0;
-    let mut direction_stop = false;
+    let mut rule = DirectionRule::new(params.direction_tol);
     let result = minimize_with_observer(&mut flat, x0, &cg, |p: &Progress<'_>| {
         progress(&FitProgress { evaluations: offset + p.evaluations, max_evals: total, value: p.value });
-        let Some(tol) = params.direction_tol else { return Control::Continue };
-        let norm = p.x.iter().map(|v| v * v).sum::<f64>().sqrt();
-        let dir: Vec<f64> = p.x.iter().map(|v| v / norm).collect();
-        if let Some(prev) = &previous {
-            let change = dir.iter().zip(prev).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt();
-            calm = if change < tol { calm + 1 } else { 0 };
-        }
-        previous = Some(dir);
-        if calm >= 3 {
-            direction_stop = true;
-            Control::Stop
-        } else {
-            Control::Continue
-        }
+        rule.observe(
+            || {
+                let norm = p.x.iter().map(|v| v * v).sum::<f64>().sqrt();
+                p.x.iter().map(|v| v / norm).collect()
+            },
+            |prev, dir| dir.iter().zip(prev).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt(),
+        )
     })?;
     if !result.value.is_finite() {
         // The objective rejects only a zero or non-finite A, which the start is not.
         return Err(CoreError::DegenerateMatrix { norm: x0.iter().map(|v| v * v).sum::<f64>().sqrt() });
     }
-    let stop = match result.stop {
-        StopReason::Budget => FitStop::Budget,
-        StopReason::Converged => FitStop::Converged,
-        StopReason::LineSearchFailed => FitStop::LineSearchFailed,
-        // The fit's only observer is the direction rule.
-        StopReason::Observer => {
-            debug_assert!(direction_stop);
-            FitStop::DirectionSettled { tol: params.direction_tol.unwrap_or(0.0) }
-        }
-    };
+    let stop = rule.stop(result.stop);
     Ok(Stage {
         truncated_partitions: flat.last().map_or(0, |e| e.truncated_partitions),
         fast_partitions: flat.last().map_or(0, |e| e.fast_partitions),
@@ -857,6 +839,52 @@ fn run_stage(
         stop,
         width: None,
     })
+}
+
+/// The fit's direction stopping rule ([`FitParams::direction_tol`]), the minimisers' only
+/// observer: stop once the direction has moved by less than `tol` over three line searches
+/// in a row.
+struct DirectionRule {
+    tol: Option<f64>,
+    previous: Option<Vec<f64>>,
+    calm: usize,
+    stopped: bool,
+}
+
+impl DirectionRule {
+    fn new(tol: Option<f64>) -> Self {
+        Self { tol, previous: None, calm: 0, stopped: false }
+    }
+
+    /// After a line search: `direction` gives the current direction, `change` how far it
+    /// moved from the previous one (neither is called when the rule is off).
+    fn observe(&mut self, direction: impl FnOnce() -> Vec<f64>, change: impl FnOnce(&[f64], &[f64]) -> f64) -> Control {
+        let Some(tol) = self.tol else { return Control::Continue };
+        let dir = direction();
+        if let Some(prev) = &self.previous {
+            self.calm = if change(prev, &dir) < tol { self.calm + 1 } else { 0 };
+        }
+        self.previous = Some(dir);
+        if self.calm >= 3 {
+            self.stopped = true;
+            Control::Stop
+        } else {
+            Control::Continue
+        }
+    }
+
+    /// The fit's stop reason for the minimiser's.
+    fn stop(&self, reason: StopReason) -> FitStop {
+        match reason {
+            StopReason::Budget => FitStop::Budget,
+            StopReason::Converged => FitStop::Converged,
+            StopReason::LineSearchFailed => FitStop::LineSearchFailed,
+            StopReason::Observer => {
+                debug_assert!(self.stopped, "the direction rule is the fit's only observer");
+                FitStop::DirectionSettled { tol: self.tol.unwrap_or(0.0) }
+            }
+        }
+    }
 }
 
 /// [`run_stage`] for [`FitParams::orthonormal`]: `x0` is taken apart into its row space and
@@ -873,9 +901,7 @@ fn run_orthonormal_stage(
     let k = x0.len() / d;
     let norm = x0.iter().map(|v| v * v).sum::<f64>().sqrt();
     let log_width = (norm / (d as f64).sqrt()).ln();
-    let mut previous: Option<Vec<f64>> = None;
-    let mut calm = 0;
-    let mut direction_stop = false;
+    let mut rule = DirectionRule::new(params.direction_tol);
     let result = minimize_stiefel_with_observer(
         flat,
         d,
@@ -884,32 +910,14 @@ fn run_orthonormal_stage(
         &StiefelParams::default().max_evals(budget),
         |p: &StiefelProgress<'_>| {
             progress(&FitProgress { evaluations: offset + p.evaluations, max_evals: total, value: p.value });
-            let Some(tol) = params.direction_tol else { return Control::Continue };
-            if let Some(prev) = &previous {
-                calm = if row_space_change(prev, p.q, d, k) < tol { calm + 1 } else { 0 };
-            }
-            previous = Some(p.q.to_vec());
-            if calm >= 3 {
-                direction_stop = true;
-                Control::Stop
-            } else {
-                Control::Continue
-            }
+            // The direction is the row space of Q.
+            rule.observe(|| p.q.to_vec(), |prev, q| row_space_change(prev, q, d, k))
         },
     )?;
     if !result.value.is_finite() {
         return Err(CoreError::DegenerateMatrix { norm });
     }
-    // The direction rule is the only observer; it watches the row space of Q.
-    let stop = match result.stop {
-        StopReason::Budget => FitStop::Budget,
-        StopReason::Converged => FitStop::Converged,
-        StopReason::LineSearchFailed => FitStop::LineSearchFailed,
-        StopReason::Observer => {
-            debug_assert!(direction_stop);
-            FitStop::DirectionSettled { tol: params.direction_tol.unwrap_or(0.0) }
-        }
-    };
+    let stop = rule.stop(result.stop);
     let w = result.log_width.exp();
     Ok(Stage {
         truncated_partitions: flat.last().map_or(0, |e| e.truncated_partitions),
