@@ -311,6 +311,9 @@ pub enum FitStop {
         /// The tolerance.
         tol: f64,
     },
+    /// The caller's observer stopped the fit ([`fit_with_observer`]); later stages and
+    /// restarts did not run.
+    Stopped,
 }
 
 impl fmt::Display for FitStop {
@@ -322,6 +325,7 @@ impl fmt::Display for FitStop {
             Self::DirectionSettled { tol } => {
                 write!(f, "the direction of A settled (moved < {tol:e} over 3 line searches)")
             }
+            Self::Stopped => f.write_str("stopped by the caller"),
         }
     }
 }
@@ -744,7 +748,7 @@ impl AffineMap {
 
 /// Fits a predictive projection; see [`fit_with_progress`].
 pub fn fit(data: &Transitions, params: &FitParams) -> Result<StateMap> {
-    fit_with_progress(data, params, &mut |_| {})
+    fit_with_observer(data, params, &mut |_| Control::Continue)
 }
 
 fn initial(params: &FitParams, white: &Transitions) -> Result<Mat<f64>> {
@@ -804,7 +808,7 @@ fn run_stage(
     x0: &[f64],
     budget: usize,
     (offset, total): (usize, usize),
-    progress: &mut dyn FnMut(&FitProgress),
+    progress: &mut dyn FnMut(&FitProgress) -> Control,
 ) -> Result<Stage> {
     let objective = PpObjective::new(data, &params.objective)?;
     let mut flat = objective.flat(params.n_components);
@@ -814,7 +818,10 @@ fn run_stage(
     let cg = CgParams::default().length(Length::Evaluations(budget));
     let mut rule = DirectionRule::new(params.direction_tol);
     let result = minimize_with_observer(&mut flat, x0, &cg, |p: &Progress<'_>| {
-        progress(&FitProgress { evaluations: offset + p.evaluations, max_evals: total, value: p.value });
+        if rule.caller(progress(&FitProgress { evaluations: offset + p.evaluations, max_evals: total, value: p.value }))
+        {
+            return Control::Stop;
+        }
         rule.observe(
             || {
                 let norm = p.x.iter().map(|v| v * v).sum::<f64>().sqrt();
@@ -841,19 +848,26 @@ fn run_stage(
     })
 }
 
-/// The fit's direction stopping rule ([`FitParams::direction_tol`]), the minimisers' only
-/// observer: stop once the direction has moved by less than `tol` over three line searches
-/// in a row.
+/// The fit's stopping rules after each line search: the caller's observer, then the direction
+/// rule ([`FitParams::direction_tol`]): stop once the direction has moved by less than `tol`
+/// over three line searches in a row.
 struct DirectionRule {
     tol: Option<f64>,
     previous: Option<Vec<f64>>,
     calm: usize,
     stopped: bool,
+    caller_stopped: bool,
 }
 
 impl DirectionRule {
     fn new(tol: Option<f64>) -> Self {
-        Self { tol, previous: None, calm: 0, stopped: false }
+        Self { tol, previous: None, calm: 0, stopped: false, caller_stopped: false }
+    }
+
+    /// Records the caller's verdict; true when it asks to stop.
+    fn caller(&mut self, control: Control) -> bool {
+        self.caller_stopped = control == Control::Stop;
+        self.caller_stopped
     }
 
     /// After a line search: `direction` gives the current direction, `change` how far it
@@ -879,8 +893,9 @@ impl DirectionRule {
             StopReason::Budget => FitStop::Budget,
             StopReason::Converged => FitStop::Converged,
             StopReason::LineSearchFailed => FitStop::LineSearchFailed,
+            StopReason::Observer if self.caller_stopped => FitStop::Stopped,
             StopReason::Observer => {
-                debug_assert!(self.stopped, "the direction rule is the fit's only observer");
+                debug_assert!(self.stopped, "the caller and the direction rule are the fit's only observers");
                 FitStop::DirectionSettled { tol: self.tol.unwrap_or(0.0) }
             }
         }
@@ -895,7 +910,7 @@ fn run_orthonormal_stage(
     x0: &[f64],
     budget: usize,
     (offset, total): (usize, usize),
-    progress: &mut dyn FnMut(&FitProgress),
+    progress: &mut dyn FnMut(&FitProgress) -> Control,
 ) -> Result<Stage> {
     let d = params.n_components;
     let k = x0.len() / d;
@@ -909,7 +924,13 @@ fn run_orthonormal_stage(
         log_width,
         &StiefelParams::default().max_evals(budget),
         |p: &StiefelProgress<'_>| {
-            progress(&FitProgress { evaluations: offset + p.evaluations, max_evals: total, value: p.value });
+            if rule.caller(progress(&FitProgress {
+                evaluations: offset + p.evaluations,
+                max_evals: total,
+                value: p.value,
+            })) {
+                return Control::Stop;
+            }
             // The direction is the row space of Q.
             rule.observe(|| p.q.to_vec(), |prev, q| row_space_change(prev, q, d, k))
         },
@@ -991,7 +1012,7 @@ fn run_start(
     params: &FitParams,
     x0: Vec<f64>,
     (used, total): (usize, usize),
-    progress: &mut dyn FnMut(&FitProgress),
+    progress: &mut dyn FnMut(&FitProgress) -> Control,
 ) -> Result<StartRun> {
     let started = Instant::now();
     let mut stages = Vec::new();
@@ -1009,14 +1030,31 @@ fn run_start(
         stages.push((stage, sub.len()));
     }
     let budget = if stages.is_empty() { params.max_evals } else { params.warm_start.map_or(0, |w| w.refine_evals) };
-    if budget > 0 {
+    let stopped = stages.last().is_some_and(|(s, _)| s.stop == FitStop::Stopped);
+    if budget > 0 && !stopped {
         let stage = run_stage(white, params, &x, budget, (offset, total), progress)?;
         stages.push((stage, white.len()));
     }
     Ok(StartRun { stages, seconds: started.elapsed().as_secs_f64() })
 }
 
-/// Fits a predictive projection to `data`, calling `progress` after each line search.
+/// Fits a predictive projection to `data`, calling `progress` after each line search; see
+/// [`fit_with_observer`] for the steps and the errors.
+pub fn fit_with_progress(
+    data: &Transitions,
+    params: &FitParams,
+    progress: &mut dyn FnMut(&FitProgress),
+) -> Result<StateMap> {
+    fit_with_observer(data, params, &mut |p| {
+        progress(p);
+        Control::Continue
+    })
+}
+
+/// Fits a predictive projection to `data`, calling `observer` after each line search; when it
+/// returns [`Control::Stop`] the fit ends there (no later stage or restart runs) and returns
+/// the best map found so far, its trace's `stop` [`FitStop::Stopped`]. This is how an
+/// interactive caller cancels a long fit (the Python package's Ctrl-C and `callback`).
 ///
 /// Steps (paper §2): whiten the states (fitted on `s`, applied to `s` and `s'`), start from
 /// the initial `A`, minimise with conjugate gradients (again from each random restart,
@@ -1026,10 +1064,10 @@ fn run_start(
 /// Errors: invalid parameters ([`FitParams::check`]), `d` above the (whitened) state width,
 /// data that cannot be whitened, an initial matrix of the wrong shape, or an action with a
 /// single sample.
-pub fn fit_with_progress(
+pub fn fit_with_observer(
     data: &Transitions,
     params: &FitParams,
-    progress: &mut dyn FnMut(&FitProgress),
+    progress: &mut dyn FnMut(&FitProgress) -> Control,
 ) -> Result<StateMap> {
     params.check_width(data.n_features())?;
     params.check()?;
@@ -1061,7 +1099,11 @@ pub fn fit_with_progress(
         let x0 = pp_linalg::to_row_major(a.as_ref());
         let run = run_start(&white, sub.as_ref(), params, x0, (used, total), progress)?;
         used += run.evaluations();
+        let stopped = run.last().stop == FitStop::Stopped;
         runs.push((kind, run));
+        if stopped {
+            break;
+        }
     }
     let best = (0..runs.len())
         .min_by(|&i, &j| runs[i].1.last().value.total_cmp(&runs[j].1.last().value).then(i.cmp(&j)))
@@ -1326,6 +1368,28 @@ mod tests {
         assert_eq!(again.projection(), map.projection());
         let other = fit(&data, &params.clone().seed(12)).unwrap();
         assert_ne!(values(&other)[1..], values(&map)[1..]);
+    }
+
+    #[test]
+    fn an_observer_stop_ends_the_fit_and_skips_the_restarts() {
+        let data = rotation_data(150, 3);
+        for orthonormal in [false, true] {
+            let params = FitParams::new(2).max_evals(50).restarts(2).orthonormal(orthonormal);
+            let mut calls = 0;
+            let map = fit_with_observer(&data, &params, &mut |_| {
+                calls += 1;
+                if calls == 2 { Control::Stop } else { Control::Continue }
+            })
+            .unwrap();
+            let t = map.trace().unwrap();
+            assert_eq!(calls, 2);
+            assert_eq!(t.stop, FitStop::Stopped);
+            assert_eq!(t.starts.len(), 1, "no restart runs after a stop");
+            assert_eq!(t.values.len(), 3, "the initial value and two line searches");
+            // The same fit, continued, passes through the same first two line searches.
+            let full = fit(&data, &params).unwrap();
+            assert_eq!(full.trace().unwrap().values[..3], t.values[..]);
+        }
     }
 
     #[test]

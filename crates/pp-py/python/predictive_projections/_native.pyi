@@ -1,0 +1,124 @@
+# Type stubs of the extension module (the Rust layer under the Python API).
+from typing import Callable, List, Optional, Tuple
+
+import numpy as np
+
+VERSION: str
+DEFAULT_MASS: float
+DEFAULT_TOLERANCE: float
+DEFAULT_MAX_EVALS: int
+DEFAULT_RESTARTS: int
+DEFAULT_ORTHONORMAL: bool
+DEFAULT_DIRECTION_TOL: float
+DEFAULT_EPSILON: float
+DEFAULT_MAX_ITERATIONS: int
+DEFAULT_RIDGE: float
+
+class PredictiveProjectionError(ValueError): ...
+
+class NativeStateMap:
+    n_features: int
+    n_components: int
+    projection: np.ndarray
+    def to_json(self) -> str: ...
+    def trace_json(self) -> Optional[str]: ...
+    def trace_stop(self) -> Optional[str]: ...
+    def start_stops(self) -> List[str]: ...
+    def transform(self, x: np.ndarray) -> np.ndarray: ...
+    def transform_one(self, x: np.ndarray) -> np.ndarray: ...
+
+def state_map_from_json(s: str) -> NativeStateMap: ...
+def fit(
+    states: np.ndarray,
+    next_states: np.ndarray,
+    actions: np.ndarray,
+    n_components: int,
+    *,
+    mass: float,
+    method: str,
+    tolerance: float,
+    whiten: bool,
+    whitening_count: Optional[int],
+    whitening_fraction: Optional[float],
+    max_evals: int,
+    direction_tol: Optional[float],
+    gram_schmidt: bool,
+    orthonormal: bool,
+    restarts: int,
+    seed: int,
+    init: str,
+    init_matrix: Optional[np.ndarray],
+    warm_start: bool,
+    warm_start_samples: int,
+    warm_start_refine_evals: int,
+    warm_start_seed: int,
+    observer: Optional[Callable[[int, int, float], bool]],
+) -> NativeStateMap: ...
+def baseline(
+    method: str, states: np.ndarray, next_states: np.ndarray, actions: np.ndarray, n_components: int
+) -> NativeStateMap: ...
+def principal_components(states: np.ndarray, n_components: int) -> NativeStateMap: ...
+def objective(
+    states: np.ndarray,
+    next_states: np.ndarray,
+    actions: np.ndarray,
+    a: np.ndarray,
+    *,
+    mass: float,
+    whiten: bool,
+    method: str,
+    tolerance: float,
+) -> Tuple[float, np.ndarray]: ...
+
+class NativeRbfBasis:
+    sigma: float
+    n_actions: int
+    state_dim: int
+    n_basis_functions: int
+    centres: np.ndarray
+    def __init__(self, centres: np.ndarray, sigma: float, n_actions: int) -> None: ...
+    @staticmethod
+    def grid(levels: List[List[float]], sigma: float, n_actions: int) -> "NativeRbfBasis": ...
+    def to_json(self) -> str: ...
+    def features(self, z: np.ndarray, action_ids: np.ndarray) -> np.ndarray: ...
+
+def rbf_basis_from_json(s: str) -> NativeRbfBasis: ...
+def random_cover(points: np.ndarray, radius: float, seed: int) -> np.ndarray: ...
+
+class NativeGreedyPolicy:
+    weights: np.ndarray
+    basis: NativeRbfBasis
+    n_actions: int
+    def __init__(self, basis: NativeRbfBasis, weights: np.ndarray) -> None: ...
+    def to_json(self) -> str: ...
+    def act(self, z: np.ndarray) -> int: ...
+    def act_batch(self, z: np.ndarray) -> np.ndarray: ...
+    def q_values(self, z: np.ndarray) -> np.ndarray: ...
+
+def policy_from_json(s: str) -> NativeGreedyPolicy: ...
+def lstdq(
+    z: np.ndarray,
+    actions: np.ndarray,
+    rewards: np.ndarray,
+    z_next: np.ndarray,
+    terminal: np.ndarray,
+    basis: NativeRbfBasis,
+    gamma: float,
+    *,
+    weights: Optional[np.ndarray],
+    ridge: float,
+) -> np.ndarray: ...
+def lspi(
+    z: np.ndarray,
+    actions: np.ndarray,
+    rewards: np.ndarray,
+    z_next: np.ndarray,
+    terminal: np.ndarray,
+    basis: NativeRbfBasis,
+    gamma: float,
+    *,
+    max_iterations: int,
+    epsilon: float,
+    ridge: float,
+    init: Optional[np.ndarray],
+) -> Tuple[NativeGreedyPolicy, str, List[np.ndarray]]: ...

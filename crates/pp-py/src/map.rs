@@ -1,0 +1,291 @@
+//! The fit, the baselines, the objective and the state map.
+use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use pp_core::{
+    Control, FitParams, FitProgress, Init, Method, ObjectiveParams, PpObjective, StateMap, WarmStart, fit_with_observer,
+};
+use pp_linalg::{KeepComponents, Transitions, Whitening};
+use pyo3::prelude::*;
+
+use crate::{actions, error, mat_to_numpy, to_mat, values, vec_to_numpy};
+
+pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyStateMap>()?;
+    m.add_function(wrap_pyfunction!(fit, m)?)?;
+    m.add_function(wrap_pyfunction!(baseline, m)?)?;
+    m.add_function(wrap_pyfunction!(principal_components, m)?)?;
+    m.add_function(wrap_pyfunction!(objective, m)?)?;
+    m.add_function(wrap_pyfunction!(state_map_from_json, m)?)?;
+    Ok(())
+}
+
+/// Transitions from the arrays (one copy of the states into faer's layout), with zero rewards
+/// and no terminal flags unless given, and `n_actions` one above the largest action id.
+pub(crate) fn transitions(
+    states: &PyReadonlyArray2<'_, f64>,
+    next_states: &PyReadonlyArray2<'_, f64>,
+    action_ids: &PyReadonlyArray1<'_, i64>,
+    rewards: Option<&PyReadonlyArray1<'_, f64>>,
+    terminal: Option<&PyReadonlyArray1<'_, bool>>,
+    n_actions: Option<usize>,
+) -> PyResult<Transitions> {
+    let s = to_mat(states, "states")?;
+    let s2 = to_mat(next_states, "next_states")?;
+    let a = actions(action_ids)?;
+    let n = s.nrows();
+    let r = match rewards {
+        Some(r) => values(r, "rewards")?.to_vec(),
+        None => vec![0.0; n],
+    };
+    let t = match terminal {
+        Some(t) => values(t, "terminal")?.to_vec(),
+        None => vec![false; n],
+    };
+    let n_actions = n_actions.unwrap_or_else(|| a.iter().max().map_or(0, |&m| m + 1));
+    Transitions::new(s, a, r, s2, t, n_actions).map_err(error)
+}
+
+fn parse_method(method: &str) -> PyResult<Method> {
+    method.parse::<Method>().map_err(error)
+}
+
+fn objective_params(mass: f64, method: &str, tolerance: f64) -> PyResult<ObjectiveParams> {
+    let params = ObjectiveParams::default().mass(mass).method(parse_method(method)?).tolerance(tolerance);
+    params.check().map_err(error)?;
+    Ok(params)
+}
+
+/// A fitted state map (the Python class `StateMap` wraps it).
+#[pyclass(name = "NativeStateMap", module = "predictive_projections._native", frozen)]
+pub struct PyStateMap {
+    pub(crate) inner: StateMap,
+}
+
+#[pymethods]
+impl PyStateMap {
+    fn to_json(&self) -> String {
+        self.inner.to_json()
+    }
+
+    #[getter]
+    fn n_features(&self) -> usize {
+        self.inner.n_features()
+    }
+
+    #[getter]
+    fn n_components(&self) -> usize {
+        self.inner.n_components()
+    }
+
+    #[getter]
+    fn projection<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        mat_to_numpy(py, self.inner.projection())
+    }
+
+    /// The trace as JSON (`None` for a map nothing was minimised for).
+    fn trace_json(&self) -> PyResult<Option<String>> {
+        self.inner.trace().map(|t| serde_json::to_string(t).map_err(error)).transpose()
+    }
+
+    /// The trace's stop reason in words.
+    fn trace_stop(&self) -> Option<String> {
+        self.inner.trace().map(|t| t.stop.to_string())
+    }
+
+    /// Each start's stop reason in words.
+    fn start_stops(&self) -> Vec<String> {
+        self.inner.trace().map_or_else(Vec::new, |t| t.starts.iter().map(|s| s.stop.to_string()).collect())
+    }
+
+    /// `(n, d)` from `(n, D)`, without the GIL.
+    fn transform<'py>(&self, py: Python<'py>, x: PyReadonlyArray2<'py, f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let m = to_mat(&x, "X")?;
+        let map = &self.inner;
+        let z = py.detach(|| map.transform(m.as_ref())).map_err(error)?;
+        mat_to_numpy(py, z.as_ref())
+    }
+
+    /// One row.
+    fn transform_one<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let z = self.inner.transform_one(values(&x, "x")?).map_err(error)?;
+        Ok(vec_to_numpy(py, z))
+    }
+}
+
+#[pyfunction]
+fn state_map_from_json(s: &str) -> PyResult<PyStateMap> {
+    Ok(PyStateMap { inner: StateMap::from_json(s).map_err(error)? })
+}
+
+/// The fit. Every setting arrives explicitly (the Python layer fills in the defaults);
+/// `observer(evaluations, max_evals, value)` runs after each line search with the GIL held,
+/// and a false result, an exception from it or a pending signal (Ctrl-C) stops the fit.
+#[pyfunction]
+#[pyo3(signature = (
+    states, next_states, actions, n_components, *, mass, method, tolerance, whiten,
+    whitening_count, whitening_fraction, max_evals, direction_tol, gram_schmidt, orthonormal,
+    restarts, seed, init, init_matrix, warm_start, warm_start_samples, warm_start_refine_evals,
+    warm_start_seed, observer
+))]
+#[allow(clippy::too_many_arguments)]
+fn fit(
+    py: Python<'_>,
+    states: PyReadonlyArray2<'_, f64>,
+    next_states: PyReadonlyArray2<'_, f64>,
+    actions: PyReadonlyArray1<'_, i64>,
+    n_components: usize,
+    mass: f64,
+    method: &str,
+    tolerance: f64,
+    whiten: bool,
+    whitening_count: Option<usize>,
+    whitening_fraction: Option<f64>,
+    max_evals: usize,
+    direction_tol: Option<f64>,
+    gram_schmidt: bool,
+    orthonormal: bool,
+    restarts: usize,
+    seed: u64,
+    init: &str,
+    init_matrix: Option<PyReadonlyArray2<'_, f64>>,
+    warm_start: bool,
+    warm_start_samples: usize,
+    warm_start_refine_evals: usize,
+    warm_start_seed: u64,
+    observer: Option<Py<PyAny>>,
+) -> PyResult<PyStateMap> {
+    let init = match (init, &init_matrix) {
+        ("identity", None) => Init::Identity,
+        ("linear", None) => Init::Linear,
+        ("random", None) => Init::Random { seed },
+        ("given", Some(a)) => Init::Given(to_mat(a, "init")?),
+        (other, _) => {
+            return Err(error(format!(
+                "init: unknown start '{other}': use \"identity\", \"linear\", \"random\" or a (d, D) array"
+            )));
+        }
+    };
+    let whitening = match (whitening_count, whitening_fraction) {
+        (Some(k), _) => KeepComponents::Count(k),
+        (None, Some(f)) => KeepComponents::VarianceFraction(f),
+        (None, None) => KeepComponents::All,
+    };
+    let warm = warm_start.then(|| {
+        WarmStart::default().samples(warm_start_samples).refine_evals(warm_start_refine_evals).seed(warm_start_seed)
+    });
+    let params = FitParams::new(n_components)
+        .objective(objective_params(mass, method, tolerance)?)
+        .whiten(whiten)
+        .whitening(whitening)
+        .max_evals(max_evals)
+        .direction_tol(direction_tol)
+        .gram_schmidt(gram_schmidt)
+        .orthonormal(orthonormal)
+        .restarts(restarts)
+        .seed(seed)
+        .init(init)
+        .warm_start(warm);
+    params.check().map_err(error)?;
+    let data = transitions(&states, &next_states, &actions, None, None, None)?;
+    let mut raised: Option<PyErr> = None;
+    let result = py.detach(|| {
+        fit_with_observer(&data, &params, &mut |p: &FitProgress| {
+            Python::attach(|py| {
+                let verdict = py.check_signals().and_then(|()| match &observer {
+                    Some(f) => {
+                        let r = f.bind(py).call1((p.evaluations, p.max_evals, p.value))?;
+                        Ok(r.is_none() || r.is_truthy()?)
+                    }
+                    None => Ok(true),
+                });
+                match verdict {
+                    Ok(true) => Control::Continue,
+                    Ok(false) => Control::Stop,
+                    Err(e) => {
+                        raised = Some(e);
+                        Control::Stop
+                    }
+                }
+            })
+        })
+    });
+    if let Some(e) = raised {
+        return Err(e);
+    }
+    Ok(PyStateMap { inner: result.map_err(error)? })
+}
+
+/// A closed-form baseline: "linear", "tica" or "pca".
+#[pyfunction]
+fn baseline(
+    py: Python<'_>,
+    method: &str,
+    states: PyReadonlyArray2<'_, f64>,
+    next_states: PyReadonlyArray2<'_, f64>,
+    actions: PyReadonlyArray1<'_, i64>,
+    n_components: usize,
+) -> PyResult<PyStateMap> {
+    let build = match method {
+        "linear" => StateMap::linear_predictive,
+        "tica" => StateMap::tica,
+        "pca" => StateMap::principal_components,
+        other => {
+            return Err(error(format!("method: unknown baseline '{other}': use \"linear\", \"tica\" or \"pca\"")));
+        }
+    };
+    let data = transitions(&states, &next_states, &actions, None, None, None)?;
+    let inner = py.detach(|| build(&data, n_components)).map_err(error)?;
+    Ok(PyStateMap { inner })
+}
+
+/// The PCA baseline on states alone.
+#[pyfunction]
+fn principal_components(
+    py: Python<'_>,
+    states: PyReadonlyArray2<'_, f64>,
+    n_components: usize,
+) -> PyResult<PyStateMap> {
+    let s = to_mat(&states, "states")?;
+    let n = s.nrows();
+    let data = Transitions::new(s.clone(), vec![0; n], vec![0.0; n], s, vec![false; n], 1).map_err(error)?;
+    let inner = py.detach(|| StateMap::principal_components(&data, n_components)).map_err(error)?;
+    Ok(PyStateMap { inner })
+}
+
+/// `(value, gradient)` of the objective at `a`, whitening the states first if asked (as
+/// `pp objective` does).
+#[pyfunction]
+#[pyo3(signature = (states, next_states, actions, a, *, mass, whiten, method, tolerance))]
+#[allow(clippy::too_many_arguments)]
+fn objective<'py>(
+    py: Python<'py>,
+    states: PyReadonlyArray2<'py, f64>,
+    next_states: PyReadonlyArray2<'py, f64>,
+    actions: PyReadonlyArray1<'py, i64>,
+    a: PyReadonlyArray2<'py, f64>,
+    mass: f64,
+    whiten: bool,
+    method: &str,
+    tolerance: f64,
+) -> PyResult<(f64, Bound<'py, PyArray2<f64>>)> {
+    let params = objective_params(mass, method, tolerance)?;
+    let raw = transitions(&states, &next_states, &actions, None, None, None)?;
+    let a = to_mat(&a, "A")?;
+    let evaluation = py
+        .detach(|| -> pp_core::Result<pp_core::Evaluation> {
+            let data = if whiten {
+                let w = Whitening::fit(raw.states(), KeepComponents::All)?;
+                let (s, s2) = (w.apply(raw.states())?, w.apply(raw.next_states())?);
+                let n = raw.len();
+                Transitions::new(s, raw.actions().to_vec(), vec![0.0; n], s2, vec![false; n], raw.n_actions())?
+            } else {
+                raw
+            };
+            PpObjective::new(&data, &params)?.evaluate(a.as_ref())
+        })
+        .map_err(error)?;
+    Ok((evaluation.value, mat_to_numpy(py, evaluation.gradient.as_ref())?))
+}

@@ -1,0 +1,127 @@
+"""The fit, the baselines, the state map and the estimator."""
+
+import json
+import pickle
+
+import numpy as np
+import pytest
+
+import predictive_projections as pp
+from conftest import canonical_correlations, noisy_pendulum
+
+
+def test_fit_recovers_the_noisy_pendulum(pendulum):
+    s, s2, a, x = pendulum
+    m = pp.fit(s, s2, a, n_components=2)
+    z = m.transform(s)
+    assert z.shape == (s.shape[0], 2)
+    assert z.min() >= -1e-12 and z.max() <= 1 + 1e-12
+    assert canonical_correlations(z, x).min() >= 0.99
+    t = m.trace
+    assert t["evaluations"] >= 1 and t["final_value"] < t["initial_value"]
+    assert t["values"][0] == t["initial_value"] and isinstance(t["stop"], str)
+
+
+def test_orthonormal_fit_and_the_linear_baseline_recover_it(pendulum):
+    s, s2, a, x = pendulum
+    m = pp.fit(s, s2, a, 2, orthonormal=True, init="linear")
+    assert canonical_correlations(m.transform(s), x).min() >= 0.99
+    assert m.trace["width"] > 0
+    q = m.projection / m.trace["width"]
+    np.testing.assert_allclose(q @ q.T, np.eye(2), atol=1e-10)
+    lin = pp.baseline("linear", s, s2, a, 2)
+    assert canonical_correlations(lin.transform(s), x).min() >= 0.99
+    assert lin.trace is None
+
+
+def test_fits_are_deterministic_and_seeded(pendulum):
+    s, s2, a, _ = pendulum
+    one = pp.fit(s, s2, a, 2, restarts=1, seed=5, max_evals=30)
+    two = pp.fit(s, s2, a, 2, restarts=1, seed=5, max_evals=30)
+    np.testing.assert_array_equal(one.projection, two.projection)
+    assert len(one.trace["starts"]) == 2
+
+
+def test_one_row_and_a_batch_agree(pendulum):
+    s, s2, a, _ = pendulum
+    m = pp.StateMap.principal_components(s, 2)
+    np.testing.assert_array_equal(m.transform(s[3]), m.transform(s[3:4])[0])
+    # Other dtypes and layouts are converted once, to the same answer.
+    np.testing.assert_allclose(m.transform(np.asfortranarray(s)), m.transform(s), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(m.transform(s.astype(np.float32)), m.transform(s.astype(np.float32).astype(np.float64)))
+    assert m.transform(s.tolist()).shape == (s.shape[0], 2)
+
+
+def test_round_trips(pendulum):
+    s, s2, a, _ = pendulum
+    m = pp.fit(s, s2, a, 2, max_evals=20)
+    back = pp.StateMap.from_json(m.to_json())
+    assert back == m and back.trace == m.trace
+    np.testing.assert_array_equal(back.transform(s), m.transform(s))
+    p = pickle.loads(pickle.dumps(m))
+    assert p == m and p.n_features == s.shape[1] and p.n_components == 2
+    assert json.loads(m.to_json())["projection"]
+    assert m != pp.StateMap.principal_components(s, 2)
+    assert "StateMap(" in repr(m)
+
+
+def test_integral_float_actions_are_accepted(pendulum):
+    s, s2, a, _ = pendulum
+    m1 = pp.fit(s, s2, a, 2, max_evals=10)
+    m2 = pp.fit(s, s2, a.astype(float), 2, max_evals=10)
+    m3 = pp.fit(s, s2, list(a.astype(np.uint8)), 2, max_evals=10)
+    np.testing.assert_array_equal(m1.projection, m2.projection)
+    np.testing.assert_array_equal(m1.projection, m3.projection)
+
+
+def test_every_fit_keyword_is_accepted(pendulum):
+    s, s2, a, _ = pendulum
+    m = pp.fit(
+        s, s2, a, 2, mass=0.99, method="truncated", tolerance=1e-3, whiten=True, whitening=8,
+        max_evals=15, direction_tol=False, gram_schmidt=True, orthonormal=False, restarts=1, seed=3,
+        init="random", warm_start={"samples": 500, "refine_evals": 2},
+    )
+    np.testing.assert_allclose(m.projection @ m.projection.T, np.eye(2), atol=1e-10)
+    assert m.trace["warm_start"]["samples"] == 500
+    g = pp.fit(s, s2, a, 2, init=np.eye(2, 8), max_evals=5, warm_start=False)
+    assert g.trace["starts"][0]["init"] == "given"
+    v = pp.fit(s, s2, a, 2, whitening=0.99, max_evals=5)
+    assert v.projection.shape[1] <= 8
+
+
+def test_estimator_conventions(pendulum):
+    s, s2, a, x = pendulum
+    est = pp.PredictiveProjection(n_components=2, max_evals=40)
+    z = est.fit_transform(s, s2, a)
+    assert z.shape == (s.shape[0], 2)
+    assert est.components_.shape == (2, 8) and est.n_iter_ >= 1 and est.n_features_in_ == 8
+    assert est.get_params()["max_evals"] == 40
+    est.set_params(max_evals=10, seed=1)
+    assert est.max_evals == 10 and est.seed == 1
+    with pytest.raises(pp.PredictiveProjectionError, match="unknown parameter"):
+        est.set_params(nonsense=1)
+    with pytest.raises(pp.PredictiveProjectionError, match="not fitted"):
+        pp.PredictiveProjection().transform(s)
+    p = pickle.loads(pickle.dumps(est))
+    np.testing.assert_array_equal(p.transform(s), est.transform(s))
+
+
+def test_sklearn_clone():
+    base = pytest.importorskip("sklearn.base")
+    est = pp.PredictiveProjection(n_components=3, mass=0.99, orthonormal=True)
+    c = base.clone(est)
+    assert c is not est and c.get_params() == est.get_params()
+    assert not hasattr(c, "state_map_")
+
+
+def test_principal_components_keeps_the_largest_directions():
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(300, 3)) * [10.0, 1.0, 0.1]
+    m = pp.StateMap.principal_components(x, 2)
+    assert m.trace is None and m.projection.shape == (2, 3)
+
+
+def test_tica_is_a_state_map():
+    s, s2, a, x = noisy_pendulum(800, seed=1)
+    m = pp.baseline("tica", s, s2, a, 2)
+    assert m.transform(s).shape == (800, 2)
