@@ -76,6 +76,14 @@ pub enum CoreError {
         /// The whitened state width.
         n_features: usize,
     },
+    /// The reward term is on but every reward is the same: there is nothing to predict.
+    #[error(
+        "the reward term is on (reward_weight > 0) but every reward equals {value}: there is nothing to predict; give rewards that vary or set reward_weight to 0"
+    )]
+    ConstantRewards {
+        /// The one reward value.
+        value: f64,
+    },
     /// The serialised state map is not JSON (or ends early).
     #[error("state map: {0}")]
     Serde(String),

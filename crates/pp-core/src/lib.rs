@@ -26,7 +26,10 @@ pub use fit::{
 pub use minimize::{
     CgParams, Control, Length, Minimum, Objective, Progress, StopReason, minimize, minimize_with_observer,
 };
-pub use objective::{DEFAULT_MASS, DEFAULT_TOLERANCE, Evaluation, FlatObjective, Method, ObjectiveParams, PpObjective};
+pub use objective::{
+    DEFAULT_MASS, DEFAULT_REWARD_WEIGHT, DEFAULT_TOLERANCE, Evaluation, FlatObjective, Method, ObjectiveParams,
+    PpObjective,
+};
 pub use stiefel::{
     DEFAULT_MAX_LOG_STEP, DEFAULT_MAX_STEP, DEFAULT_STIEFEL_EVALS, StiefelMinimum, StiefelParams, StiefelProgress,
     minimize_stiefel, minimize_stiefel_with_observer,

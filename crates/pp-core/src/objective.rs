@@ -35,6 +35,13 @@ pub const DEFAULT_MASS: f64 = 0.999;
 /// The fast kernel's default tolerance: the relative error of the gradient it aims for.
 pub const DEFAULT_TOLERANCE: f64 = 1e-4;
 
+/// The weight of the reward term that turning it on gives (`pp fit --rewards` without
+/// `--reward-weight`, [`FitParams::reward_weight`](crate::FitParams::reward_weight) is what
+/// sets it): the normalised reward error (about 1 where the neighbours say nothing about the
+/// reward, 0 where they predict it exactly) times 100 is added to the state term. How it was
+/// chosen, with the measurements: docs/extensions.md, "Reward-aware predictive projections".
+pub const DEFAULT_REWARD_WEIGHT: f64 = 100.0;
+
 /// How the neighbour sums are evaluated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -85,6 +92,11 @@ pub struct Evaluation {
     /// How many partitions summed some of their pairs on the fast kernel's grid (those pairs
     /// are counted in `pairs`).
     pub fast_partitions: usize,
+    /// The normalised reward error `sum_i nu_i / (2 n var(r))`, `nu_i = sum_j p_ij (r_i - r_j)^2`
+    /// (about 1 where the neighbours say nothing about the reward, 0 where they predict it
+    /// exactly), unweighted; `value` includes it times the reward weight. 0 when the reward
+    /// term is off ([`ObjectiveParams::reward_weight`]).
+    pub reward_error: f64,
 }
 
 /// Settings of the objective: the truncation mass, how the neighbour sums are evaluated and
@@ -102,11 +114,13 @@ pub struct ObjectiveParams {
     mass: f64,
     method: Method,
     tolerance: f64,
+    #[serde(default)]
+    reward_weight: f64,
 }
 
 impl Default for ObjectiveParams {
     fn default() -> Self {
-        Self { mass: DEFAULT_MASS, method: Method::Auto, tolerance: DEFAULT_TOLERANCE }
+        Self { mass: DEFAULT_MASS, method: Method::Auto, tolerance: DEFAULT_TOLERANCE, reward_weight: 0.0 }
     }
 }
 
@@ -131,16 +145,49 @@ impl ObjectiveParams {
         self.tolerance = tolerance;
         self
     }
+    /// The weight `lambda >= 0` of the reward term: the objective becomes
+    /// `U / ||A||_F^2 + lambda sum_i nu_i / (2 n var(r))`, where `nu_i = sum_j p_ij (r_i - r_j)^2`
+    /// is the expected squared error of predicting sample `i`'s reward (from
+    /// [`Transitions::rewards`]) by its soft neighbours, with the same weights `p_ij` as the
+    /// next state (docs/extensions.md). Default 0: the paper's objective, computed exactly as
+    /// without the term. [`DEFAULT_REWARD_WEIGHT`] is the documented weight to turn it on
+    /// with. With a positive weight the fast kernel's grid is not used ([`Method::Auto`] sums
+    /// those partitions with the truncated kernel; [`Method::Fast`] is an error).
+    #[must_use]
+    pub fn reward_weight(mut self, reward_weight: f64) -> Self {
+        self.reward_weight = reward_weight;
+        self
+    }
+    /// Whether the reward term is on (a positive weight).
+    pub(crate) fn rewards_on(&self) -> bool {
+        self.reward_weight > 0.0
+    }
     /// Checks every setting.
     ///
     /// Errors: [`CoreError::InvalidMass`] for a mass outside (0, 1],
-    /// [`CoreError::InvalidTolerance`] for a tolerance outside (0, 0.1].
+    /// [`CoreError::InvalidTolerance`] for a tolerance outside (0, 0.1],
+    /// [`CoreError::InvalidParameter`] for a reward weight that is negative or not finite, or
+    /// positive together with [`Method::Fast`] (the grid has no reward channel).
     pub fn check(&self) -> Result<()> {
         if !(self.mass > 0.0 && self.mass <= 1.0) {
             return Err(CoreError::InvalidMass(self.mass));
         }
         if !(self.tolerance > 0.0 && self.tolerance <= 0.1) {
             return Err(CoreError::InvalidTolerance(self.tolerance));
+        }
+        if !(self.reward_weight.is_finite() && self.reward_weight >= 0.0) {
+            return Err(CoreError::InvalidParameter {
+                name: "reward_weight",
+                value: self.reward_weight.to_string(),
+                expected: "finite and >= 0 (0 turns the reward term off)",
+            });
+        }
+        if self.reward_weight > 0.0 && self.method == Method::Fast {
+            return Err(CoreError::InvalidParameter {
+                name: "method",
+                value: "fast".into(),
+                expected: "auto, exact or truncated with a reward term (the fast kernel's grid has no reward channel)",
+            });
         }
         Ok(())
     }
@@ -154,21 +201,36 @@ pub struct PpObjective<'a> {
     mass: f64,
     method: Method,
     tolerance: f64,
+    /// `lambda` and the normaliser `2 n var(r)` of the reward term, when it is on.
+    reward: Option<(f64, f64)>,
 }
 
 impl<'a> PpObjective<'a> {
     /// Prepares the objective on `data` with the settings `params` (checked first).
     ///
-    /// Errors: invalid settings ([`ObjectiveParams::check`]), or an action that occurs
-    /// exactly once (it has no neighbour to predict from). Actions that never occur are
-    /// ignored.
+    /// Errors: invalid settings ([`ObjectiveParams::check`]), an action that occurs
+    /// exactly once (it has no neighbour to predict from), or a positive reward weight on
+    /// rewards that are all equal ([`CoreError::ConstantRewards`]: nothing to predict). Actions
+    /// that never occur are ignored.
     pub fn new(data: &'a Transitions, params: &ObjectiveParams) -> Result<Self> {
         params.check()?;
         let parts: Vec<Vec<usize>> = data.partitions().into_iter().filter(|p| !p.is_empty()).collect();
         if let Some(p) = parts.iter().find(|p| p.len() < 2) {
             return Err(CoreError::PartitionTooSmall { action: data.actions()[p[0]], n: p.len() });
         }
-        Ok(Self { data, parts, mass: params.mass, method: params.method, tolerance: params.tolerance })
+        let reward = if params.reward_weight > 0.0 {
+            let r = data.rewards();
+            let n = r.len() as f64;
+            let mean = r.iter().sum::<f64>() / n;
+            let var = r.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n;
+            if !(var > 0.0) {
+                return Err(CoreError::ConstantRewards { value: mean });
+            }
+            Some((params.reward_weight, 2.0 * n * var))
+        } else {
+            None
+        };
+        Ok(Self { data, parts, mass: params.mass, method: params.method, tolerance: params.tolerance, reward })
     }
 
     /// The truncation mass.
@@ -201,7 +263,8 @@ impl<'a> PpObjective<'a> {
     fn sums(&self, p: &Projected) -> (Kernel, kernel::Sums) {
         let fast = match self.method {
             Method::Fast => true,
-            Method::Auto => self.mass < 1.0 && p.len() >= kernel::MIN_CLUSTER,
+            // The grid has no reward channel.
+            Method::Auto => self.mass < 1.0 && p.len() >= kernel::MIN_CLUSTER && self.reward.is_none(),
             _ => false,
         };
         if fast && let Some(s) = kernel::fast(p, self.mass, self.tolerance) {
@@ -239,10 +302,19 @@ impl<'a> PpObjective<'a> {
                 let gather = |all: &Mat<f64>| -> Vec<f64> {
                     (0..d).flat_map(|c| part.iter().map(move |&i| all[(i, c)])).collect()
                 };
-                self.sums(&Projected::new(part.len(), d, gather(&z_all), gather(&w_all)))
+                let p = Projected::new(part.len(), d, gather(&z_all), gather(&w_all));
+                let p = match self.reward {
+                    // gamma = lambda F / (2 n var(r)): the kernel's z gradient is then that of
+                    // U + gamma V, which divided by F is the gradient of both terms.
+                    Some((lambda, norm)) => {
+                        p.with_rewards(part.iter().map(|&i| self.data.rewards()[i]).collect(), lambda * f / norm)
+                    }
+                    None => p,
+                };
+                self.sums(&p)
             })
             .collect();
-        let (mut u, mut pairs, mut truncated_partitions, mut fast_partitions) = (0.0, 0, 0, 0);
+        let (mut u, mut v, mut pairs, mut truncated_partitions, mut fast_partitions) = (0.0, 0.0, 0, 0, 0);
         for (part, (kind, sums)) in self.parts.iter().zip(results) {
             match kind {
                 Kernel::Truncated => truncated_partitions += 1,
@@ -250,6 +322,7 @@ impl<'a> PpObjective<'a> {
                 Kernel::Exact => {}
             }
             u += sums.u;
+            v += sums.v;
             pairs += sums.pairs;
             for (r, &i) in part.iter().enumerate() {
                 for c in 0..d {
@@ -263,7 +336,11 @@ impl<'a> PpObjective<'a> {
         matmul(grad.as_mut(), Accum::Replace, gz_all.transpose(), self.data.states(), 1.0);
         matmul(grad.as_mut(), Accum::Add, gw_all.transpose(), self.data.next_states(), 1.0);
         let gradient = Mat::from_fn(d, self.data.n_features(), |i, j| grad[(i, j)] / f - 2.0 * u * a[(i, j)] / (f * f));
-        Ok(Evaluation { value: u / f, gradient, pairs, truncated_partitions, fast_partitions })
+        let (value, reward_error) = match self.reward {
+            Some((lambda, norm)) => (u / f + lambda * (v / norm), v / norm),
+            None => (u / f, 0.0),
+        };
+        Ok(Evaluation { value, gradient, pairs, truncated_partitions, fast_partitions, reward_error })
     }
 
     /// The objective as a function of the `d * D` entries of `A` (row-major), for
@@ -340,6 +417,24 @@ mod tests {
         Transitions::new(s, actions, vec![0.0; n], s2, vec![false; n], parts.len()).unwrap()
     }
 
+    /// `data` with rewards that depend on the states: a step (as the pendulum's -1 on
+    /// falling) plus a smooth part.
+    fn with_rewards(data: &Transitions, step: f64) -> Transitions {
+        let s = data.states();
+        let r: Vec<f64> = (0..data.len())
+            .map(|i| if s[(i, 0)] > 0.3 { -1.0 } else { 0.0 } + step * (2.0 * s[(i, s.ncols() - 1)]).sin())
+            .collect();
+        Transitions::new(
+            s.to_owned(),
+            data.actions().to_vec(),
+            r,
+            data.next_states().to_owned(),
+            data.terminal().to_vec(),
+            data.n_actions(),
+        )
+        .unwrap()
+    }
+
     fn max_rel_fd_error(obj: &PpObjective<'_>, a: &Mat<f64>) -> f64 {
         let e = obj.evaluate(a.as_ref()).unwrap();
         let scale = e.gradient.col_iter().flat_map(|c| c.iter().copied()).fold(0.0f64, |m, v| m.max(v.abs()));
@@ -384,6 +479,152 @@ mod tests {
             let err = max_rel_fd_error(&obj, &a);
             prop_assert!(err <= 1e-6, "relative gradient error {err} (D={dim}, d={d}, parts={parts:?})");
         }
+
+        #[test]
+        fn reward_gradient_matches_central_differences(
+            dim in 1usize..=8,
+            dfrac in 0.0f64..1.0,
+            parts in proptest::collection::vec(2usize..=40, 1..=3),
+            log_weight in -1.0f64..3.0,
+            smooth in 0.0f64..1.0,
+            seed in any::<u64>(),
+        ) {
+            let d = 1 + ((dfrac * dim as f64) as usize).min(dim - 1);
+            let data = with_rewards(&random_data(&parts, dim, seed), smooth);
+            let params = ObjectiveParams::default().mass(1.0).reward_weight(10f64.powf(log_weight));
+            let Ok(obj) = PpObjective::new(&data, &params) else {
+                // Every reward equal (a tiny draw): rejected, as tested below.
+                return Ok(());
+            };
+            let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x9e37);
+            let a = Mat::from_fn(d, dim, |_, _| rng.random_range(-1.5..1.5));
+            let err = max_rel_fd_error(&obj, &a);
+            prop_assert!(err <= 1e-6, "relative gradient error {err} (D={dim}, d={d}, parts={parts:?})");
+        }
+    }
+
+    #[test]
+    fn the_reward_term_is_the_normalised_expected_reward_error() {
+        // Against a direct double loop over the pairs, in the exact and truncated kernels.
+        let data = with_rewards(&random_data(&[40, 90], 4, 8), 0.5);
+        let a = Mat::from_fn(2, 4, |i, j| if i == j { 2.0 } else { 0.3 });
+        let r = data.rewards();
+        let n = r.len() as f64;
+        let mean = r.iter().sum::<f64>() / n;
+        let var = r.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n;
+        let z = matmul_ref(&data, &a);
+        let mut expected = 0.0;
+        for part in data.partitions() {
+            for &i in &part {
+                let k: Vec<(f64, usize)> = part
+                    .iter()
+                    .filter(|&&j| j != i)
+                    .map(|&j| ((-(0..2).map(|c| (z[(i, c)] - z[(j, c)]).powi(2)).sum::<f64>()).exp(), j))
+                    .collect();
+                let total: f64 = k.iter().map(|(w, _)| w).sum();
+                expected += k.iter().map(|(w, j)| w / total * (r[i] - r[*j]).powi(2)).sum::<f64>();
+            }
+        }
+        expected /= 2.0 * n * var;
+        let plain =
+            PpObjective::new(&data, &ObjectiveParams::default().mass(1.0)).unwrap().evaluate(a.as_ref()).unwrap();
+        assert_eq!(plain.reward_error, 0.0);
+        for method in [Method::Exact, Method::Truncated] {
+            let params = ObjectiveParams::default().mass(1.0).method(method).reward_weight(7.0);
+            let e = PpObjective::new(&data, &params).unwrap().evaluate(a.as_ref()).unwrap();
+            assert!((e.reward_error - expected).abs() <= 1e-12 * expected, "{} vs {expected}", e.reward_error);
+            assert!((e.value - (plain.value + 7.0 * expected)).abs() <= 1e-12 * e.value);
+        }
+    }
+
+    fn matmul_ref(data: &Transitions, a: &Mat<f64>) -> Mat<f64> {
+        let s = data.states();
+        Mat::from_fn(s.nrows(), a.nrows(), |i, c| (0..s.ncols()).map(|j| s[(i, j)] * a[(c, j)]).sum())
+    }
+
+    fn bits(e: &Evaluation) -> (u64, Vec<u64>) {
+        (
+            e.value.to_bits(),
+            e.gradient.col_iter().flat_map(|c| c.iter().map(|v| v.to_bits()).collect::<Vec<_>>()).collect(),
+        )
+    }
+
+    #[test]
+    fn reward_weight_zero_is_the_plain_objective_bit_for_bit() {
+        // Large partitions, so that Auto takes the fast kernel's grid at the small scale and the
+        // truncated kernel at the large one; rewards that vary.
+        let data = with_rewards(&random_data(&[4500, 4200], 4, 21), 0.3);
+        for scale in [0.5, 30.0] {
+            let a = Mat::from_fn(2, 4, |i, j| if i == j { scale } else { 0.1 * scale });
+            for method in [Method::Auto, Method::Exact, Method::Truncated, Method::Fast] {
+                let plain = ObjectiveParams::default().method(method);
+                let e0 = PpObjective::new(&data, &plain).unwrap().evaluate(a.as_ref()).unwrap();
+                let e1 = PpObjective::new(&data, &plain.reward_weight(0.0)).unwrap().evaluate(a.as_ref()).unwrap();
+                assert_eq!(bits(&e0), bits(&e1), "{method:?} at scale {scale}");
+                assert_eq!((e0.pairs, e0.fast_partitions), (e1.pairs, e1.fast_partitions));
+            }
+        }
+    }
+
+    #[test]
+    fn the_kernels_with_rewards_at_gamma_zero_give_the_plain_bits() {
+        // The reward path of the block engine with weight 0 on the pairs: the same operations
+        // on the state term, so the same bits.
+        let data = with_rewards(&random_data(&[700, 300], 3, 4), 0.2);
+        let a = Mat::from_fn(2, 3, |i, j| if i == j { 8.0 } else { 0.5 });
+        let z = matmul_ref(&data, &a);
+        let mut w = Mat::<f64>::zeros(data.len(), 2);
+        let s2 = data.next_states();
+        for i in 0..data.len() {
+            for c in 0..2 {
+                w[(i, c)] = (0..3).map(|j| s2[(i, j)] * a[(c, j)]).sum();
+            }
+        }
+        let gather = |m: &Mat<f64>| (0..2).flat_map(|c| (0..m.nrows()).map(move |i| m[(i, c)])).collect::<Vec<_>>();
+        let p = Projected::new(data.len(), 2, gather(&z), gather(&w));
+        let pr = p.clone().with_rewards(data.rewards().to_vec(), 0.0);
+        for (x, y) in
+            [(kernel::exact(&p), kernel::exact(&pr)), (kernel::truncated(&p, 0.999), kernel::truncated(&pr, 0.999))]
+        {
+            assert_eq!((x.u.to_bits(), &x.gz, &x.gw, x.pairs), (y.u.to_bits(), &y.gz, &y.gw, y.pairs));
+            assert!(y.v > 0.0 && x.v == 0.0);
+        }
+    }
+
+    #[test]
+    fn rewards_are_bit_identical_for_one_and_two_threads() {
+        let data = with_rewards(&random_data(&[700, 650, 720], 8, 3), 0.4);
+        let a = Mat::from_fn(2, 8, |i, j| if i == j { 3.0 } else { 0.1 * (i + j) as f64 });
+        let run = |threads: usize, method: Method| {
+            rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(|| {
+                let params = ObjectiveParams::default().mass(0.999).method(method).reward_weight(DEFAULT_REWARD_WEIGHT);
+                bits(&PpObjective::new(&data, &params).unwrap().evaluate(a.as_ref()).unwrap())
+            })
+        };
+        for method in [Method::Auto, Method::Exact, Method::Truncated] {
+            assert_eq!(run(1, method), run(2, method), "{method:?}");
+            assert_eq!(run(1, method), run(3, method), "{method:?}");
+        }
+    }
+
+    #[test]
+    fn rejects_bad_reward_settings() {
+        let data = with_rewards(&random_data(&[5, 4], 3, 1), 0.0);
+        for w in [-1.0, f64::NAN, f64::INFINITY] {
+            let params = ObjectiveParams::default().reward_weight(w);
+            assert!(matches!(
+                PpObjective::new(&data, &params),
+                Err(CoreError::InvalidParameter { name: "reward_weight", .. })
+            ));
+        }
+        let fast = ObjectiveParams::default().method(Method::Fast).reward_weight(1.0);
+        let err = PpObjective::new(&data, &fast).unwrap_err();
+        assert!(err.to_string().contains("no reward channel"), "{err}");
+        // Constant rewards: nothing to predict (fine with the term off).
+        let flat = random_data(&[5, 4], 3, 1);
+        let params = ObjectiveParams::default().reward_weight(1.0);
+        assert!(matches!(PpObjective::new(&flat, &params), Err(CoreError::ConstantRewards { value: 0.0 })));
+        assert!(PpObjective::new(&flat, &params.reward_weight(0.0)).is_ok());
     }
 
     #[test]

@@ -65,6 +65,8 @@ pub(super) struct Padded<const D: usize> {
     nb: usize,
     z: [Vec<f64>; D],
     w: [Vec<f64>; D],
+    /// Each point's reward (padding 0), empty without a reward term.
+    r: Vec<f64>,
 }
 
 impl<const D: usize> Padded<D> {
@@ -83,6 +85,7 @@ impl<const D: usize> Padded<D> {
             nb,
             z: std::array::from_fn(|c| pad(p.zc(c), FAR)),
             w: std::array::from_fn(|c| pad(p.wc(c), 0.0)),
+            r: p.reward.as_ref().map_or_else(Vec::new, |rw| pad(&rw.r, 0.0)),
         }
     }
     /// The real rows of block `r`.
@@ -340,8 +343,9 @@ fn pairs_of(visit: &Visit, spread: &Spread, group: &Group, r: usize) -> Vec<(usi
 }
 
 /// Pass 1's inputs: the points, the schedule, and each padded point's shift and its factor
-/// `exp(shift_i - lo(block of i))` into its block's shared frame.
-pub(super) struct StatsInputs<'a, const D: usize> {
+/// `exp(shift_i - lo(block of i))` into its block's shared frame. `R`: the points carry
+/// rewards, and the pass also sums `sum_j K_ij (r_i - r_j)^2`.
+pub(super) struct StatsInputs<'a, const D: usize, const R: bool> {
     pub(super) p: &'a Padded<D>,
     pub(super) visit: &'a Visit,
     pub(super) spread: &'a Spread,
@@ -350,14 +354,17 @@ pub(super) struct StatsInputs<'a, const D: usize> {
 }
 
 /// Pass 2's inputs: the points, the schedule, and each padded point's
-/// `c_i = shift_i - ln Z_i`, `mu_i` and `rho_i = exp(c_i - lo(block of i))`.
-pub(super) struct GradientInputs<'a, const D: usize> {
+/// `c_i = shift_i - ln Z_i`, `mu_i` and `rho_i = exp(c_i - lo(block of i))`. `R`: the pair
+/// cost in the `z` gradient is `u_ij + gamma (r_i - r_j)^2`, and `mu_i` is its expectation
+/// `mu_i + gamma nu_i`; the `w` gradient is the state term's alone.
+pub(super) struct GradientInputs<'a, const D: usize, const R: bool> {
     pub(super) p: &'a Padded<D>,
     pub(super) visit: &'a Visit,
     pub(super) spread: &'a Spread,
     pub(super) cl: &'a [f64],
     pub(super) mu: &'a [f64],
     pub(super) rho: &'a [f64],
+    pub(super) gamma: f64,
 }
 
 /// One row block as a pass sees it: its index `r`, whether it meets itself (`own`), and the
@@ -372,11 +379,12 @@ struct RowBlock<'a> {
 /// Pass 1 for one group: each row's `Z_i` and `sum_j K_ij u_ij` in the row's own frame
 /// (`K_ij = exp(shift_i - d_ij)`).
 #[inline(always)]
-pub(super) fn stats_group<S: Simd, const D: usize>(s: S, q: &StatsInputs<D>, group: &Group) -> Part {
+pub(super) fn stats_group<S: Simd, const D: usize, const R: bool>(s: S, q: &StatsInputs<D, R>, group: &Group) -> Part {
     let StatsInputs { p, visit, spread, fac, .. } = *q;
     let (nr, nt) = (group.rows.len() * B, group.touched.len() * B);
-    let mut rows = vec![0.0; 2 * nr];
-    let mut cols = vec![0.0; 2 * nt];
+    let values = 2 + usize::from(R);
+    let mut rows = vec![0.0; values * nr];
+    let mut cols = vec![0.0; values * nt];
     let mut tmp = Vec::new();
     for r in group.rows.clone() {
         let pairs = pairs_of(visit, spread, group, r);
@@ -384,16 +392,17 @@ pub(super) fn stats_group<S: Simd, const D: usize>(s: S, q: &StatsInputs<D>, gro
         // column's own frame.
         let np = pairs.len() * B;
         tmp.clear();
-        tmp.resize(2 * np, 0.0);
+        tmp.resize(values * np, 0.0);
         let block = RowBlock { r, own: visit.own(r), pairs: &pairs };
         for k in p.rows(r) {
-            let (rz, rm) = stats_row(s, q, block, k, &mut tmp);
+            let (rz, rm, rv) = stats_row(s, q, block, k, &mut tmp);
             let i = k - group.rows.start * B;
             rows[i] = s.hsum(rz);
             rows[nr + i] = s.hsum(rm);
+            if R {
+                rows[2 * nr + i] = s.hsum(rv);
+            }
         }
-        let (tz, tm) = tmp.split_at(np);
-        let (oz, om) = cols.split_at_mut(nt);
         for (e, &(c, pair, off)) in pairs.iter().enumerate() {
             for lane in 0..B {
                 let beta = match pair {
@@ -401,29 +410,56 @@ pub(super) fn stats_group<S: Simd, const D: usize>(s: S, q: &StatsInputs<D>, gro
                     Pair::Apart => 1.0,
                 };
                 let (t, o) = (e * B + lane, off + lane);
-                oz[o] = beta.mul_add(tz[t], oz[o]);
-                om[o] = beta.mul_add(tm[t], om[o]);
+                for v in 0..values {
+                    cols[v * nt + o] = beta.mul_add(tmp[v * np + t], cols[v * nt + o]);
+                }
             }
         }
     }
     Part { rows, cols }
 }
 
-/// Pass 1 for row `k` of `block`: its own block (unless it does not meet itself), then each
-/// of its pairs, whose column sums go to `tmp` (`Z` then `sum K u`, pair by pair, in each
-/// block pair's frame).
+/// `(r_k - r_j)^2` for the eight points at `j` (zero without rewards).
 #[inline(always)]
-fn stats_row<S: Simd, const D: usize>(
+fn reward_cost<S: Simd, const D: usize, const R: bool>(s: S, p: &Padded<D>, rk: S::V, j: usize) -> S::V {
+    if R {
+        let t = s.sub(rk, s.load(at(&p.r, j)));
+        s.mul(t, t)
+    } else {
+        s.splat(0.0)
+    }
+}
+
+/// The pair cost the `z` gradient sees for the eight points at `j`: `u`, plus
+/// `gamma (r_k - r_j)^2` with rewards.
+#[inline(always)]
+fn pair_cost<S: Simd, const D: usize, const R: bool>(
     s: S,
-    q: &StatsInputs<D>,
+    p: &Padded<D>,
+    rk: S::V,
+    gam: S::V,
+    u: S::V,
+    j: usize,
+) -> S::V {
+    if R { s.fma(gam, reward_cost::<S, D, R>(s, p, rk, j), u) } else { u }
+}
+
+/// Pass 1 for row `k` of `block`: its own block (unless it does not meet itself), then each
+/// of its pairs, whose column sums go to `tmp` (`Z`, `sum K u`, and with `R` `sum K v`, pair
+/// by pair, in each block pair's frame).
+#[inline(always)]
+fn stats_row<S: Simd, const D: usize, const R: bool>(
+    s: S,
+    q: &StatsInputs<D, R>,
     block: RowBlock,
     k: usize,
     tmp: &mut [f64],
-) -> (S::V, S::V) {
+) -> (S::V, S::V, S::V) {
     let StatsInputs { p, shift, fac, .. } = *q;
     let RowBlock { r, own, pairs } = block;
     let (zk, wk, shk) = (splat(s, p.zk(k)), splat(s, p.wk(k)), s.splat(shift[k]));
-    let (mut rz, mut rm) = (s.splat(0.0), s.splat(0.0));
+    let rk = s.splat(if R { p.r[k] } else { 0.0 });
+    let (mut rz, mut rm, mut rv) = (s.splat(0.0), s.splat(0.0), s.splat(0.0));
     let own = if own { r * B..(r + 1) * B } else { 0..0 };
     for j in own.step_by(W) {
         let (d2, _) = diffs(s, &zk, &p.z, j);
@@ -431,8 +467,13 @@ fn stats_row<S: Simd, const D: usize>(
         let e = s.exp(s.sub(shk, exclude_self(s, d2, k, j)));
         rz = s.add(rz, e);
         rm = s.fma(e, u, rm);
+        if R {
+            rv = s.fma(e, reward_cost::<S, D, R>(s, p, rk, j), rv);
+        }
     }
-    let (tz, tm) = tmp.split_at_mut(pairs.len() * B);
+    let np = pairs.len() * B;
+    let (tz, rest) = tmp.split_at_mut(np);
+    let (tm, tv) = rest.split_at_mut(np);
     for (e, &(c, pair, _)) in pairs.iter().enumerate() {
         let shared = match pair {
             Pair::Shared { s: sh, fr, .. } => Some((s.splat(sh), s.splat(fac[k] * fr))),
@@ -456,14 +497,24 @@ fn stats_row<S: Simd, const D: usize>(
             let (cz, cm) = (at_mut(tz, e * B + lane), at_mut(tm, e * B + lane));
             s.store(s.add(s.load(cz), ec), cz);
             s.store(s.fma(ec, u, s.load(cm)), cm);
+            if R {
+                let v = reward_cost::<S, D, R>(s, p, rk, j);
+                rv = s.fma(er, v, rv);
+                let cv = at_mut(tv, e * B + lane);
+                s.store(s.fma(ec, v, s.load(cv)), cv);
+            }
         }
     }
-    (rz, rm)
+    (rz, rm, rv)
 }
 
 /// Pass 2 for one group: each row's `gz` and `gw` (halved).
 #[inline(always)]
-pub(super) fn gradient_group<S: Simd, const D: usize>(s: S, q: &GradientInputs<D>, group: &Group) -> Part {
+pub(super) fn gradient_group<S: Simd, const D: usize, const R: bool>(
+    s: S,
+    q: &GradientInputs<D, R>,
+    group: &Group,
+) -> Part {
     let GradientInputs { p, visit, spread, rho, .. } = *q;
     let (nr, nt) = (group.rows.len() * B, group.touched.len() * B);
     let mut rows = vec![0.0; 2 * D * nr];
@@ -504,18 +555,19 @@ fn ab<S: Simd>(s: S, pkl: S::V, plk: S::V, u: S::V, muk: S::V, mul: S::V) -> (S:
 /// columns' `rho` carried to each of its block pairs' shared frames (`rl`, pair by pair); the
 /// column sides go to `cols` (`gz` then `gw`, `D` buffers each).
 #[inline(always)]
-fn gradient_row<S: Simd, const D: usize>(
+fn gradient_row<S: Simd, const D: usize, const R: bool>(
     s: S,
-    q: &GradientInputs<D>,
+    q: &GradientInputs<D, R>,
     block: RowBlock,
     rl: &[f64],
     k: usize,
     cols: &mut [f64],
 ) -> ([S::V; D], [S::V; D]) {
-    let GradientInputs { p, cl, mu, rho, .. } = *q;
+    let GradientInputs { p, cl, mu, rho, gamma, .. } = *q;
     let RowBlock { r, own, pairs } = block;
     let nt = cols.len() / (2 * D);
     let (zk, wk) = (splat(s, p.zk(k)), splat(s, p.wk(k)));
+    let (rk, gam) = (s.splat(if R { p.r[k] } else { 0.0 }), s.splat(gamma));
     let (ck, muk) = (s.splat(cl[k]), s.splat(mu[k]));
     let mut gz = [s.splat(0.0); D];
     let mut gw = [s.splat(0.0); D];
@@ -526,7 +578,7 @@ fn gradient_row<S: Simd, const D: usize>(
         let d2 = exclude_self(s, d2, k, j);
         let pkl = s.exp(s.sub(ck, d2));
         let plk = s.exp(s.sub(s.load(at(cl, j)), d2));
-        let (a, b) = ab(s, pkl, plk, u, muk, s.load(at(mu, j)));
+        let (a, b) = ab(s, pkl, plk, pair_cost::<S, D, R>(s, p, rk, gam, u, j), muk, s.load(at(mu, j)));
         for c in 0..D {
             gz[c] = s.fma(a, tz[c], gz[c]);
             gw[c] = s.fma(b, tw[c], gw[c]);
@@ -548,7 +600,7 @@ fn gradient_row<S: Simd, const D: usize>(
                 }
                 None => (s.exp(s.sub(ck, d2)), s.exp(s.sub(s.load(at(cl, j)), d2))),
             };
-            let (a, b) = ab(s, pkl, plk, u, muk, s.load(at(mu, j)));
+            let (a, b) = ab(s, pkl, plk, pair_cost::<S, D, R>(s, p, rk, gam, u, j), muk, s.load(at(mu, j)));
             let o = off + lane;
             for c in 0..D {
                 gz[c] = s.fma(a, tz[c], gz[c]);
@@ -650,25 +702,23 @@ pub(super) fn run_with<const D: usize, E: Extra>(
     let plan = plan(visit, nb);
 
     let fac = spread.factors(&shift, n, len);
-    let inputs = StatsInputs { p: &pad, visit, spread: &spread, shift: &shift, fac: &fac };
-    let parts: Vec<Part> = plan.par_iter().map(|g| isa::stats_group(isa, &inputs, g)).collect();
-    let mut stats = merge(&parts, &plan, len, 2);
-    let (zs, ms) = stats.split_at_mut(len);
-    if let Some(e) = extra.as_mut() {
-        e.stats(zs, ms);
-    }
-    // Padding gets c = -inf (weight 0 from its side), mu = 0 and rho = 0.
-    let mut c = vec![f64::NEG_INFINITY; len];
-    let mut mu = vec![0.0; len];
-    for i in 0..n {
-        c[i] = shift[i] - zs[i].ln();
-        mu[i] = ms[i] / zs[i];
-    }
-    let u = mu[..n].iter().sum();
+    let (c, mu, u, v) = match &p.reward {
+        None => stats_pass::<D, false, E>(&pad, visit, &spread, &plan, &shift, &fac, &mut extra, 0.0, isa),
+        Some(rw) => {
+            assert!(extra.is_none(), "the extra sums carry no reward channel");
+            stats_pass::<D, true, E>(&pad, visit, &spread, &plan, &shift, &fac, &mut extra, rw.gamma, isa)
+        }
+    };
     let rho = spread.factors(&c, n, len);
 
-    let inputs = GradientInputs { p: &pad, visit, spread: &spread, cl: &c, mu: &mu, rho: &rho };
-    let parts: Vec<Part> = plan.par_iter().map(|g| isa::gradient_group(isa, &inputs, g)).collect();
+    let gamma = p.reward.as_ref().map_or(0.0, |rw| rw.gamma);
+    let parts: Vec<Part> = if p.reward.is_some() {
+        let inputs = GradientInputs::<D, true> { p: &pad, visit, spread: &spread, cl: &c, mu: &mu, rho: &rho, gamma };
+        plan.par_iter().map(|g| isa::gradient_group(isa, &inputs, g)).collect()
+    } else {
+        let inputs = GradientInputs::<D, false> { p: &pad, visit, spread: &spread, cl: &c, mu: &mu, rho: &rho, gamma };
+        plan.par_iter().map(|g| isa::gradient_group(isa, &inputs, g)).collect()
+    };
     let mut g = merge(&parts, &plan, len, 2 * D);
     if let Some(e) = extra.as_mut() {
         e.gradient(&c, &mu, &mut g, len);
@@ -695,7 +745,51 @@ pub(super) fn run_with<const D: usize, E: Extra>(
             }
         };
     let grid_points = extra.as_ref().map_or(0, |e| e.points());
-    Sums { u, gz, gw, pairs, grid_points }
+    Sums { u, v, gz, gw, pairs, grid_points }
+}
+
+/// Pass 1 and what follows from it: each padded row's `c_i = shift_i - ln Z_i`
+/// and the `mu_i` pass 2 uses (`mu_i + gamma nu_i` with rewards), `U = sum_i mu_i` and
+/// `V = sum_i nu_i` (0 without rewards).
+#[allow(clippy::too_many_arguments)]
+fn stats_pass<const D: usize, const R: bool, E: Extra>(
+    pad: &Padded<D>,
+    visit: &Visit,
+    spread: &Spread,
+    plan: &[Group],
+    shift: &[f64],
+    fac: &[f64],
+    extra: &mut Option<E>,
+    gamma: f64,
+    isa: Isa,
+) -> (Vec<f64>, Vec<f64>, f64, f64) {
+    let (n, len) = (pad.n, pad.len);
+    let inputs = StatsInputs::<D, R> { p: pad, visit, spread, shift, fac };
+    let parts: Vec<Part> = plan.par_iter().map(|g| isa::stats_group(isa, &inputs, g)).collect();
+    let mut stats = merge(&parts, plan, len, 2 + usize::from(R));
+    let (zs, rest) = stats.split_at_mut(len);
+    let (ms, vs) = rest.split_at_mut(len);
+    if let Some(e) = extra.as_mut() {
+        e.stats(zs, ms);
+    }
+    // Padding gets c = -inf (weight 0 from its side), mu = 0 and rho = 0.
+    let mut c = vec![f64::NEG_INFINITY; len];
+    let mut mu = vec![0.0; len];
+    for i in 0..n {
+        c[i] = shift[i] - zs[i].ln();
+        mu[i] = ms[i] / zs[i];
+    }
+    let u = mu[..n].iter().sum();
+    let mut v = 0.0;
+    if R {
+        // nu_i = sum_j p_ij (r_i - r_j)^2; pass 2 sees the combined expectation.
+        for i in 0..n {
+            let nu = vs[i] / zs[i];
+            v += nu;
+            mu[i] = gamma.mul_add(nu, mu[i]);
+        }
+    }
+    (c, mu, u, v)
 }
 
 #[cfg(test)]
@@ -706,6 +800,19 @@ mod tests {
     #[test]
     fn every_instruction_set_gives_the_same_bits() {
         let p = clustered(157, 2);
+        let generic = run_with::<2, NoExtra>(&p, |_| (Visit::All, None), Isa::Generic);
+        assert_eq!(run_with::<2, NoExtra>(&p, |_| (Visit::All, None), isa::detect()), generic);
+        #[cfg(target_arch = "x86_64")]
+        {
+            if let Some(t) = crate::kernel::simd::Avx512::detect() {
+                assert_eq!(run_with::<2, NoExtra>(&p, |_| (Visit::All, None), Isa::Avx512(t)), generic);
+            }
+            if let Some(t) = crate::kernel::simd::Avx2::detect() {
+                assert_eq!(run_with::<2, NoExtra>(&p, |_| (Visit::All, None), Isa::Avx2(t)), generic);
+            }
+        }
+        // The reward path too.
+        let p = crate::kernel::tests::rewarded(p, 3.0);
         let generic = run_with::<2, NoExtra>(&p, |_| (Visit::All, None), Isa::Generic);
         assert_eq!(run_with::<2, NoExtra>(&p, |_| (Visit::All, None), isa::detect()), generic);
         #[cfg(target_arch = "x86_64")]
@@ -741,6 +848,13 @@ mod tests {
             assert!(n > B);
             let (a, b) = (crate::kernel::exact(&p), crate::kernel::reference(&p));
             assert!((a.u - b.u).abs() <= 1e-12 * b.u.abs(), "n={n} d={d}: {} vs {}", a.u, b.u);
+            let pr = crate::kernel::tests::rewarded(p.clone(), 5.0);
+            let (ar, br) = (crate::kernel::exact(&pr), crate::kernel::reference(&pr));
+            assert!((ar.v - br.v).abs() <= 1e-12 * br.v.abs(), "n={n} d={d}: {} vs {}", ar.v, br.v);
+            let gmax = br.gz.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            for (x, y) in ar.gz.iter().zip(&br.gz) {
+                assert!((x - y).abs() <= 1e-11 * gmax, "rewards, n={n} d={d}: {x} vs {y}");
+            }
             let gmax = b.gz.iter().chain(&b.gw).fold(0.0f64, |m, v| m.max(v.abs()));
             for (x, y) in a.gz.iter().zip(&b.gz).chain(a.gw.iter().zip(&b.gw)) {
                 assert!((x - y).abs() <= 1e-11 * gmax, "n={n} d={d}: {x} vs {y}");

@@ -115,7 +115,8 @@ pub fn fast(p: &Projected, mass: f64, tol: f64) -> Option<Sums> {
 
 /// [`fast`] with clusters of at least `min_cluster` points.
 pub(super) fn fast_with(p: &Projected, mass: f64, tol: f64, min_cluster: usize) -> Option<Sums> {
-    if p.d > 3 || p.n < 2 || tol.is_nan() || tol <= 0.0 {
+    // The grid has no reward channel: with a reward term the caller sums the pairs exactly.
+    if p.d > 3 || p.n < 2 || tol.is_nan() || tol <= 0.0 || p.reward.is_some() {
         return None;
     }
     // The dense points first, in their own k-d order, so that blocks are dense or not as a

@@ -64,12 +64,20 @@ macro_rules! compiled_for {
             }
 
             #[target_feature(enable = $features)]
-            pub(super) fn stats_group<const D: usize>(s: $token, q: &StatsInputs<D>, group: &Group) -> Part {
+            pub(super) fn stats_group<const D: usize, const R: bool>(
+                s: $token,
+                q: &StatsInputs<D, R>,
+                group: &Group,
+            ) -> Part {
                 engine::stats_group(s, q, group)
             }
 
             #[target_feature(enable = $features)]
-            pub(super) fn gradient_group<const D: usize>(s: $token, q: &GradientInputs<D>, group: &Group) -> Part {
+            pub(super) fn gradient_group<const D: usize, const R: bool>(
+                s: $token,
+                q: &GradientInputs<D, R>,
+                group: &Group,
+            ) -> Part {
                 engine::gradient_group(s, q, group)
             }
         }
@@ -107,11 +115,11 @@ pub(super) fn shift_rows<const D: usize>(isa: Isa, p: &Padded<D>, visit: &Visit,
 }
 
 /// [`engine::stats_group`] on `isa`.
-pub(super) fn stats_group<const D: usize>(isa: Isa, q: &StatsInputs<D>, group: &Group) -> Part {
+pub(super) fn stats_group<const D: usize, const R: bool>(isa: Isa, q: &StatsInputs<D, R>, group: &Group) -> Part {
     dispatch!(isa, stats_group, (q, group))
 }
 
 /// [`engine::gradient_group`] on `isa`.
-pub(super) fn gradient_group<const D: usize>(isa: Isa, q: &GradientInputs<D>, group: &Group) -> Part {
+pub(super) fn gradient_group<const D: usize, const R: bool>(isa: Isa, q: &GradientInputs<D, R>, group: &Group) -> Part {
     dispatch!(isa, gradient_group, (q, group))
 }

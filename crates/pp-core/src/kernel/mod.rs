@@ -42,13 +42,22 @@ pub(crate) use truncated::truncated;
 pub(crate) const BLOCK: usize = engine::B;
 
 /// The projected points of one partition, coordinate-major (`z[c * n + i]` is coordinate `c`
-/// of point `i`).
+/// of point `i`), and optionally their rewards.
 #[derive(Debug, Clone)]
 pub(crate) struct Projected {
     n: usize,
     d: usize,
     z: Vec<f64>,
     w: Vec<f64>,
+    reward: Option<Rewards>,
+}
+
+/// Each point's reward `r_i` and the weight `gamma` of the reward's pair cost
+/// `v_ij = (r_i - r_j)^2` in the `z` gradient (docs/extensions.md).
+#[derive(Debug, Clone)]
+pub(crate) struct Rewards {
+    r: Vec<f64>,
+    gamma: f64,
 }
 
 impl Projected {
@@ -58,7 +67,18 @@ impl Projected {
     /// If the lengths are not `d * n` (a programming error inside the crate).
     pub(crate) fn new(n: usize, d: usize, z: Vec<f64>, w: Vec<f64>) -> Self {
         assert!(z.len() == n * d && w.len() == n * d, "projected buffers must hold d * n values");
-        Self { n, d, z, w }
+        Self { n, d, z, w, reward: None }
+    }
+    /// The same points with rewards `r` (`n` values): the kernels also return
+    /// `V = sum_i nu_i`, `nu_i = sum_j p_ij (r_i - r_j)^2`, and their `gz` is the gradient of
+    /// `U + gamma V` (`gw` stays that of `U`, which alone depends on the next states).
+    ///
+    /// # Panics
+    /// If `r` does not hold `n` values (a programming error inside the crate).
+    pub(crate) fn with_rewards(mut self, r: Vec<f64>, gamma: f64) -> Self {
+        assert_eq!(r.len(), self.n, "one reward per point");
+        self.reward = Some(Rewards { r, gamma });
+        self
     }
     /// Number of points.
     pub(crate) fn len(&self) -> usize {
@@ -78,6 +98,15 @@ impl Projected {
     fn w_dist(&self, i: usize, j: usize) -> f64 {
         (0..self.d).map(|c| self.wc(c)[i] - self.wc(c)[j]).map(|t| t * t).sum()
     }
+    /// `(r_i - r_j)^2` (0 without rewards).
+    #[inline]
+    fn r_dist(&self, i: usize, j: usize) -> f64 {
+        self.reward.as_ref().map_or(0.0, |rw| (rw.r[i] - rw.r[j]) * (rw.r[i] - rw.r[j]))
+    }
+    /// The reward weight `gamma` (0 without rewards).
+    fn gamma(&self) -> f64 {
+        self.reward.as_ref().map_or(0.0, |rw| rw.gamma)
+    }
 }
 
 /// The kernel's output for one partition.
@@ -85,6 +114,8 @@ impl Projected {
 pub(crate) struct Sums {
     /// `U = sum_i mu_i`.
     pub u: f64,
+    /// `V = sum_i nu_i`, `nu_i = sum_j p_ij (r_i - r_j)^2` (0 without rewards).
+    pub v: f64,
     /// `dU/dz_i`, row-major `n x d`.
     pub gz: Vec<f64>,
     /// `dU/dw_i`, row-major `n x d`.
@@ -101,33 +132,40 @@ pub(crate) fn reference(p: &Projected) -> Sums {
     let mut shift = vec![0.0; n];
     let mut log_z = vec![0.0; n];
     let mut mu = vec![0.0; n];
+    let mut nu = vec![0.0; n];
+    let gamma = p.gamma();
     for i in 0..n {
         let s = (0..n).filter(|&j| j != i).map(|j| p.z_dist(i, j)).fold(f64::INFINITY, f64::min);
-        let (mut z, mut m) = (0.0, 0.0);
+        let (mut z, mut m, mut v) = (0.0, 0.0, 0.0);
         for j in (0..n).filter(|&j| j != i) {
             let k = (s - p.z_dist(i, j)).exp();
             z += k;
             m += k * p.w_dist(i, j);
+            v += k * p.r_dist(i, j);
         }
         shift[i] = s;
         log_z[i] = z.ln();
         mu[i] = m / z;
+        nu[i] = v / z;
     }
+    // The z gradient's pair cost and its expectation.
+    let cost = |k: usize, l: usize| p.w_dist(k, l) + gamma * p.r_dist(k, l);
+    let expected: Vec<f64> = (0..n).map(|i| mu[i] + gamma * nu[i]).collect();
     let mut gz = vec![0.0; n * d];
     let mut gw = vec![0.0; n * d];
     for k in 0..n {
         for l in (0..n).filter(|&l| l != k) {
-            let (dz, u) = (p.z_dist(k, l), p.w_dist(k, l));
+            let (dz, u) = (p.z_dist(k, l), cost(k, l));
             let pkl = (shift[k] - dz - log_z[k]).exp();
             let plk = (shift[l] - dz - log_z[l]).exp();
-            let a = pkl * (mu[k] - u) + plk * (mu[l] - u);
+            let a = pkl * (expected[k] - u) + plk * (expected[l] - u);
             for c in 0..d {
                 gz[k * d + c] += 2.0 * a * (p.zc(c)[k] - p.zc(c)[l]);
                 gw[k * d + c] += 2.0 * (pkl + plk) * (p.wc(c)[k] - p.wc(c)[l]);
             }
         }
     }
-    Sums { u: mu.iter().sum(), gz, gw, pairs: n * n.saturating_sub(1), grid_points: 0 }
+    Sums { u: mu.iter().sum(), v: nu.iter().sum(), gz, gw, pairs: n * n.saturating_sub(1), grid_points: 0 }
 }
 
 #[cfg(test)]
@@ -173,6 +211,61 @@ mod tests {
             }
             assert_eq!(a.pairs, n * (n - 1));
         }
+    }
+
+    /// `p` with rewards: a step in the first coordinate plus a smooth part.
+    pub(crate) fn rewarded(p: Projected, gamma: f64) -> Projected {
+        let r = (0..p.n).map(|i| if p.zc(0)[i] > 0.0 { -1.0 } else { 0.0 } + 0.3 * (p.wc(0)[i]).sin()).collect();
+        p.with_rewards(r, gamma)
+    }
+
+    #[test]
+    fn exact_with_rewards_matches_reference() {
+        for (n, d, scale, gamma) in
+            [(9, 2, 1.5, 2.0), (37, 3, 0.7, 50.0), (65, 2, 1.0, 0.5), (250, 2, 3.0, 10.0), (130, 4, 2.0, 1.0)]
+        {
+            let p = rewarded(random_projected(n, d, scale, n as u64), gamma);
+            let (a, b) = (exact(&p), reference(&p));
+            assert!(rel(a.u, b.u) < 1e-12 && rel(a.v, b.v) < 1e-12, "n={n} d={d}: {} vs {}", a.v, b.v);
+            let gmax = b.gz.iter().chain(&b.gw).fold(0.0f64, |m, v| m.max(v.abs()));
+            for (x, y) in a.gz.iter().zip(&b.gz).chain(a.gw.iter().zip(&b.gw)) {
+                assert!((x - y).abs() <= 1e-11 * gmax, "n={n} d={d}: {x} vs {y}");
+            }
+            // The truncated kernel with every pair is the exact one.
+            let t = truncated(&p, 1.0);
+            assert!(rel(t.v, b.v) < 1e-12);
+        }
+    }
+
+    #[test]
+    fn truncated_reward_gradient_matches_its_finite_differences() {
+        // As for the state term: with the neighbour sets held fixed the truncated value of
+        // U + gamma V is smooth in z, and gz is its gradient.
+        let mut p = random_projected(1000, 2, 100.0, 9);
+        p.w.iter_mut().for_each(|v| *v *= 0.01);
+        let gamma = 3.0;
+        let p = rewarded(p, gamma);
+        let t = truncated(&p, 0.99);
+        assert!(t.pairs < exact(&p).pairs / 2 && t.v > 0.0);
+        let h = 1e-6;
+        let value = |z: Vec<f64>| {
+            let q = Projected::new(p.n, 2, z, p.w.clone()).with_rewards(p.reward.as_ref().unwrap().r.clone(), gamma);
+            let s = truncated(&q, 0.99);
+            s.u + gamma * s.v
+        };
+        for idx in [0, 17, 999] {
+            for c in 0..2 {
+                let mut zp = p.z.clone();
+                let mut zm = p.z.clone();
+                zp[c * p.n + idx] += h;
+                zm[c * p.n + idx] -= h;
+                let fd = (value(zp) - value(zm)) / (2.0 * h);
+                let g = t.gz[idx * 2 + c];
+                assert!((fd - g).abs() <= 1e-5 * g.abs().max(1.0), "z[{idx}][{c}]: fd {fd} vs {g}");
+            }
+        }
+        // The grid declines points with rewards (the caller sums them exactly).
+        assert!(fast(&rewarded(random_projected(5000, 2, 1.0, 2), 1.0), 0.999, 1e-4).is_none());
     }
 
     #[test]
@@ -322,6 +415,18 @@ mod tests {
         // k-d order and the schedule have many blocks.
         for (n, scale) in [(333, 4.0), (3000, 60.0)] {
             let p = random_projected(n, 2, scale, 11);
+            let run = |threads| {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap()
+                    .install(|| (exact(&p), truncated(&p, 0.999)))
+            };
+            let one = run(1);
+            assert_eq!(one, run(2), "n={n}");
+            assert_eq!(one, run(3), "n={n}");
+            // With rewards too.
+            let p = rewarded(p.clone(), 4.0);
             let run = |threads| {
                 rayon::ThreadPoolBuilder::new()
                     .num_threads(threads)

@@ -109,7 +109,11 @@ fn bounds(p: &Projected, idx: &[u32]) -> ([f64; 4], [f64; 4]) {
 fn permuted(p: &Projected, perm: &[u32]) -> Projected {
     let gather =
         |v: &[f64]| -> Vec<f64> { (0..p.d).flat_map(|c| perm.iter().map(move |&i| v[c * p.n + i as usize])).collect() };
-    Projected::new(p.n, p.d, gather(&p.z), gather(&p.w))
+    let q = Projected::new(p.n, p.d, gather(&p.z), gather(&p.w));
+    match &p.reward {
+        Some(rw) => q.with_rewards(perm.iter().map(|&i| rw.r[i as usize]).collect(), rw.gamma),
+        None => q,
+    }
 }
 
 /// The k-d tree over the blocks of points in [`order`]'s order: node `v` covers the blocks
