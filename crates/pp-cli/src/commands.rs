@@ -88,6 +88,15 @@ pub struct FitArgs {
     #[arg(long, value_name = "BOOL", num_args = 0..=1, default_missing_value = "true",
           default_value_t = pp_core::DEFAULT_ORTHONORMAL)]
     pub orthonormal: bool,
+    /// Reward of each sample (n values: a 1-D array or one column). Given, the fit adds the
+    /// reward term (the soft-neighbour reward prediction error, docs/extensions.md) at
+    /// --reward-weight.
+    #[arg(long, value_name = "FILE")]
+    pub rewards: Option<PathBuf>,
+    /// Weight of the reward term (needs --rewards; 0 turns it off) [default:
+    /// pp_core::DEFAULT_REWARD_WEIGHT, 100].
+    #[arg(long, value_name = "W", requires = "rewards")]
+    pub reward_weight: Option<f64>,
     /// Where to write the fitted state map (JSON).
     #[arg(long, value_name = "MAP.json")]
     pub out: PathBuf,
@@ -170,6 +179,9 @@ fn core_error(e: CoreError, data: &DataArgs, matrix: Option<&Path>) -> CliError 
         CoreError::InvalidMass(_) => "--mass".to_string(),
         CoreError::InvalidTolerance(_) => "--tolerance".to_string(),
         CoreError::InvalidBudget(_) => "--max-evals".to_string(),
+        CoreError::ConstantRewards { .. } => "--rewards".to_string(),
+        CoreError::InvalidParameter { name: "reward_weight", .. } => "--reward-weight".to_string(),
+        CoreError::InvalidParameter { name: "method", .. } => "--method".to_string(),
         CoreError::InvalidComponents { .. } => "--dim".to_string(),
         CoreError::MatrixShape { .. } | CoreError::DegenerateMatrix { .. } => {
             matrix.map_or_else(|| "--init".to_string(), shown)
@@ -226,6 +238,34 @@ fn read_files(data: &DataFiles<'_>) -> Result<Transitions> {
             source,
         }
     })
+}
+
+/// `data` with the rewards read from `path` (one per sample).
+fn with_rewards(data: Transitions, path: &Path) -> Result<Transitions> {
+    let r = io::read_matrix(path)?;
+    if r.ncols() != 1 {
+        return Err(CliError::Shape {
+            path: shown(path),
+            message: format!("has {} columns; give one reward per sample (a 1-D array or a single column)", r.ncols()),
+        });
+    }
+    if r.nrows() != data.len() {
+        return Err(CliError::Shape {
+            path: shown(path),
+            message: format!("has {} rows but the states have {}; every sample needs a reward", r.nrows(), data.len()),
+        });
+    }
+    let rewards = (0..r.nrows()).map(|i| r[(i, 0)]).collect();
+    let context = |source| CliError::Linalg { context: shown(path), source };
+    Transitions::new(
+        data.states().to_owned(),
+        data.actions().to_vec(),
+        rewards,
+        data.next_states().to_owned(),
+        data.terminal().to_vec(),
+        data.n_actions(),
+    )
+    .map_err(context)
 }
 
 /// A note for shape errors when whitening kept only `k` of the `dim` state directions.
@@ -332,10 +372,16 @@ pub fn fit(args: &FitArgs) -> Result<()> {
         Init::Given(_) => Some(Path::new(&args.init)),
         _ => None,
     };
-    let transitions = read_transitions(data)?;
+    let mut transitions = read_transitions(data)?;
     let dim = transitions.n_features();
+    let mut reward_weight = 0.0;
+    if let Some(path) = &args.rewards {
+        transitions = with_rewards(transitions, path)?;
+        reward_weight = args.reward_weight.unwrap_or(pp_core::DEFAULT_REWARD_WEIGHT);
+    }
     let params = FitParams::new(args.dim)
         .objective(data.objective())
+        .reward_weight(reward_weight)
         .max_evals(args.max_evals)
         .restarts(args.restarts)
         .seed(args.seed.unwrap_or(0))

@@ -41,6 +41,11 @@ pub const DEFAULT_MAX_EVALS: usize = 150;
 /// Default number of random restarts after the first start ([`FitParams::restarts`]).
 pub const DEFAULT_RESTARTS: usize = 0;
 
+/// Whether a fit with the reward term on also starts from the reward-screened directions
+/// ([`FitParams::reward_start`]): `true`. From `[I 0]` alone a fit can stay at a predictable
+/// but reward-irrelevant part of the observation (docs/extensions.md measures it).
+pub const DEFAULT_REWARD_START: bool = true;
+
 /// The initial projection.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub enum Init {
@@ -75,6 +80,7 @@ pub struct FitParams {
     whitening: KeepComponents,
     warm_start: Option<WarmStart>,
     restarts: usize,
+    reward_start: bool,
     seed: u64,
 }
 
@@ -145,6 +151,7 @@ impl FitParams {
             whitening: KeepComponents::All,
             warm_start: Some(WarmStart::default()),
             restarts: DEFAULT_RESTARTS,
+            reward_start: DEFAULT_REWARD_START,
             seed: 0,
         }
     }
@@ -175,6 +182,18 @@ impl FitParams {
     #[must_use]
     pub fn objective(mut self, objective: ObjectiveParams) -> Self {
         self.objective = objective;
+        self
+    }
+    /// The weight of the reward term (default 0, off: the paper's objective): the fit
+    /// minimises `U / ||A||_F^2 + reward_weight * sum_i nu_i / (2 n var(r))` with the rewards of
+    /// the data ([`Transitions::rewards`]), `nu_i` the expected squared error of predicting
+    /// sample `i`'s reward from its soft neighbours (docs/extensions.md). Turn it on with
+    /// [`DEFAULT_REWARD_WEIGHT`](crate::DEFAULT_REWARD_WEIGHT). This sets the objective's
+    /// [`ObjectiveParams::reward_weight`] (a later [`objective`](Self::objective) call
+    /// replaces it).
+    #[must_use]
+    pub fn reward_weight(mut self, reward_weight: f64) -> Self {
+        self.objective = self.objective.reward_weight(reward_weight);
         self
     }
     /// The budget of objective evaluations of each start, at least 1 (default
@@ -236,6 +255,20 @@ impl FitParams {
     #[must_use]
     pub fn restarts(mut self, restarts: usize) -> Self {
         self.restarts = restarts;
+        self
+    }
+    /// With the reward term on ([`reward_weight`](Self::reward_weight) > 0), fit a second time
+    /// from the reward-screened start and keep the lower (reward-aware) objective (default
+    /// [`DEFAULT_REWARD_START`], `true`; ignored with the term off). The screened start is
+    /// `d` whitened principal directions chosen greedily: first the one whose 1-D projection
+    /// predicts the reward best (lowest normalised reward error at unit scale), then the one
+    /// that predicts it best together with those already chosen, and so on (about `k d`
+    /// evaluations, on the warm start's subsample when there is one). It runs after the
+    /// first start and before any random restart ([`FitStart::RewardScreened`] in the
+    /// trace).
+    #[must_use]
+    pub fn reward_start(mut self, reward_start: bool) -> Self {
+        self.reward_start = reward_start;
         self
     }
     /// Seed of the random restarts (default 0).
@@ -327,7 +360,7 @@ impl fmt::Display for FitStop {
 }
 
 /// Where one start of a fit began ([`FitStartSummary::init`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 #[non_exhaustive]
 pub enum FitStart {
@@ -346,6 +379,12 @@ pub enum FitStart {
     Orthonormal {
         /// Which restart.
         restart: usize,
+    },
+    /// The whitened principal directions that predict the reward best, chosen greedily
+    /// ([`FitParams::reward_start`]), in the order chosen.
+    RewardScreened {
+        /// The directions (indices of whitened principal components, 0 = largest variance).
+        directions: Vec<usize>,
     },
 }
 
@@ -783,6 +822,28 @@ fn orthonormal_matrix(rng: &mut Xoshiro256PlusPlus, d: usize, k: usize) -> Mat<f
     }
 }
 
+/// The reward-screened start ([`FitParams::reward_start`]): `d` whitened principal
+/// directions chosen one at a time, each the one that, added to those already chosen, gives
+/// the lowest normalised reward error at unit scale (ties to the lower index).
+fn reward_directions(white: &Transitions, params: &FitParams) -> Result<Vec<usize>> {
+    let objective = PpObjective::new(white, &params.objective)?;
+    let k = white.n_features();
+    let mut chosen: Vec<usize> = Vec::with_capacity(params.n_components);
+    for _ in 0..params.n_components {
+        let mut best: Option<(f64, usize)> = None;
+        for c in (0..k).filter(|c| !chosen.contains(c)) {
+            let rows: Vec<usize> = chosen.iter().copied().chain(std::iter::once(c)).collect();
+            let a = Mat::from_fn(rows.len(), k, |i, j| if j == rows[i] { 1.0 } else { 0.0 });
+            let error = objective.evaluate(a.as_ref())?.reward_error;
+            if best.is_none_or(|(e, _)| error < e) {
+                best = Some((error, c));
+            }
+        }
+        chosen.push(best.expect("d <= k leaves a direction to choose").1);
+    }
+    Ok(chosen)
+}
+
 /// One minimisation on one batch.
 struct Stage {
     x: Vec<f64>,
@@ -1042,11 +1103,13 @@ pub fn fit_with_progress(
     params.check_width(k)?;
     let a0 = initial(params, &white)?;
     let sub = params.warm_start.and_then(|w| warm_start_sample(&white, w));
-    let total = params.start_budget() * (1 + params.restarts);
+    let screened = params.reward_start && params.objective.rewards_on();
+    let extra = usize::from(screened);
+    let total = params.start_budget() * (1 + extra + params.restarts);
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(params.seed);
-    let mut runs: Vec<(FitStart, StartRun)> = Vec::with_capacity(1 + params.restarts);
+    let mut runs: Vec<(FitStart, StartRun)> = Vec::with_capacity(1 + extra + params.restarts);
     let mut used = 0;
-    for start in 0..=params.restarts {
+    for start in 0..=params.restarts + extra {
         let (kind, a) = if start == 0 {
             let kind = match &params.init {
                 Init::Identity => FitStart::Identity,
@@ -1055,8 +1118,12 @@ pub fn fit_with_progress(
                 Init::Linear => FitStart::Linear,
             };
             (kind, a0.clone())
+        } else if start == 1 && screened {
+            let directions = reward_directions(sub.as_ref().unwrap_or(&white), params)?;
+            let a = Mat::from_fn(params.n_components, k, |i, j| if j == directions[i] { 1.0 } else { 0.0 });
+            (FitStart::RewardScreened { directions }, a)
         } else {
-            (FitStart::Orthonormal { restart: start }, orthonormal_matrix(&mut rng, params.n_components, k))
+            (FitStart::Orthonormal { restart: start - extra }, orthonormal_matrix(&mut rng, params.n_components, k))
         };
         let x0 = pp_linalg::to_row_major(a.as_ref());
         let run = run_start(&white, sub.as_ref(), params, x0, (used, total), progress)?;
@@ -1069,7 +1136,7 @@ pub fn fit_with_progress(
     let starts: Vec<FitStartSummary> = runs
         .iter()
         .map(|(kind, run)| FitStartSummary {
-            init: *kind,
+            init: kind.clone(),
             evaluations: run.evaluations(),
             final_value: run.last().value,
             stop: run.last().stop,

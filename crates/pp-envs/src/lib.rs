@@ -8,6 +8,8 @@
 //! * [`pendulum`]: the inverted pendulum of Lagoudakis and Parr (2003);
 //! * [`noisy`]: [`NoisyMixed`], which hides any environment's observation among Gaussian noise
 //!   dimensions behind a random linear mixing (the paper's noisy-mixed pendulum);
+//! * [`distractor`]: [`Distractor`], which appends a predictable, uncontrolled oscillator that
+//!   has nothing to do with the reward (the task of docs/extensions.md);
 //! * [`tasks`]: CartPole-v1, the velocity-set-by-action cart and a chaotic map beside a
 //!   controlled coordinate, for comparing predictive projections with linear methods;
 //! * [`create`]: the paper's robot with a camera: the simulated [`SimCreate`], the image
@@ -39,6 +41,7 @@
 
 pub mod collect;
 pub mod create;
+pub mod distractor;
 pub mod env;
 pub mod error;
 pub mod noisy;
@@ -47,6 +50,7 @@ pub mod tasks;
 
 pub use collect::{Episode, EpisodeStats, PolicyRng, collect_episodes, collect_steps, evaluate_policy, uniform_random};
 pub use create::SimCreate;
+pub use distractor::{DEFAULT_DISTRACTOR_AMPLITUDE, DEFAULT_DISTRACTOR_RATE, Distractor};
 pub use env::{CheckError, Env, Step, check_env};
 pub use error::{EnvError, Result};
 pub use noisy::NoisyMixed;
