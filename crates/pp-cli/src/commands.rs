@@ -438,6 +438,11 @@ pub fn fit(args: &FitArgs) -> Result<()> {
         if let Some(w) = t.width {
             eprintln!("orthonormal fit: A = w Q with width w = {w:.6}");
         }
+        if let Some(e) = t.reward_error {
+            eprintln!(
+                "reward term: weight {reward_weight}, normalised reward error {e:.6} (1: the neighbours say nothing about the reward, 0: they predict it)"
+            );
+        }
         if t.whitening_dropped > 0 {
             eprintln!("note: whitening dropped {} state direction(s) with no variance", t.whitening_dropped);
         }

@@ -468,3 +468,39 @@ fn baselines_then_transform() {
     ]);
     assert_eq!(out.code, Some(2));
 }
+
+#[test]
+fn rewards_turn_the_reward_term_on() {
+    let (dir, d) = setup("rewards");
+    let (s, s2, a, map) = (dir.arg("s.csv"), dir.arg("s2.csv"), dir.arg("a.npy"), dir.arg("map.json"));
+    // A reward that depends on the first state coordinate.
+    let r: Vec<f64> = d.states.iter().map(|row| if row[0] > 0.0 { -1.0 } else { 0.0 }).collect();
+    write_npy(&dir.path("r.npy"), &[N as u64], &r);
+    write_csv(&dir.path("r2.csv"), &r.iter().map(|&v| vec![v, v]).collect::<Vec<_>>());
+    write_npy(&dir.path("flat.npy"), &[N as u64], &vec![0.5; N]);
+    write_npy(&dir.path("short.npy"), &[3], &[0.0, 1.0, 0.0]);
+    let rewards = dir.arg("r.npy");
+    let args = ["fit", "--states", &s, "--next-states", &s2, "--actions", &a, "--dim", "2", "--max-evals", "10"];
+    let out = pp(&[&args[..], &["--rewards", &rewards, "--out", &map]].concat());
+    assert_eq!(out.code, Some(0), "{}", out.stderr);
+    assert!(out.stderr.contains("reward term: weight 100,"), "{}", out.stderr);
+    // The screened start runs after [I 0]: two starts.
+    let json: serde_json::Value = serde_json::from_str(&fs::read_to_string(&map).unwrap()).unwrap();
+    let starts = json["trace"]["starts"].as_array().unwrap();
+    assert_eq!(starts.len(), 2);
+    assert!(starts[1]["init"]["reward_screened"]["directions"].is_array(), "{}", starts[1]);
+    let out = pp(&[&args[..], &["--rewards", &rewards, "--reward-weight", "3.5", "--out", &map]].concat());
+    assert!(out.code == Some(0) && out.stderr.contains("reward term: weight 3.5,"), "{}", out.stderr);
+    // Weight 0: the plain fit.
+    let out = pp(&[&args[..], &["--rewards", &rewards, "--reward-weight", "0", "--out", &map]].concat());
+    assert!(out.code == Some(0) && !out.stderr.contains("reward term"), "{}", out.stderr);
+    // Bad inputs: one line naming the problem.
+    let bad = |extra: &[&str], needle: &str| expect_error(&[&args[..], extra, &["--out", &map]].concat(), needle);
+    bad(&["--rewards", &dir.arg("r2.csv")], "one reward per sample");
+    bad(&["--rewards", &dir.arg("short.npy")], "every sample needs a reward");
+    bad(&["--rewards", &dir.arg("flat.npy")], "nothing to predict");
+    bad(&["--rewards", &rewards, "--reward-weight", "-1"], "--reward-weight");
+    bad(&["--rewards", &rewards, "--method", "fast"], "no reward channel");
+    let out = pp(&[&args[..], &["--reward-weight", "2", "--out", &map]].concat());
+    assert_eq!(out.code, Some(2), "--reward-weight needs --rewards: {}", out.stderr);
+}

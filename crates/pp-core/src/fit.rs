@@ -438,13 +438,19 @@ pub struct FitTrace {
     /// returned `A` is `w Q`; `None` for the plain fit.
     #[serde(default)]
     pub width: Option<f64>,
-    /// Every start in order: the first from [`FitParams::init`], then the restarts.
+    /// Every start in order: the first from [`FitParams::init`], then the reward-screened
+    /// one ([`FitParams::reward_start`], with the reward term on), then the restarts.
     #[serde(default)]
     pub starts: Vec<FitStartSummary>,
     /// Index into [`starts`](Self::starts) of the start that was kept (the lowest final
     /// objective; the earliest of equals).
     #[serde(default)]
     pub best_start: usize,
+    /// With the reward term on: the normalised reward error at the last evaluation
+    /// ([`Evaluation::reward_error`](crate::Evaluation::reward_error), unweighted; `final_value`
+    /// includes it times the weight). `None` with the term off.
+    #[serde(default)]
+    pub reward_error: Option<f64>,
 }
 
 /// What the warm-start stage did.
@@ -855,6 +861,7 @@ struct Stage {
     fast_partitions: usize,
     pairs: usize,
     width: Option<f64>,
+    reward_error: f64,
 }
 
 /// Minimises from `x0` with the fit's rules; `offset` evaluations were used before, of
@@ -893,6 +900,7 @@ fn run_stage(
         truncated_partitions: flat.last().map_or(0, |e| e.truncated_partitions),
         fast_partitions: flat.last().map_or(0, |e| e.fast_partitions),
         pairs: flat.last().map_or(0, |e| e.pairs),
+        reward_error: flat.last().map_or(0.0, |e| e.reward_error),
         x: result.x,
         value: result.value,
         values: result.trace,
@@ -984,6 +992,7 @@ fn run_orthonormal_stage(
         truncated_partitions: flat.last().map_or(0, |e| e.truncated_partitions),
         fast_partitions: flat.last().map_or(0, |e| e.fast_partitions),
         pairs: flat.last().map_or(0, |e| e.pairs),
+        reward_error: flat.last().map_or(0.0, |e| e.reward_error),
         x: result.q.iter().map(|v| w * v).collect(),
         value: result.value,
         values: result.trace,
@@ -1171,6 +1180,7 @@ pub fn fit_with_progress(
         }),
         starts,
         best_start: best,
+        reward_error: params.objective.rewards_on().then_some(last.reward_error),
     };
     StateMap::assemble(whitening, a, data.states(), Some(trace))
 }
@@ -1523,5 +1533,85 @@ mod tests {
         // JSON of the wrong shape is a corrupted map too; text that is not JSON is a read error.
         assert!(matches!(StateMap::from_json("[1, 2]"), Err(CoreError::InvalidStateMap(_))));
         assert!(matches!(StateMap::from_json("{\"projection\": [[1"), Err(CoreError::Serde(_))));
+    }
+
+    /// A large, predictable rotation that says nothing about the reward (whitened components
+    /// 0 and 1), a smaller noisy drift that decides it (component 2) and weak noise (3).
+    fn distractor_data(n: usize) -> Transitions {
+        let mut x = 0.0f64;
+        let mut rows = Vec::with_capacity(n + 1);
+        for i in 0..=n {
+            let t = i as f64 * 0.3;
+            let h = ((i * 7919) % 1000) as f64 / 1000.0 - 0.5;
+            x = 0.9 * x + h;
+            let noise = (((i * 104_729) % 997) as f64 / 997.0 - 0.5) * 0.5;
+            rows.push([5.0 * t.cos(), 5.0 * t.sin(), x, noise]);
+        }
+        let s = Mat::from_fn(n, 4, |i, j| rows[i][j]);
+        let s2 = Mat::from_fn(n, 4, |i, j| rows[i + 1][j]);
+        let r = (0..n).map(|i| if rows[i][2] > 0.3 { -1.0 } else { 0.0 }).collect();
+        Transitions::new(s, vec![0; n], r, s2, vec![false; n], 1).unwrap()
+    }
+
+    fn a_bits(m: &StateMap) -> Vec<u64> {
+        let a = m.projection();
+        (0..a.nrows()).flat_map(|i| (0..a.ncols()).map(move |j| a[(i, j)].to_bits())).collect()
+    }
+
+    #[test]
+    fn reward_weight_zero_is_the_plain_fit() {
+        let data = distractor_data(300);
+        let plain = fit(&data, &FitParams::new(2).max_evals(25)).unwrap();
+        let zero = fit(&data, &FitParams::new(2).max_evals(25).reward_weight(0.0)).unwrap();
+        assert_eq!(a_bits(&plain), a_bits(&zero));
+        let (p, z) = (plain.trace().unwrap(), zero.trace().unwrap());
+        assert_eq!((&p.values, p.evaluations, p.starts.len()), (&z.values, z.evaluations, 1));
+        assert_eq!((p.reward_error, z.reward_error), (None, None));
+    }
+
+    #[test]
+    fn the_reward_screened_start_picks_the_directions_that_decide_the_reward() {
+        let data = distractor_data(300);
+        let params = FitParams::new(1).max_evals(25).reward_weight(crate::DEFAULT_REWARD_WEIGHT);
+        let map = fit(&data, &params).unwrap();
+        let trace = map.trace().unwrap();
+        assert_eq!(trace.starts.len(), 2);
+        assert_eq!(trace.starts[1].init, FitStart::RewardScreened { directions: vec![2] });
+        // The lower reward-aware objective is kept, with its reward error in the trace.
+        let best = trace.starts.iter().map(|s| s.final_value).fold(f64::INFINITY, f64::min);
+        assert_eq!(trace.final_value, best);
+        assert!(trace.reward_error.is_some_and(|e| e > 0.0 && e < 1.5), "{:?}", trace.reward_error);
+        // Off: one start only.
+        let first = fit(&data, &params.clone().reward_start(false)).unwrap();
+        assert_eq!(first.trace().unwrap().starts.len(), 1);
+        // d = 2: two distinct directions, the reward's first.
+        let two = fit(&data, &FitParams::new(2).max_evals(10).reward_weight(1.0)).unwrap();
+        match &two.trace().unwrap().starts[1].init {
+            FitStart::RewardScreened { directions } => assert!(directions[0] == 2 && directions[1] != 2),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn reward_aware_fits_are_thread_independent_and_work_orthonormal() {
+        let data = distractor_data(400);
+        let params = FitParams::new(2).max_evals(20).reward_weight(crate::DEFAULT_REWARD_WEIGHT);
+        let run = |threads: usize, p: &FitParams| {
+            rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(|| fit(&data, p).unwrap())
+        };
+        assert_eq!(a_bits(&run(1, &params)), a_bits(&run(2, &params)));
+        let ortho = params.clone().orthonormal(true);
+        let (m1, m2) = (run(1, &ortho), run(2, &ortho));
+        assert_eq!(a_bits(&m1), a_bits(&m2));
+        let t = m1.trace().unwrap();
+        assert!(t.final_value < t.initial_value && t.width.is_some() && t.reward_error.is_some());
+        // A = w Q with orthonormal rows.
+        let (a, w) = (m1.projection(), t.width.unwrap());
+        for i in 0..2 {
+            for j in 0..2 {
+                let dot: f64 = (0..a.ncols()).map(|c| a[(i, c)] * a[(j, c)]).sum::<f64>() / (w * w);
+                assert!((dot - f64::from(u8::from(i == j))).abs() < 1e-10, "{dot}");
+            }
+        }
     }
 }

@@ -223,7 +223,7 @@ impl<'a> PpObjective<'a> {
             let n = r.len() as f64;
             let mean = r.iter().sum::<f64>() / n;
             let var = r.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n;
-            if !(var > 0.0) {
+            if var <= 0.0 {
                 return Err(CoreError::ConstantRewards { value: mean });
             }
             Some((params.reward_weight, 2.0 * n * var))
