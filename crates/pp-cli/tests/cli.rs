@@ -499,7 +499,7 @@ fn rewards_turn_the_reward_term_on() {
     bad(&["--rewards", &dir.arg("r2.csv")], "one reward per sample");
     bad(&["--rewards", &dir.arg("short.npy")], "every sample needs a reward");
     bad(&["--rewards", &dir.arg("flat.npy")], "nothing to predict");
-    bad(&["--rewards", &rewards, "--reward-weight", "-1"], "--reward-weight");
+    bad(&["--rewards", &rewards, "--reward-weight=-1"], "--reward-weight");
     bad(&["--rewards", &rewards, "--method", "fast"], "no reward channel");
     let out = pp(&[&args[..], &["--reward-weight", "2", "--out", &map]].concat());
     assert_eq!(out.code, Some(2), "--reward-weight needs --rewards: {}", out.stderr);
