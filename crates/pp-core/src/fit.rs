@@ -16,13 +16,14 @@
 //! assert!(trace.final_value <= trace.initial_value);
 //! ```
 use crate::error::{CoreError, Result};
-use crate::minimize::{CgParams, Control, Length, Progress, StopReason, minimize_with_observer};
+use crate::minimize::{CgParams, Control, Length, Objective, Progress, StopReason, minimize_with_observer};
 use crate::objective::{ObjectiveParams, PpObjective};
 use crate::stiefel::{StiefelParams, StiefelProgress, minimize_stiefel_with_observer};
 use faer::{Mat, MatRef};
 use pp_linalg::{KeepComponents, Transitions, UnitBox, Whitening, gram_schmidt_rows};
 use rand::{RngExt, SeedableRng, rngs::Xoshiro256PlusPlus};
 use serde::{Deserialize, Serialize};
+use std::cell::Cell;
 use std::fmt;
 use std::time::Instant;
 
@@ -40,6 +41,11 @@ pub const DEFAULT_MAX_EVALS: usize = 150;
 
 /// Default number of random restarts after the first start ([`FitParams::restarts`]).
 pub const DEFAULT_RESTARTS: usize = 0;
+
+/// Whether a fit with the reward term on also starts from the reward-screened directions
+/// ([`FitParams::reward_start`]): `true`. From `[I 0]` alone a fit can stay at a predictable
+/// but reward-irrelevant part of the observation (docs/extensions.md measures it).
+pub const DEFAULT_REWARD_START: bool = true;
 
 /// The initial projection.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -75,6 +81,7 @@ pub struct FitParams {
     whitening: KeepComponents,
     warm_start: Option<WarmStart>,
     restarts: usize,
+    reward_start: bool,
     seed: u64,
 }
 
@@ -145,6 +152,7 @@ impl FitParams {
             whitening: KeepComponents::All,
             warm_start: Some(WarmStart::default()),
             restarts: DEFAULT_RESTARTS,
+            reward_start: DEFAULT_REWARD_START,
             seed: 0,
         }
     }
@@ -175,6 +183,18 @@ impl FitParams {
     #[must_use]
     pub fn objective(mut self, objective: ObjectiveParams) -> Self {
         self.objective = objective;
+        self
+    }
+    /// The weight of the reward term (default 0, off: the paper's objective): the fit
+    /// minimises `U / ||A||_F^2 + reward_weight * sum_i nu_i / (2 n var(r))` with the rewards of
+    /// the data ([`Transitions::rewards`]), `nu_i` the expected squared error of predicting
+    /// sample `i`'s reward from its soft neighbours (docs/extensions.md). Turn it on with
+    /// [`DEFAULT_REWARD_WEIGHT`](crate::DEFAULT_REWARD_WEIGHT). This sets the objective's
+    /// [`ObjectiveParams::reward_weight`] (a later [`objective`](Self::objective) call
+    /// replaces it).
+    #[must_use]
+    pub fn reward_weight(mut self, reward_weight: f64) -> Self {
+        self.objective = self.objective.reward_weight(reward_weight);
         self
     }
     /// The budget of objective evaluations of each start, at least 1 (default
@@ -236,6 +256,20 @@ impl FitParams {
     #[must_use]
     pub fn restarts(mut self, restarts: usize) -> Self {
         self.restarts = restarts;
+        self
+    }
+    /// With the reward term on ([`reward_weight`](Self::reward_weight) > 0), fit a second time
+    /// from the reward-screened start and keep the lower (reward-aware) objective (default
+    /// [`DEFAULT_REWARD_START`], `true`; ignored with the term off). The screened start is
+    /// `d` whitened principal directions chosen greedily: first the one whose 1-D projection
+    /// predicts the reward best (lowest normalised reward error at unit scale), then the one
+    /// that predicts it best together with those already chosen, and so on (about `k d`
+    /// evaluations, on the warm start's subsample when there is one). It runs after the
+    /// first start and before any random restart ([`FitStart::RewardScreened`] in the
+    /// trace).
+    #[must_use]
+    pub fn reward_start(mut self, reward_start: bool) -> Self {
+        self.reward_start = reward_start;
         self
     }
     /// Seed of the random restarts (default 0).
@@ -331,7 +365,7 @@ impl fmt::Display for FitStop {
 }
 
 /// Where one start of a fit began ([`FitStartSummary::init`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 #[non_exhaustive]
 pub enum FitStart {
@@ -350,6 +384,12 @@ pub enum FitStart {
     Orthonormal {
         /// Which restart.
         restart: usize,
+    },
+    /// The whitened principal directions that predict the reward best, chosen greedily
+    /// ([`FitParams::reward_start`]), in the order chosen.
+    RewardScreened {
+        /// The directions (indices of whitened principal components, 0 = largest variance).
+        directions: Vec<usize>,
     },
 }
 
@@ -403,13 +443,19 @@ pub struct FitTrace {
     /// returned `A` is `w Q`; `None` for the plain fit.
     #[serde(default)]
     pub width: Option<f64>,
-    /// Every start in order: the first from [`FitParams::init`], then the restarts.
+    /// Every start in order: the first from [`FitParams::init`], then the reward-screened
+    /// one ([`FitParams::reward_start`], with the reward term on), then the restarts.
     #[serde(default)]
     pub starts: Vec<FitStartSummary>,
     /// Index into [`starts`](Self::starts) of the start that was kept (the lowest final
     /// objective; the earliest of equals).
     #[serde(default)]
     pub best_start: usize,
+    /// With the reward term on: the normalised reward error at the last evaluation
+    /// ([`Evaluation::reward_error`](crate::Evaluation::reward_error), unweighted; `final_value`
+    /// includes it times the weight). `None` with the term off.
+    #[serde(default)]
+    pub reward_error: Option<f64>,
 }
 
 /// What the warm-start stage did.
@@ -425,14 +471,16 @@ pub struct WarmStartTrace {
     pub stop: FitStop,
 }
 
-/// Progress reported to [`fit_with_progress`]'s callback after each line search.
+/// Progress reported to [`fit_with_progress`]'s and [`fit_with_observer`]'s callback after each
+/// evaluation of the objective.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FitProgress {
     /// Evaluations so far (every start together).
     pub evaluations: usize,
     /// The evaluation budget (every start together).
     pub max_evals: usize,
-    /// Current objective value.
+    /// The lowest objective value so far in the current stage (the subsample's while a warm
+    /// start runs on it).
     pub value: f64,
 }
 
@@ -787,6 +835,28 @@ fn orthonormal_matrix(rng: &mut Xoshiro256PlusPlus, d: usize, k: usize) -> Mat<f
     }
 }
 
+/// The reward-screened start ([`FitParams::reward_start`]): `d` whitened principal
+/// directions chosen one at a time, each the one that, added to those already chosen, gives
+/// the lowest normalised reward error at unit scale (ties to the lower index).
+fn reward_directions(white: &Transitions, params: &FitParams) -> Result<Vec<usize>> {
+    let objective = PpObjective::new(white, &params.objective)?;
+    let k = white.n_features();
+    let mut chosen: Vec<usize> = Vec::with_capacity(params.n_components);
+    for _ in 0..params.n_components {
+        let mut best: Option<(f64, usize)> = None;
+        for c in (0..k).filter(|c| !chosen.contains(c)) {
+            let rows: Vec<usize> = chosen.iter().copied().chain(std::iter::once(c)).collect();
+            let a = Mat::from_fn(rows.len(), k, |i, j| if j == rows[i] { 1.0 } else { 0.0 });
+            let error = objective.evaluate(a.as_ref())?.reward_error;
+            if best.is_none_or(|(e, _)| error < e) {
+                best = Some((error, c));
+            }
+        }
+        chosen.push(best.expect("d <= k leaves a direction to choose").1);
+    }
+    Ok(chosen)
+}
+
 /// One minimisation on one batch.
 struct Stage {
     x: Vec<f64>,
@@ -798,6 +868,55 @@ struct Stage {
     fast_partitions: usize,
     pairs: usize,
     width: Option<f64>,
+    reward_error: f64,
+}
+
+/// The objective as the minimisers see it during a fit: it reports every evaluation to the
+/// caller's observer ([`fit_with_observer`]) and, once the observer has asked to stop, answers
+/// every further evaluation with NaN at once, so the minimiser backs off to its best point and
+/// ends within microseconds (its stage then reports [`FitStop::Stopped`]).
+struct Watched<'f, O: ?Sized> {
+    inner: &'f mut O,
+    observer: &'f mut dyn FnMut(&FitProgress) -> Control,
+    stopped: &'f Cell<bool>,
+    /// Evaluations before this stage, and the budget of every stage together.
+    offset: usize,
+    total: usize,
+    /// Evaluations computed in this stage (those answered with NaN after a stop not counted).
+    evaluations: usize,
+    lowest: f64,
+}
+
+impl<'f, O: Objective + ?Sized> Watched<'f, O> {
+    fn new(
+        inner: &'f mut O,
+        observer: &'f mut dyn FnMut(&FitProgress) -> Control,
+        stopped: &'f Cell<bool>,
+        (offset, total): (usize, usize),
+    ) -> Self {
+        Self { inner, observer, stopped, offset, total, evaluations: 0, lowest: f64::INFINITY }
+    }
+}
+
+impl<O: Objective + ?Sized> Objective for Watched<'_, O> {
+    fn dim(&self) -> usize {
+        self.inner.dim()
+    }
+    fn value_and_gradient(&mut self, x: &[f64], grad: &mut [f64]) -> f64 {
+        if self.stopped.get() {
+            grad.fill(f64::NAN);
+            return f64::NAN;
+        }
+        let value = self.inner.value_and_gradient(x, grad);
+        self.evaluations += 1;
+        self.lowest = self.lowest.min(value);
+        let progress =
+            FitProgress { evaluations: self.offset + self.evaluations, max_evals: self.total, value: self.lowest };
+        if (self.observer)(&progress) == Control::Stop {
+            self.stopped.set(true);
+        }
+        value
+    }
 }
 
 /// Minimises from `x0` with the fit's rules; `offset` evaluations were used before, of
@@ -807,19 +926,20 @@ fn run_stage(
     params: &FitParams,
     x0: &[f64],
     budget: usize,
-    (offset, total): (usize, usize),
-    progress: &mut dyn FnMut(&FitProgress) -> Control,
+    offsets: (usize, usize),
+    observer: &mut dyn FnMut(&FitProgress) -> Control,
 ) -> Result<Stage> {
     let objective = PpObjective::new(data, &params.objective)?;
     let mut flat = objective.flat(params.n_components);
     if params.orthonormal {
-        return run_orthonormal_stage(&mut flat, params, x0, budget, (offset, total), progress);
+        return run_orthonormal_stage(&mut flat, params, x0, budget, offsets, observer);
     }
     let cg = CgParams::default().length(Length::Evaluations(budget));
     let mut rule = DirectionRule::new(params.direction_tol);
-    let result = minimize_with_observer(&mut flat, x0, &cg, |p: &Progress<'_>| {
-        if rule.caller(progress(&FitProgress { evaluations: offset + p.evaluations, max_evals: total, value: p.value }))
-        {
+    let stopped = Cell::new(false);
+    let mut watched = Watched::new(&mut flat, observer, &stopped, offsets);
+    let result = minimize_with_observer(&mut watched, x0, &cg, |p: &Progress<'_>| {
+        if stopped.get() {
             return Control::Stop;
         }
         rule.observe(
@@ -830,44 +950,39 @@ fn run_stage(
             |prev, dir| dir.iter().zip(prev).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt(),
         )
     })?;
+    let evaluations = watched.evaluations;
     if !result.value.is_finite() {
         // The objective rejects only a zero or non-finite A, which the start is not.
         return Err(CoreError::DegenerateMatrix { norm: x0.iter().map(|v| v * v).sum::<f64>().sqrt() });
     }
-    let stop = rule.stop(result.stop);
+    let stop = if stopped.get() { FitStop::Stopped } else { rule.stop(result.stop) };
     Ok(Stage {
         truncated_partitions: flat.last().map_or(0, |e| e.truncated_partitions),
         fast_partitions: flat.last().map_or(0, |e| e.fast_partitions),
         pairs: flat.last().map_or(0, |e| e.pairs),
+        reward_error: flat.last().map_or(0.0, |e| e.reward_error),
         x: result.x,
         value: result.value,
         values: result.trace,
-        evaluations: result.evaluations,
+        evaluations,
         stop,
         width: None,
     })
 }
 
-/// The fit's stopping rules after each line search: the caller's observer, then the direction
-/// rule ([`FitParams::direction_tol`]): stop once the direction has moved by less than `tol`
+/// The fit's direction stopping rule ([`FitParams::direction_tol`]), the minimisers' only
+/// observer besides a caller's stop: stop once the direction has moved by less than `tol`
 /// over three line searches in a row.
 struct DirectionRule {
     tol: Option<f64>,
     previous: Option<Vec<f64>>,
     calm: usize,
     stopped: bool,
-    caller_stopped: bool,
 }
 
 impl DirectionRule {
     fn new(tol: Option<f64>) -> Self {
-        Self { tol, previous: None, calm: 0, stopped: false, caller_stopped: false }
-    }
-
-    /// Records the caller's verdict; true when it asks to stop.
-    fn caller(&mut self, control: Control) -> bool {
-        self.caller_stopped = control == Control::Stop;
-        self.caller_stopped
+        Self { tol, previous: None, calm: 0, stopped: false }
     }
 
     /// After a line search: `direction` gives the current direction, `change` how far it
@@ -887,15 +1002,14 @@ impl DirectionRule {
         }
     }
 
-    /// The fit's stop reason for the minimiser's.
+    /// The fit's stop reason for the minimiser's (when the caller did not stop the fit).
     fn stop(&self, reason: StopReason) -> FitStop {
         match reason {
             StopReason::Budget => FitStop::Budget,
             StopReason::Converged => FitStop::Converged,
             StopReason::LineSearchFailed => FitStop::LineSearchFailed,
-            StopReason::Observer if self.caller_stopped => FitStop::Stopped,
             StopReason::Observer => {
-                debug_assert!(self.stopped, "the caller and the direction rule are the fit's only observers");
+                debug_assert!(self.stopped, "without a caller's stop the direction rule is the only observer");
                 FitStop::DirectionSettled { tol: self.tol.unwrap_or(0.0) }
             }
         }
@@ -909,45 +1023,45 @@ fn run_orthonormal_stage(
     params: &FitParams,
     x0: &[f64],
     budget: usize,
-    (offset, total): (usize, usize),
-    progress: &mut dyn FnMut(&FitProgress) -> Control,
+    offsets: (usize, usize),
+    observer: &mut dyn FnMut(&FitProgress) -> Control,
 ) -> Result<Stage> {
     let d = params.n_components;
     let k = x0.len() / d;
     let norm = x0.iter().map(|v| v * v).sum::<f64>().sqrt();
     let log_width = (norm / (d as f64).sqrt()).ln();
     let mut rule = DirectionRule::new(params.direction_tol);
+    let stopped = Cell::new(false);
+    let mut watched = Watched::new(flat, observer, &stopped, offsets);
     let result = minimize_stiefel_with_observer(
-        flat,
+        &mut watched,
         d,
         x0,
         log_width,
         &StiefelParams::default().max_evals(budget),
         |p: &StiefelProgress<'_>| {
-            if rule.caller(progress(&FitProgress {
-                evaluations: offset + p.evaluations,
-                max_evals: total,
-                value: p.value,
-            })) {
+            if stopped.get() {
                 return Control::Stop;
             }
             // The direction is the row space of Q.
             rule.observe(|| p.q.to_vec(), |prev, q| row_space_change(prev, q, d, k))
         },
     )?;
+    let evaluations = watched.evaluations;
     if !result.value.is_finite() {
         return Err(CoreError::DegenerateMatrix { norm });
     }
-    let stop = rule.stop(result.stop);
+    let stop = if stopped.get() { FitStop::Stopped } else { rule.stop(result.stop) };
     let w = result.log_width.exp();
     Ok(Stage {
         truncated_partitions: flat.last().map_or(0, |e| e.truncated_partitions),
         fast_partitions: flat.last().map_or(0, |e| e.fast_partitions),
         pairs: flat.last().map_or(0, |e| e.pairs),
+        reward_error: flat.last().map_or(0.0, |e| e.reward_error),
         x: result.q.iter().map(|v| w * v).collect(),
         value: result.value,
         values: result.trace,
-        evaluations: result.evaluations,
+        evaluations,
         stop,
         width: Some(w),
     })
@@ -1080,11 +1194,13 @@ pub fn fit_with_observer(
     params.check_width(k)?;
     let a0 = initial(params, &white)?;
     let sub = params.warm_start.and_then(|w| warm_start_sample(&white, w));
-    let total = params.start_budget() * (1 + params.restarts);
+    let screened = params.reward_start && params.objective.rewards_on();
+    let extra = usize::from(screened);
+    let total = params.start_budget() * (1 + extra + params.restarts);
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(params.seed);
-    let mut runs: Vec<(FitStart, StartRun)> = Vec::with_capacity(1 + params.restarts);
+    let mut runs: Vec<(FitStart, StartRun)> = Vec::with_capacity(1 + extra + params.restarts);
     let mut used = 0;
-    for start in 0..=params.restarts {
+    for start in 0..=params.restarts + extra {
         let (kind, a) = if start == 0 {
             let kind = match &params.init {
                 Init::Identity => FitStart::Identity,
@@ -1093,8 +1209,12 @@ pub fn fit_with_observer(
                 Init::Linear => FitStart::Linear,
             };
             (kind, a0.clone())
+        } else if start == 1 && screened {
+            let directions = reward_directions(sub.as_ref().unwrap_or(&white), params)?;
+            let a = Mat::from_fn(params.n_components, k, |i, j| if j == directions[i] { 1.0 } else { 0.0 });
+            (FitStart::RewardScreened { directions }, a)
         } else {
-            (FitStart::Orthonormal { restart: start }, orthonormal_matrix(&mut rng, params.n_components, k))
+            (FitStart::Orthonormal { restart: start - extra }, orthonormal_matrix(&mut rng, params.n_components, k))
         };
         let x0 = pp_linalg::to_row_major(a.as_ref());
         let run = run_start(&white, sub.as_ref(), params, x0, (used, total), progress)?;
@@ -1111,7 +1231,7 @@ pub fn fit_with_observer(
     let starts: Vec<FitStartSummary> = runs
         .iter()
         .map(|(kind, run)| FitStartSummary {
-            init: *kind,
+            init: kind.clone(),
             evaluations: run.evaluations(),
             final_value: run.last().value,
             stop: run.last().stop,
@@ -1146,6 +1266,7 @@ pub fn fit_with_observer(
         }),
         starts,
         best_start: best,
+        reward_error: params.objective.rewards_on().then_some(last.reward_error),
     };
     StateMap::assemble(whitening, a, data.states(), Some(trace))
 }
@@ -1375,20 +1496,27 @@ mod tests {
         let data = rotation_data(150, 3);
         for orthonormal in [false, true] {
             let params = FitParams::new(2).max_evals(50).restarts(2).orthonormal(orthonormal);
-            let mut calls = 0;
-            let map = fit_with_observer(&data, &params, &mut |_| {
-                calls += 1;
-                if calls == 2 { Control::Stop } else { Control::Continue }
+            let full = fit(&data, &params.clone().restarts(0)).unwrap();
+            let mut seen = Vec::new();
+            let map = fit_with_observer(&data, &params, &mut |p| {
+                seen.push(*p);
+                if seen.len() == 5 { Control::Stop } else { Control::Continue }
             })
             .unwrap();
             let t = map.trace().unwrap();
-            assert_eq!(calls, 2);
+            assert_eq!(seen.len(), 5, "no evaluation is reported after the stop");
+            assert_eq!(seen.iter().map(|p| p.evaluations).collect::<Vec<_>>(), [1, 2, 3, 4, 5]);
+            assert!(seen.windows(2).all(|w| w[1].value <= w[0].value), "the lowest value so far");
             assert_eq!(t.stop, FitStop::Stopped);
+            assert_eq!(t.evaluations, 5);
             assert_eq!(t.starts.len(), 1, "no restart runs after a stop");
-            assert_eq!(t.values.len(), 3, "the initial value and two line searches");
-            // The same fit, continued, passes through the same first two line searches.
-            let full = fit(&data, &params).unwrap();
-            assert_eq!(full.trace().unwrap().values[..3], t.values[..]);
+            // The line searches completed before the stop are the uninterrupted fit's; the cut
+            // one ends at the best point it had evaluated.
+            assert!(t.final_value.is_finite() && t.final_value <= t.initial_value);
+            let full_values = &full.trace().unwrap().values;
+            assert_eq!(t.values[0], full_values[0]);
+            let done = &t.values[..t.values.len() - 1];
+            assert_eq!(done, &full_values[..done.len()]);
         }
     }
 
@@ -1520,5 +1648,85 @@ mod tests {
         // JSON of the wrong shape is a corrupted map too; text that is not JSON is a read error.
         assert!(matches!(StateMap::from_json("[1, 2]"), Err(CoreError::InvalidStateMap(_))));
         assert!(matches!(StateMap::from_json("{\"projection\": [[1"), Err(CoreError::Serde(_))));
+    }
+
+    /// A large, predictable rotation that says nothing about the reward (whitened components
+    /// 0 and 1), a smaller noisy drift that decides it (component 2) and weak noise (3).
+    fn distractor_data(n: usize) -> Transitions {
+        let mut x = 0.0f64;
+        let mut rows = Vec::with_capacity(n + 1);
+        for i in 0..=n {
+            let t = i as f64 * 0.3;
+            let h = ((i * 7919) % 1000) as f64 / 1000.0 - 0.5;
+            x = 0.9 * x + h;
+            let noise = (((i * 104_729) % 997) as f64 / 997.0 - 0.5) * 0.5;
+            rows.push([5.0 * t.cos(), 5.0 * t.sin(), x, noise]);
+        }
+        let s = Mat::from_fn(n, 4, |i, j| rows[i][j]);
+        let s2 = Mat::from_fn(n, 4, |i, j| rows[i + 1][j]);
+        let r = (0..n).map(|i| if rows[i][2] > 0.3 { -1.0 } else { 0.0 }).collect();
+        Transitions::new(s, vec![0; n], r, s2, vec![false; n], 1).unwrap()
+    }
+
+    fn a_bits(m: &StateMap) -> Vec<u64> {
+        let a = m.projection();
+        (0..a.nrows()).flat_map(|i| (0..a.ncols()).map(move |j| a[(i, j)].to_bits())).collect()
+    }
+
+    #[test]
+    fn reward_weight_zero_is_the_plain_fit() {
+        let data = distractor_data(300);
+        let plain = fit(&data, &FitParams::new(2).max_evals(25)).unwrap();
+        let zero = fit(&data, &FitParams::new(2).max_evals(25).reward_weight(0.0)).unwrap();
+        assert_eq!(a_bits(&plain), a_bits(&zero));
+        let (p, z) = (plain.trace().unwrap(), zero.trace().unwrap());
+        assert_eq!((&p.values, p.evaluations, p.starts.len()), (&z.values, z.evaluations, 1));
+        assert_eq!((p.reward_error, z.reward_error), (None, None));
+    }
+
+    #[test]
+    fn the_reward_screened_start_picks_the_directions_that_decide_the_reward() {
+        let data = distractor_data(300);
+        let params = FitParams::new(1).max_evals(25).reward_weight(crate::DEFAULT_REWARD_WEIGHT);
+        let map = fit(&data, &params).unwrap();
+        let trace = map.trace().unwrap();
+        assert_eq!(trace.starts.len(), 2);
+        assert_eq!(trace.starts[1].init, FitStart::RewardScreened { directions: vec![2] });
+        // The lower reward-aware objective is kept, with its reward error in the trace.
+        let best = trace.starts.iter().map(|s| s.final_value).fold(f64::INFINITY, f64::min);
+        assert_eq!(trace.final_value, best);
+        assert!(trace.reward_error.is_some_and(|e| e > 0.0 && e < 1.5), "{:?}", trace.reward_error);
+        // Off: one start only.
+        let first = fit(&data, &params.clone().reward_start(false)).unwrap();
+        assert_eq!(first.trace().unwrap().starts.len(), 1);
+        // d = 2: two distinct directions, the reward's first.
+        let two = fit(&data, &FitParams::new(2).max_evals(10).reward_weight(1.0)).unwrap();
+        match &two.trace().unwrap().starts[1].init {
+            FitStart::RewardScreened { directions } => assert!(directions[0] == 2 && directions[1] != 2),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn reward_aware_fits_are_thread_independent_and_work_orthonormal() {
+        let data = distractor_data(400);
+        let params = FitParams::new(2).max_evals(20).reward_weight(crate::DEFAULT_REWARD_WEIGHT);
+        let run = |threads: usize, p: &FitParams| {
+            rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(|| fit(&data, p).unwrap())
+        };
+        assert_eq!(a_bits(&run(1, &params)), a_bits(&run(2, &params)));
+        let ortho = params.clone().orthonormal(true);
+        let (m1, m2) = (run(1, &ortho), run(2, &ortho));
+        assert_eq!(a_bits(&m1), a_bits(&m2));
+        let t = m1.trace().unwrap();
+        assert!(t.final_value < t.initial_value && t.width.is_some() && t.reward_error.is_some());
+        // A = w Q with orthonormal rows.
+        let (a, w) = (m1.projection(), t.width.unwrap());
+        for i in 0..2 {
+            for j in 0..2 {
+                let dot: f64 = (0..a.ncols()).map(|c| a[(i, c)] * a[(j, c)]).sum::<f64>() / (w * w);
+                assert!((dot - f64::from(u8::from(i == j))).abs() < 1e-10, "{dot}");
+            }
+        }
     }
 }

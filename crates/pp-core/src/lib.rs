@@ -20,14 +20,17 @@ pub mod stiefel;
 
 pub use error::{CoreError, Result};
 pub use fit::{
-    AffineMap, DEFAULT_DIRECTION_TOL, DEFAULT_MAX_EVALS, DEFAULT_ORTHONORMAL, DEFAULT_RESTARTS, FitParams, FitProgress,
-    FitStart, FitStartSummary, FitStop, FitTrace, Init, StateMap, WarmStart, WarmStartTrace, fit, fit_with_observer,
-    fit_with_progress,
+    AffineMap, DEFAULT_DIRECTION_TOL, DEFAULT_MAX_EVALS, DEFAULT_ORTHONORMAL, DEFAULT_RESTARTS, DEFAULT_REWARD_START,
+    FitParams, FitProgress, FitStart, FitStartSummary, FitStop, FitTrace, Init, StateMap, WarmStart, WarmStartTrace,
+    fit, fit_with_observer, fit_with_progress,
 };
 pub use minimize::{
     CgParams, Control, Length, Minimum, Objective, Progress, StopReason, minimize, minimize_with_observer,
 };
-pub use objective::{DEFAULT_MASS, DEFAULT_TOLERANCE, Evaluation, FlatObjective, Method, ObjectiveParams, PpObjective};
+pub use objective::{
+    DEFAULT_MASS, DEFAULT_REWARD_WEIGHT, DEFAULT_TOLERANCE, Evaluation, FlatObjective, Method, ObjectiveParams,
+    PpObjective,
+};
 pub use stiefel::{
     DEFAULT_MAX_LOG_STEP, DEFAULT_MAX_STEP, DEFAULT_STIEFEL_EVALS, StiefelMinimum, StiefelParams, StiefelProgress,
     minimize_stiefel, minimize_stiefel_with_observer,
