@@ -4,8 +4,14 @@
 //!
 //! Eigenvalues come in decreasing order and each eigenvector's sign is fixed (its
 //! largest-magnitude entry is positive; the first such entry on ties), as in [`Pca`](crate::Pca).
+//! faer's routine runs on the calling thread, so the output never depends on a thread count
+//! (the proto-value functions of `pp-lspi` decompose matrices of hundreds of rows, where
+//! faer would otherwise split the work over rayon's threads).
 use crate::error::{LinalgError, Result};
-use faer::{Mat, MatRef, Side};
+use faer::diag::Diag;
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::evd::{self, ComputeEigenvectors};
+use faer::{Mat, MatRef, Par};
 
 /// Relative eigenvalue below which a positive semi-definite matrix counts as singular.
 pub const SINGULAR_EIGENVALUE: f64 = 1e-10;
@@ -74,10 +80,20 @@ pub fn symmetric_eigen(m: MatRef<'_, f64>) -> Result<SymmetricEigen> {
     // Symmetrise explicitly, so that only the lower triangle matters and rounding in the
     // caller's products cannot make the answer depend on which triangle faer reads.
     let sym = Mat::from_fn(k, k, |i, j| if i >= j { m[(i, j)] } else { m[(j, i)] });
-    let evd = sym.self_adjoint_eigen(Side::Lower);
+    let (mut s, mut u) = (Diag::<f64>::zeros(k), Mat::<f64>::zeros(k, k));
+    let mut mem =
+        MemBuffer::new(evd::self_adjoint_evd_scratch::<f64>(k, ComputeEigenvectors::Yes, Par::Seq, Default::default()));
+    let done = evd::self_adjoint_evd(
+        sym.as_ref(),
+        s.as_mut(),
+        Some(u.as_mut()),
+        Par::Seq,
+        MemStack::new(&mut mem),
+        Default::default(),
+    );
     crate::clear_upper_registers();
-    let evd = evd.map_err(|_| LinalgError::NoConvergence("symmetric eigendecomposition"))?;
-    let (u, s) = (evd.U(), evd.S());
+    done.map_err(|_| LinalgError::NoConvergence("symmetric eigendecomposition"))?;
+    let s = s.column_vector();
     let mut order: Vec<usize> = (0..k).collect();
     order.sort_by(|&a, &b| s[b].total_cmp(&s[a]).then(a.cmp(&b)));
     let mut vectors = Mat::zeros(k, k);

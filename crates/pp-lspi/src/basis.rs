@@ -6,9 +6,11 @@
 //! of length [`n_basis_functions`](Basis::n_basis_functions). LSTDQ uses that structure directly, so a sample
 //! touches one `k x k` block of the LSTDQ matrix instead of the whole of it.
 //!
-//! Two bases are provided: [`RbfBasis`] (the paper's radial basis functions, on a grid or on a
-//! [`random_cover`] of the training points) and [`TabularBasis`] (one-hot features of a finite
-//! state space, for small MDPs and tests).
+//! Two bases are provided here: [`RbfBasis`] (the paper's radial basis functions, on a grid or
+//! on a [`random_cover`] of the training points) and [`TabularBasis`] (one-hot features of a
+//! finite state space, for small MDPs and tests); the [`pvf`](crate::pvf) module adds
+//! [`ProtoValueBasis`](crate::ProtoValueBasis), basis functions learned from the training
+//! states' neighbourhood graph.
 use crate::error::{LspiError, Result};
 use faer::MatRef;
 use rand::Rng;
@@ -83,7 +85,7 @@ pub trait Basis {
 }
 
 /// Checks that `per_action * n_actions` features fit in a vector of `f64`.
-fn check_size(per_action: usize, n_actions: usize) -> Result<()> {
+pub(crate) fn check_size(per_action: usize, n_actions: usize) -> Result<()> {
     let limit = isize::MAX as usize / std::mem::size_of::<f64>();
     match per_action.checked_mul(n_actions) {
         Some(n) if n <= limit => Ok(()),

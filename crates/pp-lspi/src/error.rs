@@ -51,14 +51,91 @@ pub enum LspiError {
         /// Which dimension.
         dim: usize,
     },
-    /// There are no points to cover, or they have no coordinate.
-    #[error("the random cover needs at least one point with at least one coordinate")]
+    /// There are no points to cover or to build proto-value functions on, or they have no
+    /// coordinate.
+    #[error(
+        "the random cover and the proto-value basis need at least one point with at least one coordinate; pass the (projected) training states"
+    )]
     NoPoints,
-    /// A point to cover has a NaN or infinite coordinate.
-    #[error("point {row} to cover has a non-finite coordinate; remove or repair it")]
+    /// A point to cover or to build proto-value functions on has a NaN or infinite coordinate.
+    #[error("point {row} has a non-finite coordinate; remove or repair it")]
     NonFinitePoint {
         /// Which point (row).
         row: usize,
+    },
+    /// A saved proto-value basis has points of different widths.
+    #[error("sample point {row} has {found} coordinates but point 0 has {expected}; all points need the state's width")]
+    PointWidth {
+        /// Which point.
+        row: usize,
+        /// Width of point 0.
+        expected: usize,
+        /// Width of the offending point.
+        found: usize,
+    },
+    /// A proto-value graph was asked for at least as many neighbours per point as it has
+    /// points.
+    #[error(
+        "a proto-value basis with {neighbours} neighbours per point needs more than {neighbours} distinct sample points but has {points}; lower ProtoValueParams::neighbours or give more (distinct) states"
+    )]
+    PvfNeighbours {
+        /// Neighbours asked for (`k`).
+        neighbours: usize,
+        /// Distinct sample points available (or the subsample size, in
+        /// [`ProtoValueParams::check`](crate::ProtoValueParams::check)).
+        points: usize,
+    },
+    /// More proto-value functions were asked for than the graph has points.
+    #[error(
+        "{requested} proto-value functions asked for, but the graph has only {points} distinct sample points (one eigenvector each); lower ProtoValueParams::eigenvectors or raise ProtoValueParams::samples"
+    )]
+    PvfEigenvectors {
+        /// Eigenvectors asked for.
+        requested: usize,
+        /// Distinct sample points.
+        points: usize,
+    },
+    /// A Laplacian eigenvalue kept is so close to 1 (or above) that the Nystrom extension,
+    /// which divides by `1 - lambda`, is undefined (or the saved value is not finite).
+    #[error(
+        "Laplacian eigenvalue {index} is {value}, too close to or above 1 for the Nystrom extension (it divides by 1 - lambda); keep fewer eigenvectors (ProtoValueParams::eigenvectors)"
+    )]
+    PvfEigenvalue {
+        /// Which eigenvalue (0 = the smallest).
+        index: usize,
+        /// Its value `lambda`.
+        value: f64,
+    },
+    /// The sample points' neighbour distances are too small or too large for Gaussian weights.
+    #[error(
+        "the sample points' mean neighbour distance {0} is too small or too large for Gaussian weights (its square must be a normal number); rescale the states, for example to the unit box"
+    )]
+    PvfScale(f64),
+    /// A saved proto-value basis has a different number of eigenvalues and eigenvectors.
+    #[error("a saved proto-value basis has {values} eigenvalues but {vectors} eigenvectors; they must match")]
+    PvfVectorCount {
+        /// Eigenvalues given.
+        values: usize,
+        /// Eigenvectors given.
+        vectors: usize,
+    },
+    /// A saved eigenvector does not have one value per sample point.
+    #[error(
+        "eigenvector {index} has {found} values but the basis has {expected} sample points; give one value per point"
+    )]
+    PvfVectorLength {
+        /// Which eigenvector.
+        index: usize,
+        /// Number of sample points.
+        expected: usize,
+        /// Length given.
+        found: usize,
+    },
+    /// A saved eigenvector has a NaN or infinite value.
+    #[error("eigenvector {index} has a non-finite value; a saved basis must hold finite numbers")]
+    NonFiniteEigen {
+        /// Which eigenvector.
+        index: usize,
     },
     /// A basis or a tabular state space was given zero actions or zero states.
     #[error("{0} must be at least 1")]

@@ -5,6 +5,9 @@
 //!
 //! * [`basis`]: features `phi(s, a)`, one block per action: [`RbfBasis`] (on a grid or on the
 //!   paper's [`random_cover`] of the training points) and [`TabularBasis`];
+//! * [`pvf`]: [`ProtoValueBasis`], proto-value functions (Mahadevan & Maggioni 2007): the
+//!   smallest eigenvectors of a neighbour graph's Laplacian on the training states, extended
+//!   to new states by the Nystrom method;
 //! * [`lstdq`](mod@lstdq): the weights of a fixed policy's action-value function from samples, with an
 //!   explicit treatment of singular systems (a ridge, then minimum-norm least squares);
 //! * [`policy`]: the [`GreedyPolicy`] of a weight vector;
@@ -53,6 +56,7 @@ pub mod error;
 pub mod lspi;
 pub mod lstdq;
 pub mod policy;
+pub mod pvf;
 #[cfg(test)]
 mod testing;
 
@@ -63,3 +67,7 @@ pub use lspi::{
 };
 pub use lstdq::{DEFAULT_RIDGE, LstdqParams, LstdqSolution, PIVOT_TOLERANCE, SolveMethod, lstdq};
 pub use policy::GreedyPolicy;
+pub use pvf::{
+    DEFAULT_PVF_EIGENVECTORS, DEFAULT_PVF_NEIGHBOURS, DEFAULT_PVF_SAMPLES, DEFAULT_PVF_SEED, MIN_PVF_MU,
+    ProtoValueBasis, ProtoValueParams,
+};
