@@ -3,7 +3,10 @@ use crate::stats::canonical_correlations;
 use pp::core::{AffineMap, FitParams, Init, StateMap, WarmStart, baseline, fit};
 use pp::envs::{Env, EpisodeStats, NoisyMixed, Pendulum, collect_episodes, evaluate_policy, uniform_random};
 use pp::linalg::{Mat, Transitions};
-use pp::lspi::{Basis, InitialPolicy, LspiParams, LspiResult, RbfBasis, Termination, lspi, lstdq, random_cover};
+use pp::lspi::{
+    Basis, InitialPolicy, LspiParams, LspiResult, ProtoValueBasis, ProtoValueParams, RbfBasis, Termination, lspi,
+    lstdq, random_cover,
+};
 use rand::{RngExt, SeedableRng, rngs::Xoshiro256PlusPlus};
 use serde::Serialize;
 use std::f64::consts::FRAC_PI_4;
@@ -18,6 +21,8 @@ pub enum Method {
     Pp,
     /// Predictive projections with the paper's literal width, sigma = .02.
     PpPaperSigma,
+    /// Predictive projections with proto-value functions instead of RBFs (docs/extensions.md).
+    PpPvf,
     /// Predictive projections fitted with orthonormal rows and a learned width
     /// (`FitParams::orthonormal`), the working RBF width.
     PpOrthonormal,
@@ -34,9 +39,10 @@ pub enum Method {
 }
 
 impl Method {
-    pub const ALL: [Method; 8] = [
+    pub const ALL: [Method; 9] = [
         Method::Pp,
         Method::PpPaperSigma,
+        Method::PpPvf,
         Method::PpOrthonormal,
         Method::TrueState,
         Method::Pca,
@@ -50,6 +56,7 @@ impl Method {
         match self {
             Method::Pp => "pp",
             Method::PpPaperSigma => "pp_paper_sigma",
+            Method::PpPvf => "pp_pvf",
             Method::PpOrthonormal => "pp_orthonormal",
             Method::TrueState => "true_state",
             Method::Pca => "pca",
@@ -99,6 +106,8 @@ pub struct Settings {
     /// Start the orthonormal fit from the linear predictive projection (else from `[I 0]`).
     pub orthonormal_linear_start: bool,
     pub true_state_sigma: f64,
+    /// The proto-value basis of `pp_pvf` (its seed is replaced by the run's cover seed).
+    pub pvf: ProtoValueParams,
 }
 
 impl Settings {
@@ -146,7 +155,7 @@ pub struct MethodRun {
     pub trials: usize,
     /// Trials that reached the step cap.
     pub balanced_trials: usize,
-    /// RBF centres (9 for the true-state grid).
+    /// RBF centres (9 for the true-state grid), or proto-value functions (`pp_pvf`).
     pub centres: usize,
     /// LSTDQ solves LSPI ran.
     pub lspi_iterations: usize,
@@ -200,6 +209,10 @@ pub struct RunResult {
     pub linear_canonical_correlations: Vec<f64>,
     /// The same for TICA.
     pub tica_canonical_correlations: Vec<f64>,
+    /// The proto-value graph of `pp_pvf`: its Gaussian width and its number of connected
+    /// components (Laplacian eigenvalues below 1e-9 among those kept).
+    pub pvf_sigma: f64,
+    pub pvf_components: usize,
     pub methods: Vec<MethodRun>,
     #[serde(skip)]
     pub figure: Option<FigureData>,
@@ -256,8 +269,8 @@ impl RunSeeds {
 
 /// A method's record: its LSPI run, and its evaluation `stats` (trials of at most `cap` steps)
 /// that started at `eval_started`.
-fn method_run(
-    result: &LspiResult<RbfBasis>,
+fn method_run<B>(
+    result: &LspiResult<B>,
     stats: &EpisodeStats,
     cap: usize,
     centres: usize,
@@ -277,22 +290,22 @@ fn method_run(
     }
 }
 
-/// LSPI in a projected space (RBFs of width `sigma` at `centres`) and the evaluation of its
-/// policy, acting on the mixed observations of the noisy-mixed pendulum with this run's
+/// LSPI in a projected space with `basis` (built in `basis_seconds`) and the evaluation of
+/// its policy, acting on the mixed observations of the noisy-mixed pendulum with this run's
 /// mixing matrix through the state map (`map`, its affine form: no allocation per step).
-fn projected_method(
+fn projected_method<B: Basis + Sync>(
     settings: &Settings,
     seeds: RunSeeds,
     map: &AffineMap,
     projected: &Transitions,
-    centres: &[Vec<f64>],
-    sigma: f64,
+    basis: B,
+    basis_seconds: f64,
 ) -> Result<MethodRun, Error> {
     let started = Instant::now();
-    let basis = RbfBasis::new(centres.to_vec(), sigma, projected.n_actions())?;
+    let functions = basis.block_len() - 1;
     let params = settings.lspi(projected, &basis, settings.ridge, seeds.lspi_start)?;
     let result = lspi(projected, basis, &params)?;
-    let lspi_seconds = started.elapsed().as_secs_f64();
+    let lspi_seconds = basis_seconds + started.elapsed().as_secs_f64();
 
     let started = Instant::now();
     let mut env = NoisyMixed::pendulum(seeds.mixing);
@@ -302,7 +315,7 @@ fn projected_method(
         map.apply(obs, &mut z).expect("the state map takes the pendulum's observations");
         result.policy.act_with(&z, &mut psi).expect("the basis takes the 2-D projected state")
     })?;
-    Ok(method_run(&result, &stats, cap, centres.len(), lspi_seconds, started))
+    Ok(method_run(&result, &stats, cap, functions, lspi_seconds, started))
 }
 
 /// L&P's true-state LSPI: a 3 x 3 grid over {-pi/4, 0, pi/4} x {-1, 0, 1}, sigma^2 = 1, on the
@@ -402,23 +415,37 @@ pub fn run(settings: &Settings, r: usize, keep_figure: bool) -> Result<RunResult
     // states with RBF centres (the same cover seed for every map), LSPI, evaluate.
     let mut by_map = Vec::with_capacity(6);
     let mut figure = None;
-    for (state_map, sigmas) in [
-        (&map, vec![settings.sigma, settings.paper_sigma]),
-        (&ortho, vec![settings.sigma]),
-        (&pca, vec![settings.sigma]),
-        (&random, vec![settings.sigma]),
-        (&linear, vec![settings.sigma]),
-        (&tica, vec![settings.sigma]),
+    let mut pvf_graph = (f64::NAN, 0);
+    for (state_map, sigmas, with_pvf) in [
+        (&map, vec![settings.sigma, settings.paper_sigma], true),
+        (&ortho, vec![settings.sigma], false),
+        (&pca, vec![settings.sigma], false),
+        (&random, vec![settings.sigma], false),
+        (&linear, vec![settings.sigma], false),
+        (&tica, vec![settings.sigma], false),
     ] {
         let fast_map = state_map.affine();
         let projected = state_map.transform_transitions(&data)?;
         let mut cover_rng = Xoshiro256PlusPlus::seed_from_u64(seeds.cover);
         let centres = random_cover(projected.states(), settings.cover_radius, &mut cover_rng)?;
         let cc = canonical_correlations(projected.states(), truth.states());
-        let runs = sigmas
+        let mut runs = sigmas
             .iter()
-            .map(|&sigma| projected_method(settings, seeds, &fast_map, &projected, &centres, sigma))
-            .collect::<Result<Vec<_>, _>>()?;
+            .map(|&sigma| {
+                let basis = RbfBasis::new(centres.clone(), sigma, projected.n_actions())?;
+                projected_method(settings, seeds, &fast_map, &projected, basis, 0.0)
+            })
+            .collect::<Result<Vec<_>, Error>>()?;
+        if with_pvf {
+            // The proto-value functions on the same projected samples, subsampled with the
+            // cover's seed.
+            let started = Instant::now();
+            let basis = ProtoValueBasis::from_transitions(&projected, &settings.pvf.seed(seeds.cover))?;
+            let components = basis.eigenvalues().iter().filter(|&&l| l < 1e-9).count();
+            pvf_graph = (basis.sigma(), components);
+            let seconds = started.elapsed().as_secs_f64();
+            runs.push(projected_method(settings, seeds, &fast_map, &projected, basis, seconds)?);
+        }
         if keep_figure && figure.is_none() {
             let initial = pca.transform(data.states())?;
             figure =
@@ -434,7 +461,7 @@ pub fn run(settings: &Settings, r: usize, keep_figure: bool) -> Result<RunResult
         (linear_runs, linear_cc),
         (tica_runs, tica_cc),
     ]: [_; 6] = by_map.try_into().expect("six maps");
-    // The table's order: pp, pp_paper_sigma, pp_orthonormal, true_state, pca, random_projection,
+    // The table's order: pp, pp_paper_sigma, pp_pvf, pp_orthonormal, true_state, pca, random_projection,
     // linear, tica.
     let mut methods = pp_runs;
     methods.extend(ortho_runs);
@@ -469,6 +496,8 @@ pub fn run(settings: &Settings, r: usize, keep_figure: bool) -> Result<RunResult
         random_canonical_correlations: random_cc,
         linear_canonical_correlations: linear_cc,
         tica_canonical_correlations: tica_cc,
+        pvf_sigma: pvf_graph.0,
+        pvf_components: pvf_graph.1,
         methods,
         figure,
     })

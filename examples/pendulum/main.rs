@@ -11,7 +11,8 @@
 //! 5. 100 trials of at most 3000 steps from upright, the greedy policy acting on the mixed
 //!    observations through the state map; the run's score is the mean balancing steps.
 //!
-//! On the same samples: PP with the paper's literal RBF width (sigma = .02), LSPI on the true
+//! On the same samples: PP with proto-value functions instead of RBFs (`pp_pvf`,
+//! docs/extensions.md), PP with the paper's literal RBF width (sigma = .02), LSPI on the true
 //! state with L&P's basis, the first two principal components, and a random projection.
 //!
 //! ```text
@@ -28,6 +29,7 @@ mod stats;
 use clap::Parser;
 use experiment::{LspiStart, Method, RunResult, Settings};
 use indicatif::{ProgressBar, ProgressStyle};
+use pp::lspi::{DEFAULT_PVF_EIGENVECTORS, DEFAULT_PVF_NEIGHBOURS, DEFAULT_PVF_SAMPLES, ProtoValueParams};
 use rayon::prelude::*;
 use report::Report;
 use std::path::PathBuf;
@@ -92,6 +94,15 @@ struct Args {
     /// Step cap of an evaluation trial.
     #[arg(long, default_value_t = 3000)]
     eval_steps: usize,
+    /// Subsample size of the proto-value basis (`pp_pvf`; default: the library's).
+    #[arg(long, default_value_t = DEFAULT_PVF_SAMPLES)]
+    pvf_samples: usize,
+    /// Nearest neighbours per point of the proto-value graph (default: the library's).
+    #[arg(long, default_value_t = DEFAULT_PVF_NEIGHBOURS)]
+    pvf_neighbours: usize,
+    /// Proto-value functions kept (default: the library's).
+    #[arg(long, default_value_t = DEFAULT_PVF_EIGENVECTORS)]
+    pvf_eigenvectors: usize,
 }
 
 fn main() {
@@ -126,7 +137,12 @@ fn run(args: Args) -> Result<(), experiment::Error> {
         fit_restarts: args.restarts,
         orthonormal_linear_start: args.orthonormal_start == "linear",
         true_state_sigma: 1.0,
+        pvf: ProtoValueParams::new()
+            .samples(args.pvf_samples)
+            .neighbours(args.pvf_neighbours)
+            .eigenvectors(args.pvf_eigenvectors),
     };
+    settings.pvf.check()?;
     std::fs::create_dir_all(&args.out)?;
     let mut pool = rayon::ThreadPoolBuilder::new();
     if let Some(t) = args.threads {
@@ -211,6 +227,7 @@ fn label(m: Method, s: &Settings) -> String {
     match m {
         Method::Pp => format!("PP (sigma {})", s.sigma),
         Method::PpPaperSigma => format!("PP (sigma {})", s.paper_sigma),
+        Method::PpPvf => "PP, proto-value functions".into(),
         Method::PpOrthonormal => format!("PP orthonormal (sigma {})", s.sigma),
         Method::TrueState => "true state (L&P)".into(),
         Method::Pca => "first 2 PCs".into(),

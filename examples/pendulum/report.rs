@@ -173,9 +173,11 @@ impl Report {
                 | Method::Pca
                 | Method::RandomProjection
                 | Method::Linear
-                | Method::Tica => settings.sigma,
-                Method::PpPaperSigma => settings.paper_sigma,
-                Method::TrueState => settings.true_state_sigma,
+                | Method::Tica => Some(settings.sigma),
+                Method::PpPaperSigma => Some(settings.paper_sigma),
+                Method::TrueState => Some(settings.true_state_sigma),
+                // The graph's width is the data's (per run: `per_run[].pvf_sigma`).
+                Method::PpPvf => None,
             };
             methods.insert(
                 m.method.key().to_string(),

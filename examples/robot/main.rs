@@ -7,8 +7,10 @@
 //! a 2 x 25 `A` from `[I 0]`, orthonormalised by Gram-Schmidt, the projections scaled to the
 //! unit square; LSPI with 16 RBFs at `{.2,.4,.6,.8}^2`, `sigma^2 = .03`. Compared in the same
 //! run with the same LSPI on the first two principal components, a random policy, an oracle
-//! that plans on the true pose, and `pp_rich`: kernel-based RL in the same PP space. Each is
-//! tested on the same 80 trials from random poses, at most 50 steps each.
+//! that plans on the true pose, `pp_rich`: kernel-based RL in the same PP space, and `pp_pvf`:
+//! LSPI in the same PP space with proto-value functions instead of the RBF grid
+//! (docs/extensions.md). Each is tested on the same 80 trials from random poses, at most 50
+//! steps each.
 //!
 //! ```text
 //! cargo run --release --example robot -- [--seed 0] [--out results/robot] [--steps 6000] [--trials 80]
@@ -28,7 +30,10 @@ use pp::envs::create::{
 };
 use pp::envs::{Env, PolicyRng, uniform_random};
 use pp::linalg::{KeepComponents, Transitions};
-use pp::lspi::{GreedyPolicy, LspiParams, RbfBasis, lspi};
+use pp::lspi::{
+    DEFAULT_PVF_EIGENVECTORS, DEFAULT_PVF_NEIGHBOURS, DEFAULT_PVF_SAMPLES, GreedyPolicy, LspiParams, ProtoValueBasis,
+    ProtoValueParams, RbfBasis, lspi,
+};
 use pp::report::Summary;
 use rand::{RngExt, SeedableRng};
 use serde::Serialize;
@@ -65,6 +70,15 @@ struct Args {
     /// Discount of LSPI and of kernel-based RL.
     #[arg(long, default_value_t = 0.9)]
     gamma: f64,
+    /// Subsample size of the proto-value basis (`pp_pvf`; default: the library's).
+    #[arg(long, default_value_t = DEFAULT_PVF_SAMPLES)]
+    pvf_samples: usize,
+    /// Nearest neighbours per point of the proto-value graph (default: the library's).
+    #[arg(long, default_value_t = DEFAULT_PVF_NEIGHBOURS)]
+    pvf_neighbours: usize,
+    /// Proto-value functions kept (default: the library's).
+    #[arg(long, default_value_t = DEFAULT_PVF_EIGENVECTORS)]
+    pvf_eigenvectors: usize,
 }
 
 /// One method's test rewards, as results.json writes them.
@@ -112,7 +126,18 @@ struct Diagnostics {
     pp_fit: FitTrace,
     /// The orthonormal fit's trace (`pp_orthonormal`).
     pp_orthonormal_fit: FitTrace,
+    /// The proto-value basis of `pp_pvf`: its parameters, Gaussian width and connected
+    /// components (Laplacian eigenvalues below 1e-9 among those kept).
+    pvf: PvfDiagnostics,
     seconds: BTreeMap<&'static str, f64>,
+}
+
+#[derive(Serialize)]
+struct PvfDiagnostics {
+    params: ProtoValueParams,
+    points: usize,
+    sigma: f64,
+    components: usize,
 }
 
 fn bar(len: u64, what: &str) -> ProgressBar {
@@ -342,6 +367,26 @@ fn main() -> Result<(), Box<dyn Error>> {
     let ortho_policy = learn(&ortho_data, "PP orthonormal")?;
     let linear_policy = learn(&linear_data, "the linear predictive projection")?;
     let tica_policy = learn(&tica_data, "TICA")?;
+    // Proto-value functions on the same PP samples, subsampled with the run's seed.
+    let pvf_params = ProtoValueParams::new()
+        .samples(args.pvf_samples)
+        .neighbours(args.pvf_neighbours)
+        .eigenvectors(args.pvf_eigenvectors)
+        .seed(args.seed);
+    let pvf_basis = ProtoValueBasis::from_transitions(&pp_data, &pvf_params)?;
+    let pvf = PvfDiagnostics {
+        params: pvf_params,
+        points: pvf_basis.n_points(),
+        sigma: pvf_basis.sigma(),
+        components: pvf_basis.eigenvalues().iter().filter(|&&l| l < 1e-9).count(),
+    };
+    let pvf_result = lspi(&pp_data, pvf_basis, &lspi_params)?;
+    println!(
+        "LSPI on PP with proto-value functions: {:?} after {} iterations",
+        pvf_result.termination,
+        pvf_result.iterations.len()
+    );
+    let pvf_policy = pvf_result.policy;
     let oracle = oracle::Oracle::new(robot.size(), 0.98);
     seconds.insert("policies", t.elapsed().as_secs_f64());
 
@@ -373,6 +418,10 @@ fn main() -> Result<(), Box<dyn Error>> {
         ortho_policy.act(&ortho_features.apply(o)).expect(PROJECTED)
     })?;
     record("pp_orthonormal", summarise(&ortho_trials, max_steps));
+    let pvf_trials = run_trials(&mut robot, trials, max_steps, seed, "pp_pvf", |o, _, _, _| {
+        pvf_policy.act(&pp_features.apply(o)).expect(PROJECTED)
+    })?;
+    record("pp_pvf", summarise(&pvf_trials, max_steps));
     let pca_trials = run_trials(&mut robot, trials, max_steps, seed, "pca", |o, _, _, _| {
         pca_policy.act(&pca_features.apply(o)).expect(PROJECTED)
     })?;
@@ -396,7 +445,7 @@ fn main() -> Result<(), Box<dyn Error>> {
         "\n{:<9} {:>7} {:>17} {:>5} {:>5} {:>8} {:>7}",
         "method", "reward", "95% CI", "min", "max", "crashes", "dither"
     );
-    for name in ["pp", "pp_rich", "pp_orthonormal", "pca", "linear", "tica", "random", "oracle"] {
+    for name in ["pp", "pp_rich", "pp_pvf", "pp_orthonormal", "pca", "linear", "tica", "random", "oracle"] {
         let (m, b) = (&methods[name], &behaviour[name]);
         println!(
             "{name:<14} {:>7.2} [{:>6.2}, {:>6.2}] {:>5} {:>5} {:>5}/{:<2} {:>7.2}",
@@ -431,6 +480,7 @@ fn main() -> Result<(), Box<dyn Error>> {
             realism,
             pp_fit: trace,
             pp_orthonormal_fit: ortho_trace.clone(),
+            pvf,
             seconds: seconds.clone(),
         },
     };

@@ -73,11 +73,13 @@ use std::collections::HashSet;
 /// The default subsample size of [`ProtoValueParams`]: 500 sample points (the graph's dense
 /// eigendecomposition costs `O(m^3)`; 500 points take well under a second).
 pub const DEFAULT_PVF_SAMPLES: usize = 500;
-/// The default number `k` of nearest neighbours of each sample point in the graph.
-pub const DEFAULT_PVF_NEIGHBOURS: usize = 10;
+/// The default number `k` of nearest neighbours of each sample point in the graph (the best
+/// of 10 and 20 on the pendulum; docs/extensions.md).
+pub const DEFAULT_PVF_NEIGHBOURS: usize = 20;
 /// The default number of Laplacian eigenvectors kept (the block has one more feature, the
-/// constant).
-pub const DEFAULT_PVF_EIGENVECTORS: usize = 25;
+/// constant): the best of 10, 25, 50 and 100 on the pendulum with 10 neighbours, and with 20
+/// neighbours better still (docs/extensions.md).
+pub const DEFAULT_PVF_EIGENVECTORS: usize = 50;
 /// The default seed of the subsample.
 pub const DEFAULT_PVF_SEED: u64 = 0;
 /// Smallest `mu_i = 1 - lambda_i` the Nystrom extension divides by (see the
@@ -679,11 +681,7 @@ mod tests {
             assert!((norm - 1.0).abs() < 1e-12);
             for j in 0..m {
                 let lv: f64 = (0..m).map(|k| l[(j, k)] * v[k]).sum();
-                assert!(
-                    (lv - lambda_i * v[j]).abs() < 1e-12,
-                    "eigenvector {i}, row {j}: {lv} vs {}",
-                    lambda_i * v[j]
-                );
+                assert!((lv - lambda_i * v[j]).abs() < 1e-12, "eigenvector {i}, row {j}: {lv} vs {}", lambda_i * v[j]);
             }
             for i2 in 0..i {
                 let dot: f64 = v.iter().zip(basis.eigenvector(i2).unwrap()).map(|(a, b)| a * b).sum();
