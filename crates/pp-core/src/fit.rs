@@ -648,6 +648,9 @@ impl StateMap {
         self.trace.as_ref()
     }
     /// Whitening and `A`, without the unit-box scaling.
+    ///
+    /// Errors: observations without `D` columns, or with a value that is not finite (a NaN
+    /// in would otherwise come out as a NaN state).
     pub fn project(&self, x: MatRef<'_, f64>) -> Result<Mat<f64>> {
         if x.ncols() != self.n_features() {
             return Err(pp_linalg::LinalgError::ColumnMismatch {
@@ -657,6 +660,7 @@ impl StateMap {
             }
             .into());
         }
+        pp_linalg::check_finite("observations for the state map", x)?;
         let white;
         let x = match &self.whitening {
             Some(w) => {
@@ -775,7 +779,7 @@ impl AffineMap {
     }
     /// Writes `M x + c` into `z` (no allocation).
     ///
-    /// Errors: `x` without `D` values or `z` without `d`.
+    /// Errors: `x` without `D` values or with a value that is not finite, or `z` without `d`.
     pub fn apply(&self, x: &[f64], z: &mut [f64]) -> Result<()> {
         let check = |what, expected, found| {
             if expected == found {
@@ -786,6 +790,10 @@ impl AffineMap {
         };
         check("observation for the affine state map", self.n_features, x.len())?;
         check("output of the affine state map", self.c.len(), z.len())?;
+        if let Some(col) = x.iter().position(|v| !v.is_finite()) {
+            let what = "observation for the affine state map";
+            return Err(pp_linalg::LinalgError::NonFinite { what, row: 0, col, value: x[col] }.into());
+        }
         for (i, zi) in z.iter_mut().enumerate() {
             let row = &self.m[i * self.n_features..(i + 1) * self.n_features];
             *zi = self.c[i] + row.iter().zip(x).map(|(a, b)| a * b).sum::<f64>();
@@ -1517,6 +1525,20 @@ mod tests {
             assert_eq!(t.values[0], full_values[0]);
             let done = &t.values[..t.values.len() - 1];
             assert_eq!(done, &full_values[..done.len()]);
+        }
+    }
+
+    #[test]
+    fn non_finite_observations_are_errors_not_nan_states() {
+        let data = rotation_data(120, 2);
+        let map = StateMap::principal_components(&data, 2).unwrap();
+        for bad in [f64::NAN, f64::INFINITY] {
+            let mut x = vec![0.5; map.n_features()];
+            x[1] = bad;
+            let err = map.transform_one(&x).unwrap_err().to_string();
+            assert!(err.contains("observations for the state map"), "{err}");
+            let mut z = vec![0.0; 2];
+            assert!(map.affine().apply(&x, &mut z).is_err());
         }
     }
 

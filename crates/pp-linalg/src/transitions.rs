@@ -42,9 +42,19 @@ impl TryFrom<TransitionsParts> for Transitions {
     }
 }
 
-fn check_finite(what: &'static str, m: MatRef<'_, f64>) -> Result<()> {
-    for j in 0..m.ncols() {
-        for i in 0..m.nrows() {
+/// Checks that every value of `m` is finite; the error names `what` and the first value
+/// (row by row) that is not.
+///
+/// ```
+/// use pp_linalg::{Mat, check_finite};
+/// let mut m = Mat::<f64>::zeros(3, 2);
+/// assert!(check_finite("states", m.as_ref()).is_ok());
+/// m[(2, 1)] = f64::NAN;
+/// assert!(check_finite("states", m.as_ref()).unwrap_err().to_string().contains("states"));
+/// ```
+pub fn check_finite(what: &'static str, m: MatRef<'_, f64>) -> Result<()> {
+    for i in 0..m.nrows() {
+        for j in 0..m.ncols() {
             let value = m[(i, j)];
             if !value.is_finite() {
                 return Err(LinalgError::NonFinite { what, row: i, col: j, value });

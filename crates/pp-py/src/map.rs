@@ -128,7 +128,7 @@ fn state_map_from_json(s: &str) -> PyResult<PyStateMap> {
     states, next_states, actions, n_components, *, mass, method, tolerance, whiten,
     whitening_count, whitening_fraction, max_evals, direction_tol, gram_schmidt, orthonormal,
     restarts, seed, init, init_matrix, warm_start, warm_start_samples, warm_start_refine_evals,
-    warm_start_seed, observer
+    warm_start_seed, rewards, reward_weight, reward_start, observer
 ))]
 #[allow(clippy::too_many_arguments)]
 fn fit(
@@ -155,6 +155,9 @@ fn fit(
     warm_start_samples: usize,
     warm_start_refine_evals: usize,
     warm_start_seed: u64,
+    rewards: Option<PyReadonlyArray1<'_, f64>>,
+    reward_weight: f64,
+    reward_start: bool,
     observer: Option<Py<PyAny>>,
 ) -> PyResult<PyStateMap> {
     let init = match (init, &init_matrix) {
@@ -187,9 +190,11 @@ fn fit(
         .restarts(restarts)
         .seed(seed)
         .init(init)
-        .warm_start(warm);
+        .warm_start(warm)
+        .reward_weight(reward_weight)
+        .reward_start(reward_start);
     params.check().map_err(error)?;
-    let data = transitions(&states, &next_states, &actions, None, None, None)?;
+    let data = transitions(&states, &next_states, &actions, rewards.as_ref(), None, None)?;
     let mut raised: Option<PyErr> = None;
     let result = py.detach(|| {
         fit_with_observer(&data, &params, &mut |p: &FitProgress| {

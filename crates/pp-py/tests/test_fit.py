@@ -118,10 +118,31 @@ def test_principal_components_keeps_the_largest_directions():
     rng = np.random.default_rng(0)
     x = rng.normal(size=(300, 3)) * [10.0, 1.0, 0.1]
     m = pp.StateMap.principal_components(x, 2)
-    assert m.trace is None and m.projection.shape == (2, 3)
+    assert m.trace is None and m.n_features == 3 and m.n_components == 2
+    z = m.transform(x)
+    for j in range(2):
+        assert abs(np.corrcoef(z[:, j], x[:, j])[0, 1]) > 0.99
 
 
 def test_tica_is_a_state_map():
     s, s2, a, x = noisy_pendulum(800, seed=1)
     m = pp.baseline("tica", s, s2, a, 2)
     assert m.transform(s).shape == (800, 2)
+
+
+def test_the_reward_term(pendulum):
+    s, s2, a, x = pendulum
+    r = -(np.abs(x[:, 0]) > 0.5).astype(float)
+    m = pp.fit(s, s2, a, 2, rewards=r, max_evals=30)
+    assert m.trace["reward_error"] >= 0
+    assert any("reward_screened" in json.dumps(st["init"]) for st in m.trace["starts"])
+    plain = pp.fit(s, s2, a, 2, max_evals=30)
+    np.testing.assert_array_equal(pp.fit(s, s2, a, 2, rewards=r, reward_weight=0.0, max_evals=30).projection, plain.projection)
+    with pytest.raises(pp.PredictiveProjectionError):
+        pp.fit(s, s2, a, 2, reward_weight=10.0)
+    with pytest.raises(pp.PredictiveProjectionError):
+        pp.fit(s, s2, a, 2, rewards=np.ones(len(a)))
+    with pytest.raises(pp.PredictiveProjectionError):
+        pp.fit(s, s2, a, 2, rewards=r[:-1])
+    est = pp.PredictiveProjection(2, max_evals=20).fit(s, s2, a, r)
+    assert "reward_error" in est.state_map_.trace

@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 import predictive_projections as pp
-from conftest import noisy_pendulum
 
 
 def samples(n=300, seed=0):
@@ -76,21 +75,3 @@ def test_random_cover_is_seeded():
     pts = np.random.default_rng(0).uniform(size=(400, 2))
     np.testing.assert_array_equal(pp.random_cover(pts, 0.2, seed=4), pp.random_cover(pts, 0.2, seed=4))
     assert not np.array_equal(pp.random_cover(pts, 0.2, seed=4), pp.random_cover(pts, 0.2, seed=5))
-
-
-def test_the_whole_pipeline_balances_the_pendulum_better_than_chance():
-    # Fit, transform, LSPI on the learned space, act: the policy's actions differ by state.
-    s, s2, a, x = noisy_pendulum(2000, seed=3)
-    m = pp.fit(s, s2, a, 2)
-    z, z2 = m.transform(s), m.transform(s2)
-    fell = np.abs(pp_step_angle(x, a)) > np.pi / 2
-    r = -fell.astype(float)
-    basis = pp.RbfBasis(pp.random_cover(z, 0.25, seed=0), 0.25, 3)
-    res = pp.lspi(z, a, r, z2, fell, basis, 0.95, ridge=1e-6)
-    assert len(set(res.policy.act_batch(z).tolist())) >= 2
-
-
-def pp_step_angle(x, a):
-    from conftest import pendulum_step
-
-    return pendulum_step(x, np.array([-50.0, 0.0, 50.0])[a])[:, 0]

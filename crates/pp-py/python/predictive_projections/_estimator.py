@@ -10,8 +10,11 @@ import numpy as np
 from ._map import StateMap, fit
 from ._native import PredictiveProjectionError
 
+# Every keyword of `fit` but the data (`rewards` is an argument of `PredictiveProjection.fit`).
 _FIT_KEYWORDS = [
-    name for name, p in inspect.signature(fit).parameters.items() if p.kind is inspect.Parameter.KEYWORD_ONLY
+    name
+    for name, p in inspect.signature(fit).parameters.items()
+    if p.kind is inspect.Parameter.KEYWORD_ONLY and name != "rewards"
 ]
 
 
@@ -53,6 +56,8 @@ class PredictiveProjection:
         seed: Optional[int] = None,
         init: Any = None,
         warm_start: Any = None,
+        reward_weight: Optional[float] = None,
+        reward_start: Optional[bool] = None,
         progress: bool = False,
         callback: Any = None,
     ) -> None:
@@ -70,6 +75,8 @@ class PredictiveProjection:
         self.seed = seed
         self.init = init
         self.warm_start = warm_start
+        self.reward_weight = reward_weight
+        self.reward_start = reward_start
         self.progress = progress
         self.callback = callback
 
@@ -92,10 +99,11 @@ class PredictiveProjection:
             setattr(self, name, value)
         return self
 
-    def fit(self, states: Any, next_states: Any, actions: Any) -> "PredictiveProjection":
-        """Fits on the transitions ``(states, actions, next_states)``; returns ``self``."""
+    def fit(self, states: Any, next_states: Any, actions: Any, rewards: Any = None) -> "PredictiveProjection":
+        """Fits on the transitions ``(states, actions, next_states)`` (and ``rewards``, which
+        turn the reward term on); returns ``self``."""
         kw = {name: getattr(self, name) for name in _FIT_KEYWORDS}
-        self.state_map_ = fit(states, next_states, actions, self.n_components, **kw)
+        self.state_map_ = fit(states, next_states, actions, self.n_components, rewards=rewards, **kw)
         trace = self.state_map_.trace or {}
         self.components_ = self.state_map_.projection
         self.n_iter_ = int(trace.get("evaluations", 0))
@@ -114,9 +122,9 @@ class PredictiveProjection:
         """Maps observations ``(n, D)`` to ``(n, d)`` in the unit box."""
         return self._fitted().transform(X)
 
-    def fit_transform(self, states: Any, next_states: Any, actions: Any) -> np.ndarray:
+    def fit_transform(self, states: Any, next_states: Any, actions: Any, rewards: Any = None) -> np.ndarray:
         """Fits, then maps ``states``."""
-        return self.fit(states, next_states, actions).transform(states)
+        return self.fit(states, next_states, actions, rewards).transform(states)
 
     def __repr__(self) -> str:
         defaults = PredictiveProjection()

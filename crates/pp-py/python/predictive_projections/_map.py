@@ -27,6 +27,8 @@ DEFAULTS = {
     "seed": 0,
     "init": "identity",
     "warm_start": {"samples": 5000, "refine_evals": 5, "seed": 0},
+    "reward_weight": _native.DEFAULT_REWARD_WEIGHT,
+    "reward_start": _native.DEFAULT_REWARD_START,
 }
 
 
@@ -214,6 +216,8 @@ def _fit_settings(**kw: Any) -> dict:
     out["warm_start_samples"] = _arrays.count(ws["samples"], "warm_start['samples']")
     out["warm_start_refine_evals"] = _arrays.count(ws["refine_evals"], "warm_start['refine_evals']")
     out["warm_start_seed"] = _arrays.count(ws["seed"], "warm_start['seed']")
+    out["reward_weight"] = _arrays.real(v["reward_weight"], "reward_weight")
+    out["reward_start"] = bool(v["reward_start"])
     return out
 
 
@@ -236,6 +240,9 @@ def fit(
     seed: Optional[int] = None,
     init: Any = None,
     warm_start: Union[None, bool, dict] = None,
+    rewards: Any = None,
+    reward_weight: Optional[float] = None,
+    reward_start: Optional[bool] = None,
     progress: bool = False,
     callback: Optional[Callable[[int, float], Optional[bool]]] = None,
 ) -> StateMap:
@@ -254,6 +261,11 @@ def fit(
     ``"linear"``, ``"random"`` or a ``(d, D')`` array), ``warm_start`` a 5000-sample first stage on
     large data (False: off; a dict of ``samples``, ``refine_evals``, ``seed``).
 
+    ``rewards`` (``(n,)``) turns on the reward term (docs/extensions.md): the soft-neighbour
+    prediction error of the rewards, normalised by their variance, weighted by
+    ``reward_weight`` (100); ``reward_start`` (True) adds a start screened for reward
+    prediction, which keeps the fit off reward-irrelevant but predictable directions.
+
     ``progress=True`` draws a progress bar on stderr; ``callback(evaluation, value)`` runs after
     each line search and may return False to stop (the map found so far is returned, its
     ``trace["stop"]`` says so). Ctrl-C stops the fit with ``KeyboardInterrupt``. The GIL is
@@ -266,19 +278,31 @@ def fit(
     >>> x2 = 0.95 * x + 0.1 * np.c_[2 * a - 1, 1 - 2 * a]  # their effect
     >>> states = np.c_[x, rng.normal(size=(600, 3))]       # plus noise dimensions
     >>> next_states = np.c_[x2, rng.normal(size=(600, 3))]
-    >>> m = pp.fit(states, next_states, a, n_components=2)
+    >>> m = pp.fit(states, next_states, a, n_components=2, orthonormal=True)
     >>> m.transform(states).shape, m.transform(states[0]).shape
     ((600, 2), (2,))
     >>> z = np.c_[m.transform(states), np.ones(600)]          # the learned state predicts x:
     >>> residual = np.linalg.lstsq(z, x, rcond=None)[1]
     >>> bool(np.all(residual / (600 * x.var(axis=0)) < 0.01))
     True
+
+    On this task the plain fit (the default) keeps only one of the two directions (``A``
+    loses rank, as the paper's §2 warns); the orthonormal fit cannot. See
+    docs/linear-baselines.md for when each wins.
     """
     settings = _fit_settings(
         mass=mass, method=method, tolerance=tolerance, whiten=whiten, whitening=whitening,
         max_evals=max_evals, direction_tol=direction_tol, gram_schmidt=gram_schmidt,
         orthonormal=orthonormal, restarts=restarts, seed=seed, init=init, warm_start=warm_start,
+        reward_weight=reward_weight, reward_start=reward_start,
     )
+    if rewards is None:
+        if reward_weight is not None:
+            raise PredictiveProjectionError("reward_weight: the reward term needs rewards=(n,) array")
+        settings["reward_weight"] = 0.0
+        r = None
+    else:
+        r = _arrays.vector(rewards, "rewards")
     if callback is not None and not callable(callback):
         raise PredictiveProjectionError(f"callback: expected a callable (evaluation, value) -> bool, got {callback!r}")
     s = _arrays.matrix(states, "states", allow_1d_column=True)
@@ -297,7 +321,7 @@ def fit(
         return True
 
     try:
-        native = _native.fit(s, s2, a, d, observer=observer, **settings)
+        native = _native.fit(s, s2, a, d, rewards=r, observer=observer, **settings)
     finally:
         if bar is not None:
             if last[1]:

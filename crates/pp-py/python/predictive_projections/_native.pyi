@@ -10,6 +10,8 @@ DEFAULT_MAX_EVALS: int
 DEFAULT_RESTARTS: int
 DEFAULT_ORTHONORMAL: bool
 DEFAULT_DIRECTION_TOL: float
+DEFAULT_REWARD_WEIGHT: float
+DEFAULT_REWARD_START: bool
 DEFAULT_EPSILON: float
 DEFAULT_MAX_ITERATIONS: int
 DEFAULT_RIDGE: float
@@ -52,6 +54,9 @@ def fit(
     warm_start_samples: int,
     warm_start_refine_evals: int,
     warm_start_seed: int,
+    rewards: Optional[np.ndarray],
+    reward_weight: float,
+    reward_start: bool,
     observer: Optional[Callable[[int, int, float], bool]],
 ) -> NativeStateMap: ...
 def baseline(

@@ -259,7 +259,7 @@ def lstdq(
     >>> basis = pp.RbfBasis(np.array([[0.0]]), sigma=1.0, n_actions=1)
     >>> Z = np.zeros((1, 1))
     >>> w = pp.lstdq(Z, [0], [1.0], Z, [False], basis, 0.5)   # reward 1 forever
-    >>> float(round(basis.features(Z, [0]) @ w, 9)[0])           # Q = 1 / (1 - 0.5)
+    >>> float(np.round(basis.features(Z, [0]) @ w, 9)[0])        # Q = 1 / (1 - 0.5)
     2.0
     """
     z, a, r, z2, t = _samples(Z, actions, rewards, Z_next, terminal)
