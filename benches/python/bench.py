@@ -122,7 +122,7 @@ def rust_fit(files):
     return m["trace"]["seconds"], wall, peak, m["projection"]
 
 
-def fits(sizes):
+def fits(sizes, repeat):
     print("| data | n | minimisation, Rust (`pp fit`) | minimisation, Python | whole call, Rust (incl. reading files) | whole call, Python | peak memory, Rust | peak memory, Python (data loaded before: `rss_before`) | same A |")
     print("|---|---|---|---|---|---|---|---|---|")
     for n in sizes:
@@ -130,8 +130,14 @@ def fits(sizes):
         with tempfile.TemporaryDirectory() as d:
             for name, arr in (("s", s), ("s2", s2), ("a", a)):
                 np.save(f"{d}/{name}.npy", arr)
-            rt, rw, rp, ra = rust_fit(d)
-            py = child(FIT_CHILD, d)
+            # Alternate the two sides and keep each one's median, so a change in the machine's
+            # load falls on both.
+            runs = [(rust_fit(d), child(FIT_CHILD, d)) for _ in range(repeat)]
+            med = lambda xs: float(np.median(xs))  # noqa: E731
+            rt, rw = med([r[0][0] for r in runs]), med([r[0][1] for r in runs])
+            rp, ra = runs[0][0][2], runs[0][0][3]
+            py = {k: med([r[1][k] for r in runs]) for k in ("wall", "trace", "rss_before", "peak")}
+            py["projection"] = runs[0][1]["projection"]
         data_mb = (s.nbytes + s2.nbytes) / 2**20
         print(f"| noisy pendulum ({data_mb:.0f} MiB of states) | {n} | {rt:.3f} s | {py['trace']:.3f} s | {rw:.3f} s | {py['wall']:.3f} s | "
               f"{rp / 2**20:.0f} MiB | {py['peak'] / 2**20:.0f} MiB ({py['rss_before'] / 2**20:.0f} MiB) | {py['projection'] == ra} |")
@@ -169,10 +175,11 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="small sizes only")
     ap.add_argument("--numpy-max", type=int, default=60_000, help="largest n for the numpy peer")
+    ap.add_argument("--repeat", type=int, default=5, help="fits per side and size (medians reported)")
     ap.add_argument("--sklearn-max", type=int, default=20_000, help="largest n for NCA")
     args = ap.parse_args()
     print(f"machine: {os.cpu_count()} cores; load average {os.getloadavg()[0]:.2f}; {time.strftime('%Y-%m-%d')}\n")
-    fits([4400] if args.quick else [4400, 1_000_000])
+    fits([4400] if args.quick else [4400, 1_000_000], 1 if args.quick else args.repeat)
     print()
     sizes = [("pendulum", 4400, 8), ("robot", 6000, 25)]
     if not args.quick:
