@@ -1,5 +1,5 @@
 //! Basis functions, LSTDQ, LSPI and the greedy policy.
-use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pp_lspi::{Basis, GreedyPolicy, InitialPolicy, LspiParams, LstdqParams, RbfBasis, Termination};
 use pyo3::prelude::*;
 use rand::SeedableRng;
@@ -86,22 +86,32 @@ impl PyRbfBasis {
         z: PyReadonlyArray2<'py, f64>,
         action_ids: PyReadonlyArray1<'py, i64>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let (n, c, v) = matrix(&z, "Z")?;
         let a = actions(&action_ids)?;
+        let n = z.shape()[0];
         if a.len() != n {
             return Err(error(format!("actions: {} action ids for {n} states; give one per row of Z", a.len())));
         }
-        let width = self.inner.n_basis_functions();
         let basis = &self.inner;
-        let out = py.detach(|| -> pp_lspi::Result<Vec<f64>> {
-            let mut out = Vec::with_capacity(n * width);
-            for (i, &action) in a.iter().enumerate() {
-                out.extend(basis.features(&v[i * c..(i + 1) * c], action)?);
-            }
-            Ok(out)
-        });
-        to_numpy(py, n, width, out.map_err(error)?)
+        per_row(py, &z, basis.n_basis_functions(), |i, row| basis.features(row, a[i]))
     }
+}
+
+/// `f(i, row i)` for every row of `z`, without the GIL, stacked into an `(n, width)` array.
+fn per_row<'py>(
+    py: Python<'py>,
+    z: &PyReadonlyArray2<'py, f64>,
+    width: usize,
+    f: impl Fn(usize, &[f64]) -> pp_lspi::Result<Vec<f64>> + Sync,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let (n, c, v) = matrix(z, "Z")?;
+    let out = py.detach(|| -> pp_lspi::Result<Vec<f64>> {
+        let mut out = Vec::with_capacity(n * width);
+        for i in 0..n {
+            out.extend(f(i, &v[i * c..(i + 1) * c])?);
+        }
+        Ok(out)
+    });
+    to_numpy(py, n, width, out.map_err(error)?)
 }
 
 #[pyfunction]
@@ -175,17 +185,8 @@ impl PyGreedyPolicy {
 
     /// `(n, n_actions)` action values of every row, without the GIL.
     fn q_values<'py>(&self, py: Python<'py>, z: PyReadonlyArray2<'py, f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let (n, c, v) = matrix(&z, "Z")?;
         let policy = &self.inner;
-        let k = policy.basis().n_actions();
-        let out = py.detach(|| -> pp_lspi::Result<Vec<f64>> {
-            let mut out = Vec::with_capacity(n * k);
-            for i in 0..n {
-                out.extend(policy.q_values(&v[i * c..(i + 1) * c])?);
-            }
-            Ok(out)
-        });
-        to_numpy(py, n, k, out.map_err(error)?)
+        per_row(py, &z, policy.basis().n_actions(), |_, row| policy.q_values(row))
     }
 }
 

@@ -11,6 +11,7 @@ import numpy as np
 
 from . import _arrays, _native
 from ._native import PredictiveProjectionError
+from ._saved import JsonBacked
 
 #: The fit's defaults, read from the Rust library (``None`` in a keyword means these).
 DEFAULTS = {
@@ -32,7 +33,7 @@ DEFAULTS = {
 }
 
 
-class StateMap:
+class StateMap(JsonBacked):
     """A fitted map from raw observations to the learned state space: whitening, the
     projection ``A`` and the scaling to the unit box.
 
@@ -53,6 +54,7 @@ class StateMap:
     """
 
     __slots__ = ("_native",)
+    _load = staticmethod(_native.state_map_from_json)
 
     def __init__(self, native: Any) -> None:
         if not isinstance(native, _native.NativeStateMap):
@@ -80,10 +82,6 @@ class StateMap:
         """
         s = _arrays.matrix(states, "states", allow_1d_column=True)
         return cls(_native.principal_components(s, _arrays.count(n_components, "n_components", minimum=1)))
-
-    def to_json(self) -> str:
-        """The map as JSON (the format the ``pp`` command reads and writes)."""
-        return self._native.to_json()
 
     def transform(self, X: Any) -> np.ndarray:
         """Maps observations to the learned space: ``(n, D)`` gives ``(n, d)`` float64, one
@@ -121,19 +119,6 @@ class StateMap:
         for start, stop in zip(t.get("starts", []), self._native.start_stops()):
             start["stop"] = stop
         return t
-
-    def __eq__(self, other: object) -> bool:
-        if not isinstance(other, StateMap):
-            return NotImplemented
-        return self.to_json() == other.to_json()
-
-    __hash__ = None  # type: ignore[assignment]
-
-    def __getstate__(self) -> str:
-        return self.to_json()
-
-    def __setstate__(self, state: str) -> None:
-        self._native = _native.state_map_from_json(state)
 
     def __repr__(self) -> str:
         kind = "fitted" if self._native.trace_json() is not None else "closed-form"

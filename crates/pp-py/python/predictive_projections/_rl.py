@@ -7,10 +7,11 @@ from typing import Any, List, Optional, Sequence
 import numpy as np
 
 from . import _arrays, _native
+from ._saved import JsonBacked
 from ._native import PredictiveProjectionError
 
 
-class RbfBasis:
+class RbfBasis(JsonBacked):
     """Gaussian radial basis functions, one block per action: the features of ``(z, a)`` are
     ``[1, exp(-||z - c_1||^2 / (2 sigma^2)), ..., exp(-||z - c_k||^2 / (2 sigma^2))]`` in
     action ``a``'s block and zeros in the others (``n_actions * (k + 1)`` in all).
@@ -25,18 +26,13 @@ class RbfBasis:
     """
 
     __slots__ = ("_native",)
+    _load = staticmethod(_native.rbf_basis_from_json)
 
     def __init__(self, centres: Any, sigma: float, n_actions: int) -> None:
         c = _arrays.matrix(centres, "centres")
         self._native = _native.NativeRbfBasis(
             c, _arrays.real(sigma, "sigma"), _arrays.count(n_actions, "n_actions", minimum=1)
         )
-
-    @classmethod
-    def _wrap(cls, native: Any) -> "RbfBasis":
-        b = cls.__new__(cls)
-        b._native = native
-        return b
 
     @classmethod
     def grid(cls, levels: Sequence[Sequence[float]], sigma: float, n_actions: int) -> "RbfBasis":
@@ -60,10 +56,6 @@ class RbfBasis:
     def from_json(cls, s: str) -> "RbfBasis":
         """Reads a basis saved by :meth:`to_json`, validating it."""
         return cls._wrap(_native.rbf_basis_from_json(s))
-
-    def to_json(self) -> str:
-        """The basis as JSON: ``{"centres": [[..], ..], "sigma": .., "n_actions": ..}``."""
-        return self._native.to_json()
 
     def features(self, Z: Any, actions: Any) -> np.ndarray:
         """The ``(n, n_basis_functions)`` features of each row of ``Z`` under its action."""
@@ -94,17 +86,6 @@ class RbfBasis:
         """``n_actions * (k + 1)``."""
         return self._native.n_basis_functions
 
-    def __eq__(self, other: object) -> bool:
-        return isinstance(other, RbfBasis) and self.to_json() == other.to_json()
-
-    __hash__ = None  # type: ignore[assignment]
-
-    def __getstate__(self) -> str:
-        return self.to_json()
-
-    def __setstate__(self, state: str) -> None:
-        self._native = _native.rbf_basis_from_json(state)
-
     def __repr__(self) -> str:
         return f"RbfBasis(k={self.centres.shape[0]}, d={self.state_dim}, sigma={self.sigma!r}, n_actions={self.n_actions})"
 
@@ -126,7 +107,7 @@ def random_cover(points: Any, radius: float, seed: int = 0) -> np.ndarray:
     )
 
 
-class GreedyPolicy:
+class GreedyPolicy(JsonBacked):
     """The greedy policy of linear action values ``Q(z, a) = w . phi(z, a)`` over an
     :class:`RbfBasis`. Calling it is :meth:`act`.
 
@@ -141,6 +122,7 @@ class GreedyPolicy:
     """
 
     __slots__ = ("_native",)
+    _load = staticmethod(_native.policy_from_json)
 
     def __init__(self, basis: RbfBasis, weights: Any) -> None:
         if not isinstance(basis, RbfBasis):
@@ -148,19 +130,9 @@ class GreedyPolicy:
         self._native = _native.NativeGreedyPolicy(basis._native, _arrays.vector(weights, "weights"))
 
     @classmethod
-    def _wrap(cls, native: Any) -> "GreedyPolicy":
-        p = cls.__new__(cls)
-        p._native = native
-        return p
-
-    @classmethod
     def from_json(cls, s: str) -> "GreedyPolicy":
         """Reads a policy saved by :meth:`to_json` (or by the Rust library), validating it."""
         return cls._wrap(_native.policy_from_json(s))
-
-    def to_json(self) -> str:
-        """The policy as JSON: ``{"basis": .., "weights": [..]}``."""
-        return self._native.to_json()
 
     def act(self, z: Any) -> int:
         """The greedy action at one state ``z`` (``(d,)``); ties go to the lowest id."""
@@ -193,17 +165,6 @@ class GreedyPolicy:
     def n_actions(self) -> int:
         """The number of actions."""
         return self._native.n_actions
-
-    def __eq__(self, other: object) -> bool:
-        return isinstance(other, GreedyPolicy) and self.to_json() == other.to_json()
-
-    __hash__ = None  # type: ignore[assignment]
-
-    def __getstate__(self) -> str:
-        return self.to_json()
-
-    def __setstate__(self, state: str) -> None:
-        self._native = _native.policy_from_json(state)
 
     def __repr__(self) -> str:
         return f"GreedyPolicy(n_actions={self.n_actions}, n_weights={self.weights.shape[0]})"
