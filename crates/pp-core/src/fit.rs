@@ -20,7 +20,7 @@ use crate::minimize::{CgParams, Control, Length, Objective, Progress, StopReason
 use crate::objective::{ObjectiveParams, PpObjective};
 use crate::stiefel::{StiefelParams, StiefelProgress, minimize_stiefel_with_observer};
 use faer::{Mat, MatRef};
-use pp_linalg::{KeepComponents, Transitions, UnitBox, Whitening, gram_schmidt_rows};
+use pp_linalg::{KeepComponents, Transitions, TransitionsView, UnitBox, Whitening, gram_schmidt_rows};
 use rand::{RngExt, SeedableRng, rngs::Xoshiro256PlusPlus};
 use serde::{Deserialize, Serialize};
 use std::cell::Cell;
@@ -1173,7 +1173,7 @@ pub fn fit_with_progress(
     })
 }
 
-/// Fits a predictive projection to `data`, calling `observer` after each line search; when it
+/// Fits a predictive projection to `data`, calling `observer` after each evaluation; when it
 /// returns [`Control::Stop`] the fit ends there (no later stage or restart runs) and returns
 /// the best map found so far, its trace's `stop` [`FitStop::Stopped`]. This is how an
 /// interactive caller cancels a long fit (the Python package's Ctrl-C and `callback`).
@@ -1189,6 +1189,17 @@ pub fn fit_with_progress(
 pub fn fit_with_observer(
     data: &Transitions,
     params: &FitParams,
+    observer: &mut dyn FnMut(&FitProgress) -> Control,
+) -> Result<StateMap> {
+    fit_view(data.view(), params, observer)
+}
+
+/// [`fit_with_observer`] on borrowed data: states in any layout (a caller's row-major arrays,
+/// for example) are read in place, so the fit holds only the whitened copy it works on (with
+/// `whiten(false)`, a copy of the states). The same bits as the owned batch's fit.
+pub fn fit_view(
+    data: TransitionsView<'_>,
+    params: &FitParams,
     progress: &mut dyn FnMut(&FitProgress) -> Control,
 ) -> Result<StateMap> {
     params.check_width(data.n_features())?;
@@ -1196,7 +1207,7 @@ pub fn fit_with_observer(
     let whitening = if params.whiten { Some(Whitening::fit(data.states(), params.whitening)?) } else { None };
     let white = match &whitening {
         Some(w) => data.try_map_states(|m| w.apply(m))?,
-        None => data.clone(),
+        None => data.to_owned(),
     };
     let k = white.n_features();
     params.check_width(k)?;
@@ -1539,6 +1550,29 @@ mod tests {
             assert!(err.contains("observations for the state map"), "{err}");
             let mut z = vec![0.0; 2];
             assert!(map.affine().apply(&x, &mut z).is_err());
+        }
+    }
+
+    #[test]
+    fn a_row_major_view_fits_the_same_bits_as_the_owned_batch() {
+        let data = rotation_data(300, 3);
+        let (n, k) = (data.len(), data.n_features());
+        let (s, s2) = (pp_linalg::to_row_major(data.states()), pp_linalg::to_row_major(data.next_states()));
+        let view = TransitionsView::new(
+            MatRef::from_row_major_slice(&s, n, k),
+            data.actions(),
+            data.rewards(),
+            MatRef::from_row_major_slice(&s2, n, k),
+            data.terminal(),
+            data.n_actions(),
+        )
+        .unwrap();
+        for params in [FitParams::new(2).max_evals(30), FitParams::new(2).max_evals(30).whiten(false)] {
+            let owned = fit(&data, &params).unwrap();
+            let viewed = fit_view(view, &params, &mut |_| Control::Continue).unwrap();
+            assert_eq!(owned.projection(), viewed.projection());
+            assert_eq!(owned.trace().unwrap().values, viewed.trace().unwrap().values);
+            assert_eq!(owned.transform(data.states()).unwrap(), viewed.transform(data.states()).unwrap());
         }
     }
 

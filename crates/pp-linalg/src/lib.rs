@@ -35,7 +35,7 @@ use faer::Par;
 pub use faer::{Accum, Mat, MatMut, MatRef};
 pub use orthonormal::gram_schmidt_rows;
 pub use scale::UnitBox;
-pub use transitions::{Transitions, TransitionsBuilder, check_finite};
+pub use transitions::{Transitions, TransitionsBuilder, TransitionsView, check_finite};
 pub use whiten::{KeepComponents, Pca, Whitening};
 
 /// `dst = alpha * lhs * rhs` (or `dst += ...` with [`Accum::Add`]) on the calling thread, so

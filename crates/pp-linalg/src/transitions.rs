@@ -74,39 +74,20 @@ impl Transitions {
         terminal: Vec<bool>,
         n_actions: usize,
     ) -> Result<Self> {
-        let n = states.nrows();
-        if n == 0 {
-            return Err(LinalgError::Empty("states"));
-        }
-        if states.ncols() == 0 {
-            return Err(LinalgError::Empty("state dimensions"));
-        }
-        for (what, found) in [
-            ("next states", next_states.nrows()),
-            ("actions", actions.len()),
-            ("rewards", rewards.len()),
-            ("terminal flags", terminal.len()),
-        ] {
-            if found != n {
-                return Err(LinalgError::RowMismatch { what, expected: n, found });
-            }
-        }
-        if next_states.ncols() != states.ncols() {
-            return Err(LinalgError::ColumnMismatch {
-                what: "next states",
-                expected: states.ncols(),
-                found: next_states.ncols(),
-            });
-        }
-        check_finite("states", states.as_ref())?;
-        check_finite("next states", next_states.as_ref())?;
-        if let Some(row) = rewards.iter().position(|r| !r.is_finite()) {
-            return Err(LinalgError::NonFinite { what: "rewards", row, col: 0, value: rewards[row] });
-        }
-        if let Some(row) = actions.iter().position(|&a| a >= n_actions) {
-            return Err(LinalgError::ActionOutOfRange { row, action: actions[row], n_actions });
-        }
+        TransitionsView::new(states.as_ref(), &actions, &rewards, next_states.as_ref(), &terminal, n_actions)?;
         Ok(Self { states, actions, rewards, next_states, terminal, n_actions })
+    }
+
+    /// The batch as borrowed parts.
+    pub fn view(&self) -> TransitionsView<'_> {
+        TransitionsView {
+            states: self.states.as_ref(),
+            actions: &self.actions,
+            rewards: &self.rewards,
+            next_states: self.next_states.as_ref(),
+            terminal: &self.terminal,
+            n_actions: self.n_actions,
+        }
     }
 
     /// Starts collecting transitions of width `dim` one at a time.
@@ -179,21 +160,12 @@ impl Transitions {
 
     /// Like [`map_states`](Self::map_states) with a fallible map (for example
     /// `|m| state_map.transform(m)`): the first error is returned.
-    pub fn try_map_states<F, E>(&self, mut f: F) -> std::result::Result<Self, E>
+    pub fn try_map_states<F, E>(&self, f: F) -> std::result::Result<Self, E>
     where
         F: FnMut(MatRef<'_, f64>) -> std::result::Result<Mat<f64>, E>,
         E: From<LinalgError>,
     {
-        let states = f(self.states())?;
-        let next_states = f(self.next_states())?;
-        Ok(Self::new(
-            states,
-            self.actions.clone(),
-            self.rewards.clone(),
-            next_states,
-            self.terminal.clone(),
-            self.n_actions,
-        )?)
+        self.view().try_map_states(f)
     }
 
     /// The samples at `indices`, in that order (for train/test splits and subsampling).
@@ -207,6 +179,149 @@ impl Transitions {
             indices.iter().map(|&i| self.terminal[i]).collect(),
             self.n_actions,
         )
+    }
+}
+
+/// A batch of transitions borrowed from elsewhere (a caller's arrays, in any layout): the
+/// parts of a [`Transitions`] with the same checks, without copying the states. The fit reads
+/// its data through one ([`Transitions::view`] for an owned batch), so a caller whose states
+/// are row-major (numpy's arrays) hands them over without a copy:
+///
+/// ```
+/// use pp_linalg::{MatRef, TransitionsView};
+/// let rows = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]; // 3 samples of width 2, row by row
+/// let next = [1.0, 1.0, 2.0, 2.0, 3.0, 3.0];
+/// let view = TransitionsView::new(
+///     MatRef::from_row_major_slice(&rows, 3, 2),
+///     &[0, 1, 0],
+///     &[0.0; 3],
+///     MatRef::from_row_major_slice(&next, 3, 2),
+///     &[false; 3],
+///     2,
+/// )?;
+/// assert_eq!((view.len(), view.states()[(1, 0)]), (3, 2.0));
+/// assert!(TransitionsView::new(MatRef::from_row_major_slice(&rows, 3, 2), &[0, 5, 0], &[0.0; 3],
+///     MatRef::from_row_major_slice(&next, 3, 2), &[false; 3], 2).is_err());
+/// # Ok::<(), pp_linalg::LinalgError>(())
+/// ```
+#[derive(Debug, Clone, Copy)]
+pub struct TransitionsView<'a> {
+    states: MatRef<'a, f64>,
+    actions: &'a [usize],
+    rewards: &'a [f64],
+    next_states: MatRef<'a, f64>,
+    terminal: &'a [bool],
+    n_actions: usize,
+}
+
+impl<'a> TransitionsView<'a> {
+    /// Checks the parts as [`Transitions::new`] does.
+    pub fn new(
+        states: MatRef<'a, f64>,
+        actions: &'a [usize],
+        rewards: &'a [f64],
+        next_states: MatRef<'a, f64>,
+        terminal: &'a [bool],
+        n_actions: usize,
+    ) -> Result<Self> {
+        let n = states.nrows();
+        if n == 0 {
+            return Err(LinalgError::Empty("states"));
+        }
+        if states.ncols() == 0 {
+            return Err(LinalgError::Empty("state dimensions"));
+        }
+        for (what, found) in [
+            ("next states", next_states.nrows()),
+            ("actions", actions.len()),
+            ("rewards", rewards.len()),
+            ("terminal flags", terminal.len()),
+        ] {
+            if found != n {
+                return Err(LinalgError::RowMismatch { what, expected: n, found });
+            }
+        }
+        if next_states.ncols() != states.ncols() {
+            return Err(LinalgError::ColumnMismatch {
+                what: "next states",
+                expected: states.ncols(),
+                found: next_states.ncols(),
+            });
+        }
+        check_finite("states", states.as_ref())?;
+        check_finite("next states", next_states.as_ref())?;
+        if let Some(row) = rewards.iter().position(|r| !r.is_finite()) {
+            return Err(LinalgError::NonFinite { what: "rewards", row, col: 0, value: rewards[row] });
+        }
+        if let Some(row) = actions.iter().position(|&a| a >= n_actions) {
+            return Err(LinalgError::ActionOutOfRange { row, action: actions[row], n_actions });
+        }
+        Ok(Self { states, actions, rewards, next_states, terminal, n_actions })
+    }
+    /// Number of transitions `n` (at least 1).
+    pub fn len(&self) -> usize {
+        self.states.nrows()
+    }
+    /// Always false: an empty batch cannot be constructed.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// State width `D`.
+    pub fn n_features(&self) -> usize {
+        self.states.ncols()
+    }
+    /// Number of discrete actions.
+    pub fn n_actions(&self) -> usize {
+        self.n_actions
+    }
+    /// The `n x D` states.
+    pub fn states(&self) -> MatRef<'a, f64> {
+        self.states
+    }
+    /// The `n x D` next states.
+    pub fn next_states(&self) -> MatRef<'a, f64> {
+        self.next_states
+    }
+    /// The action of each sample.
+    pub fn actions(&self) -> &'a [usize] {
+        self.actions
+    }
+    /// The reward of each sample.
+    pub fn rewards(&self) -> &'a [f64] {
+        self.rewards
+    }
+    /// Whether each sample ended its episode.
+    pub fn terminal(&self) -> &'a [bool] {
+        self.terminal
+    }
+    /// An owned batch with `f` applied to the states and to the next states (for example
+    /// whitening); actions, rewards and flags are copied.
+    pub fn try_map_states<F, E>(&self, mut f: F) -> std::result::Result<Transitions, E>
+    where
+        F: FnMut(MatRef<'_, f64>) -> std::result::Result<Mat<f64>, E>,
+        E: From<LinalgError>,
+    {
+        let states = f(self.states)?;
+        let next_states = f(self.next_states)?;
+        Ok(Transitions::new(
+            states,
+            self.actions.to_vec(),
+            self.rewards.to_vec(),
+            next_states,
+            self.terminal.to_vec(),
+            self.n_actions,
+        )?)
+    }
+    /// An owned copy.
+    pub fn to_owned(&self) -> Transitions {
+        Transitions {
+            states: self.states.to_owned(),
+            actions: self.actions.to_vec(),
+            rewards: self.rewards.to_vec(),
+            next_states: self.next_states.to_owned(),
+            terminal: self.terminal.to_vec(),
+            n_actions: self.n_actions,
+        }
     }
 }
 

@@ -1,12 +1,12 @@
 //! The fit, the baselines, the objective and the state map.
 use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pp_core::{
-    Control, FitParams, FitProgress, Init, Method, ObjectiveParams, PpObjective, StateMap, WarmStart, fit_with_observer,
+    Control, FitParams, FitProgress, Init, Method, ObjectiveParams, PpObjective, StateMap, WarmStart, fit_view,
 };
-use pp_linalg::{KeepComponents, Transitions, Whitening};
+use pp_linalg::{KeepComponents, MatRef, Transitions, TransitionsView, Whitening};
 use pyo3::prelude::*;
 
-use crate::{actions, error, mat_to_numpy, to_mat, values, vec_to_numpy};
+use crate::{actions, error, mat_to_numpy, matrix, to_mat, values, vec_to_numpy};
 
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyStateMap>()?;
@@ -194,10 +194,29 @@ fn fit(
         .reward_weight(reward_weight)
         .reward_start(reward_start);
     params.check().map_err(error)?;
-    let data = transitions(&states, &next_states, &actions, rewards.as_ref(), None, None)?;
+    // The states are read in place (row-major views of the caller's arrays): the fit's only
+    // copy is the whitened one it works on.
+    let (n, width, s) = matrix(&states, "states")?;
+    let (n2, width2, s2) = matrix(&next_states, "next_states")?;
+    let a = crate::actions(&actions)?;
+    let r = match &rewards {
+        Some(r) => values(r, "rewards")?.to_vec(),
+        None => vec![0.0; n],
+    };
+    let terminal = vec![false; n];
+    let n_actions = a.iter().max().map_or(0, |&m| m + 1);
+    let data = TransitionsView::new(
+        MatRef::from_row_major_slice(s, n, width),
+        &a,
+        &r,
+        MatRef::from_row_major_slice(s2, n2, width2),
+        &terminal,
+        n_actions,
+    )
+    .map_err(error)?;
     let mut raised: Option<PyErr> = None;
     let result = py.detach(|| {
-        fit_with_observer(&data, &params, &mut |p: &FitProgress| {
+        fit_view(data, &params, &mut |p: &FitProgress| {
             Python::attach(|py| {
                 let verdict = py.check_signals().and_then(|()| match &observer {
                     Some(f) => {
