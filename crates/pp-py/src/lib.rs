@@ -10,6 +10,7 @@ use pyo3::create_exception;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
+mod envs;
 mod map;
 mod rl;
 
@@ -91,5 +92,6 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("VERSION", env!("CARGO_PKG_VERSION"))?;
     map::register(m)?;
     rl::register(m)?;
+    envs::register(m)?;
     Ok(())
 }

@@ -5,7 +5,13 @@ import importlib
 
 import pytest
 
-MODULES = ["predictive_projections._map", "predictive_projections._rl", "predictive_projections._estimator"]
+MODULES = [
+    "predictive_projections._map",
+    "predictive_projections._rl",
+    "predictive_projections._estimator",
+    "predictive_projections._gym",
+    "predictive_projections.envs",
+]
 
 
 @pytest.mark.parametrize("name", MODULES)

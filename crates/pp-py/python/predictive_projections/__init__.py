@@ -6,7 +6,15 @@ The pipeline: :func:`fit` (or a closed-form :func:`baseline`) gives a :class:`St
 ``StateMap.transform`` maps observations into the unit box; :class:`RbfBasis`,
 :func:`random_cover`, :func:`lstdq` and :func:`lspi` learn a :class:`GreedyPolicy` there.
 Every bad input raises :class:`PredictiveProjectionError` (a ``ValueError``).
+
+With ``gymnasium`` installed: :func:`collect`, :class:`NoisyMix`,
+:class:`ProjectedObservation` and :func:`evaluate` take any Gymnasium environment through the
+pipeline, and ``import predictive_projections.envs`` registers the paper's environments
+(``pp/Pendulum-v0``, ``pp/NoisyPendulum-v0``, ``pp/Create-v0``). The package imports
+gymnasium only when one of these is used.
 """
+
+from typing import Any
 
 from ._native import VERSION as __version__
 from ._native import PredictiveProjectionError
@@ -28,4 +36,27 @@ __all__ = [
     "GreedyPolicy",
     "PredictiveProjection",
     "__version__",
+    "collect",
+    "evaluate",
+    "NoisyMix",
+    "ProjectedObservation",
+    "Transitions",
+    "Evaluation",
 ]
+
+_GYM_NAMES = ("collect", "evaluate", "NoisyMix", "ProjectedObservation", "Transitions", "Evaluation")
+
+
+def __getattr__(name: str) -> Any:
+    """The Gymnasium helpers, imported on first use (gymnasium is an optional dependency)."""
+    if name in _GYM_NAMES:
+        try:
+            from . import _gym
+        except ModuleNotFoundError as e:
+            if e.name == "gymnasium":
+                raise ImportError(
+                    f"predictive_projections.{name} needs gymnasium: pip install gymnasium"
+                ) from None
+            raise
+        return getattr(_gym, name)
+    raise AttributeError(f"module 'predictive_projections' has no attribute {name!r}")

@@ -1,0 +1,281 @@
+"""Any Gymnasium environment through the pipeline: :func:`collect`, :class:`NoisyMix`,
+:class:`ProjectedObservation` and :func:`evaluate` (needs ``gymnasium``; the package imports
+this module on first use of one of these names)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Callable, Dict, NamedTuple, Optional, Tuple
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from ._map import StateMap
+from ._native import PredictiveProjectionError
+from ._rl import GreedyPolicy, LspiResult
+
+__all__ = ["Transitions", "Evaluation", "collect", "NoisyMix", "ProjectedObservation", "evaluate"]
+
+#: The largest finite float64, the bound of a mixed observation (Gaussian noise is unbounded;
+#: infinite bounds draw warnings from Gymnasium's checker).
+_BIG = float(np.finfo(np.float64).max)
+#: The normal quantile of a two-sided 95% interval.
+_Z95 = 1.959963984540054
+
+
+class Transitions(NamedTuple):
+    """Samples collected by :func:`collect`, one row per step: ``states`` and
+    ``next_states`` ``(n, D)`` float64 (observations, flattened), ``actions`` ``(n,)`` int64
+    (ids from 0), ``rewards`` ``(n,)`` float64, ``terminal`` ``(n,)`` bool (the MDP ended:
+    the next state has no value) and ``truncated`` ``(n,)`` bool (a time limit cut the
+    episode; the next state is not terminal). ``true_states`` and ``next_true_states`` are
+    ``info["true_state"]`` before and after each step where the environment gives it, else
+    ``None``. The arguments of :func:`~predictive_projections.fit` and
+    :func:`~predictive_projections.lspi` are its fields."""
+
+    states: np.ndarray
+    actions: np.ndarray
+    rewards: np.ndarray
+    next_states: np.ndarray
+    terminal: np.ndarray
+    truncated: np.ndarray
+    true_states: Optional[np.ndarray] = None
+    next_true_states: Optional[np.ndarray] = None
+
+    def __len__(self) -> int:  # type: ignore[override]
+        return int(self.actions.shape[0])
+
+
+class Evaluation(NamedTuple):
+    """What :func:`evaluate` measured: ``mean`` return, its 95% confidence interval ``ci``
+    ``(low, high)`` (normal approximation, ``mean +- 1.96 sd / sqrt(n)``), the per-episode
+    ``returns`` and episode ``lengths``."""
+
+    mean: float
+    ci: Tuple[float, float]
+    returns: np.ndarray
+    lengths: np.ndarray
+
+
+def _discrete(env: Any) -> Tuple[int, int]:
+    space = env.action_space
+    if not isinstance(space, spaces.Discrete):
+        raise PredictiveProjectionError(
+            f"the environment's action space is {space}; predictive projections and LSPI need a Discrete action space"
+        )
+    return int(space.n), int(space.start)
+
+
+def _flat(obs: Any) -> np.ndarray:
+    return np.asarray(obs, dtype=np.float64).ravel()
+
+
+def _as_policy(policy: Any) -> Callable[[np.ndarray], int]:
+    """``policy`` as a function from a flattened observation to an action id."""
+    if isinstance(policy, LspiResult):
+        policy = policy.policy
+    if isinstance(policy, tuple) and len(policy) == 2 and isinstance(policy[0], StateMap):
+        state_map, inner = policy
+        act = _as_policy(inner)
+        return lambda obs: act(state_map.transform(obs))
+    if isinstance(policy, GreedyPolicy):
+        return policy.act
+    if callable(policy):
+        return policy
+    raise PredictiveProjectionError(
+        f"policy: expected an LspiResult, a GreedyPolicy, a (StateMap, policy) pair or a callable, got {type(policy).__name__}"
+    )
+
+
+def _action(choice: Any, n: int) -> int:
+    a = int(choice)
+    if not 0 <= a < n:
+        raise PredictiveProjectionError(f"the policy chose action {choice!r}; expected an id in 0..{n - 1}")
+    return a
+
+
+def collect(
+    env: Any, episodes: int, max_steps: Optional[int] = None, seed: int = 0, policy: Any = None
+) -> Transitions:
+    """Runs ``episodes`` episodes of ``env`` (any Gymnasium environment with a ``Discrete``
+    action space and array observations) and returns the :class:`Transitions`.
+
+    Actions are uniformly random (from a generator seeded with ``seed``) unless ``policy`` is
+    given (as for :func:`evaluate`). The first reset is ``env.reset(seed=seed)``, later ones
+    continue the environment's stream, so the same ``seed`` gives the same samples.
+    ``max_steps`` ends an episode (marked ``truncated``) after that many steps; ``None`` runs
+    until the environment terminates or truncates (its own time limit).
+
+    >>> import gymnasium as gym, predictive_projections as pp
+    >>> data = pp.collect(gym.make("CartPole-v1"), episodes=5, seed=0)
+    >>> data.states.shape[1], bool(data.terminal[-1] or data.truncated[-1])
+    (4, True)
+    """
+    if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
+        raise PredictiveProjectionError(f"episodes: expected a positive integer, got {episodes!r}")
+    if max_steps is not None and (
+        isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1
+    ):
+        raise PredictiveProjectionError(f"max_steps: expected a positive integer or None, got {max_steps!r}")
+    n, start = _discrete(env)
+    act = None if policy is None else _as_policy(policy)
+    rng = np.random.default_rng(seed)
+    s, a, r, s2, term, trunc, ts, ts2 = [], [], [], [], [], [], [], []
+    has_state = True
+    for e in range(int(episodes)):
+        obs, info = env.reset(seed=seed) if e == 0 else env.reset()
+        obs = _flat(obs)
+        state = info.get("true_state")
+        steps = 0
+        while True:
+            action = int(rng.integers(n)) if act is None else _action(act(obs), n)
+            nxt, reward, terminated, truncated, info = env.step(action + start)
+            nxt = _flat(nxt)
+            steps += 1
+            cut = bool(truncated) or (max_steps is not None and steps >= max_steps and not terminated)
+            nstate = info.get("true_state")
+            s.append(obs), a.append(action), r.append(float(reward)), s2.append(nxt)
+            term.append(bool(terminated)), trunc.append(cut)
+            if state is None or nstate is None:
+                has_state = False
+            else:
+                ts.append(np.asarray(state, np.float64).ravel()), ts2.append(np.asarray(nstate, np.float64).ravel())
+            if terminated or cut:
+                break
+            obs, state = nxt, nstate
+    return Transitions(
+        np.array(s),
+        np.array(a, dtype=np.int64),
+        np.array(r),
+        np.array(s2),
+        np.array(term, dtype=bool),
+        np.array(trunc, dtype=bool),
+        np.array(ts) if has_state else None,
+        np.array(ts2) if has_state else None,
+    )
+
+
+class NoisyMix(gym.Wrapper):
+    """Hides a ``Box``-observation environment's observation ``o`` (``D`` values, flattened)
+    among ``noise_dims`` Gaussian noise values ``z ~ N(0, noise_var)``, drawn afresh every step,
+    and observes ``X [o; z]``, with ``X`` a ``(D + k) x (D + k)`` matrix of entries uniform in
+    ``[-1, 1]`` drawn from ``seed``: what the paper does to the pendulum (§3.1).
+
+    ``info["true_state"]`` is kept where the inner environment gives it, else it is the
+    unmixed observation ``o``. ``reset(seed=s)`` also reseeds the noise (from ``s``).
+
+    >>> import gymnasium as gym, predictive_projections as pp
+    >>> env = pp.NoisyMix(gym.make("CartPole-v1"), noise_dims=6, noise_var=10.0, seed=0)
+    >>> obs, info = env.reset(seed=1)
+    >>> obs.shape, info["true_state"].shape
+    ((10,), (4,))
+    """
+
+    def __init__(self, env: gym.Env, noise_dims: int = 6, noise_var: float = 10.0, seed: int = 0) -> None:
+        super().__init__(env)
+        if not isinstance(env.observation_space, spaces.Box):
+            raise PredictiveProjectionError(
+                f"NoisyMix needs a Box observation space, got {env.observation_space}"
+            )
+        if isinstance(noise_dims, bool) or not isinstance(noise_dims, (int, np.integer)) or noise_dims < 0:
+            raise PredictiveProjectionError(f"noise_dims: expected an integer >= 0, got {noise_dims!r}")
+        if not (isinstance(noise_var, (int, float, np.floating)) and math.isfinite(noise_var) and noise_var >= 0):
+            raise PredictiveProjectionError(f"noise_var: expected a finite number >= 0, got {noise_var!r}")
+        self._d = int(np.prod(env.observation_space.shape))
+        self._k = int(noise_dims)
+        self._sd = math.sqrt(float(noise_var))
+        width = self._d + self._k
+        self._rng = np.random.default_rng(seed)
+        self.mixing = self._rng.uniform(-1.0, 1.0, size=(width, width))
+        self.observation_space = spaces.Box(-_BIG, _BIG, (width,), np.float64)
+
+    def _mix(self, obs: Any) -> Tuple[np.ndarray, np.ndarray]:
+        o = _flat(obs)
+        z = self._rng.normal(0.0, self._sd, self._k)
+        return self.mixing @ np.concatenate([o, z]), o
+
+    def _info(self, info: Dict[str, Any], o: np.ndarray) -> Dict[str, Any]:
+        info = dict(info)
+        info.setdefault("true_state", o)
+        return info
+
+    def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None) -> Tuple[np.ndarray, dict]:
+        if seed is not None:
+            self._rng = np.random.default_rng([int(seed), 0x5EED])
+        obs, info = self.env.reset(seed=seed, options=options)
+        mixed, o = self._mix(obs)
+        return mixed, self._info(info, o)
+
+    def step(self, action: Any) -> Tuple[np.ndarray, Any, bool, bool, dict]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        mixed, o = self._mix(obs)
+        return mixed, reward, terminated, truncated, self._info(info, o)
+
+
+class ProjectedObservation(gym.ObservationWrapper):
+    """Observes ``state_map.transform(obs)`` (the observation flattened), a point of the
+    learned ``d``-dimensional state space, clipped to the unit box that the observation space
+    ``Box(0, 1, (d,), float64)`` declares (the training samples map inside it; a novel
+    observation may land just outside).
+
+    >>> import gymnasium as gym, numpy as np, predictive_projections as pp
+    >>> data = pp.collect(gym.make("CartPole-v1"), episodes=20, seed=0)
+    >>> m = pp.StateMap.principal_components(data.states, 2)
+    >>> env = pp.ProjectedObservation(gym.make("CartPole-v1"), m)
+    >>> env.observation_space.shape, env.reset(seed=0)[0].shape
+    ((2,), (2,))
+    """
+
+    def __init__(self, env: gym.Env, state_map: StateMap) -> None:
+        super().__init__(env)
+        if not isinstance(state_map, StateMap):
+            raise PredictiveProjectionError(f"state_map: expected a StateMap, got {type(state_map).__name__}")
+        width = int(np.prod(env.observation_space.shape))
+        if width != state_map.n_features:
+            raise PredictiveProjectionError(
+                f"the state map takes {state_map.n_features} values but the observation has {width}"
+            )
+        self.state_map = state_map
+        self.observation_space = spaces.Box(0.0, 1.0, (state_map.n_components,), np.float64)
+
+    def observation(self, observation: Any) -> np.ndarray:
+        return np.clip(self.state_map.transform(_flat(observation)), 0.0, 1.0)
+
+
+def evaluate(env: Any, policy: Any, episodes: int, seed: int = 0, max_steps: Optional[int] = None) -> Evaluation:
+    """The undiscounted return of ``policy`` over ``episodes`` episodes of ``env`` (the
+    first reset with ``seed``, later ones continuing its stream; each episode runs until the
+    environment terminates or truncates, or ``max_steps`` steps).
+
+    ``policy``: an :class:`LspiResult` or :class:`GreedyPolicy` (acting on the observation
+    itself, e.g. under :class:`ProjectedObservation`), a ``(StateMap, policy)`` pair (acting
+    on ``state_map.transform(obs)``), or any callable from the flattened observation to an
+    action id.
+
+    >>> import gymnasium as gym, predictive_projections as pp
+    >>> balance = lambda obs: int(0.1 * obs[0] + 0.5 * obs[1] + 10 * obs[2] + 2 * obs[3] > 0)
+    >>> ev = pp.evaluate(gym.make("CartPole-v1"), balance, episodes=3)
+    >>> ev.mean, ev.lengths.tolist()
+    (500.0, [500, 500, 500])
+    """
+    if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
+        raise PredictiveProjectionError(f"episodes: expected a positive integer, got {episodes!r}")
+    n, start = _discrete(env)
+    act = _as_policy(policy)
+    returns, lengths = [], []
+    for e in range(int(episodes)):
+        obs, _ = env.reset(seed=seed) if e == 0 else env.reset()
+        total, steps = 0.0, 0
+        while True:
+            obs, reward, terminated, truncated, _ = env.step(_action(act(_flat(obs)), n) + start)
+            total += float(reward)
+            steps += 1
+            if terminated or truncated or (max_steps is not None and steps >= max_steps):
+                break
+        returns.append(total)
+        lengths.append(steps)
+    r = np.array(returns)
+    mean = float(r.mean())
+    half = _Z95 * float(r.std(ddof=1)) / math.sqrt(len(r)) if len(r) > 1 else float("nan")
+    return Evaluation(mean, (mean - half, mean + half), r, np.array(lengths, dtype=np.int64))
