@@ -96,7 +96,13 @@ def _action(choice: Any, n: int) -> int:
 
 
 def collect(
-    env: Any, episodes: int, max_steps: Optional[int] = None, seed: int = 0, policy: Any = None
+    env: Any,
+    episodes: int,
+    max_steps: Optional[int] = None,
+    seed: int = 0,
+    policy: Any = None,
+    *,
+    options: Optional[dict] = None,
 ) -> Transitions:
     """Runs ``episodes`` episodes of ``env`` (any Gymnasium environment with a ``Discrete``
     action space and array observations) and returns the :class:`Transitions`.
@@ -105,7 +111,8 @@ def collect(
     given (as for :func:`evaluate`). The first reset is ``env.reset(seed=seed)``, later ones
     continue the environment's stream, so the same ``seed`` gives the same samples.
     ``max_steps`` ends an episode (marked ``truncated``) after that many steps; ``None`` runs
-    until the environment terminates or truncates (its own time limit).
+    until the environment terminates or truncates (its own time limit). ``options`` goes to
+    every ``reset`` (for example MountainCar's ``{"low": -1.2, "high": 0.5}`` start range).
 
     >>> import gymnasium as gym, predictive_projections as pp
     >>> data = pp.collect(gym.make("CartPole-v1"), episodes=5, seed=0)
@@ -124,7 +131,7 @@ def collect(
     s, a, r, s2, term, trunc, ts, ts2 = [], [], [], [], [], [], [], []
     has_state = True
     for e in range(int(episodes)):
-        obs, info = env.reset(seed=seed) if e == 0 else env.reset()
+        obs, info = env.reset(seed=seed, options=options) if e == 0 else env.reset(options=options)
         obs = _flat(obs)
         state = info.get("true_state")
         steps = 0
