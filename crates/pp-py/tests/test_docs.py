@@ -6,7 +6,7 @@ import pytest
 
 from conftest import REPO
 
-PAGES = ["docs/python.md"]
+PAGES = ["docs/python.md", "docs/gymnasium.md"]
 
 
 @pytest.mark.parametrize("page", PAGES)
