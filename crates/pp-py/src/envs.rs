@@ -100,6 +100,15 @@ impl PyEnv {
         Ok(Self { inner: build(kind, noise_dims, noise_var, mix_seed)?, state: None })
     }
 
+    /// A copy in the same state, random stream included (`copy.copy` / `copy.deepcopy`).
+    fn __copy__(&self) -> Self {
+        Self { inner: self.inner.clone(), state: self.state.clone() }
+    }
+
+    fn __deepcopy__(&self, _memo: &Bound<'_, PyAny>) -> Self {
+        self.__copy__()
+    }
+
     #[getter]
     fn n_actions(&self) -> usize {
         self.inner.env_ref().n_actions()

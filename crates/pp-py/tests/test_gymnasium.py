@@ -137,6 +137,21 @@ def test_create_image_and_render_agree():
         gym.make("pp/NoisyPendulum-v0", noise_var=-1.0)
 
 
+def test_deepcopy_continues_the_same_episode():
+    import copy
+
+    env = gym.make("pp/NoisyPendulum-v0")
+    env.reset(seed=2)
+    env.step(0)
+    twin = copy.deepcopy(env)
+    for a in [2, 1, 0, 2]:
+        o1, r1, t1, _, i1 = env.step(a)
+        o2, r2, t2, _, i2 = twin.step(a)
+        np.testing.assert_array_equal(o1, o2)
+        np.testing.assert_array_equal(i1["true_state"], i2["true_state"])
+        assert (r1, t1) == (r2, t2)
+
+
 def test_unseeded_first_reset_draws_entropy_and_later_resets_continue():
     a = gym.make("pp/NoisyPendulum-v0")
     b = gym.make("pp/NoisyPendulum-v0")
