@@ -162,6 +162,7 @@ def summarise(results: Dict[str, Dict[str, List[dict]]]) -> str:
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--seeds", type=int, default=20)
+    p.add_argument("--first-seed", type=int, default=0, help="run seeds first_seed .. first_seed + seeds - 1")
     p.add_argument("--tasks", nargs="+", default=list(TASKS), choices=list(TASKS))
     p.add_argument("--eval-episodes", type=int, default=100)
     p.add_argument("--max-evals", type=int, default=150, help="the fit's budget of objective evaluations")
@@ -176,7 +177,7 @@ def main() -> int:
     results: Dict[str, Dict[str, List[dict]]] = {t: {m: [] for m in METHODS} for t in args.tasks}
     start = time.perf_counter()
     for task in args.tasks:
-        for seed in range(args.seeds):
+        for seed in range(args.first_seed, args.first_seed + args.seeds):
             r = one_seed(task, TASKS[task], seed, args)
             for m in METHODS:
                 results[task][m].append(r[m])
