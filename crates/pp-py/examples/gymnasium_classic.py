@@ -40,7 +40,7 @@ import predictive_projections as pp
 #: the discount, and the reset options of collection.
 TASKS: Dict[str, dict] = {
     "CartPole-v1": {"episodes": 300, "d": 4, "radius": 0.3, "gamma": 0.95, "options": None},
-    "Acrobot-v1": {"episodes": 20, "d": 6, "radius": 0.3, "gamma": 0.97, "options": None},
+    "Acrobot-v1": {"episodes": 5, "d": 6, "radius": 0.3, "gamma": 0.97, "options": None},
 }
 METHODS = ["pp", "pp_orthonormal", "pca", "random", "true"]
 NOISE_DIMS, NOISE_VAR = 6, 10.0
