@@ -178,8 +178,8 @@ def test_collect_pendulum_shapes_flags_and_determinism():
     inside = ~ends[:-1]
     np.testing.assert_array_equal(data.next_states[:-1][inside], data.states[1:][inside])
     again = pp.collect(gym.make("pp/NoisyPendulum-v0"), episodes=20, max_steps=100, seed=3)
-    for x, y in zip(data, again):
-        np.testing.assert_array_equal(x, y)
+    for field in ("states", "actions", "rewards", "next_states", "terminal", "truncated", "true_states"):
+        np.testing.assert_array_equal(getattr(data, field), getattr(again, field))
     with pytest.raises(pp.PredictiveProjectionError, match="episodes"):
         pp.collect(env, episodes=0)
 

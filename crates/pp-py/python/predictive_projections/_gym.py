@@ -4,6 +4,7 @@ this module on first use of one of these names)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any, Callable, Dict, NamedTuple, Optional, Tuple
 
@@ -24,7 +25,8 @@ _BIG = float(np.finfo(np.float64).max)
 _Z95 = 1.959963984540054
 
 
-class Transitions(NamedTuple):
+@dataclasses.dataclass(frozen=True)
+class Transitions:
     """Samples collected by :func:`collect`, one row per step: ``states`` and
     ``next_states`` ``(n, D)`` float64 (observations, flattened), ``actions`` ``(n,)`` int64
     (ids from 0), ``rewards`` ``(n,)`` float64, ``terminal`` ``(n,)`` bool (the MDP ended:
@@ -43,7 +45,8 @@ class Transitions(NamedTuple):
     true_states: Optional[np.ndarray] = None
     next_true_states: Optional[np.ndarray] = None
 
-    def __len__(self) -> int:  # type: ignore[override]
+    def __len__(self) -> int:
+        """The number of samples."""
         return int(self.actions.shape[0])
 
 
