@@ -296,9 +296,7 @@ pub fn objective(args: &ObjectiveArgs) -> Result<String> {
     } else {
         let context = |source| CliError::Linalg { context: shown(&data.states), source };
         let w = Whitening::fit(raw.states(), KeepComponents::All).map_err(context)?;
-        let (s, s2) = (w.apply(raw.states()).map_err(context)?, w.apply(raw.next_states()).map_err(context)?);
-        Transitions::new(s, raw.actions().to_vec(), vec![0.0; raw.len()], s2, vec![false; raw.len()], raw.n_actions())
-            .map_err(context)?
+        raw.try_map_states(|m| w.apply(m)).map_err(context)?
     };
     let k = transitions.n_features();
     if a.ncols() != k || a.nrows() == 0 || a.nrows() > k {

@@ -302,9 +302,7 @@ fn objective<'py>(
         .detach(|| -> pp_core::Result<pp_core::Evaluation> {
             let data = if whiten {
                 let w = Whitening::fit(raw.states(), KeepComponents::All)?;
-                let (s, s2) = (w.apply(raw.states())?, w.apply(raw.next_states())?);
-                let n = raw.len();
-                Transitions::new(s, raw.actions().to_vec(), vec![0.0; n], s2, vec![false; n], raw.n_actions())?
+                raw.try_map_states(|m| w.apply(m))?
             } else {
                 raw
             };
