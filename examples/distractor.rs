@@ -3,7 +3,7 @@
 //! The noisy-mixed pendulum of §3.1 with one more hidden part: an uncontrolled oscillator
 //! (amplitude 5 in each coordinate, 0.3 rad per step) mixed in with the noise
 //! (`pp::envs::Distractor`). It is perfectly predictable, so the plain objective prefers it to
-//! the pendulum; the reward term (`FitParams::reward_weight`) with its screened start
+//! the pendulum; the reward term (`FitParams::reward_weight`) with its reward-led start
 //! (`FitParams::reward_start`) is meant to recover the pendulum. For each seed, on the same
 //! samples, plain PP and reward-aware PP: the canonical correlations of the learned 2-D space
 //! with the pendulum's (theta, theta') and with the oscillator, and the balancing steps of LSPI
@@ -18,7 +18,7 @@
 mod stats;
 
 use clap::Parser;
-use pp::core::{DEFAULT_REWARD_WEIGHT, FitParams, FitStart, StateMap, fit};
+use pp::core::{DEFAULT_REWARD_WEIGHT, FitParams, StateMap, fit};
 use pp::envs::{
     DEFAULT_DISTRACTOR_AMPLITUDE, DEFAULT_DISTRACTOR_RATE, Distractor, Env, NoisyMixed, Pendulum, collect_episodes,
     evaluate_policy, uniform_random,
@@ -143,11 +143,7 @@ fn method<E: Env>(
         affine.apply(obs, &mut z).expect("the map takes the environment's observations");
         result.policy.act_with(&z, &mut psi).expect("the basis takes the 2-D projected state")
     })?;
-    let best = &trace.starts[trace.best_start].init;
-    let kept_start = match best {
-        FitStart::RewardScreened { directions } => format!("reward_screened {directions:?}"),
-        other => format!("{other:?}").to_lowercase(),
-    };
+    let kept_start = format!("{:?}", trace.starts[trace.best_start].init).to_lowercase();
     Ok(MethodRun {
         pendulum_cc,
         distractor_cc,

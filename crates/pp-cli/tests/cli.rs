@@ -484,11 +484,11 @@ fn rewards_turn_the_reward_term_on() {
     let out = pp(&[&args[..], &["--rewards", &rewards, "--out", &map]].concat());
     assert_eq!(out.code, Some(0), "{}", out.stderr);
     assert!(out.stderr.contains("reward term: weight 100,"), "{}", out.stderr);
-    // The screened start runs after [I 0]: two starts.
+    // The reward-led start runs after [I 0]: two starts.
     let json: serde_json::Value = serde_json::from_str(&fs::read_to_string(&map).unwrap()).unwrap();
     let starts = json["trace"]["starts"].as_array().unwrap();
     assert_eq!(starts.len(), 2);
-    assert!(starts[1]["init"]["reward_screened"]["directions"].is_array(), "{}", starts[1]);
+    assert_eq!(starts[1]["init"], "reward_led", "{}", starts[1]);
     let out = pp(&[&args[..], &["--rewards", &rewards, "--reward-weight", "3.5", "--out", &map]].concat());
     assert!(out.code == Some(0) && out.stderr.contains("reward term: weight 3.5,"), "{}", out.stderr);
     // Weight 0: the plain fit.

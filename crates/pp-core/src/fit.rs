@@ -42,10 +42,16 @@ pub const DEFAULT_MAX_EVALS: usize = 150;
 /// Default number of random restarts after the first start ([`FitParams::restarts`]).
 pub const DEFAULT_RESTARTS: usize = 0;
 
-/// Whether a fit with the reward term on also starts from the reward-screened directions
+/// Whether a fit with the reward term on also runs the reward-led start
 /// ([`FitParams::reward_start`]): `true`. From `[I 0]` alone a fit can stay at a predictable
 /// but reward-irrelevant part of the observation (docs/extensions.md measures it).
 pub const DEFAULT_REWARD_START: bool = true;
+
+/// How many times heavier the reward term weighs in the lead stage of the reward-led start
+/// ([`FitParams::reward_start`]) than in the fit: `10^4`, enough that the reward error
+/// steers that stage wherever the data have any reward signal (at the default weight 100 the
+/// term weighs `10^6` there, the state term `10` to `50`).
+pub const REWARD_LEAD_FACTOR: f64 = 1e4;
 
 /// The initial projection.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -259,14 +265,18 @@ impl FitParams {
         self
     }
     /// With the reward term on ([`reward_weight`](Self::reward_weight) > 0), fit a second time
-    /// from the reward-screened start and keep the lower (reward-aware) objective (default
-    /// [`DEFAULT_REWARD_START`], `true`; ignored with the term off). The screened start is
-    /// `d` whitened principal directions chosen greedily: first the one whose 1-D projection
-    /// predicts the reward best (lowest normalised reward error at unit scale), then the one
-    /// that predicts it best together with those already chosen, and so on (about `k d`
-    /// evaluations, on the warm start's subsample when there is one). It runs after the
-    /// first start and before any random restart ([`FitStart::RewardScreened`] in the
-    /// trace).
+    /// by the reward-led start and keep the lower (reward-aware) objective (default
+    /// [`DEFAULT_REWARD_START`], `true`; ignored with the term off). The reward-led start
+    /// begins where the first start does ([`init`](Self::init)) with a lead stage of a third
+    /// of the budget ([`max_evals`](Self::max_evals), rounded up; on the warm start's
+    /// subsample when there is one) in which the reward term weighs [`REWARD_LEAD_FACTOR`]
+    /// times more, so that the fit first moves to directions that predict the reward; then,
+    /// from the lead's direction at the first start's scale (the lead grows `A` to
+    /// nearest-neighbour scale, where the fit's own objective is flat), it minimises the fit's
+    /// own objective with the usual budget. It runs after the
+    /// first start and before any random restart ([`FitStart::RewardLed`] in the trace; its
+    /// `evaluations` include the lead stage's, its values and `final_value` are the fit's own
+    /// objective).
     #[must_use]
     pub fn reward_start(mut self, reward_start: bool) -> Self {
         self.reward_start = reward_start;
@@ -385,12 +395,10 @@ pub enum FitStart {
         /// Which restart.
         restart: usize,
     },
-    /// The whitened principal directions that predict the reward best, chosen greedily
-    /// ([`FitParams::reward_start`]), in the order chosen.
-    RewardScreened {
-        /// The directions (indices of whitened principal components, 0 = largest variance).
-        directions: Vec<usize>,
-    },
+    /// The reward-led start ([`FitParams::reward_start`]): from the first start's matrix, a
+    /// lead stage with the reward term [`REWARD_LEAD_FACTOR`] times heavier, then the fit's
+    /// objective.
+    RewardLed,
 }
 
 /// The outcome of one start of a fit.
@@ -443,8 +451,8 @@ pub struct FitTrace {
     /// returned `A` is `w Q`; `None` for the plain fit.
     #[serde(default)]
     pub width: Option<f64>,
-    /// Every start in order: the first from [`FitParams::init`], then the reward-screened
-    /// one ([`FitParams::reward_start`], with the reward term on), then the restarts.
+    /// Every start in order: the first from [`FitParams::init`], then the reward-led one
+    /// ([`FitParams::reward_start`], with the reward term on), then the restarts.
     #[serde(default)]
     pub starts: Vec<FitStartSummary>,
     /// Index into [`starts`](Self::starts) of the start that was kept (the lowest final
@@ -843,28 +851,6 @@ fn orthonormal_matrix(rng: &mut Xoshiro256PlusPlus, d: usize, k: usize) -> Mat<f
     }
 }
 
-/// The reward-screened start ([`FitParams::reward_start`]): `d` whitened principal
-/// directions chosen one at a time, each the one that, added to those already chosen, gives
-/// the lowest normalised reward error at unit scale (ties to the lower index).
-fn reward_directions(white: &Transitions, params: &FitParams) -> Result<Vec<usize>> {
-    let objective = PpObjective::new(white, &params.objective)?;
-    let k = white.n_features();
-    let mut chosen: Vec<usize> = Vec::with_capacity(params.n_components);
-    for _ in 0..params.n_components {
-        let mut best: Option<(f64, usize)> = None;
-        for c in (0..k).filter(|c| !chosen.contains(c)) {
-            let rows: Vec<usize> = chosen.iter().copied().chain(std::iter::once(c)).collect();
-            let a = Mat::from_fn(rows.len(), k, |i, j| if j == rows[i] { 1.0 } else { 0.0 });
-            let error = objective.evaluate(a.as_ref())?.reward_error;
-            if best.is_none_or(|(e, _)| error < e) {
-                best = Some((error, c));
-            }
-        }
-        chosen.push(best.expect("d <= k leaves a direction to choose").1);
-    }
-    Ok(chosen)
-}
-
 /// One minimisation on one batch.
 struct Stage {
     x: Vec<f64>,
@@ -1114,6 +1100,9 @@ fn warm_start_sample(data: &Transitions, w: WarmStart) -> Option<Transitions> {
 struct StartRun {
     /// The stages with the number of samples each ran on.
     stages: Vec<(Stage, usize)>,
+    /// Evaluations of the reward-led start's lead stage (on its heavier objective, so not
+    /// among `stages`); 0 for every other start.
+    lead_evaluations: usize,
     seconds: f64,
 }
 
@@ -1122,7 +1111,7 @@ impl StartRun {
         &self.stages.last().expect("at least one stage runs").0
     }
     fn evaluations(&self) -> usize {
-        self.stages.iter().map(|(s, _)| s.evaluations).sum()
+        self.lead_evaluations + self.stages.iter().map(|(s, _)| s.evaluations).sum::<usize>()
     }
 }
 
@@ -1157,7 +1146,7 @@ fn run_start(
         let stage = run_stage(white, params, &x, budget, (offset, total), progress)?;
         stages.push((stage, white.len()));
     }
-    Ok(StartRun { stages, seconds: started.elapsed().as_secs_f64() })
+    Ok(StartRun { stages, lead_evaluations: 0, seconds: started.elapsed().as_secs_f64() })
 }
 
 /// Fits a predictive projection to `data`, calling `progress` after each line search; see
@@ -1213,9 +1202,10 @@ pub fn fit_view(
     params.check_width(k)?;
     let a0 = initial(params, &white)?;
     let sub = params.warm_start.and_then(|w| warm_start_sample(&white, w));
-    let screened = params.reward_start && params.objective.rewards_on();
-    let extra = usize::from(screened);
-    let total = params.start_budget() * (1 + extra + params.restarts);
+    let led = params.reward_start && params.objective.rewards_on();
+    let extra = usize::from(led);
+    let lead_budget = params.max_evals.div_ceil(3);
+    let total = params.start_budget() * (1 + extra + params.restarts) + extra * lead_budget;
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(params.seed);
     let mut runs: Vec<(FitStart, StartRun)> = Vec::with_capacity(1 + extra + params.restarts);
     let mut used = 0;
@@ -1228,16 +1218,36 @@ pub fn fit_view(
                 Init::Linear => FitStart::Linear,
             };
             (kind, a0.clone())
-        } else if start == 1 && screened {
-            let directions = reward_directions(sub.as_ref().unwrap_or(&white), params)?;
-            let a = Mat::from_fn(params.n_components, k, |i, j| if j == directions[i] { 1.0 } else { 0.0 });
-            (FitStart::RewardScreened { directions }, a)
+        } else if start == 1 && led {
+            (FitStart::RewardLed, a0.clone())
         } else {
             (FitStart::Orthonormal { restart: start - extra }, orthonormal_matrix(&mut rng, params.n_components, k))
         };
-        let x0 = pp_linalg::to_row_major(a.as_ref());
-        let run = run_start(&white, sub.as_ref(), params, x0, (used, total), progress)?;
+        let mut x0 = pp_linalg::to_row_major(a.as_ref());
+        let mut lead = None;
+        if kind == FitStart::RewardLed {
+            let heavier = params.objective.reward_weight(params.objective.weight() * REWARD_LEAD_FACTOR);
+            let lead_params = params.clone().objective(heavier);
+            let started = Instant::now();
+            let stage =
+                run_stage(sub.as_ref().unwrap_or(&white), &lead_params, &x0, lead_budget, (used, total), progress)?;
+            used += stage.evaluations;
+            if stage.stop == FitStop::Stopped {
+                break;
+            }
+            // The heavier reward term grows A until the neighbourhoods are nearest neighbours,
+            // where the fit's own objective is flat: keep the lead's direction, not its scale.
+            let norm = |x: &[f64]| x.iter().map(|v| v * v).sum::<f64>().sqrt();
+            let rescale = norm(&x0) / norm(&stage.x);
+            x0 = stage.x.iter().map(|v| v * rescale).collect();
+            lead = Some((stage.evaluations, started.elapsed().as_secs_f64()));
+        }
+        let mut run = run_start(&white, sub.as_ref(), params, x0, (used, total), progress)?;
         used += run.evaluations();
+        if let Some((evaluations, seconds)) = lead {
+            run.lead_evaluations = evaluations;
+            run.seconds += seconds;
+        }
         let stopped = run.last().stop == FitStop::Stopped;
         runs.push((kind, run));
         if stopped {
@@ -1741,26 +1751,29 @@ mod tests {
     }
 
     #[test]
-    fn the_reward_screened_start_picks_the_directions_that_decide_the_reward() {
+    fn the_reward_led_start_runs_second_counts_its_lead_and_the_lower_objective_is_kept() {
         let data = distractor_data(300);
         let params = FitParams::new(1).max_evals(25).reward_weight(crate::DEFAULT_REWARD_WEIGHT);
         let map = fit(&data, &params).unwrap();
         let trace = map.trace().unwrap();
         assert_eq!(trace.starts.len(), 2);
-        assert_eq!(trace.starts[1].init, FitStart::RewardScreened { directions: vec![2] });
-        // The lower reward-aware objective is kept, with its reward error in the trace.
+        assert_eq!((&trace.starts[0].init, &trace.starts[1].init), (&FitStart::Identity, &FitStart::RewardLed));
         let best = trace.starts.iter().map(|s| s.final_value).fold(f64::INFINITY, f64::min);
         assert_eq!(trace.final_value, best);
         assert!(trace.reward_error.is_some_and(|e| e > 0.0 && e < 1.5), "{:?}", trace.reward_error);
-        // Off: one start only.
+        // The lead stage has a third of the budget (9 of 25) on top of the start's own 25; its
+        // values are not among the trace's (they are of the heavier objective).
+        let led = &trace.starts[1];
+        assert!(led.evaluations > 25 && led.evaluations <= 25 + 9, "{led:?}");
+        // Off: one start only, the same as the first start above.
         let first = fit(&data, &params.clone().reward_start(false)).unwrap();
-        assert_eq!(first.trace().unwrap().starts.len(), 1);
-        // d = 2: two distinct directions, the reward's first.
-        let two = fit(&data, &FitParams::new(2).max_evals(10).reward_weight(1.0)).unwrap();
-        match &two.trace().unwrap().starts[1].init {
-            FitStart::RewardScreened { directions } => assert!(directions[0] == 2 && directions[1] != 2),
-            other => panic!("{other:?}"),
-        }
+        assert_eq!(
+            first.trace().unwrap().starts,
+            trace.starts[..1]
+                .iter()
+                .map(|s| FitStartSummary { seconds: first.trace().unwrap().starts[0].seconds, ..s.clone() })
+                .collect::<Vec<_>>()
+        );
     }
 
     #[test]

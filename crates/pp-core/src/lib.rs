@@ -21,8 +21,8 @@ pub mod stiefel;
 pub use error::{CoreError, Result};
 pub use fit::{
     AffineMap, DEFAULT_DIRECTION_TOL, DEFAULT_MAX_EVALS, DEFAULT_ORTHONORMAL, DEFAULT_RESTARTS, DEFAULT_REWARD_START,
-    FitParams, FitProgress, FitStart, FitStartSummary, FitStop, FitTrace, Init, StateMap, WarmStart, WarmStartTrace,
-    fit, fit_view, fit_with_observer, fit_with_progress,
+    FitParams, FitProgress, FitStart, FitStartSummary, FitStop, FitTrace, Init, REWARD_LEAD_FACTOR, StateMap,
+    WarmStart, WarmStartTrace, fit, fit_view, fit_with_observer, fit_with_progress,
 };
 pub use minimize::{
     CgParams, Control, Length, Minimum, Objective, Progress, StopReason, minimize, minimize_with_observer,

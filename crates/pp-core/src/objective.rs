@@ -158,6 +158,10 @@ impl ObjectiveParams {
         self.reward_weight = reward_weight;
         self
     }
+    /// The reward term's weight.
+    pub(crate) fn weight(&self) -> f64 {
+        self.reward_weight
+    }
     /// Whether the reward term is on (a positive weight).
     pub(crate) fn rewards_on(&self) -> bool {
         self.reward_weight > 0.0

@@ -135,7 +135,7 @@ def test_the_reward_term(pendulum):
     r = -(np.abs(x[:, 0]) > 0.5).astype(float)
     m = pp.fit(s, s2, a, 2, rewards=r, max_evals=30)
     assert m.trace["reward_error"] >= 0
-    assert any("reward_screened" in json.dumps(st["init"]) for st in m.trace["starts"])
+    assert [st["init"] for st in m.trace["starts"]] == ["identity", "reward_led"]
     plain = pp.fit(s, s2, a, 2, max_evals=30)
     np.testing.assert_array_equal(pp.fit(s, s2, a, 2, rewards=r, reward_weight=0.0, max_evals=30).projection, plain.projection)
     with pytest.raises(pp.PredictiveProjectionError):

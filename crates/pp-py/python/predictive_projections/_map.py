@@ -248,8 +248,9 @@ def fit(
 
     ``rewards`` (``(n,)``) turns on the reward term (docs/extensions.md): the soft-neighbour
     prediction error of the rewards, normalised by their variance, weighted by
-    ``reward_weight`` (100); ``reward_start`` (True) adds a start screened for reward
-    prediction, which keeps the fit off reward-irrelevant but predictable directions.
+    ``reward_weight`` (100); ``reward_start`` (True) adds the reward-led start (a first stage
+    with the reward term weighing 10^4 times more, then the fit), which keeps the fit off
+    reward-irrelevant but predictable directions.
 
     ``progress=True`` draws a progress bar on stderr; ``callback(evaluation, value)`` runs after
     each line search and may return False to stop (the map found so far is returned, its
