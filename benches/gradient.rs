@@ -1,7 +1,8 @@
 //! Objective + gradient at the paper's sizes: the pendulum (n = 4400, D = 8, d = 2) and the
 //! robot (n = 6000, D = 25, d = 2), three equal action partitions, whitened-like Gaussian
 //! data with a linear next-state map. `A = s [I 0]` with `s = 1` (where every fit starts)
-//! and `s = 30` (where fits end up, and where truncation pays).
+//! and `s = 30` (where fits end up, and where truncation pays). Then a six-dimensional
+//! projection (Acrobot-v1 behind the noise mix: n = 2500, D = 12, d = 6).
 //!
 //! `cargo bench --bench gradient`
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
@@ -41,6 +42,19 @@ fn bench(c: &mut Criterion) {
                     |b, a| b.iter(|| black_box(obj.evaluate(black_box(a.as_ref())).unwrap().value)),
                 );
             }
+        }
+    }
+    // d = 6: the block engine up to d = 8.
+    let acrobot = data(2500, 12, 7);
+    for scale in [1.0, 10.0] {
+        let a = Mat::from_fn(6, 12, |i, j| if i == j { scale } else { 0.0 });
+        for (label, method, mass) in [("exact", Method::Exact, 1.0), ("auto", Method::Auto, 0.999)] {
+            let obj = PpObjective::new(&acrobot, &ObjectiveParams::default().mass(mass).method(method)).unwrap();
+            group.bench_with_input(
+                BenchmarkId::new(format!("acrobot_d6/{label}"), format!("scale{scale}")),
+                &a,
+                |b, a| b.iter(|| black_box(obj.evaluate(black_box(a.as_ref())).unwrap().value)),
+            );
         }
     }
     // The start of a fit on a large batch (A = [I 0]): every point a neighbour of every other,

@@ -45,7 +45,8 @@ def main() -> None:
         ("CartPole-v1 (Gymnasium, pure Python)", "CartPole-v1", args.steps, {}),
         ("pp/Pendulum-v0", "pp/Pendulum-v0", args.steps, {}),
         ("pp/NoisyPendulum-v0", "pp/NoisyPendulum-v0", args.steps, {}),
-        ("pp/Create-v0 (image, 160x120 RGB)", "pp/Create-v0", args.robot_steps, {}),
+        ("pp/Create-v0 (image, 160x120 grey)", "pp/Create-v0", args.robot_steps, {}),
+        ("pp/Create-v0 (rgb, 160x120x3)", "pp/Create-v0", args.robot_steps, {"observation": "rgb"}),
         ("pp/Create-v0 (processed, 1200 float32)", "pp/Create-v0", args.robot_steps, {"observation": "processed"}),
     ]
     print(f"python {platform.python_version()}, gymnasium {gym.__version__}, {platform.machine()}")

@@ -37,10 +37,11 @@ import predictive_projections as pp
 
 #: Per task: training episodes (uniformly random actions), the projection's dimension (the
 #: unmixed observation's), the RBF radius (random cover, sigma the same) in the unit box,
-#: the discount, and the reset options of collection.
+#: the discount, the reset options of collection, and the range an episode's return can take
+#: (the confidence intervals are clipped to it).
 TASKS: Dict[str, dict] = {
-    "CartPole-v1": {"episodes": 300, "d": 4, "radius": 0.3, "gamma": 0.95, "options": None},
-    "Acrobot-v1": {"episodes": 5, "d": 6, "radius": 0.3, "gamma": 0.97, "options": None},
+    "CartPole-v1": {"episodes": 300, "d": 4, "radius": 0.3, "gamma": 0.95, "options": None, "returns": (0, 500)},
+    "Acrobot-v1": {"episodes": 20, "d": 6, "radius": 0.3, "gamma": 0.97, "options": None, "returns": (-500, 0)},
 }
 METHODS = ["pp", "pp_orthonormal", "pca", "random", "true"]
 NOISE_DIMS, NOISE_VAR = 6, 10.0
@@ -152,9 +153,11 @@ def summarise(results: Dict[str, Dict[str, List[dict]]]) -> str:
             mins = np.array([min(r["cc"]) for r in rows])
             rets = np.array([r["return"] for r in rows])
             half = 1.96 * rets.std(ddof=1) / math.sqrt(len(rets)) if len(rets) > 1 else float("nan")
+            lo, hi = TASKS[task]["returns"]
+            low, high = max(rets.mean() - half, lo), min(rets.mean() + half, hi)
             lines.append(
                 f"| {task} | {name} | {np.median(mins):.3f} [{mins.min():.3f}, {mins.max():.3f}] "
-                f"| {rets.mean():.1f} [{rets.mean() - half:.1f}, {rets.mean() + half:.1f}] | {len(rows)} |"
+                f"| {rets.mean():.1f} [{low:.1f}, {high:.1f}] | {len(rows)} |"
             )
     return "\n".join(lines)
 

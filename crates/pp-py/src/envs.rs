@@ -1,6 +1,6 @@
 //! The paper's environments (the pendulum, the noisy-mixed pendulum, the simulated Create
 //! robot) behind one class, for the Gymnasium environments of `predictive_projections.envs`.
-use numpy::ndarray::Array3;
+use numpy::ndarray::{Array2, Array3};
 use numpy::{PyArray1, PyArray2, PyArray3};
 use pp_envs::create::SimCreate;
 use pp_envs::{Env, NoisyMixed, Pendulum, Step};
@@ -197,6 +197,15 @@ impl PyEnv {
         let Some(f) = c.frame() else { return Ok(None) };
         let a = Array3::from_shape_vec((f.height(), f.width(), 3), f.data().to_vec()).map_err(error)?;
         Ok(Some(PyArray3::from_owned_array(py, a)))
+    }
+
+    /// The robot's last camera frame in greyscale (BT.601 luma, `Frame::grey`),
+    /// `(height, width)` `uint8`; `None` for the pendulums and before the first reset.
+    fn grey_frame<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArray2<u8>>>> {
+        let Inner::Create(c) = &self.inner else { return Ok(None) };
+        let Some(f) = c.frame() else { return Ok(None) };
+        let a = Array2::from_shape_vec((f.height(), f.width()), f.grey()).map_err(error)?;
+        Ok(Some(PyArray2::from_owned_array(py, a)))
     }
 }
 

@@ -24,6 +24,7 @@ ENVS = [
     ("pp/NoisyPendulum-v0", {"noise_dims": 2, "noise_var": 0.5, "mix_seed": 7}),
     ("pp/Create-v0", {}),
     ("pp/Create-v0", {"observation": "processed"}),
+    ("pp/Create-v0", {"observation": "rgb"}),
     ("pp/Create-v0", {"render_mode": "rgb_array"}),
 ]
 
@@ -41,7 +42,7 @@ def test_spaces_dtypes_and_limits():
     cases = {
         "pp/Pendulum-v0": ((2,), np.float64, 3000),
         "pp/NoisyPendulum-v0": ((8,), np.float64, 3000),
-        "pp/Create-v0": ((120, 160, 3), np.uint8, 50),
+        "pp/Create-v0": ((120, 160), np.uint8, 50),
     }
     for name, (shape, dtype, limit) in cases.items():
         env = gym.make(name)
@@ -60,6 +61,10 @@ def test_spaces_dtypes_and_limits():
     assert env.observation_space == gym.spaces.Box(0.0, 1.0, (1200,), np.float32)
     obs, _ = env.reset(seed=0)
     assert obs.dtype == np.float32 and 0.0 <= obs.min() and obs.max() <= 1.0
+    env = gym.make("pp/Create-v0")
+    assert env.observation_space == gym.spaces.Box(0, 255, (120, 160), np.uint8)
+    env = gym.make("pp/Create-v0", observation="rgb")
+    assert env.observation_space == gym.spaces.Box(0, 255, (120, 160, 3), np.uint8)
 
 
 def rollout(env, seed, actions):
@@ -120,12 +125,18 @@ def test_pendulum_falls_with_reward_minus_one_and_keeps_its_state():
     np.testing.assert_array_equal(info["true_state"], obs)
 
 
-def test_create_image_and_render_agree():
+def test_create_image_rgb_and_render_agree():
     env = gym.make("pp/Create-v0", render_mode="rgb_array")
     obs, _ = env.reset(seed=3)
     frame = env.render()
     assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8
-    np.testing.assert_array_equal(frame, obs)
+    # The image observation is the frame's BT.601 luma, in integers.
+    r, g, b = (frame[..., c].astype(np.int64) for c in range(3))
+    luma = (77 * r + 150 * g + 29 * b + 128) >> 8
+    assert obs.shape == (120, 160) and obs.dtype == np.uint8
+    np.testing.assert_array_equal(obs, luma)
+    rgb = gym.make("pp/Create-v0", observation="rgb")
+    np.testing.assert_array_equal(rgb.reset(seed=3)[0], frame)
     obs, reward, terminated, _, info = env.step(2)
     assert reward in (0.0, 1.0) and (reward == 1.0) != terminated
     plain = gym.make("pp/Create-v0")

@@ -42,6 +42,10 @@ use super::simd::{Simd, W, at, at_mut};
 use super::{Projected, Sums};
 use rayon::prelude::*;
 
+/// The largest projected dimension the block engine is compiled for (the exact and truncated
+/// kernels fall back to the scalar [`reference`](super::reference) above it).
+pub(super) const MAX_BLOCK_D: usize = 8;
+
 /// Points per block: the unit of the pair schedule and of the shared frames.
 pub(super) const B: usize = 64;
 /// Widest spread of shifts (squared distances) for which a block pair shares one `exp`:
@@ -200,8 +204,9 @@ pub(super) struct Group {
 }
 
 /// Deals the row blocks to at most [`MAX_GROUPS`] contiguous ranges of about equal work, chosen
-/// from the schedule alone (so never from the number of threads).
-fn plan(visit: &Visit, nb: usize) -> Vec<Group> {
+/// from the schedule alone (so never from the number of threads); `d` is the projected
+/// dimension.
+fn plan(visit: &Visit, nb: usize, d: usize) -> Vec<Group> {
     let work: Vec<usize> = (0..nb)
         .map(|r| {
             1 + match visit {
@@ -211,10 +216,10 @@ fn plan(visit: &Visit, nb: usize) -> Vec<Group> {
         })
         .collect();
     let total: usize = work.iter().sum();
-    // Every pair: each range's column buffer spans about all the points (up to 2 d <= 8
-    // values each); keep them to about 256 MiB in all.
+    // Every pair: each range's column buffer spans about all the points (2 d values each,
+    // counted as at least 8); keep them to about 256 MiB in all.
     let by_memory = match visit {
-        Visit::All => ((1usize << 25) / (8 * nb * B)).max(1),
+        Visit::All => ((1usize << 25) / (2 * d.max(4) * nb * B)).max(1),
         Visit::Some { .. } => MAX_GROUPS,
     };
     let g = nb.clamp(1, MAX_GROUPS).min(by_memory);
@@ -677,7 +682,11 @@ pub(super) fn run_extra<E: Extra>(p: &Projected, schedule: impl FnOnce(&[f64]) -
         2 => run_with::<2, E>(p, schedule, isa::detect()),
         3 => run_with::<3, E>(p, schedule, isa::detect()),
         4 => run_with::<4, E>(p, schedule, isa::detect()),
-        _ => unreachable!("the block kernels handle d <= 4"),
+        5 => run_with::<5, E>(p, schedule, isa::detect()),
+        6 => run_with::<6, E>(p, schedule, isa::detect()),
+        7 => run_with::<7, E>(p, schedule, isa::detect()),
+        8 => run_with::<8, E>(p, schedule, isa::detect()),
+        _ => unreachable!("the block kernels handle d <= {MAX_BLOCK_D}"),
     }
 }
 
@@ -699,7 +708,7 @@ pub(super) fn run_with<const D: usize, E: Extra>(
         (0..nb).into_par_iter().flat_map_iter(|r| isa::shift_rows(isa, &pad, visit, &own, r)).collect();
     shift.resize(len, 0.0);
     let spread = Spread::new(&shift, nb, n);
-    let plan = plan(visit, nb);
+    let plan = plan(visit, nb, D);
 
     let fac = spread.factors(&shift, n, len);
     let (c, mu, u, v) = match &p.reward {
@@ -798,6 +807,22 @@ mod tests {
     use crate::kernel::simd::Scalar;
 
     #[test]
+    fn every_instruction_set_gives_the_same_bits_at_d_6() {
+        let p = crate::kernel::tests::rewarded(clustered(157, 6), 3.0);
+        let generic = run_with::<6, NoExtra>(&p, |_| (Visit::All, None), Isa::Generic);
+        assert_eq!(run_with::<6, NoExtra>(&p, |_| (Visit::All, None), isa::detect()), generic);
+        #[cfg(target_arch = "x86_64")]
+        {
+            if let Some(t) = crate::kernel::simd::Avx512::detect() {
+                assert_eq!(run_with::<6, NoExtra>(&p, |_| (Visit::All, None), Isa::Avx512(t)), generic);
+            }
+            if let Some(t) = crate::kernel::simd::Avx2::detect() {
+                assert_eq!(run_with::<6, NoExtra>(&p, |_| (Visit::All, None), Isa::Avx2(t)), generic);
+            }
+        }
+    }
+
+    #[test]
     fn every_instruction_set_gives_the_same_bits() {
         let p = clustered(157, 2);
         let generic = run_with::<2, NoExtra>(&p, |_| (Visit::All, None), Isa::Generic);
@@ -843,7 +868,7 @@ mod tests {
 
     #[test]
     fn shared_and_separate_frames_match_the_reference() {
-        for (n, d) in [(300, 2), (129, 1), (200, 3), (150, 4)] {
+        for (n, d) in [(300, 2), (129, 1), (200, 3), (150, 4), (200, 6), (140, 8)] {
             let p = clustered(n, d);
             assert!(n > B);
             let (a, b) = (crate::kernel::exact(&p), crate::kernel::reference(&p));
@@ -877,7 +902,7 @@ mod tests {
     #[test]
     fn plans_cover_every_row_block_once_with_equal_work() {
         for nb in [1, 2, 3, 7, 23, 100, 1000] {
-            let groups = plan(&Visit::All, nb);
+            let groups = plan(&Visit::All, nb, 4);
             assert!(groups.len() <= MAX_GROUPS);
             let rows: Vec<usize> = groups.iter().flat_map(|g| g.rows.clone()).collect();
             assert_eq!(rows, (0..nb).collect::<Vec<_>>());

@@ -198,6 +198,11 @@ mod tests {
             (37, 3, 0.7),
             (20, 4, 2.0),
             (13, 6, 1.0),
+            (70, 5, 1.0),
+            (130, 6, 2.0),
+            (100, 7, 1.5),
+            (150, 8, 2.0),
+            (40, 9, 1.0),
             (64, 2, 10.0),
             (65, 2, 1.0),
             (250, 2, 3.0),
@@ -221,9 +226,15 @@ mod tests {
 
     #[test]
     fn exact_with_rewards_matches_reference() {
-        for (n, d, scale, gamma) in
-            [(9, 2, 1.5, 2.0), (37, 3, 0.7, 50.0), (65, 2, 1.0, 0.5), (250, 2, 3.0, 10.0), (130, 4, 2.0, 1.0)]
-        {
+        for (n, d, scale, gamma) in [
+            (9, 2, 1.5, 2.0),
+            (37, 3, 0.7, 50.0),
+            (65, 2, 1.0, 0.5),
+            (250, 2, 3.0, 10.0),
+            (130, 4, 2.0, 1.0),
+            (140, 6, 2.0, 4.0),
+            (90, 8, 1.0, 1.0),
+        ] {
             let p = rewarded(random_projected(n, d, scale, n as u64), gamma);
             let (a, b) = (exact(&p), reference(&p));
             assert!(rel(a.u, b.u) < 1e-12 && rel(a.v, b.v) < 1e-12, "n={n} d={d}: {} vs {}", a.v, b.v);
@@ -291,7 +302,9 @@ mod tests {
 
     #[test]
     fn truncated_error_is_bounded_by_dropped_mass() {
-        for (d, scale, seed) in [(1, 45.0, 1), (2, 18.0, 2), (2, 67.0, 3), (3, 30.0, 4), (4, 40.0, 5)] {
+        for (d, scale, seed) in
+            [(1, 45.0, 1), (2, 18.0, 2), (2, 67.0, 3), (3, 30.0, 4), (4, 40.0, 5), (6, 60.0, 6), (8, 80.0, 7)]
+        {
             let p = random_projected(1500, d, scale, seed);
             let e = exact(&p);
             for mass in [0.9, 0.99, 0.999] {
@@ -306,7 +319,8 @@ mod tests {
             }
             // At this scale the truncation drops most pairs.
             let kept = truncated(&p, 0.999).pairs;
-            assert!(d == 4 || kept < e.pairs / 2, "d={d}: {kept} of {}", e.pairs);
+            assert!(d >= 4 || kept < e.pairs / 2, "d={d}: {kept} of {}", e.pairs);
+            assert!(kept <= e.pairs);
         }
     }
 
@@ -413,8 +427,8 @@ mod tests {
     fn kernels_do_not_depend_on_thread_count() {
         // Small and dense; larger and spread out, so that truncation drops block pairs and the
         // k-d order and the schedule have many blocks.
-        for (n, scale) in [(333, 4.0), (3000, 60.0)] {
-            let p = random_projected(n, 2, scale, 11);
+        for (n, d, scale) in [(333, 2, 4.0), (3000, 2, 60.0), (2000, 6, 60.0)] {
+            let p = random_projected(n, d, scale, 11);
             let run = |threads| {
                 rayon::ThreadPoolBuilder::new()
                     .num_threads(threads)

@@ -15,7 +15,7 @@
 //! symmetric block pairs, which the exact kernel's code evaluates as it evaluates every pair:
 //! each unordered pair once, vectorised, in a fixed order (so the result does not depend on the
 //! number of threads), with the same sets for the value and the gradient.
-use super::engine::{B, Extra, NoExtra, Visit, run_extra};
+use super::engine::{B, Extra, MAX_BLOCK_D, NoExtra, Visit, run_extra};
 use super::{Projected, Sums};
 
 /// Points above which the k-d split runs its halves in parallel.
@@ -24,10 +24,10 @@ const PARALLEL_SPLIT: usize = 1 << 15;
 /// The truncated kernel with probability mass `mass` in (0, 1]; `mass = 1` keeps every pair.
 ///
 /// Per row, the relative change of `mu_i` is bounded by the dropped mass:
-/// `|mu_i - mu_i^exact| <= (1 - mass) max_j |w_i - w_j|^2`. Projected dimensions above 4 keep
-/// every pair.
+/// `|mu_i - mu_i^exact| <= (1 - mass) max_j |w_i - w_j|^2`. Projected dimensions above
+/// [`MAX_BLOCK_D`] (8) keep every pair.
 pub fn truncated(p: &Projected, mass: f64) -> Sums {
-    if mass >= 1.0 || p.n < 2 || p.d > 4 {
+    if mass >= 1.0 || p.n < 2 || p.d > MAX_BLOCK_D {
         return super::exact(p);
     }
     blocked(p, mass, None, |_, _, _| (None::<NoExtra>, Vec::new()))
@@ -38,7 +38,7 @@ pub fn truncated(p: &Projected, mass: f64) -> Sums {
 /// `grid` sees the points in block order, the order (`perm[k]` is the caller's index of point
 /// `k`) and each row's nearest squared distance within its block; it returns its sums and
 /// each block's cluster (a range of blocks; empty: none; no entries: no clusters). `perm` is
-/// the block order (by default [`order`]'s). For `2 <= n`, `d <= 4`.
+/// the block order (by default [`order`]'s). For `2 <= n`, `d <= MAX_BLOCK_D`.
 pub(super) fn blocked<E: Extra>(
     p: &Projected,
     mass: f64,
@@ -94,8 +94,8 @@ pub(super) fn order(p: &Projected, idx: &mut [u32]) {
 }
 
 /// The bounding box of the points `idx` in the projected space (`p.d` coordinates used).
-fn bounds(p: &Projected, idx: &[u32]) -> ([f64; 4], [f64; 4]) {
-    let (mut lo, mut hi) = ([f64::INFINITY; 4], [f64::NEG_INFINITY; 4]);
+fn bounds(p: &Projected, idx: &[u32]) -> ([f64; MAX_BLOCK_D], [f64; MAX_BLOCK_D]) {
+    let (mut lo, mut hi) = ([f64::INFINITY; MAX_BLOCK_D], [f64::NEG_INFINITY; MAX_BLOCK_D]);
     for c in 0..p.d {
         let x = p.zc(c);
         for &i in idx {
@@ -126,8 +126,8 @@ struct Tree {
 
 struct Node {
     blocks: std::ops::Range<usize>,
-    lo: [f64; 4],
-    hi: [f64; 4],
+    lo: [f64; MAX_BLOCK_D],
+    hi: [f64; MAX_BLOCK_D],
     children: Option<(usize, usize)>,
 }
 
@@ -141,7 +141,12 @@ impl Tree {
 
     fn build(&mut self, q: &Projected, blocks: std::ops::Range<usize>) -> usize {
         let id = self.nodes.len();
-        self.nodes.push(Node { blocks: blocks.clone(), lo: [0.0; 4], hi: [0.0; 4], children: None });
+        self.nodes.push(Node {
+            blocks: blocks.clone(),
+            lo: [0.0; MAX_BLOCK_D],
+            hi: [0.0; MAX_BLOCK_D],
+            children: None,
+        });
         let (lo, hi) = if blocks.len() == 1 {
             let idx: Vec<u32> = (blocks.start * B..(blocks.end * B).min(q.n)).map(|i| i as u32).collect();
             bounds(q, &idx)

@@ -76,6 +76,26 @@ impl Frame {
         let i = 3 * (y * self.width + x);
         Some([self.data[i], self.data[i + 1], self.data[i + 2]])
     }
+    /// The frame in greyscale, one byte per pixel (row-major): the luma
+    /// `Y = 0.299 R + 0.587 G + 0.114 B` (ITU-R BT.601) in integer arithmetic,
+    /// `(77 R + 150 G + 29 B + 128) / 256`, so white stays 255 and black 0.
+    ///
+    /// ```
+    /// use pp_envs::create::Frame;
+    /// let f = Frame::new(4, 1, vec![255, 255, 255, 255, 0, 0, 0, 255, 0, 0, 0, 0])?; // white, red, green, black
+    /// assert_eq!(f.grey(), vec![255, 77, 149, 0]);
+    /// # Ok::<(), pp_envs::EnvError>(())
+    /// ```
+    pub fn grey(&self) -> Vec<u8> {
+        self.data
+            .chunks_exact(3)
+            .map(|p| {
+                let y = 77 * u32::from(p[0]) + 150 * u32::from(p[1]) + 29 * u32::from(p[2]) + 128;
+                // At most (256 * 255 + 128) / 256 = 255.
+                u8::try_from(y >> 8).unwrap_or(u8::MAX)
+            })
+            .collect()
+    }
 }
 
 /// A source of camera frames: a real webcam, or a simulated one.

@@ -9,10 +9,11 @@ Importing this module registers:
   Gaussian noise dimensions of variance ``noise_var``, mixed by a random square matrix drawn
   from ``mix_seed`` (keywords; defaults 6, 10.0 and 0);
 * ``pp/Create-v0``: the simulated iRobot Create in its 1.32 m enclosure (§3.2), observing its
-  camera: ``observation="image"`` gives the ``(120, 160, 3)`` ``uint8`` RGB frame,
-  ``observation="processed"`` the pipeline's 1200 values (3 channels x 20 x 20, planar) as
-  ``float32`` in [0, 1]; ``Discrete(3)`` = Left, Right, Forward; reward 1 per forward move
-  without a bump; a bump terminates; ``render_mode="rgb_array"`` returns the frame.
+  camera: ``observation="image"`` gives the ``(120, 160)`` ``uint8`` greyscale frame (BT.601
+  luma), ``observation="rgb"`` the ``(120, 160, 3)`` colour frame, ``observation="processed"``
+  the pipeline's 1200 values (3 channels x 20 x 20, planar) as ``float32`` in [0, 1];
+  ``Discrete(3)`` = Left, Right, Forward; reward 1 per forward move without a bump; a bump
+  terminates; ``render_mode="rgb_array"`` returns the colour frame.
 
 The Rust environments run underneath: ``reset(seed=s)`` gives exactly the episode that the
 Rust ``Env::reset(Some(s))`` gives under the same actions. ``info["true_state"]`` is the
@@ -113,18 +114,22 @@ class CreateEnv(_RustEnv):
     metadata: Dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 10}
 
     def __init__(self, observation: str = "image", render_mode: Optional[str] = None) -> None:
-        if observation not in ("image", "processed"):
-            raise ValueError(f'observation must be "image" or "processed", got {observation!r}')
+        if observation not in ("image", "rgb", "processed"):
+            raise ValueError(f'observation must be "image", "rgb" or "processed", got {observation!r}')
         super().__init__(_native.NativeEnv("create"), render_mode)
-        self._image = observation == "image"
-        if self._image:
-            h, w = self._env.frame_shape
+        self._observation = observation
+        h, w = self._env.frame_shape
+        if observation == "image":
+            self.observation_space = spaces.Box(0, 255, (h, w), np.uint8)
+        elif observation == "rgb":
             self.observation_space = spaces.Box(0, 255, (h, w, 3), np.uint8)
         else:
             self.observation_space = spaces.Box(0.0, 1.0, (self._env.obs_dim,), np.float32)
 
     def _obs(self, obs: np.ndarray) -> np.ndarray:
-        if self._image:
+        if self._observation == "image":
+            return self._env.grey_frame()
+        if self._observation == "rgb":
             return self._env.frame()
         return np.clip(obs, 0.0, 1.0).astype(np.float32)
 
