@@ -143,7 +143,11 @@ fn method<E: Env>(
         affine.apply(obs, &mut z).expect("the map takes the environment's observations");
         result.policy.act_with(&z, &mut psi).expect("the basis takes the 2-D projected state")
     })?;
-    let kept_start = format!("{:?}", trace.starts[trace.best_start].init).to_lowercase();
+    // As the saved trace names it: "identity", "reward_led", {"orthonormal": {"restart": 1}}.
+    let kept_start = match serde_json::to_value(&trace.starts[trace.best_start].init)? {
+        serde_json::Value::String(s) => s,
+        other => other.to_string(),
+    };
     Ok(MethodRun {
         pendulum_cc,
         distractor_cc,
