@@ -98,9 +98,10 @@ impl PyStateMap {
 
     /// `(n, d)` from `(n, D)`, without the GIL.
     fn transform<'py>(&self, py: Python<'py>, x: PyReadonlyArray2<'py, f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let m = to_mat(&x, "X")?;
+        // Read in place: a row-major view of the caller's array, no copy.
+        let (n, c, v) = matrix(&x, "X")?;
         let map = &self.inner;
-        let z = py.detach(|| map.transform(m.as_ref())).map_err(error)?;
+        let z = py.detach(|| map.transform(MatRef::from_row_major_slice(v, n, c))).map_err(error)?;
         mat_to_numpy(py, z.as_ref())
     }
 
