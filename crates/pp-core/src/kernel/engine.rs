@@ -682,10 +682,22 @@ pub(super) fn run_extra<E: Extra>(p: &Projected, schedule: impl FnOnce(&[f64]) -
         2 => run_with::<2, E>(p, schedule, isa::detect()),
         3 => run_with::<3, E>(p, schedule, isa::detect()),
         4 => run_with::<4, E>(p, schedule, isa::detect()),
-        5 => run_with::<5, E>(p, schedule, isa::detect()),
-        6 => run_with::<6, E>(p, schedule, isa::detect()),
-        7 => run_with::<7, E>(p, schedule, isa::detect()),
-        8 => run_with::<8, E>(p, schedule, isa::detect()),
+        5..=MAX_BLOCK_D => {
+            // One compiled width for d = 5..8: the missing coordinates are zeros, which add
+            // exactly nothing to any distance (an FMA of 0 * 0 onto a sum leaves its bits) and
+            // get zero gradients, dropped here. It costs the distances' extra lanes, not an
+            // engine per width.
+            let (n, d) = (p.n, p.d);
+            let widen = |v: &[f64]| {
+                let mut out = v.to_vec();
+                out.resize(MAX_BLOCK_D * n, 0.0);
+                out
+            };
+            let q = Projected { n, d: MAX_BLOCK_D, z: widen(&p.z), w: widen(&p.w), reward: p.reward.clone() };
+            let s = run_with::<MAX_BLOCK_D, E>(&q, schedule, isa::detect());
+            let narrow = |g: &[f64]| g.chunks_exact(MAX_BLOCK_D).flat_map(|row| row[..d].iter().copied()).collect();
+            Sums { gz: narrow(&s.gz), gw: narrow(&s.gw), ..s }
+        }
         _ => unreachable!("the block kernels handle d <= {MAX_BLOCK_D}"),
     }
 }
@@ -807,19 +819,27 @@ mod tests {
     use crate::kernel::simd::Scalar;
 
     #[test]
-    fn every_instruction_set_gives_the_same_bits_at_d_6() {
-        let p = crate::kernel::tests::rewarded(clustered(157, 6), 3.0);
-        let generic = run_with::<6, NoExtra>(&p, |_| (Visit::All, None), Isa::Generic);
-        assert_eq!(run_with::<6, NoExtra>(&p, |_| (Visit::All, None), isa::detect()), generic);
+    fn every_instruction_set_gives_the_same_bits_at_d_8() {
+        let p = crate::kernel::tests::rewarded(clustered(157, 8), 3.0);
+        let generic = run_with::<8, NoExtra>(&p, |_| (Visit::All, None), Isa::Generic);
+        assert_eq!(run_with::<8, NoExtra>(&p, |_| (Visit::All, None), isa::detect()), generic);
         #[cfg(target_arch = "x86_64")]
         {
             if let Some(t) = crate::kernel::simd::Avx512::detect() {
-                assert_eq!(run_with::<6, NoExtra>(&p, |_| (Visit::All, None), Isa::Avx512(t)), generic);
+                assert_eq!(run_with::<8, NoExtra>(&p, |_| (Visit::All, None), Isa::Avx512(t)), generic);
             }
             if let Some(t) = crate::kernel::simd::Avx2::detect() {
-                assert_eq!(run_with::<6, NoExtra>(&p, |_| (Visit::All, None), Isa::Avx2(t)), generic);
+                assert_eq!(run_with::<8, NoExtra>(&p, |_| (Visit::All, None), Isa::Avx2(t)), generic);
             }
         }
+    }
+
+    #[test]
+    fn widths_five_to_seven_are_the_eight_wide_engine_on_zero_padded_coordinates() {
+        // The padded run's bits equal a run compiled for that width.
+        let p = crate::kernel::tests::rewarded(clustered(200, 6), 2.0);
+        let dedicated = run_with::<6, NoExtra>(&p, |_| (Visit::All, None), isa::detect());
+        assert_eq!(run_visit(&p, |_| Visit::All), dedicated);
     }
 
     #[test]
