@@ -16,7 +16,7 @@
 //! assert!(trace.final_value <= trace.initial_value);
 //! ```
 use crate::error::{CoreError, Result};
-use crate::minimize::{CgParams, Control, Length, Objective, Progress, StopReason, minimize_with_observer};
+use crate::minimize::{CgParams, Control, Length, Objective, Progress, StopReason, minimize_with_observer, norm};
 use crate::objective::{ObjectiveParams, PpObjective};
 use crate::stiefel::{StiefelParams, StiefelProgress, minimize_stiefel_with_observer};
 use faer::{Mat, MatRef};
@@ -551,7 +551,7 @@ impl StateMap {
             });
         }
         let values = pp_linalg::to_row_major(a.as_ref());
-        let norm = values.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let norm = norm(&values);
         if !(norm.is_finite() && norm > 0.0) {
             return Err(CoreError::DegenerateMatrix { norm });
         }
@@ -938,7 +938,7 @@ fn run_stage(
         }
         rule.observe(
             || {
-                let norm = p.x.iter().map(|v| v * v).sum::<f64>().sqrt();
+                let norm = norm(p.x);
                 p.x.iter().map(|v| v / norm).collect()
             },
             |prev, dir| dir.iter().zip(prev).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt(),
@@ -947,7 +947,7 @@ fn run_stage(
     let evaluations = watched.evaluations;
     if !result.value.is_finite() {
         // The objective rejects only a zero or non-finite A, which the start is not.
-        return Err(CoreError::DegenerateMatrix { norm: x0.iter().map(|v| v * v).sum::<f64>().sqrt() });
+        return Err(CoreError::DegenerateMatrix { norm: norm(x0) });
     }
     let stop = if stopped.get() { FitStop::Stopped } else { rule.stop(result.stop) };
     Ok(Stage {
@@ -1022,7 +1022,7 @@ fn run_orthonormal_stage(
 ) -> Result<Stage> {
     let d = params.n_components;
     let k = x0.len() / d;
-    let norm = x0.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let norm = norm(x0);
     let log_width = (norm / (d as f64).sqrt()).ln();
     let mut rule = DirectionRule::new(params.direction_tol);
     let stopped = Cell::new(false);
@@ -1237,7 +1237,6 @@ pub fn fit_view(
             }
             // The heavier reward term grows A until the neighbourhoods are nearest neighbours,
             // where the fit's own objective is flat: keep the lead's direction, not its scale.
-            let norm = |x: &[f64]| x.iter().map(|v| v * v).sum::<f64>().sqrt();
             let rescale = norm(&x0) / norm(&stage.x);
             x0 = stage.x.iter().map(|v| v * rescale).collect();
             lead = Some((stage.evaluations, started.elapsed().as_secs_f64()));

@@ -718,8 +718,14 @@ impl<'f, O: Objective + ?Sized> Cg<'f, O> {
     }
 }
 
-fn dot(a: &[f64], b: &[f64]) -> f64 {
+/// `a . b`, summed in order.
+pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// The Euclidean norm of `x` (of a matrix's entries: its Frobenius norm).
+pub(crate) fn norm(x: &[f64]) -> f64 {
+    dot(x, x).sqrt()
 }
 
 fn is_finite(value: f64, grad: &[f64]) -> bool {

@@ -72,7 +72,7 @@
 //! assert_ne!(min.stop, StopReason::Budget);
 //! ```
 use crate::error::{CoreError, Result};
-use crate::minimize::{Control, Objective, StopReason};
+use crate::minimize::{Control, Objective, StopReason, dot, norm};
 use serde::{Deserialize, Serialize};
 
 /// Sufficient decrease: `f(t) <= f(0) + RHO t f'(0)`.
@@ -270,7 +270,7 @@ where
     let n = total / d;
     let mut q = q0.to_vec();
     if !log_width0.is_finite() || !orthonormalise_rows(&mut q, d, n) {
-        return Err(CoreError::DegenerateMatrix { norm: q0.iter().map(|v| v * v).sum::<f64>().sqrt() });
+        return Err(CoreError::DegenerateMatrix { norm: norm(q0) });
     }
     Ok(Rcg::new(f, d, n, params).run(q, log_width0, observer))
 }
@@ -279,7 +279,7 @@ where
 /// left outside the span of the earlier ones (relative to its own norm) or is not finite.
 fn orthonormalise_rows(q: &mut [f64], d: usize, n: usize) -> bool {
     for i in 0..d {
-        let original = q[i * n..(i + 1) * n].iter().map(|v| v * v).sum::<f64>().sqrt();
+        let original = norm(&q[i * n..(i + 1) * n]);
         if !(original.is_finite() && original > 0.0) {
             return false;
         }
@@ -291,11 +291,11 @@ fn orthonormalise_rows(q: &mut [f64], d: usize, n: usize) -> bool {
                 }
             }
         }
-        let norm = q[i * n..(i + 1) * n].iter().map(|v| v * v).sum::<f64>().sqrt();
-        if norm.is_nan() || norm <= 1e-10 * original {
+        let left = norm(&q[i * n..(i + 1) * n]);
+        if left.is_nan() || left <= 1e-10 * original {
             return false;
         }
-        q[i * n..(i + 1) * n].iter_mut().for_each(|v| *v /= norm);
+        q[i * n..(i + 1) * n].iter_mut().for_each(|v| *v /= left);
     }
     true
 }
@@ -316,10 +316,6 @@ fn project_tangent(q: &[f64], x: &mut [f64], d: usize, n: usize) {
             }
         }
     }
-}
-
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 /// A point of the search: `Q`, `ln w`, the value and the Riemannian gradient (`Q` part, then
@@ -405,7 +401,7 @@ impl<'f, O: Objective + ?Sized> Rcg<'f, O> {
     /// One line search from `p` along `(sq, sl)` with slope `d0 < 0`, first trial `t0`.
     fn search(&mut self, p: &Point, sq: &[f64], sl: f64, d0: f64, t0: f64) -> Search {
         self.line_searches += 1;
-        let snorm = dot(sq, sq).sqrt();
+        let snorm = norm(sq);
         let cap = (self.params.max_step / snorm.max(f64::MIN_POSITIVE)).min(if sl == 0.0 {
             f64::INFINITY
         } else {
