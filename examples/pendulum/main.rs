@@ -23,13 +23,14 @@
 //! `figure2_balancing.png` (all runs) to `--out`. See `docs/reproducing.md`.
 mod experiment;
 mod plots;
+mod pvf_args;
 mod report;
 mod stats;
 
 use clap::Parser;
 use experiment::{LspiStart, Method, RunResult, Settings};
 use indicatif::{ProgressBar, ProgressStyle};
-use pp::lspi::{DEFAULT_PVF_EIGENVECTORS, DEFAULT_PVF_NEIGHBOURS, DEFAULT_PVF_SAMPLES, ProtoValueParams};
+use pvf_args::PvfArgs;
 use rayon::prelude::*;
 use report::Report;
 use std::path::PathBuf;
@@ -94,15 +95,8 @@ struct Args {
     /// Step cap of an evaluation trial.
     #[arg(long, default_value_t = 3000)]
     eval_steps: usize,
-    /// Subsample size of the proto-value basis (`pp_pvf`; default: the library's).
-    #[arg(long, default_value_t = DEFAULT_PVF_SAMPLES)]
-    pvf_samples: usize,
-    /// Nearest neighbours per point of the proto-value graph (default: the library's).
-    #[arg(long, default_value_t = DEFAULT_PVF_NEIGHBOURS)]
-    pvf_neighbours: usize,
-    /// Proto-value functions kept (default: the library's).
-    #[arg(long, default_value_t = DEFAULT_PVF_EIGENVECTORS)]
-    pvf_eigenvectors: usize,
+    #[command(flatten)]
+    pvf: PvfArgs,
 }
 
 fn main() {
@@ -137,10 +131,7 @@ fn run(args: Args) -> Result<(), experiment::Error> {
         fit_restarts: args.restarts,
         orthonormal_linear_start: args.orthonormal_start == "linear",
         true_state_sigma: 1.0,
-        pvf: ProtoValueParams::new()
-            .samples(args.pvf_samples)
-            .neighbours(args.pvf_neighbours)
-            .eigenvectors(args.pvf_eigenvectors),
+        pvf: args.pvf.params(),
     };
     settings.pvf.check()?;
     std::fs::create_dir_all(&args.out)?;

@@ -20,6 +20,8 @@
 //! frames `OUT/frame_*.png`.
 mod figures;
 mod oracle;
+#[path = "../pendulum/pvf_args.rs"]
+mod pvf_args;
 mod structure;
 
 use clap::Parser;
@@ -30,11 +32,9 @@ use pp::envs::create::{
 };
 use pp::envs::{Env, PolicyRng, uniform_random};
 use pp::linalg::{KeepComponents, Transitions};
-use pp::lspi::{
-    DEFAULT_PVF_EIGENVECTORS, DEFAULT_PVF_NEIGHBOURS, DEFAULT_PVF_SAMPLES, GreedyPolicy, LspiParams, ProtoValueBasis,
-    ProtoValueParams, RbfBasis, lspi,
-};
+use pp::lspi::{GreedyPolicy, LspiParams, ProtoValueBasis, ProtoValueParams, RbfBasis, lspi};
 use pp::report::Summary;
+use pvf_args::PvfArgs;
 use rand::{RngExt, SeedableRng};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -70,15 +70,8 @@ struct Args {
     /// Discount of LSPI and of kernel-based RL.
     #[arg(long, default_value_t = 0.9)]
     gamma: f64,
-    /// Subsample size of the proto-value basis (`pp_pvf`; default: the library's).
-    #[arg(long, default_value_t = DEFAULT_PVF_SAMPLES)]
-    pvf_samples: usize,
-    /// Nearest neighbours per point of the proto-value graph (default: the library's).
-    #[arg(long, default_value_t = DEFAULT_PVF_NEIGHBOURS)]
-    pvf_neighbours: usize,
-    /// Proto-value functions kept (default: the library's).
-    #[arg(long, default_value_t = DEFAULT_PVF_EIGENVECTORS)]
-    pvf_eigenvectors: usize,
+    #[command(flatten)]
+    pvf: PvfArgs,
 }
 
 /// One method's test rewards, as results.json writes them.
@@ -368,11 +361,7 @@ fn main() -> Result<(), Box<dyn Error>> {
     let linear_policy = learn(&linear_data, "the linear predictive projection")?;
     let tica_policy = learn(&tica_data, "TICA")?;
     // Proto-value functions on the same PP samples, subsampled with the run's seed.
-    let pvf_params = ProtoValueParams::new()
-        .samples(args.pvf_samples)
-        .neighbours(args.pvf_neighbours)
-        .eigenvectors(args.pvf_eigenvectors)
-        .seed(args.seed);
+    let pvf_params = args.pvf.params().seed(args.seed);
     let pvf_basis = ProtoValueBasis::from_transitions(&pp_data, &pvf_params)?;
     let pvf = PvfDiagnostics {
         params: pvf_params,

@@ -1,0 +1,23 @@
+//! The proto-value basis's command-line settings, shared by the pendulum and robot examples.
+use pp::lspi::{DEFAULT_PVF_EIGENVECTORS, DEFAULT_PVF_NEIGHBOURS, DEFAULT_PVF_SAMPLES, ProtoValueParams};
+
+/// `--pvf-samples`, `--pvf-neighbours`, `--pvf-eigenvectors` (the `pp_pvf` rows).
+#[derive(clap::Args, Debug, Clone)]
+pub struct PvfArgs {
+    /// Subsample size of the proto-value basis (`pp_pvf`; default: the library's).
+    #[arg(long = "pvf-samples", default_value_t = DEFAULT_PVF_SAMPLES)]
+    pub samples: usize,
+    /// Nearest neighbours per point of the proto-value graph (default: the library's).
+    #[arg(long = "pvf-neighbours", default_value_t = DEFAULT_PVF_NEIGHBOURS)]
+    pub neighbours: usize,
+    /// Proto-value functions kept (default: the library's).
+    #[arg(long = "pvf-eigenvectors", default_value_t = DEFAULT_PVF_EIGENVECTORS)]
+    pub eigenvectors: usize,
+}
+
+impl PvfArgs {
+    /// The basis's parameters (the library's default seed).
+    pub fn params(&self) -> ProtoValueParams {
+        ProtoValueParams::new().samples(self.samples).neighbours(self.neighbours).eigenvectors(self.eigenvectors)
+    }
+}
