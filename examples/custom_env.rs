@@ -44,7 +44,7 @@ impl Env for Hilltop {
     fn n_actions(&self) -> usize {
         3
     }
-    fn obs_dim(&self) -> usize {
+    fn n_features(&self) -> usize {
         5
     }
     fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f64>, EnvError> {
@@ -105,7 +105,7 @@ pub fn rollout(env: &mut impl Env, steps: usize, seed: u64) -> Result<(Mat<f64>,
         let step = env.step(i % env.n_actions())?;
         o = if step.terminated { env.reset(None)? } else { step.obs };
     }
-    Ok((Mat::from_fn(steps, env.obs_dim(), |i, j| obs[i][j]), truth))
+    Ok((Mat::from_fn(steps, env.n_features(), |i, j| obs[i][j]), truth))
 }
 
 fn main() -> Result<(), Box<dyn Error>> {

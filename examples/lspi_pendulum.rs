@@ -82,8 +82,8 @@ impl Env for PerturbedStart {
     fn n_actions(&self) -> usize {
         self.pendulum.n_actions()
     }
-    fn obs_dim(&self) -> usize {
-        self.pendulum.obs_dim()
+    fn n_features(&self) -> usize {
+        self.pendulum.n_features()
     }
     fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f64>, EnvError> {
         if let Some(seed) = seed {

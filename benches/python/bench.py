@@ -114,7 +114,7 @@ def rust_fit(files):
     with tempfile.TemporaryDirectory() as out:
         t = time.perf_counter()
         r = subprocess.run(["/usr/bin/time", "-f", "%M", PP, "fit", "--states", f"{files}/s.npy", "--next-states", f"{files}/s2.npy",
-                            "--actions", f"{files}/a.npy", "--dim", "2", "--out", f"{out}/m.json"],
+                            "--actions", f"{files}/a.npy", "--n-components", "2", "--out", f"{out}/m.json"],
                            capture_output=True, text=True, check=True)
         wall = time.perf_counter() - t
         m = json.loads(pathlib.Path(f"{out}/m.json").read_text())

@@ -16,14 +16,14 @@ fn exercise<B: Basis>(policy: &GreedyPolicy<B>, state: &[f64]) {
 fuzz_target!(|data: &[u8]| {
     let Ok(text) = std::str::from_utf8(data) else { return };
     if let Ok(basis) = RbfBasis::from_json(text) {
-        let state = vec![0.5; basis.state_dim()];
+        let state = vec![0.5; basis.n_features()];
         assert_eq!(basis.features(&state, 0).unwrap().len(), basis.n_basis_functions());
     }
     if let Ok(basis) = TabularBasis::from_json(text) {
         assert_eq!(basis.features(&[0.0], 0).unwrap().len(), basis.n_basis_functions());
     }
     if let Ok(policy) = GreedyPolicy::<RbfBasis>::from_json(text) {
-        exercise(&policy, &vec![0.5; policy.basis().state_dim()]);
+        exercise(&policy, &vec![0.5; policy.basis().n_features()]);
     }
     if let Ok(policy) = GreedyPolicy::<TabularBasis>::from_json(text) {
         exercise(&policy, &[0.0]);

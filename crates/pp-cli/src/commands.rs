@@ -63,9 +63,9 @@ pub struct FitArgs {
     /// The data and objective settings.
     #[command(flatten)]
     pub data: DataArgs,
-    /// Output dimension d (1 <= d <= D).
-    #[arg(long, value_name = "D")]
-    pub dim: usize,
+    /// Output dimension d (1 <= d <= D); `--dim` is an alias.
+    #[arg(long, visible_alias = "dim", value_name = "D")]
+    pub n_components: usize,
     /// Budget of objective evaluations (of each start).
     #[arg(long, value_name = "N", default_value_t = pp_core::DEFAULT_MAX_EVALS)]
     pub max_evals: usize,
@@ -130,9 +130,9 @@ pub struct BaselineArgs {
     /// Action of each sample: n integer ids 0, 1, ...
     #[arg(long, value_name = "FILE")]
     pub actions: PathBuf,
-    /// Output dimension d (1 <= d <= D).
-    #[arg(long, value_name = "D")]
-    pub dim: usize,
+    /// Output dimension d (1 <= d <= D); `--dim` is an alias.
+    #[arg(long, visible_alias = "dim", value_name = "D")]
+    pub n_components: usize,
     /// Where to write the state map (JSON; apply it with `pp transform`).
     #[arg(long, value_name = "MAP.json")]
     pub out: PathBuf,
@@ -182,7 +182,7 @@ fn core_error(e: CoreError, data: &DataArgs, matrix: Option<&Path>) -> CliError 
         CoreError::ConstantRewards { .. } => "--rewards".to_string(),
         CoreError::InvalidParameter { name: "reward_weight", .. } => "--reward-weight".to_string(),
         CoreError::InvalidParameter { name: "method", .. } => "--method".to_string(),
-        CoreError::InvalidComponents { .. } => "--dim".to_string(),
+        CoreError::InvalidComponents { .. } => "--n-components".to_string(),
         CoreError::MatrixShape { .. } | CoreError::DegenerateMatrix { .. } => {
             matrix.map_or_else(|| "--init".to_string(), shown)
         }
@@ -377,7 +377,7 @@ pub fn fit(args: &FitArgs) -> Result<()> {
         transitions = with_rewards(transitions, path)?;
         reward_weight = args.reward_weight.unwrap_or(pp_core::DEFAULT_REWARD_WEIGHT);
     }
-    let params = FitParams::new(args.dim)
+    let params = FitParams::new(args.n_components)
         .objective(data.objective())
         .reward_weight(reward_weight)
         .max_evals(args.max_evals)
@@ -456,15 +456,15 @@ pub fn baseline(args: &BaselineArgs) -> Result<()> {
     let transitions = read_files(&files)?;
     let dim = transitions.n_features();
     let map = match args.method {
-        BaselineMethod::Pca => StateMap::principal_components(&transitions, args.dim),
-        BaselineMethod::Tica => StateMap::tica(&transitions, args.dim),
-        BaselineMethod::Linear => StateMap::linear_predictive(&transitions, args.dim),
+        BaselineMethod::Pca => StateMap::principal_components(&transitions, args.n_components),
+        BaselineMethod::Tica => StateMap::tica(&transitions, args.n_components),
+        BaselineMethod::Linear => StateMap::linear_predictive(&transitions, args.n_components),
     }
     .map_err(|e| {
         let context = match &e {
             CoreError::InvalidComponents { n_features: k, .. } => {
                 return CliError::Shape {
-                    path: "--dim".to_string(),
+                    path: "--n-components".to_string(),
                     message: format!("{e}{}", whitening_note(*k, dim)),
                 };
             }

@@ -3,8 +3,8 @@
 //!
 //! ```text
 //! pp objective --states S --next-states S2 --actions A --matrix M [--repeat N]   # JSON on stdout
-//! pp fit --states S --next-states S2 --actions A --dim 2 --out map.json
-//! pp baseline linear --states S --next-states S2 --actions A --dim 2 --out map.json  # or pca, tica
+//! pp fit --states S --next-states S2 --actions A --n-components 2 --out map.json
+//! pp baseline linear --states S --next-states S2 --actions A --n-components 2 --out map.json  # or pca, tica
 //! pp transform --map map.json --states S --out z.csv
 //! ```
 //!

@@ -178,7 +178,7 @@ fn fit_then_transform() {
         &s2,
         "--actions",
         &a,
-        "--dim",
+        "--n-components",
         "2",
         "--max-evals",
         "40",
@@ -214,7 +214,7 @@ fn fit_then_transform() {
     let m = dir.arg("m.csv");
     for extra in [&["--init", "random", "--seed", "7"][..], &["--init", &m, "--gram-schmidt"][..]] {
         let mut args =
-            vec!["fit", "--states", &s, "--next-states", &s2, "--actions", &a, "--dim", "2", "--max-evals", "10"];
+            vec!["fit", "--states", &s, "--next-states", &s2, "--actions", &a, "--n-components", "2", "--max-evals", "10"];
         args.extend(["--out", &map]);
         args.extend(extra);
         let out = pp(&args);
@@ -292,8 +292,8 @@ fn bad_inputs_exit_2_with_one_line() {
     write_csv(&dir.path("c2.csv"), &constant2);
     objective(&arg("c.csv"), &arg("c2.csv"), &a, &m, &[], "whitening kept only 3 of the D = 4");
     let (c, c2, out) = (arg("c.csv"), arg("c2.csv"), arg("map.json"));
-    let dropped = ["fit", "--states", &c, "--next-states", &c2, "--actions", &a, "--out", &out, "--dim", "4"];
-    expect_error(&dropped, "--dim: n_components d = 4 must be between 1 and the state width D = 3; whitening kept");
+    let dropped = ["fit", "--states", &c, "--next-states", &c2, "--actions", &a, "--out", &out, "--n-components", "4"];
+    expect_error(&dropped, "--n-components: n_components d = 4 must be between 1 and the state width D = 3; whitening kept");
 
     // Bad flag values.
     objective(&s, &s2, &a, &m, &["--mass", "2"], "--mass: mass must be in (0, 1]");
@@ -305,19 +305,20 @@ fn bad_inputs_exit_2_with_one_line() {
     expect_error(&["frobnicate"], "frobnicate");
 
     // Fit: dimension, budget, initialisation.
-    fit(&["--dim", "5"], "--dim: n_components d = 5");
-    fit(&["--dim", "0"], "--dim: n_components d = 0");
-    fit(&["--dim", "2", "--max-evals", "0"], "--max-evals: the evaluation budget must be at least 1");
-    fit(&["--dim", "2", "--seed", "3"], "--seed: only applies to --init random");
-    fit(&["--dim", "2", "--init", &m, "--no-whiten", "--mass", "0"], "--mass");
-    fit(&["--dim", "2", "--init", &arg("m3.csv")], "m3.csv: projection matrix is 1 x 3, expected 2 x 4");
-    fit(&["--dim", "2", "--init", &arg("missing.npy")], "missing.npy: cannot read the file");
+    fit(&["--n-components", "5"], "--n-components: n_components d = 5");
+    fit(&["--n-components", "0"], "--n-components: n_components d = 0");
+    fit(&["--n-components", "2", "--max-evals", "0"], "--max-evals: the evaluation budget must be at least 1");
+    fit(&["--n-components", "2", "--seed", "3"], "--seed: only applies to --init random");
+    fit(&["--n-components", "2", "--init", &m, "--no-whiten", "--mass", "0"], "--mass");
+    fit(&["--n-components", "2", "--init", &arg("m3.csv")], "m3.csv: projection matrix is 1 x 3, expected 2 x 4");
+    fit(&["--n-components", "2", "--init", &arg("missing.npy")], "missing.npy: cannot read the file");
 
     // Transform: a bad map, states of the wrong width, a bad output name.
     fs::write(arg("bad.json"), "{\"not\": \"a map\"}").unwrap();
     let z = arg("z.csv");
     expect_error(&["transform", "--map", &arg("bad.json"), "--states", &s, "--out", &z], "bad.json: state map:");
     expect_error(&["transform", "--map", &arg("none.json"), "--states", &s, "--out", &z], "none.json: cannot read");
+    // `--dim` is the alias of `--n-components`.
     let map = arg("good.json");
     let out = pp(&["fit", "--states", &s, "--next-states", &s2, "--actions", &a, "--dim", "1", "--out", &map]);
     assert_eq!(out.code, Some(0), "{}", out.stderr);
@@ -348,7 +349,7 @@ fn bad_inputs_exit_2_with_one_line() {
 fn restarts_list_every_start() {
     let (dir, _) = setup("restarts");
     let (s, s2, a, map) = (dir.arg("s.csv"), dir.arg("s2.csv"), dir.arg("a.npy"), dir.arg("map.json"));
-    let args = ["fit", "--states", &s, "--next-states", &s2, "--actions", &a, "--dim", "2", "--max-evals", "10"];
+    let args = ["fit", "--states", &s, "--next-states", &s2, "--actions", &a, "--n-components", "2", "--max-evals", "10"];
     let out = pp(&[&args[..], &["--restarts", "2", "--seed", "5", "--out", &map]].concat());
     assert_eq!(out.code, Some(0), "{}", out.stderr);
     assert!(out.stderr.contains("restarts: kept start") && out.stderr.contains("of 3"), "{}", out.stderr);
@@ -400,7 +401,7 @@ fn baselines_then_transform() {
             &s2,
             "--actions",
             &a,
-            "--dim",
+            "--n-components",
             "2",
             "--out",
             &map,
@@ -436,7 +437,7 @@ fn baselines_then_transform() {
         &s2,
         "--actions",
         &a,
-        "--dim",
+        "--n-components",
         "2",
         "--max-evals",
         "10",
@@ -448,9 +449,9 @@ fn baselines_then_transform() {
     assert_eq!(out.code, Some(0), "{}", out.stderr);
     // Errors name what to fix.
     let base = |dim: &'static str| {
-        vec!["baseline", "tica", "--states", &s, "--next-states", &s2, "--actions", &a, "--dim", dim, "--out", &map]
+        vec!["baseline", "tica", "--states", &s, "--next-states", &s2, "--actions", &a, "--n-components", dim, "--out", &map]
     };
-    expect_error(&base("5"), "--dim");
+    expect_error(&base("5"), "--n-components");
     expect_error(&base("0"), "n_components");
     let out = pp(&[
         "baseline",
@@ -461,7 +462,7 @@ fn baselines_then_transform() {
         &s2,
         "--actions",
         &a,
-        "--dim",
+        "--n-components",
         "2",
         "--out",
         &map,
@@ -480,7 +481,7 @@ fn rewards_turn_the_reward_term_on() {
     write_npy(&dir.path("flat.npy"), &[N as u64], &vec![0.5; N]);
     write_npy(&dir.path("short.npy"), &[3], &[0.0, 1.0, 0.0]);
     let rewards = dir.arg("r.npy");
-    let args = ["fit", "--states", &s, "--next-states", &s2, "--actions", &a, "--dim", "2", "--max-evals", "10"];
+    let args = ["fit", "--states", &s, "--next-states", &s2, "--actions", &a, "--n-components", "2", "--max-evals", "10"];
     let out = pp(&[&args[..], &["--rewards", &rewards, "--out", &map]].concat());
     assert_eq!(out.code, Some(0), "{}", out.stderr);
     assert!(out.stderr.contains("reward term: weight 100,"), "{}", out.stderr);

@@ -893,8 +893,8 @@ impl<'f, O: Objective + ?Sized> Watched<'f, O> {
 }
 
 impl<O: Objective + ?Sized> Objective for Watched<'_, O> {
-    fn dim(&self) -> usize {
-        self.inner.dim()
+    fn n_params(&self) -> usize {
+        self.inner.n_params()
     }
     fn value_and_gradient(&mut self, x: &[f64], grad: &mut [f64]) -> f64 {
         if self.stopped.get() {

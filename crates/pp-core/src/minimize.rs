@@ -70,7 +70,7 @@
 //! struct Bowl;
 //!
 //! impl Objective for Bowl {
-//!     fn dim(&self) -> usize {
+//!     fn n_params(&self) -> usize {
 //!         2
 //!     }
 //!     fn value_and_gradient(&mut self, x: &[f64], grad: &mut [f64]) -> f64 {
@@ -115,7 +115,7 @@ const RHO: f64 = SIG / 2.0;
 /// struct HalfSquaredNorm(usize);
 ///
 /// impl Objective for HalfSquaredNorm {
-///     fn dim(&self) -> usize {
+///     fn n_params(&self) -> usize {
 ///         self.0
 ///     }
 ///     fn value_and_gradient(&mut self, x: &[f64], grad: &mut [f64]) -> f64 {
@@ -130,7 +130,7 @@ const RHO: f64 = SIG / 2.0;
 /// ```
 pub trait Objective {
     /// Number of parameters.
-    fn dim(&self) -> usize;
+    fn n_params(&self) -> usize;
     /// Writes the gradient at `x` into `grad` (same length as `x`) and returns the value.
     ///
     /// Return a non-finite value (or gradient) where the function cannot be evaluated; see the
@@ -331,7 +331,7 @@ pub enum Control {
 ///
 /// # Panics
 ///
-/// If `x0.len() != f.dim()`, a programming error. Nothing else panics (unless `f` does).
+/// If `x0.len() != f.n_params()`, a programming error. Nothing else panics (unless `f` does).
 ///
 /// # Example
 ///
@@ -342,7 +342,7 @@ pub enum Control {
 /// struct Weighted;
 ///
 /// impl Objective for Weighted {
-///     fn dim(&self) -> usize {
+///     fn n_params(&self) -> usize {
 ///         4
 ///     }
 ///     fn value_and_gradient(&mut self, x: &[f64], grad: &mut [f64]) -> f64 {
@@ -370,7 +370,7 @@ pub fn minimize<O: Objective + ?Sized>(f: &mut O, x0: &[f64], params: &CgParams)
 /// (for example on the direction of a projection matrix rather than on the value).
 ///
 /// Errors: invalid parameters ([`CgParams::check`]) or a starting point whose length is not
-/// `f.dim()` ([`CoreError::InvalidParameter`]); nothing panics unless `f` or the observer
+/// `f.n_params()` ([`CoreError::InvalidParameter`]); nothing panics unless `f` or the observer
 /// does.
 ///
 /// # Example
@@ -382,7 +382,7 @@ pub fn minimize<O: Objective + ?Sized>(f: &mut O, x0: &[f64], params: &CgParams)
 /// struct Bowl;
 ///
 /// impl Objective for Bowl {
-///     fn dim(&self) -> usize {
+///     fn n_params(&self) -> usize {
 ///         2
 ///     }
 ///     fn value_and_gradient(&mut self, x: &[f64], grad: &mut [f64]) -> f64 {
@@ -408,10 +408,10 @@ where
     F: FnMut(&Progress<'_>) -> Control,
 {
     params.check()?;
-    if x0.len() != f.dim() {
+    if x0.len() != f.n_params() {
         return Err(CoreError::InvalidParameter {
             name: "x0",
-            value: format!("a vector of {} entries (the objective's dim() is {})", x0.len(), f.dim()),
+            value: format!("a vector of {} entries (the objective's n_params() is {})", x0.len(), f.n_params()),
             expected: "a starting point of the objective's dimension",
         });
     }
@@ -751,8 +751,8 @@ mod tests {
     }
 
     impl<O: Objective> Objective for Counted<O> {
-        fn dim(&self) -> usize {
-            self.inner.dim()
+        fn n_params(&self) -> usize {
+            self.inner.n_params()
         }
         fn value_and_gradient(&mut self, x: &[f64], grad: &mut [f64]) -> f64 {
             self.calls += 1;
@@ -768,7 +768,7 @@ mod tests {
     struct Rosenbrock(usize);
 
     impl Objective for Rosenbrock {
-        fn dim(&self) -> usize {
+        fn n_params(&self) -> usize {
             self.0
         }
         fn value_and_gradient(&mut self, x: &[f64], grad: &mut [f64]) -> f64 {
@@ -816,7 +816,7 @@ mod tests {
     }
 
     impl Objective for Quadratic {
-        fn dim(&self) -> usize {
+        fn n_params(&self) -> usize {
             self.c.len()
         }
         fn value_and_gradient(&mut self, x: &[f64], grad: &mut [f64]) -> f64 {
@@ -837,7 +837,7 @@ mod tests {
     }
 
     impl Objective for Fenced {
-        fn dim(&self) -> usize {
+        fn n_params(&self) -> usize {
             2
         }
         fn value_and_gradient(&mut self, x: &[f64], grad: &mut [f64]) -> f64 {
@@ -867,7 +867,7 @@ mod tests {
         assert_eq!(min.evaluations, f.calls);
         let lowest = f.values.iter().copied().fold(f64::INFINITY, f64::min);
         assert_eq!(min.value, lowest, "the returned value is the lowest seen");
-        let mut g = vec![0.0; f.dim()];
+        let mut g = vec![0.0; f.n_params()];
         assert_eq!(f.inner.value_and_gradient(&min.x, &mut g), min.value);
         assert!(min.trace.windows(2).all(|w| w[1] <= w[0]), "trace {:?} rises", min.trace);
         assert!(min.value <= *min.trace.last().unwrap());
@@ -1019,7 +1019,7 @@ mod tests {
         // f = x^2 on |x| < 1, NaN beyond: a large first step lands in the NaN region.
         struct Cliff;
         impl Objective for Cliff {
-            fn dim(&self) -> usize {
+            fn n_params(&self) -> usize {
                 1
             }
             fn value_and_gradient(&mut self, x: &[f64], grad: &mut [f64]) -> f64 {
@@ -1051,7 +1051,7 @@ mod tests {
         // The gradient has the wrong sign, so every "descent" direction goes uphill.
         struct Uphill;
         impl Objective for Uphill {
-            fn dim(&self) -> usize {
+            fn n_params(&self) -> usize {
                 2
             }
             fn value_and_gradient(&mut self, x: &[f64], grad: &mut [f64]) -> f64 {
@@ -1085,7 +1085,7 @@ mod tests {
         assert_eq!(min.stop, StopReason::Converged);
         struct Empty;
         impl Objective for Empty {
-            fn dim(&self) -> usize {
+            fn n_params(&self) -> usize {
                 0
             }
             fn value_and_gradient(&mut self, _: &[f64], _: &mut [f64]) -> f64 {
@@ -1164,7 +1164,7 @@ mod tests {
         ) {
             struct Diag(Vec<f64>);
             impl Objective for Diag {
-                fn dim(&self) -> usize {
+                fn n_params(&self) -> usize {
                     self.0.len()
                 }
                 fn value_and_gradient(&mut self, x: &[f64], grad: &mut [f64]) -> f64 {

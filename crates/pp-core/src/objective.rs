@@ -247,16 +247,16 @@ impl<'a> PpObjective<'a> {
     }
 
     fn check(&self, a: MatRef<'_, f64>) -> Result<f64> {
-        let dim = self.data.n_features();
-        if a.ncols() != dim || a.nrows() == 0 || a.nrows() > dim {
+        let n_features = self.data.n_features();
+        if a.ncols() != n_features || a.nrows() == 0 || a.nrows() > n_features {
             return Err(CoreError::MatrixShape {
-                rows: a.nrows().clamp(1, dim),
-                cols: dim,
+                rows: a.nrows().clamp(1, n_features),
+                cols: n_features,
                 found_rows: a.nrows(),
                 found_cols: a.ncols(),
             });
         }
-        let norm2: f64 = (0..a.nrows()).flat_map(|i| (0..dim).map(move |j| a[(i, j)] * a[(i, j)])).sum();
+        let norm2: f64 = (0..a.nrows()).flat_map(|i| (0..n_features).map(move |j| a[(i, j)] * a[(i, j)])).sum();
         if !(norm2.is_finite() && norm2 > 0.0) {
             return Err(CoreError::DegenerateMatrix { norm: norm2.sqrt() });
         }
@@ -381,17 +381,17 @@ impl FlatObjective<'_, '_> {
 }
 
 impl Objective for FlatObjective<'_, '_> {
-    fn dim(&self) -> usize {
+    fn n_params(&self) -> usize {
         self.d * self.objective.n_features()
     }
     fn value_and_gradient(&mut self, x: &[f64], grad: &mut [f64]) -> f64 {
-        let dim = self.objective.n_features();
-        let a = pp_linalg::from_row_major(self.d, dim, x);
+        let n_features = self.objective.n_features();
+        let a = pp_linalg::from_row_major(self.d, n_features, x);
         match self.objective.evaluate(a.as_ref()) {
             Ok(e) => {
                 for i in 0..self.d {
-                    for j in 0..dim {
-                        grad[i * dim + j] = e.gradient[(i, j)];
+                    for j in 0..n_features {
+                        grad[i * n_features + j] = e.gradient[(i, j)];
                     }
                 }
                 let v = e.value;

@@ -50,7 +50,7 @@
 //! struct Align;
 //!
 //! impl Objective for Align {
-//!     fn dim(&self) -> usize {
+//!     fn n_params(&self) -> usize {
 //!         6
 //!     }
 //!     fn value_and_gradient(&mut self, a: &[f64], g: &mut [f64]) -> f64 {
@@ -229,8 +229,8 @@ pub struct StiefelProgress<'a> {
 /// row-major; Gram-Schmidt on its rows, so an orthonormal `q0` is kept as it is) and `ln w =
 /// log_width0`.
 ///
-/// Errors: invalid `params` ([`StiefelParams::check`]); `q0` without `d * f.dim() / d` entries
-/// or `d` not dividing `f.dim()` or `d > D` ([`CoreError::MatrixShape`]); `q0` of rank below `d`
+/// Errors: invalid `params` ([`StiefelParams::check`]); `q0` without `d * f.n_params() / d` entries
+/// or `d` not dividing `f.n_params()` or `d > D` ([`CoreError::MatrixShape`]); `q0` of rank below `d`
 /// or not finite, or `log_width0` not finite ([`CoreError::DegenerateMatrix`]).
 pub fn minimize_stiefel<O: Objective + ?Sized>(
     f: &mut O,
@@ -257,7 +257,7 @@ where
     F: FnMut(&StiefelProgress<'_>) -> Control,
 {
     params.check()?;
-    let total = f.dim();
+    let total = f.n_params();
     if d == 0 || !total.is_multiple_of(d) || total / d < d || q0.len() != total {
         let cols = total.checked_div(d).unwrap_or(0);
         return Err(CoreError::MatrixShape {
@@ -570,7 +570,7 @@ mod tests {
     }
 
     impl Objective for Brockett {
-        fn dim(&self) -> usize {
+        fn n_params(&self) -> usize {
             self.d * self.n
         }
         fn value_and_gradient(&mut self, a: &[f64], g: &mut [f64]) -> f64 {
@@ -796,7 +796,7 @@ mod tests {
         // A start where the function cannot be evaluated is reported, not searched from.
         struct Nan;
         impl Objective for Nan {
-            fn dim(&self) -> usize {
+            fn n_params(&self) -> usize {
                 2
             }
             fn value_and_gradient(&mut self, _: &[f64], _: &mut [f64]) -> f64 {

@@ -140,7 +140,7 @@ where
 {
     check_counts(&[("n_episodes", n_episodes), ("max_steps", max_steps)])?;
     let (mut rng, env_seed) = streams(seed);
-    let mut batch = Transitions::builder(env.obs_dim(), env.n_actions());
+    let mut batch = Transitions::builder(env.n_features(), env.n_actions());
     for episode in 0..n_episodes {
         let obs = env.reset((episode == 0).then_some(env_seed))?;
         run_episode(env, obs, max_steps, &mut rng, &mut policy, |s, a, r, s2, t| Ok(batch.push(s, a, r, s2, t)?))?;
@@ -159,7 +159,7 @@ where
 {
     check_counts(&[("n_steps", n_steps)])?;
     let (mut rng, env_seed) = streams(seed);
-    let mut batch = Transitions::builder(env.obs_dim(), env.n_actions());
+    let mut batch = Transitions::builder(env.n_features(), env.n_actions());
     let mut seed = Some(env_seed);
     while batch.len() < n_steps {
         let obs = env.reset(seed.take())?;

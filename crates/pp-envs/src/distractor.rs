@@ -35,14 +35,14 @@ pub const DEFAULT_DISTRACTOR_RATE: f64 = 0.3;
 /// ```
 /// use pp_envs::{Distractor, Env, Pendulum};
 /// let mut env = Distractor::new(Pendulum::new(), 5.0, 0.3)?;
-/// assert_eq!(env.obs_dim(), 4);
+/// assert_eq!(env.n_features(), 4);
 /// let obs = env.reset(Some(1))?;
 /// assert_eq!(env.true_state(), Some(vec![0.0, 0.0]));
 /// let x = env.oscillator();
 /// assert!((x[0].hypot(x[1]) - 5.0).abs() < 1e-12 && obs[2..] == x[..]);
 /// // The noisy-mixed pendulum with the distractor mixed in: 2 + 2 + 6 dimensions.
 /// let env = Distractor::noisy_pendulum(5.0, 0.3, 7)?;
-/// assert_eq!(env.obs_dim(), 10);
+/// assert_eq!(env.n_features(), 10);
 /// # Ok::<(), pp_envs::EnvError>(())
 /// ```
 #[derive(Debug, Clone)]
@@ -119,8 +119,8 @@ impl<E: Env> Env for Distractor<E> {
         self.inner.n_actions()
     }
 
-    fn obs_dim(&self) -> usize {
-        self.inner.obs_dim() + 2
+    fn n_features(&self) -> usize {
+        self.inner.n_features() + 2
     }
 
     fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f64>> {

@@ -6,7 +6,7 @@ use thiserror::Error;
 /// What one [`Env::step`] returns.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Step {
-    /// The observation after the action, `obs_dim()` values.
+    /// The observation after the action, `n_features()` values.
     pub obs: Vec<f64>,
     /// The reward of the transition.
     pub reward: f64,
@@ -36,7 +36,7 @@ pub struct Step {
 ///
 /// impl Env for Corridor {
 ///     fn n_actions(&self) -> usize { 2 }
-///     fn obs_dim(&self) -> usize { 1 }
+///     fn n_features(&self) -> usize { 1 }
 ///     fn reset(&mut self, _seed: Option<u64>) -> Result<Vec<f64>, EnvError> {
 ///         self.pos = Some(2);
 ///         Ok(vec![2.0])
@@ -61,7 +61,7 @@ pub trait Env {
     /// Number of discrete actions; actions are ids `0..n_actions()`.
     fn n_actions(&self) -> usize;
     /// Number of values in every observation.
-    fn obs_dim(&self) -> usize;
+    fn n_features(&self) -> usize;
     /// Starts an episode and returns its first observation. `Some(seed)` first reseeds the
     /// environment's own random number generator; `None` continues its stream.
     fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f64>>;
@@ -81,8 +81,8 @@ impl<E: Env + ?Sized> Env for &mut E {
     fn n_actions(&self) -> usize {
         (**self).n_actions()
     }
-    fn obs_dim(&self) -> usize {
-        (**self).obs_dim()
+    fn n_features(&self) -> usize {
+        (**self).n_features()
     }
     fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f64>> {
         (**self).reset(seed)
@@ -99,8 +99,8 @@ impl<E: Env + ?Sized> Env for Box<E> {
     fn n_actions(&self) -> usize {
         (**self).n_actions()
     }
-    fn obs_dim(&self) -> usize {
-        (**self).obs_dim()
+    fn n_features(&self) -> usize {
+        (**self).n_features()
     }
     fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f64>> {
         (**self).reset(seed)
@@ -125,18 +125,18 @@ pub enum CheckError {
         /// The environment's error.
         source: EnvError,
     },
-    /// `n_actions()` or `obs_dim()` is zero.
+    /// `n_actions()` or `n_features()` is zero.
     #[error("{what}() is 0; an environment needs at least one action and one observation value")]
     Empty {
-        /// `"n_actions"` or `"obs_dim"`.
+        /// `"n_actions"` or `"n_features"`.
         what: &'static str,
     },
-    /// An observation does not have `obs_dim()` values.
-    #[error("{during} returned {found} values but obs_dim() is {expected}")]
+    /// An observation does not have `n_features()` values.
+    #[error("{during} returned {found} values but n_features() is {expected}")]
     ObservationWidth {
         /// Which call returned it.
         during: String,
-        /// `obs_dim()`.
+        /// `n_features()`.
         expected: usize,
         /// The observation's length.
         found: usize,
@@ -195,8 +195,8 @@ fn check_values<E: Env + ?Sized>(
     during: impl Fn() -> String,
     obs: &[f64],
 ) -> std::result::Result<(), CheckError> {
-    if obs.len() != env.obs_dim() {
-        return Err(CheckError::ObservationWidth { during: during(), expected: env.obs_dim(), found: obs.len() });
+    if obs.len() != env.n_features() {
+        return Err(CheckError::ObservationWidth { during: during(), expected: env.n_features(), found: obs.len() });
     }
     let state = env.true_state();
     let values = obs.iter().map(|&v| ("observation", v));
@@ -264,9 +264,9 @@ fn compare(seed: u64, a: &Rollout, b: &Rollout) -> std::result::Result<(), Check
 /// Tests the properties every [`Env`] must have, the way Gymnasium's `check_env` does, and
 /// says which one is broken.
 ///
-/// It checks that `n_actions()` and `obs_dim()` are positive; that `reset(Some(seed))`
+/// It checks that `n_actions()` and `n_features()` are positive; that `reset(Some(seed))`
 /// followed by a fixed action sequence (up to 30 steps) gives the same observations, rewards,
-/// flags and true states every time, for two seeds; that every observation has `obs_dim()`
+/// flags and true states every time, for two seeds; that every observation has `n_features()`
 /// finite values and every reward is finite; that `reset(None)` works after a seeded reset;
 /// and that the action `n_actions()` is rejected with an error. Different seeds may give
 /// different results. The environment is left reset.
@@ -278,7 +278,7 @@ fn compare(seed: u64, a: &Rollout, b: &Rollout) -> std::result::Result<(), Check
 /// pp_envs::check_env(&mut env).unwrap();
 /// ```
 pub fn check_env<E: Env + ?Sized>(env: &mut E) -> std::result::Result<(), CheckError> {
-    for (what, n) in [("n_actions", env.n_actions()), ("obs_dim", env.obs_dim())] {
+    for (what, n) in [("n_actions", env.n_actions()), ("n_features", env.n_features())] {
         if n == 0 {
             return Err(CheckError::Empty { what });
         }
@@ -322,7 +322,7 @@ mod tests {
         fn n_actions(&self) -> usize {
             2
         }
-        fn obs_dim(&self) -> usize {
+        fn n_features(&self) -> usize {
             1
         }
         fn reset(&mut self, _seed: Option<u64>) -> Result<Vec<f64>> {

@@ -31,10 +31,10 @@ pub enum EnvError {
         /// What the value must be.
         requirement: &'static str,
     },
-    /// An observation has the wrong number of values (a wrapped environment broke its `obs_dim`).
-    #[error("observation has {found} values but obs_dim() is {expected}; the environment must return obs_dim() values")]
+    /// An observation has the wrong number of values (a wrapped environment broke its `n_features`).
+    #[error("observation has {found} values but n_features() is {expected}; the environment must return n_features() values")]
     ObservationWidth {
-        /// The promised width, `obs_dim()`.
+        /// The promised width, `n_features()`.
         expected: usize,
         /// The width found.
         found: usize,

@@ -26,14 +26,14 @@ const NOISE_STREAM: u64 = 0x9e37_79b9_7f4a_7c15;
 /// ```
 /// use pp_envs::{Env, NoisyMixed, Pendulum};
 /// let mut env = NoisyMixed::pendulum(3);
-/// assert_eq!((env.obs_dim(), env.n_actions()), (8, 3));
+/// assert_eq!((env.n_features(), env.n_actions()), (8, 3));
 /// let obs = env.reset(Some(1))?;
 /// assert_eq!(obs.len(), 8);
 /// assert_eq!(env.true_state(), Some(vec![0.0, 0.0]));
 ///
 /// // Any environment can be wrapped:
 /// let env = NoisyMixed::new(Pendulum::with_noise(0.0)?, 2, 0.5, 42)?;
-/// assert_eq!(env.obs_dim(), 4);
+/// assert_eq!(env.n_features(), 4);
 /// # Ok::<(), pp_envs::EnvError>(())
 /// ```
 #[derive(Debug, Clone)]
@@ -74,7 +74,7 @@ impl<E: Env> NoisyMixed<E> {
         let noise = Normal::new(0.0, variance.sqrt())
             .map_err(|_| EnvError::invalid("noise variance", variance, "finite and >= 0"))?;
         let fits = |w: &usize| w.checked_mul(*w).is_some_and(|n| n <= isize::MAX as usize / 8);
-        let width = inner.obs_dim().checked_add(n_noise).filter(fits).ok_or_else(|| {
+        let width = inner.n_features().checked_add(n_noise).filter(fits).ok_or_else(|| {
             EnvError::invalid(
                 "n_noise",
                 n_noise,
@@ -86,7 +86,7 @@ impl<E: Env> NoisyMixed<E> {
         Ok(Self { inner, n_noise, variance, noise, mixing, rng })
     }
 
-    /// The mixing matrix `X`, row-major, `obs_dim() x obs_dim()`.
+    /// The mixing matrix `X`, row-major, `n_features() x n_features()`.
     pub fn mixing(&self) -> &[f64] {
         &self.mixing
     }
@@ -119,7 +119,7 @@ impl<E: Env> NoisyMixed<E> {
 
     /// `X [obs; z]` with fresh noise `z`. Errors if `obs` does not have the inner width.
     pub fn mix(&mut self, obs: &[f64]) -> Result<Vec<f64>> {
-        let expected = self.inner.obs_dim();
+        let expected = self.inner.n_features();
         if obs.len() != expected {
             return Err(EnvError::ObservationWidth { expected, found: obs.len() });
         }
@@ -135,8 +135,8 @@ impl<E: Env> Env for NoisyMixed<E> {
         self.inner.n_actions()
     }
 
-    fn obs_dim(&self) -> usize {
-        self.inner.obs_dim() + self.n_noise
+    fn n_features(&self) -> usize {
+        self.inner.n_features() + self.n_noise
     }
 
     fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f64>> {

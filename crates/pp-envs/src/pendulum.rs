@@ -149,7 +149,7 @@ impl Env for Pendulum {
         FORCES.len()
     }
 
-    fn obs_dim(&self) -> usize {
+    fn n_features(&self) -> usize {
         2
     }
 

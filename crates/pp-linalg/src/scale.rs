@@ -80,7 +80,7 @@ impl UnitBox {
         Self { min: vec![0.0; dim], max: vec![1.0; dim] }
     }
     /// Width of the points it maps.
-    pub fn dim(&self) -> usize {
+    pub fn n_components(&self) -> usize {
         self.min.len()
     }
     /// Per-coordinate minimum and maximum of the training points.
@@ -96,15 +96,15 @@ impl UnitBox {
     }
     /// Maps the rows of `x`.
     pub fn apply(&self, x: MatRef<'_, f64>) -> Result<Mat<f64>> {
-        if x.ncols() != self.dim() {
+        if x.ncols() != self.n_components() {
             return Err(LinalgError::ColumnMismatch {
                 what: "points to scale",
-                expected: self.dim(),
+                expected: self.n_components(),
                 found: x.ncols(),
             });
         }
         let mut out = x.to_owned();
-        let mut row = vec![0.0; self.dim()];
+        let mut row = vec![0.0; self.n_components()];
         for i in 0..x.nrows() {
             for (j, r) in row.iter_mut().enumerate() {
                 *r = x[(i, j)];

@@ -42,7 +42,7 @@ fn valid_values_read_back() {
     let y = w.apply(Mat::from_fn(1, 3, |_, j| [3.0, 2.0, 3.0][j]).as_ref()).unwrap();
     assert_eq!((y[(0, 0)], y[(0, 1)]), (1.0, 0.0));
     let b: UnitBox = serde_json::from_value(json!({ "min": [0.0, 5.0], "max": [1.0, 5.0] })).unwrap();
-    assert_eq!(b.dim(), 2);
+    assert_eq!(b.n_components(), 2);
 }
 
 #[test]

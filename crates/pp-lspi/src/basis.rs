@@ -36,14 +36,14 @@ use serde::{Deserialize, Serialize};
 pub trait Basis {
     /// Width of the states the basis takes (in the predictive-projections pipeline, the
     /// projected width `n_components`).
-    fn state_dim(&self) -> usize;
+    fn n_features(&self) -> usize;
     /// Number of actions (blocks).
     fn n_actions(&self) -> usize;
     /// Number `k` of features per action block.
     fn block_len(&self) -> usize;
     /// Writes `psi(state)` into `out`.
     ///
-    /// Callers guarantee `state.len() == self.state_dim()` and `out.len() == self.block_len()`
+    /// Callers guarantee `state.len() == self.n_features()` and `out.len() == self.block_len()`
     /// (this crate checks the data's width once, before any feature is computed, and
     /// [`check_state`](Self::check_state) checks a single state); an implementation may
     /// panic otherwise.
@@ -55,10 +55,10 @@ pub trait Basis {
         self.block_len() * self.n_actions()
     }
 
-    /// Checks that `state` has [`state_dim`](Self::state_dim) finite values.
+    /// Checks that `state` has [`n_features`](Self::n_features) finite values.
     fn check_state(&self, state: &[f64]) -> Result<()> {
-        if state.len() != self.state_dim() {
-            return Err(LspiError::StateLength { expected: self.state_dim(), found: state.len() });
+        if state.len() != self.n_features() {
+            return Err(LspiError::StateLength { expected: self.n_features(), found: state.len() });
         }
         match state.iter().position(|v| !v.is_finite()) {
             Some(index) => Err(LspiError::NonFiniteState { index }),
@@ -69,7 +69,7 @@ pub trait Basis {
     /// The full feature vector `phi(state, action)` (length
     /// [`n_basis_functions`](Self::n_basis_functions)).
     ///
-    /// Errors if `state` does not have [`state_dim`](Self::state_dim) finite values
+    /// Errors if `state` does not have [`n_features`](Self::n_features) finite values
     /// ([`LspiError::StateLength`], [`LspiError::NonFiniteState`]) or `action` is not below
     /// [`n_actions`](Self::n_actions) ([`LspiError::InvalidAction`]).
     fn features(&self, state: &[f64], action: usize) -> Result<Vec<f64>> {
@@ -229,7 +229,7 @@ impl RbfBasis {
 }
 
 impl Basis for RbfBasis {
-    fn state_dim(&self) -> usize {
+    fn n_features(&self) -> usize {
         self.dim
     }
     fn n_actions(&self) -> usize {
@@ -363,7 +363,7 @@ impl TabularBasis {
 }
 
 impl Basis for TabularBasis {
-    fn state_dim(&self) -> usize {
+    fn n_features(&self) -> usize {
         1
     }
     fn n_actions(&self) -> usize {

@@ -189,7 +189,7 @@ pub enum LspiError {
         "the state has {found} values but the basis takes {expected}; give the state in the space the basis was built in (after the projection)"
     )]
     StateLength {
-        /// Width the basis takes ([`Basis::state_dim`](crate::Basis::state_dim)).
+        /// Width the basis takes ([`Basis::n_features`](crate::Basis::n_features)).
         expected: usize,
         /// Length of the state given.
         found: usize,

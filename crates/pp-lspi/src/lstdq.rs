@@ -209,8 +209,8 @@ where
 
 /// Checks that `basis` fits `data` (state width and number of actions).
 pub(crate) fn check_compatible<B: Basis + ?Sized>(data: &Transitions, basis: &B) -> Result<()> {
-    if basis.state_dim() != data.n_features() {
-        return Err(LspiError::StateWidth { basis: basis.state_dim(), data: data.n_features() });
+    if basis.n_features() != data.n_features() {
+        return Err(LspiError::StateWidth { basis: basis.n_features(), data: data.n_features() });
     }
     if basis.n_actions() != data.n_actions() {
         return Err(LspiError::ActionCount { basis: basis.n_actions(), data: data.n_actions() });

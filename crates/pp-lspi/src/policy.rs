@@ -82,7 +82,7 @@ impl<B: Basis> GreedyPolicy<B> {
         Self { basis, weights }
     }
 
-    /// The greedy action at `state` (`basis().state_dim()` finite values).
+    /// The greedy action at `state` (`basis().n_features()` finite values).
     pub fn act(&self, state: &[f64]) -> Result<usize> {
         Ok(greedy_action(&self.block(state)?, &self.weights))
     }

@@ -606,7 +606,7 @@ impl Graph {
 }
 
 impl Basis for ProtoValueBasis {
-    fn state_dim(&self) -> usize {
+    fn n_features(&self) -> usize {
         self.dim
     }
     fn n_actions(&self) -> usize {

@@ -115,13 +115,13 @@ impl PyEnv {
     }
 
     #[getter]
-    fn obs_dim(&self) -> usize {
-        self.inner.env_ref().obs_dim()
+    fn n_features(&self) -> usize {
+        self.inner.env_ref().n_features()
     }
 
     /// The state dimension (`true_state`'s length): 2 for the pendulums, 3 for the robot.
     #[getter]
-    fn state_dim(&self) -> usize {
+    fn n_features(&self) -> usize {
         match self.inner {
             Inner::Create(_) => 3,
             _ => 2,
@@ -145,7 +145,7 @@ impl PyEnv {
     fn mixing<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArray2<f64>>>> {
         match &self.inner {
             Inner::Noisy(e) => {
-                let w = e.obs_dim();
+                let w = e.n_features();
                 Ok(Some(to_numpy(py, w, w, e.mixing().to_vec())?))
             }
             _ => Ok(None),
@@ -227,7 +227,7 @@ fn rust_rollout<'py>(
 ) -> PyResult<(Bound<'py, PyArray2<f64>>, Vec<f64>, Vec<bool>)> {
     let mut inner = build(kind, noise_dims, noise_var, mix_seed)?;
     let env = inner.env();
-    let dim = env.obs_dim();
+    let dim = env.n_features();
     let mut obs = env.reset(Some(seed)).map_err(error)?;
     let (mut rewards, mut terminal) = (Vec::new(), Vec::new());
     for a in actions {

@@ -63,8 +63,8 @@ impl PyRbfBasis {
     }
 
     #[getter]
-    fn state_dim(&self) -> usize {
-        self.inner.state_dim()
+    fn n_features(&self) -> usize {
+        self.inner.n_features()
     }
 
     #[getter]
@@ -74,7 +74,7 @@ impl PyRbfBasis {
 
     #[getter]
     fn centres<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let (k, d) = (self.inner.n_centres(), self.inner.state_dim());
+        let (k, d) = (self.inner.n_centres(), self.inner.n_features());
         let v = (0..k).filter_map(|i| self.inner.centre(i)).flatten().copied().collect();
         to_numpy(py, k, d, v)
     }

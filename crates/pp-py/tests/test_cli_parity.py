@@ -19,7 +19,7 @@ def test_fit_matches_the_command(tmp_path, pp_binary):
         out = tmp_path / "map.json"
         subprocess.run(
             [pp_binary, "fit", "--states", str(tmp_path / "s.npy"), "--next-states", str(tmp_path / "s2.npy"),
-             "--actions", str(tmp_path / "a.npy"), "--dim", "2", "--out", str(out), *flags],
+             "--actions", str(tmp_path / "a.npy"), "--n-components", "2", "--out", str(out), *flags],
             check=True, capture_output=True,
         )
         cli = json.loads(out.read_text())

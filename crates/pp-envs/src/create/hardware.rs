@@ -494,7 +494,7 @@ impl<T: Read + Write, C: Camera, K: Clock> Env for Create<T, C, K> {
         Action::ALL.len()
     }
 
-    fn obs_dim(&self) -> usize {
+    fn n_features(&self) -> usize {
         self.params.pipeline.output_len()
     }
 

@@ -67,7 +67,7 @@ where
     }
     let mut rng = PolicyRng::seed_from_u64(seed);
     let env_seed = rng.next_u64();
-    let mut batch = Transitions::builder(env.obs_dim(), env.n_actions());
+    let mut batch = Transitions::builder(env.n_features(), env.n_actions());
     let (mut states, mut next_states) = (Vec::with_capacity(n_steps), Vec::with_capacity(n_steps));
     let mut collisions = 0;
     let mut obs = env.reset(Some(env_seed))?;

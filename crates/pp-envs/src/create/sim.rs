@@ -311,7 +311,7 @@ impl Env for SimCreate {
         Action::ALL.len()
     }
 
-    fn obs_dim(&self) -> usize {
+    fn n_features(&self) -> usize {
         self.pipeline.output_len()
     }
 

@@ -106,7 +106,7 @@ impl Env for CartPole {
         2
     }
 
-    fn obs_dim(&self) -> usize {
+    fn n_features(&self) -> usize {
         4
     }
 

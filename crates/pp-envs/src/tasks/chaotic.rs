@@ -53,7 +53,7 @@ impl Env for ChaoticMap {
         PUSHES.len()
     }
 
-    fn obs_dim(&self) -> usize {
+    fn n_features(&self) -> usize {
         2
     }
 

@@ -55,7 +55,7 @@ impl Env for VelocityCart {
         VELOCITIES.len()
     }
 
-    fn obs_dim(&self) -> usize {
+    fn n_features(&self) -> usize {
         2
     }
 

@@ -77,9 +77,9 @@ class RbfBasis(JsonBacked):
         return self._native.n_actions
 
     @property
-    def state_dim(self) -> int:
+    def n_features(self) -> int:
         """``d``, the width of the states the basis takes."""
-        return self._native.state_dim
+        return self._native.n_features
 
     @property
     def n_basis_functions(self) -> int:
@@ -87,7 +87,7 @@ class RbfBasis(JsonBacked):
         return self._native.n_basis_functions
 
     def __repr__(self) -> str:
-        return f"RbfBasis(k={self.centres.shape[0]}, d={self.state_dim}, sigma={self.sigma!r}, n_actions={self.n_actions})"
+        return f"RbfBasis(k={self.centres.shape[0]}, d={self.n_features}, sigma={self.sigma!r}, n_actions={self.n_actions})"
 
 
 def random_cover(points: Any, radius: float, seed: int = 0) -> np.ndarray:

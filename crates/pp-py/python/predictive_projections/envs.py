@@ -100,7 +100,7 @@ class NoisyPendulumEnv(_RustEnv):
         self, noise_dims: int = 6, noise_var: float = 10.0, mix_seed: int = 0, render_mode: Optional[str] = None
     ) -> None:
         super().__init__(_native.NativeEnv("noisy_pendulum", noise_dims, noise_var, mix_seed), render_mode)
-        self.observation_space = spaces.Box(-_BIG, _BIG, (self._env.obs_dim,), np.float64)
+        self.observation_space = spaces.Box(-_BIG, _BIG, (self._env.n_features,), np.float64)
 
     @property
     def mixing(self) -> np.ndarray:
@@ -124,7 +124,7 @@ class CreateEnv(_RustEnv):
         elif observation == "rgb":
             self.observation_space = spaces.Box(0, 255, (h, w, 3), np.uint8)
         else:
-            self.observation_space = spaces.Box(0.0, 1.0, (self._env.obs_dim,), np.float32)
+            self.observation_space = spaces.Box(0.0, 1.0, (self._env.n_features,), np.float32)
 
     def _obs(self, obs: np.ndarray) -> np.ndarray:
         if self._observation == "image":
