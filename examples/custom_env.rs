@@ -10,11 +10,12 @@
 //! ball is.
 //!
 //! ```text
-//! cargo run --release --example custom_env [-- SEED [RESTARTS]]
+//! cargo run --release --example custom_env [-- --seed SEED --restarts RESTARTS]
 //! ```
 //!
 //! The fit has local minima here, so it restarts twice from random orthonormal starts by
-//! default (`RESTARTS`; measured in docs/reproducing.md).
+//! default (`--restarts`; measured in docs/reproducing.md).
+use clap::Parser;
 use faer::linalg::solvers::SolveLstsq;
 use pp::core::{FitParams, StateMap, fit};
 use pp::envs::{Env, EnvError, NoisyMixed, Step, check_env, collect_episodes, evaluate_policy, uniform_random};
@@ -22,6 +23,19 @@ use pp::linalg::{Mat, Transitions};
 use pp::lspi::{GreedyPolicy, LspiParams, RbfBasis, lspi, random_cover};
 use rand::{RngExt, SeedableRng, rngs::Xoshiro256PlusPlus};
 use std::error::Error;
+
+/// Your own environment (a ball on a hilltop) through the whole pipeline.
+#[derive(Parser, Debug)]
+#[command(version, long_about = None)]
+struct Args {
+    /// Seed of everything random (the environment and its mixing, the data, the fit's
+    /// restarts, LSPI's cover, the evaluation).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Random orthonormal restarts of the fit after `[I 0]`, the lowest objective kept.
+    #[arg(long, default_value_t = 2)]
+    restarts: usize,
+}
 
 /// A ball on a hilltop, observed with three useless vibration sensors.
 pub struct Hilltop {
@@ -109,8 +123,7 @@ pub fn rollout(env: &mut impl Env, steps: usize, seed: u64) -> Result<(Mat<f64>,
 }
 
 fn main() -> Result<(), Box<dyn Error>> {
-    let seed: u64 = std::env::args().nth(1).map_or(Ok(0), |s| s.parse())?;
-    let restarts: usize = std::env::args().nth(2).map_or(Ok(2), |s| s.parse())?;
+    let Args { seed, restarts } = Args::parse();
     let mut env = NoisyMixed::new(Hilltop::new(seed), 3, 1.0, seed)?;
     check_env(&mut env)?;
 

@@ -14,10 +14,11 @@
 //! cargo run --release --example distractor                 # 20 seeds (docs/extensions.md)
 //! cargo run --release --example distractor -- --seeds 2 --eval-trials 5   # smoke run
 //! ```
-#[path = "pendulum/stats.rs"]
-mod stats;
+mod common;
 
 use clap::Parser;
+use common::seeds::sub_seed;
+use common::stats::{canonical_correlations, mean};
 use pp::core::{DEFAULT_REWARD_WEIGHT, FitParams, StateMap, fit};
 use pp::envs::{
     DEFAULT_DISTRACTOR_AMPLITUDE, DEFAULT_DISTRACTOR_RATE, Distractor, Env, NoisyMixed, Pendulum, collect_episodes,
@@ -29,7 +30,6 @@ use pp::report::Summary;
 use rand::{SeedableRng, rngs::Xoshiro256PlusPlus};
 use rayon::prelude::*;
 use serde::Serialize;
-use stats::canonical_correlations;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -100,17 +100,6 @@ struct SeedRun {
     distractor_reward: MethodRun,
     plain_plain: Option<MethodRun>,
     plain_reward: Option<MethodRun>,
-}
-
-fn mix64(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
-}
-
-fn sub_seed(seed: u64, run: usize, stream: u64) -> u64 {
-    mix64(mix64(mix64(seed) ^ run as u64) ^ stream)
 }
 
 /// Fits `params` on `data`, then LSPI in its space and the evaluation on `make_env()`, which
@@ -220,7 +209,7 @@ fn row(task: &'static str, method: &'static str, runs: &[&MethodRun], cap: f64) 
         pendulum_cc: Summary::bounded(&pend, 0.0, 1.0),
         pendulum_cc_above_099: pend.iter().filter(|&&v| v >= 0.99).count(),
         distractor_cc: (!dist.is_empty()).then(|| Summary::bounded(&dist, 0.0, 1.0)),
-        fit_seconds: runs.iter().map(|m| m.fit_seconds).sum::<f64>() / runs.len() as f64,
+        fit_seconds: mean(runs.iter().map(|m| m.fit_seconds)),
     }
 }
 

@@ -10,8 +10,7 @@ use pp::core::{FitParams, fit_with_progress};
 use pp::envs::{NoisyMixed, Pendulum, collect_episodes, uniform_random};
 use std::time::Instant;
 
-#[path = "pendulum/stats.rs"]
-mod stats;
+mod common;
 
 #[derive(Parser)]
 struct Args {
@@ -25,7 +24,7 @@ struct Args {
 /// The smaller canonical correlation between the mapped states and the true ones.
 fn recovery(map: &pp::core::StateMap, data: &pp::linalg::Transitions, truth: &pp::linalg::Transitions) -> f64 {
     let z = map.transform(data.states()).expect("same width");
-    let c = stats::canonical_correlations(z.as_ref(), truth.states());
+    let c = common::stats::canonical_correlations(z.as_ref(), truth.states());
     c.iter().copied().fold(1.0, f64::min)
 }
 

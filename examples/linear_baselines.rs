@@ -31,9 +31,9 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::time::Instant;
 
-#[path = "pendulum/stats.rs"]
-#[allow(dead_code)]
-mod stats;
+mod common;
+
+use common::seeds::sub_seed;
 
 type Error = Box<dyn std::error::Error + Send + Sync>;
 
@@ -76,19 +76,6 @@ const TASKS: [Task; 4] = [
         what: "x' = 1 - 2x^2 beside an action-steered y, 50 episodes of 100 steps",
     },
 ];
-
-/// SplitMix64's finaliser (the pendulum example's seed derivation).
-fn mix64(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
-}
-
-/// The pendulum example's `sub_seed(seed, run, stream)`.
-fn sub_seed(seed: u64, run: usize, stream: u64) -> u64 {
-    mix64(mix64(mix64(seed) ^ run as u64) ^ stream)
-}
 
 /// Collects `episodes` of at most `steps` from `inner` behind the noise, and the same episodes
 /// on `inner` alone (the noisy mix hands its reset seed to the inner environment and the
@@ -172,7 +159,7 @@ fn run_one(task: &Task, seed: usize, args: &Args) -> Result<Vec<Record>, Error> 
         let map = state_map(method, &data, task.n_components)?;
         let seconds = started.elapsed().as_secs_f64();
         let z = map.transform(data.states())?;
-        let canonical_correlations = stats::canonical_correlations(z.as_ref(), truth.states());
+        let canonical_correlations = common::stats::canonical_correlations(z.as_ref(), truth.states());
         let singular_values = map.projection().singular_values().map_err(|e| format!("SVD of A: {e:?}"))?;
         out.push(Record {
             task: task.name,

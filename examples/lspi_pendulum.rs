@@ -25,7 +25,11 @@
 //! ```
 //!
 //! Results: docs/reproducing.md, section "LSPI on the true-state pendulum".
+mod common;
+
 use clap::Parser;
+use common::seeds::hashed_random_action;
+use common::stats::mean;
 use pp::envs::{Env, EnvError, Pendulum, Step, collect_episodes, evaluate_policy, uniform_random};
 use pp::lspi::{InitialPolicy, LspiParams, RbfBasis, SolveMethod, Termination, lspi, lstdq};
 use pp::report::Summary;
@@ -100,21 +104,6 @@ impl Env for PerturbedStart {
     fn true_state(&self) -> Option<Vec<f64>> {
         self.pendulum.true_state()
     }
-}
-
-/// SplitMix64's finaliser.
-fn mix64(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
-}
-
-/// A uniformly random action for `state`, fixed by `seed` and the state's bits (LSTDQ wants a
-/// deterministic `Fn` of the state; distinct next states get independent actions).
-fn hashed_random_action(state: &[f64], seed: u64, n_actions: usize) -> usize {
-    let h = state.iter().fold(mix64(seed), |h, v| mix64(h ^ v.to_bits()));
-    (h % n_actions as u64) as usize
 }
 
 /// The initial policy of LSPI.
@@ -239,13 +228,12 @@ fn main() -> Result<(), Box<dyn Error + Send + Sync>> {
     for (episodes, start, reps) in &rows {
         let means: Vec<f64> = reps.iter().map(|r| r.mean_steps).collect();
         let s = Summary::bounded(&means, 0.0, args.max_steps as f64);
-        let n = reps.len() as f64;
         let balanced: usize = reps.iter().map(|r| r.balanced).sum();
         println!(
             "{:>8}  {:>6}  {:>7.0}  {:>10.1}  [{:>7.1}, {:>7.1}]  {:>6.0}  {:>6.0}  {:>8}  {:>12}  {:>5.1}  {:>6}  {:>5.2}",
             episodes,
             start.name(),
-            reps.iter().map(|r| r.samples as f64).sum::<f64>() / n,
+            mean(reps.iter().map(|r| r.samples as f64)),
             s.mean,
             s.ci95[0],
             s.ci95[1],
@@ -253,9 +241,9 @@ fn main() -> Result<(), Box<dyn Error + Send + Sync>> {
             s.max,
             format!("{balanced}/{}", reps.len() * args.test_episodes),
             termination_counts(reps),
-            reps.iter().map(|r| r.iterations as f64).sum::<f64>() / n,
+            mean(reps.iter().map(|r| r.iterations as f64)),
             reps.iter().map(|r| r.fallbacks).sum::<usize>(),
-            reps.iter().map(|r| r.seconds).sum::<f64>() / n,
+            mean(reps.iter().map(|r| r.seconds)),
         );
     }
     println!(

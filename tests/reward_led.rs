@@ -3,7 +3,7 @@
 //! Deterministic (everything is seeded); a few seconds in the dev profile.
 
 #[allow(dead_code)]
-#[path = "../examples/pendulum/stats.rs"]
+#[path = "../examples/common/stats.rs"]
 mod stats;
 
 use pp::core::{DEFAULT_REWARD_WEIGHT, FitParams, FitStart, StateMap, fit};

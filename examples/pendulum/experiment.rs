@@ -1,5 +1,6 @@
 //! One run of the §3.1 protocol: data, fit, and the five methods learned and evaluated on it.
-use crate::stats::canonical_correlations;
+use crate::common::seeds::{hashed_random_action, sub_seed};
+use crate::common::stats::canonical_correlations;
 use pp::core::{AffineMap, FitParams, Init, StateMap, WarmStart, baseline, fit};
 use pp::envs::{Env, EpisodeStats, NoisyMixed, Pendulum, collect_episodes, evaluate_policy, uniform_random};
 use pp::linalg::{Mat, Transitions};
@@ -129,21 +130,6 @@ impl Settings {
     }
 }
 
-/// A uniformly random action for `state`, fixed by `seed` and the state's bits (LSTDQ needs a
-/// deterministic function of the state; distinct states get independent actions).
-fn hashed_random_action(state: &[f64], seed: u64, n_actions: usize) -> usize {
-    let h = state.iter().fold(mix64(seed), |h, v| mix64(h ^ v.to_bits()));
-    (h % n_actions as u64) as usize
-}
-
-/// SplitMix64's finaliser.
-fn mix64(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
-}
-
 /// What one method did in one run.
 #[derive(Debug, Clone, Serialize)]
 pub struct MethodRun {
@@ -224,11 +210,6 @@ pub struct FigureData {
     pub truth: Mat<f64>,
     pub initial: Mat<f64>,
     pub learned: Mat<f64>,
-}
-
-/// Independent, reproducible seeds: SplitMix64 of the experiment seed, the run and a stream.
-pub fn sub_seed(seed: u64, run: usize, stream: u64) -> u64 {
-    mix64(mix64(mix64(seed) ^ run as u64) ^ stream)
 }
 
 /// The trace a baseline map carries: nothing was fitted.

@@ -21,16 +21,16 @@
 //!
 //! Prints a table, writes `results.json`, `figure1_projections.png` (first run) and
 //! `figure2_balancing.png` (all runs) to `--out`. See `docs/reproducing.md`.
+#[path = "../common/mod.rs"]
+mod common;
 mod experiment;
 mod plots;
-mod pvf_args;
 mod report;
-mod stats;
 
 use clap::Parser;
+use common::args::{OrthonormalStart, PvfArgs};
 use experiment::{LspiStart, Method, RunResult, Settings};
 use indicatif::{ProgressBar, ProgressStyle};
-use pvf_args::PvfArgs;
 use rayon::prelude::*;
 use report::Report;
 use std::path::PathBuf;
@@ -87,8 +87,8 @@ struct Args {
     restarts: Option<usize>,
     /// Start of the orthonormal fit (the `pp_orthonormal` row): `linear` (the linear
     /// predictive projection, `Init::Linear`) or `identity` (`[I 0]`, as the plain fit).
-    #[arg(long, default_value = "linear", value_parser = ["linear", "identity"])]
-    orthonormal_start: String,
+    #[arg(long, value_enum, default_value_t = OrthonormalStart::Linear)]
+    orthonormal_start: OrthonormalStart,
     /// Evaluation trials per method and run.
     #[arg(long, default_value_t = 100)]
     eval_trials: usize,
@@ -129,7 +129,7 @@ fn run(args: Args) -> Result<(), experiment::Error> {
         fit_direction_tol: args.direction_tol.map(|t| (t > 0.0).then_some(t)),
         fit_subsample: args.fit_subsample,
         fit_restarts: args.restarts,
-        orthonormal_linear_start: args.orthonormal_start == "linear",
+        orthonormal_linear_start: args.orthonormal_start == OrthonormalStart::Linear,
         true_state_sigma: 1.0,
         pvf: args.pvf.params(),
     };

@@ -1,13 +1,9 @@
 //! The summaries over runs: the printed table and `results.json`.
+use crate::common::stats::mean;
 use crate::experiment::{Method, RunResult, Settings};
 use pp::report::Summary;
 use serde_json::{Value, json};
 use std::collections::BTreeMap;
-
-fn mean(values: impl Iterator<Item = f64>) -> f64 {
-    let (s, n) = values.fold((0.0, 0usize), |(s, n), v| (s + v, n + 1));
-    s / n as f64
-}
 
 /// The smaller canonical correlation of each run.
 fn smallest(results: &[RunResult], pick: impl Fn(&RunResult) -> &Vec<f64>) -> Vec<f64> {

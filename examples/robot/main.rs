@@ -18,13 +18,14 @@
 //!
 //! Writes `OUT/results.json`, `OUT/fig4_projections.png`, `OUT/fig5_rewards.png` and camera
 //! frames `OUT/frame_*.png`.
+#[path = "../common/mod.rs"]
+mod common;
 mod figures;
 mod oracle;
-#[path = "../pendulum/pvf_args.rs"]
-mod pvf_args;
 mod structure;
 
 use clap::Parser;
+use common::args::{OrthonormalStart, PvfArgs};
 use indicatif::{ProgressBar, ProgressStyle};
 use pp::core::{AffineMap, FitParams, FitTrace, Init, StateMap, baseline, fit_with_progress};
 use pp::envs::create::{
@@ -34,7 +35,6 @@ use pp::envs::{Env, PolicyRng, uniform_random};
 use pp::linalg::{KeepComponents, Transitions};
 use pp::lspi::{GreedyPolicy, LspiParams, ProtoValueBasis, ProtoValueParams, RbfBasis, lspi};
 use pp::report::Summary;
-use pvf_args::PvfArgs;
 use rand::{RngExt, SeedableRng};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -62,8 +62,8 @@ struct Args {
     trials: usize,
     /// Start of the orthonormal fit (the `pp_orthonormal` row): `linear` (the linear
     /// predictive projection, `Init::Linear`) or `identity` (`[I 0]`, as the plain fit).
-    #[arg(long, default_value = "linear", value_parser = ["linear", "identity"])]
-    orthonormal_start: String,
+    #[arg(long, value_enum, default_value_t = OrthonormalStart::Linear)]
+    orthonormal_start: OrthonormalStart,
     /// Steps per trial at most.
     #[arg(long, default_value_t = 50)]
     max_steps: usize,
@@ -294,7 +294,7 @@ fn main() -> Result<(), Box<dyn Error>> {
     );
     // The same fit with orthonormal rows and a learned width (`pp_orthonormal`).
     let mut ortho_params = params.clone().orthonormal(true);
-    if args.orthonormal_start == "linear" {
+    if args.orthonormal_start == OrthonormalStart::Linear {
         ortho_params = ortho_params.init(Init::Linear);
     }
     let ortho_map = fit_with_progress(raw, &ortho_params, &mut |_| {})?;

@@ -1,5 +1,12 @@
-//! Canonical correlations between two sets of variables measured on the same samples.
+//! The examples' statistics: the mean of a sequence, and the canonical correlations between two
+//! sets of variables measured on the same samples (confidence intervals: `pp::report::Summary`).
 use pp::linalg::{Mat, MatRef};
+
+/// The mean of `values`, summed in order from 0 (NaN when there are none).
+pub fn mean(values: impl Iterator<Item = f64>) -> f64 {
+    let (s, n) = values.fold((0.0, 0usize), |(s, n), v| (s + v, n + 1));
+    s / n as f64
+}
 
 /// The canonical correlations between the columns of `x` (`n x p`) and of `y` (`n x q`),
 /// largest first (`min(p, q)` values in `[0, 1]`).

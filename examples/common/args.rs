@@ -1,4 +1,4 @@
-//! The proto-value basis's command-line settings, shared by the pendulum and robot examples.
+//! The command-line settings shared by the pendulum and robot examples.
 use pp::lspi::{DEFAULT_PVF_EIGENVECTORS, DEFAULT_PVF_NEIGHBOURS, DEFAULT_PVF_SAMPLES, ProtoValueParams};
 
 /// `--pvf-samples`, `--pvf-neighbours`, `--pvf-eigenvectors` (the `pp_pvf` rows).
@@ -20,4 +20,13 @@ impl PvfArgs {
     pub fn params(&self) -> ProtoValueParams {
         ProtoValueParams::new().samples(self.samples).neighbours(self.neighbours).eigenvectors(self.eigenvectors)
     }
+}
+
+/// `--orthonormal-start`: where the orthonormal fit (the `pp_orthonormal` row) starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum OrthonormalStart {
+    /// The linear predictive projection (`Init::Linear`).
+    Linear,
+    /// `[I 0]`, as the plain fit.
+    Identity,
 }

@@ -1,0 +1,13 @@
+//! Code shared by the examples, one copy of each: seed derivation ([`seeds`]), statistics
+//! ([`stats`]) and the command-line settings of the pendulum and robot examples ([`args`]).
+//!
+//! An example at the top of `examples/` includes it with `mod common;`, one in a subdirectory
+//! with `#[path = "../common/mod.rs"] mod common;`.
+
+// Each example compiles this module into its own crate and uses only part of it; the rest
+// would be dead code there (and fail `clippy -- -D warnings`).
+#![allow(dead_code)]
+
+pub mod args;
+pub mod seeds;
+pub mod stats;
