@@ -21,7 +21,7 @@
 //!
 //! `--out DIR` writes `table.md` and `results.json`. See docs/linear-baselines.md.
 use clap::Parser;
-use pp::core::{FitParams, Init, StateMap, fit};
+use pp::core::{FitParams, Init, Rows, StateMap, fit};
 use pp::envs::tasks::{CartPole, ChaoticMap, VelocityCart};
 use pp::envs::{Env, NoisyMixed, Pendulum, collect_episodes, uniform_random};
 use pp::linalg::Transitions;
@@ -142,8 +142,8 @@ fn state_map(method: &str, data: &Transitions, d: usize) -> Result<StateMap, Err
     Ok(match method {
         "pp" => fit(data, &FitParams::new(d))?,
         "pp_linear_start" => fit(data, &FitParams::new(d).init(Init::Linear))?,
-        "pp_orthonormal" => fit(data, &FitParams::new(d).orthonormal(true))?,
-        "pp_orthonormal_linear_start" => fit(data, &FitParams::new(d).orthonormal(true).init(Init::Linear))?,
+        "pp_orthonormal" => fit(data, &FitParams::new(d).rows(Rows::Orthonormal))?,
+        "pp_orthonormal_linear_start" => fit(data, &FitParams::new(d).rows(Rows::Orthonormal).init(Init::Linear))?,
         "linear" => StateMap::linear_predictive(data, d)?,
         "tica" => StateMap::tica(data, d)?,
         "pca" => StateMap::principal_components(data, d)?,

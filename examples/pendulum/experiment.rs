@@ -1,7 +1,7 @@
 //! One run of the §3.1 protocol: data, fit, and the five methods learned and evaluated on it.
 use crate::common::seeds::{hashed_random_action, sub_seed};
 use crate::common::stats::canonical_correlations;
-use pp::core::{AffineMap, FitParams, Init, StateMap, WarmStart, baseline, fit};
+use pp::core::{AffineMap, FitParams, Init, Rows, StateMap, WarmStart, baseline, fit};
 use pp::envs::{Env, EpisodeStats, NoisyMixed, Pendulum, collect_episodes, evaluate_policy, uniform_random};
 use pp::linalg::{Mat, Transitions};
 use pp::lspi::{
@@ -323,7 +323,7 @@ fn true_state(settings: &Settings, seeds: RunSeeds, truth: &Transitions) -> Resu
 /// The fit's parameters: `FitParams::new(2)` (whitening, `A = [I 0]`) with the overrides the
 /// flags ask for.
 fn fit_params(settings: &Settings, seeds: RunSeeds) -> FitParams {
-    let mut params = FitParams::new(2).orthonormal(false).seed(seeds.restarts);
+    let mut params = FitParams::new(2).rows(Rows::Free).seed(seeds.restarts);
     if let Some(n) = settings.fit_restarts {
         params = params.restarts(n);
     }
@@ -366,7 +366,7 @@ pub fn run(settings: &Settings, r: usize, keep_figure: bool) -> Result<RunResult
     let a = map.projection();
     let fit_norm = (0..a.nrows()).flat_map(|i| (0..a.ncols()).map(move |j| a[(i, j)] * a[(i, j)])).sum::<f64>().sqrt();
     let started = Instant::now();
-    let mut ortho_params = fit_params(settings, seeds).orthonormal(true);
+    let mut ortho_params = fit_params(settings, seeds).rows(Rows::Orthonormal);
     if settings.orthonormal_linear_start {
         ortho_params = ortho_params.init(Init::Linear);
     }

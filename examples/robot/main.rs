@@ -27,7 +27,7 @@ mod structure;
 use clap::Parser;
 use common::args::{OrthonormalStart, PvfArgs};
 use indicatif::{ProgressBar, ProgressStyle};
-use pp::core::{AffineMap, FitParams, FitTrace, Init, StateMap, baseline, fit_with_progress};
+use pp::core::{AffineMap, FitParams, FitTrace, Init, Rows, StateMap, baseline, fit_with_progress};
 use pp::envs::create::{
     Action, FrameRecord, Pose, RealismReport, Recorded, SimCreate, collect_with_recovery, wall_ahead,
 };
@@ -279,7 +279,7 @@ fn main() -> Result<(), Box<dyn Error>> {
     // less than the default 1e-3 over three line searches (1e-2 stops too early here).
     let t = Instant::now();
     let params =
-        FitParams::new(2).orthonormal(false).whitening(KeepComponents::Count(25)).gram_schmidt(true).max_evals(150);
+        FitParams::new(2).whitening(KeepComponents::Count(25)).rows(Rows::GramSchmidt).max_evals(150);
     let fit_bar = bar(150, "PP fit");
     let pp_map = fit_with_progress(raw, &params, &mut |p| fit_bar.set_position(p.evaluations as u64))?;
     fit_bar.finish();
@@ -293,7 +293,7 @@ fn main() -> Result<(), Box<dyn Error>> {
         trace.initial_value, trace.final_value, trace.evaluations, trace.seconds, trace.stop
     );
     // The same fit with orthonormal rows and a learned width (`pp_orthonormal`).
-    let mut ortho_params = params.clone().orthonormal(true);
+    let mut ortho_params = params.clone().rows(Rows::Orthonormal);
     if args.orthonormal_start == OrthonormalStart::Linear {
         ortho_params = ortho_params.init(Init::Linear);
     }

@@ -3,7 +3,7 @@ use crate::error::{CliError, Result};
 use crate::io::{self, Format};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use pp_core::{CoreError, FitParams, FitProgress, Init, Method, ObjectiveParams, PpObjective, StateMap};
+use pp_core::{CoreError, FitParams, FitProgress, Init, Method, ObjectiveParams, PpObjective, Rows, StateMap};
 use pp_linalg::{KeepComponents, LinalgError, Mat, Transitions, Whitening};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -86,7 +86,7 @@ pub struct FitArgs {
     /// Fit with orthonormal rows and one learned width, A = w Q (cannot lose a dimension);
     /// `--orthonormal false` is the paper's unconstrained fit.
     #[arg(long, value_name = "BOOL", num_args = 0..=1, default_missing_value = "true",
-          default_value_t = pp_core::DEFAULT_ORTHONORMAL)]
+          default_value_t = pp_core::DEFAULT_ROWS == Rows::Orthonormal)]
     pub orthonormal: bool,
     /// Reward of each sample (n values: a 1-D array or one column). Given, the fit adds the
     /// reward term (the soft-neighbour reward prediction error, docs/extensions.md) at
@@ -361,6 +361,21 @@ fn progress_bar(max_evals: usize) -> ProgressBar {
     bar
 }
 
+/// The one rows setting of `--orthonormal` and `--gram-schmidt`.
+fn rows(args: &FitArgs) -> Result<Rows> {
+    match (args.orthonormal, args.gram_schmidt) {
+        (true, true) => Err(CliError::Flag {
+            flag: "--gram-schmidt",
+            message: "choose one of --orthonormal (orthonormal rows during the fit) and --gram-schmidt \
+                      (orthonormalised after an unconstrained fit)"
+                .to_string(),
+        }),
+        (true, false) => Ok(Rows::Orthonormal),
+        (false, true) => Ok(Rows::GramSchmidt),
+        (false, false) => Ok(Rows::Free),
+    }
+}
+
 /// `pp fit`: fits a state map, writes it to `--out` and prints a summary on stderr.
 pub fn fit(args: &FitArgs) -> Result<()> {
     let data = &args.data;
@@ -384,9 +399,8 @@ pub fn fit(args: &FitArgs) -> Result<()> {
         .restarts(args.restarts)
         .seed(args.seed.unwrap_or(0))
         .init(init)
-        .gram_schmidt(args.gram_schmidt)
-        .orthonormal(args.orthonormal)
-        .whiten(!data.no_whiten);
+        .rows(rows(args)?)
+        .whitening(if data.no_whiten { None } else { pp_core::DEFAULT_WHITENING });
     let bar = progress_bar(args.max_evals);
     let result = pp_core::fit_with_progress(&transitions, &params, &mut |p: &FitProgress| {
         bar.set_length(p.max_evals as u64);

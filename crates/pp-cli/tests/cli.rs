@@ -312,6 +312,7 @@ fn bad_inputs_exit_2_with_one_line() {
     fit(&["--n-components", "2", "--init", &m, "--no-whiten", "--mass", "0"], "--mass");
     fit(&["--n-components", "2", "--init", &arg("m3.csv")], "m3.csv: projection matrix is 1 x 3, expected 2 x 4");
     fit(&["--n-components", "2", "--init", &arg("missing.npy")], "missing.npy: cannot read the file");
+    fit(&["--n-components", "2", "--orthonormal", "--gram-schmidt"], "--gram-schmidt: choose one of --orthonormal");
 
     // Transform: a bad map, states of the wrong width, a bad output name.
     fs::write(arg("bad.json"), "{\"not\": \"a map\"}").unwrap();

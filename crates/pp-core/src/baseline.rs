@@ -20,7 +20,8 @@
 //!
 //! Each returns `A` in whitened coordinates with unit rows (the fit's `[I 0]` start has unit
 //! rows too), eigenvector signs fixed (largest-magnitude entry positive). The
-//! [`StateMap`] constructors [`StateMap::tica`] and [`StateMap::linear_predictive`] wrap them
+//! [`StateMap`](crate::StateMap) constructors [`StateMap::tica`](crate::StateMap::tica) and
+//! [`StateMap::linear_predictive`](crate::StateMap::linear_predictive) wrap them
 //! with the whitening and the unit-box scaling, ready for LSPI.
 //!
 //! ```
@@ -41,7 +42,6 @@
 //! # Ok::<(), pp_core::CoreError>(())
 //! ```
 use crate::error::{CoreError, Result};
-use crate::fit::StateMap;
 use faer::{Mat, MatRef};
 use pp_linalg::{KeepComponents, Transitions, Whitening, generalized_symmetric_eigen, symmetric_eigen};
 
@@ -139,45 +139,19 @@ pub fn linear_predictive_projection(white: &Transitions, n_components: usize) ->
     Ok(unit_rows(e.vectors(), (0..n_components).map(|i| k - 1 - i)))
 }
 
-fn whiten(data: &Transitions) -> Result<(Whitening, Transitions)> {
+/// The states whitened on every non-null direction, and the whitening (the closed-form maps'
+/// first step, [`StateMap::tica`](crate::StateMap::tica) and
+/// [`StateMap::linear_predictive`](crate::StateMap::linear_predictive)).
+pub(crate) fn whiten(data: &Transitions) -> Result<(Whitening, Transitions)> {
     let w = Whitening::fit(data.states(), KeepComponents::All)?;
     let white = data.try_map_states(|m| w.apply(m))?;
     Ok((w, white))
 }
 
-fn closed_form(
-    data: &Transitions,
-    n_components: usize,
-    solve: fn(&Transitions, usize) -> Result<Mat<f64>>,
-) -> Result<StateMap> {
-    let (w, white) = whiten(data)?;
-    let a = solve(&white, n_components)?;
-    StateMap::from_projection(Some(w), a, data.states())
-}
-
-impl StateMap {
-    /// TICA as a state map: whitening (fitted on `data`'s states), [`tica_projection`] and the
-    /// unit-box scaling of the projected states. Nothing is minimised, so the map has no
-    /// [`trace`](StateMap::trace).
-    ///
-    /// Errors: those of the whitening and of [`tica_projection`].
-    pub fn tica(data: &Transitions, n_components: usize) -> Result<Self> {
-        closed_form(data, n_components, tica_projection)
-    }
-
-    /// The linear predictive projection as a state map: whitening (fitted on `data`'s
-    /// states), [`linear_predictive_projection`] and the unit-box scaling of the projected
-    /// states. Nothing is minimised, so the map has no [`trace`](StateMap::trace).
-    ///
-    /// Errors: those of the whitening and of [`linear_predictive_projection`].
-    pub fn linear_predictive(data: &Transitions, n_components: usize) -> Result<Self> {
-        closed_form(data, n_components, linear_predictive_projection)
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::StateMap;
     use rand::{SeedableRng, rngs::Xoshiro256PlusPlus};
     use rand_distr::{Distribution, StandardNormal};
 

@@ -172,21 +172,44 @@ pub enum Length {
 /// assert!(CgParams::default().red(0.0).check().is_err());
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(remote = "Self", deny_unknown_fields)]
 pub struct CgParams {
+    #[serde(default = "default_length")]
     length: Length,
+    #[serde(default = "default_red")]
     red: f64,
+    #[serde(default = "default_tol")]
     value_tol: f64,
+    #[serde(default = "default_tol")]
     gradient_tol: f64,
+}
+crate::checked_serde!(CgParams);
+
+/// The default of both tolerances of both minimisers (`value_tol`, `gradient_tol` of
+/// [`CgParams`] and [`StiefelParams`](crate::StiefelParams)): `1e-12`.
+pub const DEFAULT_TOL: f64 = 1e-12;
+
+/// The default budget of [`minimize`]: 500 evaluations.
+pub const DEFAULT_CG_EVALS: usize = 500;
+
+fn default_length() -> Length {
+    Length::Evaluations(DEFAULT_CG_EVALS)
+}
+fn default_red() -> f64 {
+    1.0
+}
+fn default_tol() -> f64 {
+    DEFAULT_TOL
 }
 
 impl Default for CgParams {
     fn default() -> Self {
-        Self { length: Length::Evaluations(500), red: 1.0, value_tol: 1e-12, gradient_tol: 1e-12 }
+        Self { length: default_length(), red: default_red(), value_tol: DEFAULT_TOL, gradient_tol: DEFAULT_TOL }
     }
 }
 
 impl CgParams {
-    /// The budget (default `Length::Evaluations(500)`).
+    /// The budget (default `Length::Evaluations(`[`DEFAULT_CG_EVALS`]`)`); not zero.
     #[must_use]
     pub fn length(mut self, length: Length) -> Self {
         self.length = length;
@@ -203,7 +226,8 @@ impl CgParams {
 
     /// Relative decrease below which an accepted line search counts as convergence: the run
     /// stops with [`StopReason::Converged`] when `f_old - f_new <= value_tol * max(|f_old|,
-    /// |f_new|)`. Not NaN (default `1e-12`); zero or a negative value switches the test off.
+    /// |f_new|)`. At least 0 (default [`DEFAULT_TOL`]); 0 switches the test off. Both
+    /// minimisers read their tolerances the same way ([`check_tolerances`]).
     #[must_use]
     pub fn value_tol(mut self, value_tol: f64) -> Self {
         self.value_tol = value_tol;
@@ -213,9 +237,8 @@ impl CgParams {
     /// Gradient size at which the run counts as converged: it stops with
     /// [`StopReason::Converged`] when the largest absolute gradient entry at the current point
     /// is at most `gradient_tol` (checked at the start, after every accepted line search and
-    /// after every restart). Not NaN (default `1e-12`, which is "the gradient is zero" for
-    /// most problems); a negative value switches the test off, zero keeps only the test for
-    /// an exactly zero gradient.
+    /// after every restart). At least 0 (default [`DEFAULT_TOL`], which is "the gradient is
+    /// zero" for most problems); 0 keeps only the test for an exactly zero gradient.
     #[must_use]
     pub fn gradient_tol(mut self, gradient_tol: f64) -> Self {
         self.gradient_tol = gradient_tol;
@@ -224,9 +247,11 @@ impl CgParams {
 
     /// Checks every setting.
     ///
-    /// Errors: [`CoreError::InvalidParameter`] for a `red` that is not finite and positive or
-    /// a tolerance that is NaN.
+    /// Errors: [`CoreError::InvalidBudget`] for a zero budget, [`CoreError::InvalidParameter`]
+    /// for a `red` that is not finite and positive or a tolerance that is negative or not
+    /// finite.
     pub fn check(&self) -> Result<()> {
+        check_length(self.length)?;
         if !(self.red.is_finite() && self.red > 0.0) {
             return Err(CoreError::InvalidParameter {
                 name: "red",
@@ -234,17 +259,36 @@ impl CgParams {
                 expected: "finite and positive",
             });
         }
-        for (name, v) in [("value_tol", self.value_tol), ("gradient_tol", self.gradient_tol)] {
-            if v.is_nan() {
-                return Err(CoreError::InvalidParameter {
-                    name,
-                    value: v.to_string(),
-                    expected: "a number (not NaN; zero or negative turns the test off)",
-                });
-            }
-        }
-        Ok(())
+        check_tolerances(self.value_tol, self.gradient_tol)
     }
+}
+
+/// The budget rule of both minimisers: at least one evaluation or line search.
+///
+/// Errors: [`CoreError::InvalidBudget`] for `Evaluations(0)` or `LineSearches(0)`.
+pub(crate) fn check_length(length: Length) -> Result<()> {
+    match length {
+        Length::Evaluations(0) | Length::LineSearches(0) => Err(CoreError::InvalidBudget(0)),
+        _ => Ok(()),
+    }
+}
+
+/// The tolerance rule of both minimisers ([`CgParams`], [`StiefelParams`](crate::StiefelParams)):
+/// `value_tol` and `gradient_tol` finite and at least 0 (0 switches the value test off and
+/// keeps only the exact-zero gradient test).
+///
+/// Errors: [`CoreError::InvalidParameter`] naming the tolerance.
+pub(crate) fn check_tolerances(value_tol: f64, gradient_tol: f64) -> Result<()> {
+    for (name, v) in [("value_tol", value_tol), ("gradient_tol", gradient_tol)] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(CoreError::InvalidParameter {
+                name,
+                value: v.to_string(),
+                expected: "a finite number >= 0 (0 switches the test off)",
+            });
+        }
+    }
+    Ok(())
 }
 
 /// Why [`minimize`] stopped.
@@ -565,7 +609,7 @@ impl<'f, O: Objective + ?Sized> Cg<'f, O> {
                         return self.finish(StopReason::Observer);
                     }
                     let scale = f_old.abs().max(value.abs());
-                    if f_old - value <= self.value_tol * scale || self.gradient_small(&self.g) {
+                    if (self.value_tol > 0.0 && f_old - value <= self.value_tol * scale) || self.gradient_small(&self.g) {
                         return self.finish(StopReason::Converged);
                     }
                     let d_old = self.d0;
@@ -938,9 +982,13 @@ mod tests {
     }
 
     #[test]
-    fn evaluations_zero_still_evaluates_the_start() {
+    fn a_zero_budget_is_an_error_and_one_evaluation_evaluates_the_start() {
+        for zero in [Length::Evaluations(0), Length::LineSearches(0)] {
+            let params = CgParams::default().length(zero);
+            assert!(matches!(minimize(&mut Rosenbrock(2), &[-1.2, 1.0], &params), Err(CoreError::InvalidBudget(0))));
+        }
         let mut f = Counted::new(Rosenbrock(2));
-        let min = minimize(&mut f, &[-1.2, 1.0], &CgParams::default().length(Length::Evaluations(0))).unwrap();
+        let min = minimize(&mut f, &[-1.2, 1.0], &CgParams::default().length(Length::Evaluations(1))).unwrap();
         assert_eq!((f.calls, min.line_searches, min.stop), (1, 0, StopReason::Budget));
         assert_eq!(min.x, [-1.2, 1.0]);
         assert_eq!(min.trace, [min.value]);
@@ -948,7 +996,7 @@ mod tests {
 
     #[test]
     fn line_search_budget() {
-        for n in 0..=30 {
+        for n in 1..=30 {
             let mut f = Counted::new(Rosenbrock(4));
             let min = minimize(&mut f, &[-1.2, 1.0, -1.2, 1.0], &CgParams::default().length(Length::LineSearches(n)))
                 .unwrap();
@@ -1100,7 +1148,7 @@ mod tests {
     fn a_start_of_the_wrong_length_is_an_error() {
         let err = minimize(&mut Rosenbrock(2), &[0.0; 3], &CgParams::default()).unwrap_err();
         assert!(matches!(err, CoreError::InvalidParameter { name: "x0", .. }), "{err}");
-        assert!(err.to_string().contains("dim() is 2"), "{err}");
+        assert!(err.to_string().contains("n_params() is 2"), "{err}");
     }
 
     #[test]
@@ -1110,11 +1158,16 @@ mod tests {
             assert!(matches!(params.check(), Err(CoreError::InvalidParameter { name: "red", .. })));
             assert!(minimize(&mut Rosenbrock(2), &[-1.2, 1.0], &params).is_err());
         }
-        for params in [CgParams::default().value_tol(f64::NAN), CgParams::default().gradient_tol(f64::NAN)] {
-            assert!(minimize(&mut Rosenbrock(2), &[-1.2, 1.0], &params).is_err());
+        for bad in [f64::NAN, -1.0, f64::INFINITY] {
+            for params in [CgParams::default().value_tol(bad), CgParams::default().gradient_tol(bad)] {
+                assert!(matches!(
+                    minimize(&mut Rosenbrock(2), &[-1.2, 1.0], &params),
+                    Err(CoreError::InvalidParameter { name: "value_tol" | "gradient_tol", .. })
+                ));
+            }
         }
-        // Tolerances at or below zero switch their tests off.
-        let params = CgParams::default().length(Length::Evaluations(2000)).value_tol(0.0).gradient_tol(-1.0);
+        // Zero tolerances switch the value test off and keep only an exactly zero gradient.
+        let params = CgParams::default().length(Length::Evaluations(2000)).value_tol(0.0).gradient_tol(0.0);
         let mut f = Counted::new(Rosenbrock(2));
         let min = minimize(&mut f, &[-1.2, 1.0], &params).unwrap();
         check_invariants(&mut f, &min);

@@ -110,12 +110,24 @@ pub struct Evaluation {
 /// assert!(ObjectiveParams::default().mass(1.5).check().is_err());
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(remote = "Self", deny_unknown_fields)]
 pub struct ObjectiveParams {
+    #[serde(default = "default_mass")]
     mass: f64,
+    #[serde(default)]
     method: Method,
+    #[serde(default = "default_tolerance")]
     tolerance: f64,
     #[serde(default)]
     reward_weight: f64,
+}
+crate::checked_serde!(ObjectiveParams);
+
+fn default_mass() -> f64 {
+    DEFAULT_MASS
+}
+fn default_tolerance() -> f64 {
+    DEFAULT_TOLERANCE
 }
 
 impl Default for ObjectiveParams {

@@ -72,7 +72,7 @@
 //! assert_ne!(min.stop, StopReason::Budget);
 //! ```
 use crate::error::{CoreError, Result};
-use crate::minimize::{Control, Objective, StopReason, dot, norm};
+use crate::minimize::{Control, DEFAULT_TOL, Length, Objective, StopReason, check_length, check_tolerances, dot, norm};
 use serde::{Deserialize, Serialize};
 
 /// Sufficient decrease: `f(t) <= f(0) + RHO t f'(0)`.
@@ -102,25 +102,45 @@ pub const DEFAULT_MAX_STEP: f64 = 0.5;
 /// setters; [`minimize_stiefel`] checks them first.
 ///
 /// ```
-/// use pp_core::StiefelParams;
-/// assert!(StiefelParams::default().max_evals(200).max_log_step(0.5).check().is_ok());
+/// use pp_core::{Length, StiefelParams};
+/// assert!(StiefelParams::default().length(Length::Evaluations(200)).max_log_step(0.5).check().is_ok());
 /// assert!(StiefelParams::default().max_log_step(0.0).check().is_err());
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(remote = "Self", deny_unknown_fields)]
 pub struct StiefelParams {
-    max_evals: usize,
-    value_tolerance: f64,
-    gradient_tolerance: f64,
+    #[serde(default = "default_length")]
+    length: Length,
+    #[serde(default = "default_tol")]
+    value_tol: f64,
+    #[serde(default = "default_tol")]
+    gradient_tol: f64,
+    #[serde(default = "default_max_log_step")]
     max_log_step: f64,
+    #[serde(default = "default_max_step")]
     max_step: f64,
+}
+crate::checked_serde!(StiefelParams);
+
+fn default_length() -> Length {
+    Length::Evaluations(DEFAULT_STIEFEL_EVALS)
+}
+fn default_tol() -> f64 {
+    DEFAULT_TOL
+}
+fn default_max_log_step() -> f64 {
+    DEFAULT_MAX_LOG_STEP
+}
+fn default_max_step() -> f64 {
+    DEFAULT_MAX_STEP
 }
 
 impl Default for StiefelParams {
     fn default() -> Self {
         Self {
-            max_evals: DEFAULT_STIEFEL_EVALS,
-            value_tolerance: 1e-12,
-            gradient_tolerance: 1e-12,
+            length: default_length(),
+            value_tol: DEFAULT_TOL,
+            gradient_tol: DEFAULT_TOL,
             max_log_step: DEFAULT_MAX_LOG_STEP,
             max_step: DEFAULT_MAX_STEP,
         }
@@ -128,26 +148,29 @@ impl Default for StiefelParams {
 }
 
 impl StiefelParams {
-    /// The budget of function evaluations, the one at the start included (default
-    /// [`DEFAULT_STIEFEL_EVALS`]; at least 1).
+    /// The budget (default `Length::Evaluations(`[`DEFAULT_STIEFEL_EVALS`]`)`), as for
+    /// [`CgParams::length`](crate::CgParams::length): evaluations (the one at the start
+    /// included) or line searches (each of at most 20 evaluations); not zero.
     #[must_use]
-    pub fn max_evals(mut self, v: usize) -> Self {
-        self.max_evals = v;
+    pub fn length(mut self, length: Length) -> Self {
+        self.length = length;
         self
     }
     /// Relative decrease of an accepted line search at or below which the run counts as
-    /// converged, `f_old - f_new <= tol * max(|f_old|, |f_new|)` (default `1e-12`; zero
-    /// switches the test off; not negative).
+    /// converged, `f_old - f_new <= tol * max(|f_old|, |f_new|)`; as for
+    /// [`CgParams::value_tol`](crate::CgParams::value_tol): at least 0, and 0 switches the test
+    /// off (default `1e-12`).
     #[must_use]
-    pub fn value_tolerance(mut self, v: f64) -> Self {
-        self.value_tolerance = v;
+    pub fn value_tol(mut self, v: f64) -> Self {
+        self.value_tol = v;
         self
     }
     /// Largest absolute entry of the Riemannian gradient (in `Q` and `ln w`) at or below which
-    /// the run counts as converged (default `1e-12`; not negative).
+    /// the run counts as converged; as for [`CgParams::gradient_tol`](crate::CgParams::gradient_tol):
+    /// at least 0, and 0 keeps only the test for an exactly zero gradient (default `1e-12`).
     #[must_use]
-    pub fn gradient_tolerance(mut self, v: f64) -> Self {
-        self.gradient_tolerance = v;
+    pub fn gradient_tol(mut self, v: f64) -> Self {
+        self.gradient_tol = v;
         self
     }
     /// The most one trial step may change `ln w` (default [`DEFAULT_MAX_LOG_STEP`]; positive
@@ -167,21 +190,15 @@ impl StiefelParams {
     /// Checks the parameters.
     ///
     /// Errors: [`CoreError::InvalidBudget`] for a zero budget, [`CoreError::InvalidParameter`]
-    /// for a tolerance that is negative or NaN, or a step bound that is not positive and finite.
+    /// for a tolerance that is negative or not finite ([`check_tolerances`]), or a step bound
+    /// that is not positive and finite.
     pub fn check(&self) -> Result<()> {
-        if self.max_evals == 0 {
-            return Err(CoreError::InvalidBudget(0));
-        }
-        let tol = "a number >= 0 (0 switches the test off)";
+        check_length(self.length)?;
+        check_tolerances(self.value_tol, self.gradient_tol)?;
         let bound = "a finite number > 0";
-        for (name, value, ok, expected) in [
-            ("value_tolerance", self.value_tolerance, self.value_tolerance >= 0.0, tol),
-            ("gradient_tolerance", self.gradient_tolerance, self.gradient_tolerance >= 0.0, tol),
-            ("max_log_step", self.max_log_step, self.max_log_step > 0.0 && self.max_log_step.is_finite(), bound),
-            ("max_step", self.max_step, self.max_step > 0.0 && self.max_step.is_finite(), bound),
-        ] {
-            if !ok {
-                return Err(CoreError::InvalidParameter { name, value: value.to_string(), expected });
+        for (name, value) in [("max_log_step", self.max_log_step), ("max_step", self.max_step)] {
+            if !(value > 0.0 && value.is_finite()) {
+                return Err(CoreError::InvalidParameter { name, value: value.to_string(), expected: bound });
             }
         }
         Ok(())
@@ -275,29 +292,10 @@ where
     Ok(Rcg::new(f, d, n, params).run(q, log_width0, observer))
 }
 
-/// Gram-Schmidt on the rows of `q` (`d x n`, row-major), twice; `false` if a row has no part
-/// left outside the span of the earlier ones (relative to its own norm) or is not finite.
+/// Gram-Schmidt on the rows of `q` (`d x n`, row-major); `false` if a row has no part left
+/// outside the span of the earlier ones (relative to its own norm) or is not finite.
 fn orthonormalise_rows(q: &mut [f64], d: usize, n: usize) -> bool {
-    for i in 0..d {
-        let original = norm(&q[i * n..(i + 1) * n]);
-        if !(original.is_finite() && original > 0.0) {
-            return false;
-        }
-        for _pass in 0..2 {
-            for p in 0..i {
-                let dot: f64 = (0..n).map(|j| q[i * n + j] * q[p * n + j]).sum();
-                for j in 0..n {
-                    q[i * n + j] -= dot * q[p * n + j];
-                }
-            }
-        }
-        let left = norm(&q[i * n..(i + 1) * n]);
-        if left.is_nan() || left <= 1e-10 * original {
-            return false;
-        }
-        q[i * n..(i + 1) * n].iter_mut().for_each(|v| *v /= left);
-    }
-    true
+    pp_linalg::gram_schmidt_rows_in_place(q, d, n).is_ok()
 }
 
 /// Projects `x` (`d x n`) onto the tangent space at `q` in place: `x - sym(x Q^T) Q`.
@@ -394,8 +392,21 @@ impl<'f, O: Objective + ?Sized> Rcg<'f, O> {
         orthonormalise_rows(&mut q, self.d, self.n).then_some((q, p.l + t * sl))
     }
 
+    /// Whether another line search may start.
     fn budget_left(&self) -> bool {
-        self.evaluations < self.params.max_evals
+        match self.params.length {
+            Length::Evaluations(n) => self.evaluations < n,
+            Length::LineSearches(n) => self.line_searches < n,
+        }
+    }
+
+    /// Whether another evaluation fits the budget (a budget of line searches bounds each
+    /// search by its own limit only).
+    fn evaluation_left(&self) -> bool {
+        match self.params.length {
+            Length::Evaluations(n) => self.evaluations < n,
+            Length::LineSearches(_) => true,
+        }
     }
 
     /// One line search from `p` along `(sq, sl)` with slope `d0 < 0`, first trial `t0`.
@@ -411,7 +422,7 @@ impl<'f, O: Objective + ?Sized> Rcg<'f, O> {
         let mut best: Option<(Point, f64)> = None;
         let mut hi = f64::INFINITY;
         let mut evals = 0;
-        while evals < MAX && self.budget_left() && t > 0.0 {
+        while evals < MAX && self.evaluation_left() && t > 0.0 {
             evals += 1;
             let trial = match self.retract(p, sq, sl, t) {
                 Some((q, l)) => self.eval(q, l),
@@ -473,7 +484,7 @@ impl<'f, O: Objective + ?Sized> Rcg<'f, O> {
         if !p.f.is_finite() {
             return finish(&self, p, trace, widths, StopReason::LineSearchFailed);
         }
-        if p.grad_max() <= self.params.gradient_tolerance {
+        if p.grad_max() <= self.params.gradient_tol {
             return finish(&self, p, trace, widths, StopReason::Converged);
         }
         let mut sq: Vec<f64> = p.gq.iter().map(|v| -v).collect();
@@ -526,8 +537,8 @@ impl<'f, O: Objective + ?Sized> Rcg<'f, O> {
                     if observer(&progress) == Control::Stop {
                         return finish(&self, p, trace, widths, StopReason::Observer);
                     }
-                    let tol = self.params.value_tolerance;
-                    if p.grad_max() <= self.params.gradient_tolerance
+                    let tol = self.params.value_tol;
+                    if p.grad_max() <= self.params.gradient_tol
                         || (tol > 0.0 && f_old - f_new <= tol * f_old.abs().max(f_new.abs()))
                     {
                         return finish(&self, p, trace, widths, StopReason::Converged);
@@ -641,7 +652,7 @@ mod tests {
             let (mut f, r) = brockett(d, n, seed);
             let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed + 100);
             let q0 = random_orthonormal(d, n, &mut rng);
-            let params = StiefelParams::default().max_evals(3000);
+            let params = StiefelParams::default().length(Length::Evaluations(3000));
             let min = minimize_stiefel(&mut f, d, &q0, 0.7, &params).unwrap();
             check_result(&min, d, n, 3000);
             assert_eq!(f.calls, min.evaluations);
@@ -731,7 +742,7 @@ mod tests {
         let obj = PpObjective::new(&data, &crate::ObjectiveParams::default().mass(1.0)).unwrap();
         let mut flat = obj.flat(2);
         let q0 = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0];
-        let params = StiefelParams::default().max_evals(80).max_log_step(0.25);
+        let params = StiefelParams::default().length(Length::Evaluations(80)).max_log_step(0.25);
         let mut seen = 0;
         let min = minimize_stiefel_with_observer(&mut flat, 2, &q0, 0.0, &params, |p: &StiefelProgress<'_>| {
             seen += 1;
@@ -769,7 +780,7 @@ mod tests {
         for budget in 1..40 {
             let (mut f, _) = brockett(2, 5, 8);
             let q0 = [0.6, 0.8, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0];
-            let min = minimize_stiefel(&mut f, 2, &q0, 0.0, &StiefelParams::default().max_evals(budget)).unwrap();
+            let min = minimize_stiefel(&mut f, 2, &q0, 0.0, &StiefelParams::default().length(Length::Evaluations(budget))).unwrap();
             check_result(&min, 2, 5, budget);
             assert_eq!(f.calls, min.evaluations);
             if min.stop == StopReason::Budget {
@@ -789,10 +800,10 @@ mod tests {
         let rank_one = [1.0, 2.0, 0.0, 2.0, 4.0, 0.0];
         assert!(matches!(minimize_stiefel(&mut f, 2, &rank_one, 0.0, &p), Err(CoreError::DegenerateMatrix { .. })));
         assert!(matches!(minimize_stiefel(&mut f, 2, &ok, f64::NAN, &p), Err(CoreError::DegenerateMatrix { .. })));
-        for bad in [p.clone().max_log_step(0.0), p.clone().max_step(f64::INFINITY), p.clone().value_tolerance(-1.0)] {
+        for bad in [p.clone().max_log_step(0.0), p.clone().max_step(f64::INFINITY), p.clone().value_tol(-1.0)] {
             assert!(matches!(minimize_stiefel(&mut f, 2, &ok, 0.0, &bad), Err(CoreError::InvalidParameter { .. })));
         }
-        assert!(matches!(p.clone().max_evals(0).check(), Err(CoreError::InvalidBudget(0))));
+        assert!(matches!(p.clone().length(Length::Evaluations(0)).check(), Err(CoreError::InvalidBudget(0))));
         // A start where the function cannot be evaluated is reported, not searched from.
         struct Nan;
         impl Objective for Nan {

@@ -33,7 +33,7 @@ pub use eigen::{SymmetricEigen, generalized_symmetric_eigen, symmetric_eigen};
 pub use error::{LinalgError, Result};
 use faer::Par;
 pub use faer::{Accum, Mat, MatMut, MatRef};
-pub use orthonormal::gram_schmidt_rows;
+pub use orthonormal::{gram_schmidt_rows, gram_schmidt_rows_in_place};
 pub use scale::UnitBox;
 pub use transitions::{Transitions, TransitionsBuilder, TransitionsView, check_finite};
 pub use whiten::{KeepComponents, Pca, Whitening};

@@ -17,27 +17,45 @@ use faer::{Mat, MatRef};
 /// assert!((g[(0, 0)] - 1.0).abs() < 1e-12 && g[(0, 1)].abs() < 1e-12);
 /// ```
 pub fn gram_schmidt_rows(a: MatRef<'_, f64>) -> Result<Mat<f64>> {
-    let (k, dim) = (a.nrows(), a.ncols());
-    let mut q = a.to_owned();
-    for i in 0..k {
-        let original: f64 = (0..dim).map(|j| a[(i, j)] * a[(i, j)]).sum::<f64>().sqrt();
+    let (rows, cols) = (a.nrows(), a.ncols());
+    let mut q = crate::to_row_major(a);
+    gram_schmidt_rows_in_place(&mut q, rows, cols)?;
+    Ok(crate::from_row_major(rows, cols, &q))
+}
+
+/// [`gram_schmidt_rows`] on a row-major `rows x cols` matrix in place (for callers that keep
+/// matrices as flat vectors, such as a minimiser's retraction): the same arithmetic, the same
+/// bits. On an error `q` is left part-way.
+///
+/// ```
+/// use pp_linalg::gram_schmidt_rows_in_place;
+/// let mut q = [3.0, 4.0, 1.0, 0.0];
+/// gram_schmidt_rows_in_place(&mut q, 2, 2).unwrap();
+/// assert!((q[0] - 0.6).abs() < 1e-15 && (q[2] * 0.6 + q[3] * 0.8).abs() < 1e-15);
+/// ```
+///
+/// Errors: [`LinalgError::DependentRows`] as [`gram_schmidt_rows`] (a row that is zero or not
+/// finite among them); `q` without `rows * cols` entries is a programming error (panics).
+pub fn gram_schmidt_rows_in_place(q: &mut [f64], rows: usize, cols: usize) -> Result<()> {
+    assert_eq!(q.len(), rows * cols, "gram_schmidt_rows_in_place: q must hold rows * cols values");
+    let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    for i in 0..rows {
+        let original = norm(&q[i * cols..(i + 1) * cols]);
         for _pass in 0..2 {
             for p in 0..i {
-                let dot: f64 = (0..dim).map(|j| q[(i, j)] * q[(p, j)]).sum();
-                for j in 0..dim {
-                    q[(i, j)] -= dot * q[(p, j)];
+                let dot: f64 = (0..cols).map(|j| q[i * cols + j] * q[p * cols + j]).sum();
+                for j in 0..cols {
+                    q[i * cols + j] -= dot * q[p * cols + j];
                 }
             }
         }
-        let norm: f64 = (0..dim).map(|j| q[(i, j)] * q[(i, j)]).sum::<f64>().sqrt();
-        if !norm.is_finite() || norm <= 1e-10 * original.max(f64::MIN_POSITIVE) {
+        let left = norm(&q[i * cols..(i + 1) * cols]);
+        if !left.is_finite() || left <= 1e-10 * original.max(f64::MIN_POSITIVE) {
             return Err(LinalgError::DependentRows { row: i });
         }
-        for j in 0..dim {
-            q[(i, j)] /= norm;
-        }
+        q[i * cols..(i + 1) * cols].iter_mut().for_each(|v| *v /= left);
     }
-    Ok(q)
+    Ok(())
 }
 
 #[cfg(test)]

@@ -1,0 +1,490 @@
+//! The fit's driver: whiten, plan the starts, run each (a warm start's subsample stage, then
+//! all the data; the reward-led start's lead stage first), keep the lowest objective, and
+//! assemble the state map.
+use super::params::{FitParams, Init, Rows, WarmStart};
+use super::trace::{FitProgress, FitStart, FitStartSummary, FitStop, FitTrace, WarmStartTrace};
+use crate::error::{CoreError, Result};
+use crate::minimize::{CgParams, Control, Length, Objective, Progress, StopReason, minimize_with_observer, norm};
+use crate::objective::{FlatObjective, ObjectiveParams, PpObjective};
+use crate::state_map::StateMap;
+use crate::stiefel::{StiefelParams, StiefelProgress, minimize_stiefel_with_observer};
+use crate::stop::{DirectionRule, direction, direction_change, row_space_change};
+use faer::Mat;
+use pp_linalg::{Transitions, TransitionsView, Whitening, gram_schmidt_rows};
+use rand::{RngExt, SeedableRng, rngs::Xoshiro256PlusPlus};
+use std::cell::Cell;
+use std::time::Instant;
+
+/// Fits a predictive projection; see [`fit_with_observer`].
+pub fn fit(data: &Transitions, params: &FitParams) -> Result<StateMap> {
+    fit_with_observer(data, params, &mut |_| Control::Continue)
+}
+
+/// Fits a predictive projection to `data`, calling `progress` after each evaluation of the
+/// objective; see [`fit_with_observer`] for the steps and the errors.
+pub fn fit_with_progress(
+    data: &Transitions,
+    params: &FitParams,
+    progress: &mut dyn FnMut(&FitProgress),
+) -> Result<StateMap> {
+    fit_with_observer(data, params, &mut |p| {
+        progress(p);
+        Control::Continue
+    })
+}
+
+/// Fits a predictive projection to `data`, calling `observer` after each evaluation of the
+/// objective; when it returns [`Control::Stop`] the fit ends there (no later stage or start
+/// runs) and returns the best map found so far, its trace's `stop` [`FitStop::Stopped`]. This
+/// is how an interactive caller cancels a long fit (the Python package's Ctrl-C and
+/// `callback`).
+///
+/// Steps (paper §2): whiten the states (fitted on `s`, applied to `s` and `s'`), start from
+/// the initial `A`, minimise (again from the reward-led start and from each random restart,
+/// keeping the lowest objective), orthonormalise if asked, and fit the unit-box scaling on
+/// the projected states.
+///
+/// Errors: invalid parameters ([`FitParams::check`]), `d` above the (whitened) state width,
+/// data that cannot be whitened, an initial matrix of the wrong shape, or an action with a
+/// single sample.
+pub fn fit_with_observer(
+    data: &Transitions,
+    params: &FitParams,
+    observer: &mut dyn FnMut(&FitProgress) -> Control,
+) -> Result<StateMap> {
+    fit_view(data.view(), params, observer)
+}
+
+/// [`fit_with_observer`] on borrowed data: states in any layout (a caller's row-major arrays,
+/// for example) are read in place, so the fit holds only the whitened copy it works on
+/// (without whitening, a copy of the states). The same bits as the owned batch's fit.
+pub fn fit_view(
+    data: TransitionsView<'_>,
+    params: &FitParams,
+    observer: &mut dyn FnMut(&FitProgress) -> Control,
+) -> Result<StateMap> {
+    params.check_width(data.n_features())?;
+    params.check()?;
+    let whitening = params.whitening.map(|keep| Whitening::fit(data.states(), keep)).transpose()?;
+    let white = match &whitening {
+        Some(w) => data.try_map_states(|m| w.apply(m))?,
+        None => data.to_owned(),
+    };
+    let k = white.n_features();
+    params.check_width(k)?;
+    let a0 = initial(params, &white)?;
+    let sub = params.warm_start.and_then(|w| warm_start_sample(&white, w));
+    let plan = plan(params);
+    let lead_budget = lead_budget(params);
+    let total = plan
+        .iter()
+        .map(|s| params.start_budget() + if *s == FitStart::RewardLed { lead_budget } else { 0 })
+        .sum();
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(params.seed);
+    let mut runs: Vec<(FitStart, StartRun)> = Vec::with_capacity(plan.len());
+    let mut used = 0;
+    for kind in plan {
+        let started = Instant::now();
+        let (x0, lead_evaluations) = match kind {
+            FitStart::Orthonormal { .. } => {
+                (pp_linalg::to_row_major(orthonormal_matrix(&mut rng, params.n_components, k).as_ref()), 0)
+            }
+            FitStart::RewardLed => {
+                let x0 = pp_linalg::to_row_major(a0.as_ref());
+                let heavier = params.objective.reward_weight(params.objective.weight() * crate::REWARD_LEAD_FACTOR);
+                let lead_params = params.clone().objective(heavier);
+                let lead = sub.as_ref().unwrap_or(&white);
+                let stage = run_stage(lead, &lead_params, &x0, lead_budget, (used, total), observer)?;
+                used += stage.evaluations;
+                if stage.stop == FitStop::Stopped {
+                    break;
+                }
+                // The heavier reward term grows A until the neighbourhoods are nearest
+                // neighbours, where the fit's own objective is flat: keep the lead's direction,
+                // not its scale.
+                let rescale = norm(&x0) / norm(&stage.x);
+                (stage.x.iter().map(|v| v * rescale).collect(), stage.evaluations)
+            }
+            _ => (pp_linalg::to_row_major(a0.as_ref()), 0),
+        };
+        let lead_seconds = started.elapsed().as_secs_f64();
+        let mut run = run_start(&white, sub.as_ref(), params, x0, (used, total), observer)?;
+        used += run.evaluations();
+        if lead_evaluations > 0 {
+            run.lead_evaluations = lead_evaluations;
+            run.seconds += lead_seconds;
+        }
+        let stopped = run.last().stop == FitStop::Stopped;
+        runs.push((kind, run));
+        if stopped {
+            break;
+        }
+    }
+    let best = (0..runs.len())
+        .min_by(|&i, &j| runs[i].1.last().value.total_cmp(&runs[j].1.last().value).then(i.cmp(&j)))
+        .expect("at least one start runs");
+    let starts: Vec<FitStartSummary> = runs
+        .iter()
+        .map(|(kind, run)| FitStartSummary {
+            init: kind.clone(),
+            evaluations: run.evaluations(),
+            final_value: run.last().value,
+            stop: run.last().stop,
+            seconds: run.seconds,
+        })
+        .collect();
+    let seconds = runs.iter().map(|(_, r)| r.seconds).sum();
+    let run = &runs[best].1;
+    let stages = &run.stages;
+    let last = run.last();
+    let mut a = pp_linalg::from_row_major(params.n_components, k, &last.x);
+    if params.rows == Rows::GramSchmidt {
+        a = gram_schmidt_rows(a.as_ref())?;
+    }
+    let trace = FitTrace {
+        values: stages.iter().flat_map(|(s, _)| s.values.iter().copied()).collect(),
+        evaluations: run.evaluations(),
+        initial_value: stages[0].0.values[0],
+        final_value: last.value,
+        seconds,
+        stop: last.stop,
+        whitening_dropped: whitening.as_ref().map_or(0, |w| w.pca().dropped()),
+        truncated_partitions: last.truncated_partitions,
+        fast_partitions: last.fast_partitions,
+        pairs: last.pairs,
+        width: last.width,
+        warm_start: (stages.len() > 1).then(|| WarmStartTrace {
+            samples: stages[0].1,
+            evaluations: stages[0].0.evaluations,
+            final_value: stages[0].0.value,
+            stop: stages[0].0.stop,
+        }),
+        starts,
+        best_start: best,
+        reward_error: params.objective.rewards_on().then_some(last.reward_error),
+        params: Some(params.clone()),
+    };
+    StateMap::assemble(whitening, a, data.states(), Some(trace))
+}
+
+/// The starts of a fit, in the order they run: the one [`FitParams::init`] asks for, the
+/// reward-led one ([`FitParams::reward_start`], with the reward term on), then the random
+/// restarts ([`FitParams::restarts`]).
+fn plan(params: &FitParams) -> Vec<FitStart> {
+    let first = match &params.init {
+        Init::Identity => FitStart::Identity,
+        Init::Random { seed } => FitStart::Random { seed: *seed },
+        Init::Given(_) => FitStart::Given,
+        Init::Linear => FitStart::Linear,
+    };
+    let led = params.reward_start && params.objective.rewards_on();
+    std::iter::once(first)
+        .chain(led.then_some(FitStart::RewardLed))
+        .chain((1..=params.restarts).map(|restart| FitStart::Orthonormal { restart }))
+        .collect()
+}
+
+/// The lead stage's budget in the reward-led start: a third of a start's, rounded up.
+fn lead_budget(params: &FitParams) -> usize {
+    params.max_evals.div_ceil(3)
+}
+
+/// The first start's `A` (`d x k`, on the whitened coordinates).
+fn initial(params: &FitParams, white: &Transitions) -> Result<Mat<f64>> {
+    let (d, k) = (params.n_components, white.n_features());
+    Ok(match &params.init {
+        Init::Linear => crate::baseline::linear_predictive_projection(white, d)?,
+        Init::Identity => Mat::from_fn(d, k, |i, j| if i == j { 1.0 } else { 0.0 }),
+        Init::Random { seed } => uniform_matrix(&mut Xoshiro256PlusPlus::seed_from_u64(*seed), d, k),
+        Init::Given(a) => {
+            if a.nrows() != d || a.ncols() != k {
+                return Err(CoreError::MatrixShape { rows: d, cols: k, found_rows: a.nrows(), found_cols: a.ncols() });
+            }
+            a.clone()
+        }
+    })
+}
+
+/// A `d x k` matrix of entries uniform in `[-1, 1]`, drawn row by row.
+fn uniform_matrix(rng: &mut Xoshiro256PlusPlus, d: usize, k: usize) -> Mat<f64> {
+    let mut a = Mat::zeros(d, k);
+    for i in 0..d {
+        for j in 0..k {
+            a[(i, j)] = rng.random_range(-1.0..=1.0);
+        }
+    }
+    a
+}
+
+/// A random `d x k` matrix with orthonormal rows (uniform entries, then Gram-Schmidt; drawn
+/// again in the measure-zero case of dependent rows).
+fn orthonormal_matrix(rng: &mut Xoshiro256PlusPlus, d: usize, k: usize) -> Mat<f64> {
+    loop {
+        if let Ok(q) = gram_schmidt_rows(uniform_matrix(rng, d, k).as_ref()) {
+            return q;
+        }
+    }
+}
+
+/// One minimisation on one batch.
+struct Stage {
+    x: Vec<f64>,
+    value: f64,
+    values: Vec<f64>,
+    evaluations: usize,
+    stop: FitStop,
+    truncated_partitions: usize,
+    fast_partitions: usize,
+    pairs: usize,
+    width: Option<f64>,
+    reward_error: f64,
+}
+
+impl Stage {
+    /// The stage's outcome with what the objective's last evaluation reported.
+    fn new(flat: &FlatObjective<'_, '_>, x: Vec<f64>, value: f64, values: Vec<f64>, evaluations: usize) -> Self {
+        Self {
+            truncated_partitions: flat.last().map_or(0, |e| e.truncated_partitions),
+            fast_partitions: flat.last().map_or(0, |e| e.fast_partitions),
+            pairs: flat.last().map_or(0, |e| e.pairs),
+            reward_error: flat.last().map_or(0.0, |e| e.reward_error),
+            x,
+            value,
+            values,
+            evaluations,
+            stop: FitStop::Budget,
+            width: None,
+        }
+    }
+}
+
+/// The objective as the minimisers see it during a fit: it reports every evaluation to the
+/// caller's observer ([`fit_with_observer`]) and, once the observer has asked to stop, answers
+/// every further evaluation with NaN at once, so the minimiser backs off to its best point and
+/// ends within microseconds (its stage then reports [`FitStop::Stopped`]).
+struct Watched<'f, O: ?Sized> {
+    inner: &'f mut O,
+    observer: &'f mut dyn FnMut(&FitProgress) -> Control,
+    stopped: &'f Cell<bool>,
+    /// Evaluations before this stage, and the budget of every stage together.
+    offset: usize,
+    total: usize,
+    /// Evaluations computed in this stage (those answered with NaN after a stop not counted).
+    evaluations: usize,
+    lowest: f64,
+}
+
+impl<'f, O: Objective + ?Sized> Watched<'f, O> {
+    fn new(
+        inner: &'f mut O,
+        observer: &'f mut dyn FnMut(&FitProgress) -> Control,
+        stopped: &'f Cell<bool>,
+        (offset, total): (usize, usize),
+    ) -> Self {
+        Self { inner, observer, stopped, offset, total, evaluations: 0, lowest: f64::INFINITY }
+    }
+}
+
+impl<O: Objective + ?Sized> Objective for Watched<'_, O> {
+    fn n_params(&self) -> usize {
+        self.inner.n_params()
+    }
+    fn value_and_gradient(&mut self, x: &[f64], grad: &mut [f64]) -> f64 {
+        if self.stopped.get() {
+            grad.fill(f64::NAN);
+            return f64::NAN;
+        }
+        let value = self.inner.value_and_gradient(x, grad);
+        self.evaluations += 1;
+        self.lowest = self.lowest.min(value);
+        let progress =
+            FitProgress { evaluations: self.offset + self.evaluations, max_evals: self.total, value: self.lowest };
+        if (self.observer)(&progress) == Control::Stop {
+            self.stopped.set(true);
+        }
+        value
+    }
+}
+
+/// The fit's stop reason: the caller's stop, the direction rule's, or the minimiser's own.
+fn fit_stop(stopped: bool, rule: &DirectionRule, reason: StopReason) -> FitStop {
+    if stopped {
+        return FitStop::Stopped;
+    }
+    match reason {
+        StopReason::Budget => FitStop::Budget,
+        StopReason::Converged => FitStop::Converged,
+        StopReason::LineSearchFailed => FitStop::LineSearchFailed,
+        StopReason::Observer => {
+            let tol = rule.settled();
+            debug_assert!(tol.is_some(), "without a caller's stop the direction rule is the only observer");
+            FitStop::DirectionSettled { tol: tol.unwrap_or(0.0) }
+        }
+    }
+}
+
+/// Minimises from `x0` with the fit's rules (the minimiser [`FitParams::rows`] asks for, the
+/// direction rule, the caller's observer); `offset` evaluations were used before, of `total`
+/// in all.
+fn run_stage(
+    data: &Transitions,
+    params: &FitParams,
+    x0: &[f64],
+    budget: usize,
+    offsets: (usize, usize),
+    observer: &mut dyn FnMut(&FitProgress) -> Control,
+) -> Result<Stage> {
+    let objective = PpObjective::new(data, &params.objective)?;
+    let mut flat = objective.flat(params.n_components);
+    if params.rows == Rows::Orthonormal {
+        return run_orthonormal_stage(&mut flat, params, x0, budget, offsets, observer);
+    }
+    let cg = CgParams::default().length(Length::Evaluations(budget));
+    let mut rule = DirectionRule::new(params.direction_tol);
+    let stopped = Cell::new(false);
+    let mut watched = Watched::new(&mut flat, observer, &stopped, offsets);
+    let result = minimize_with_observer(&mut watched, x0, &cg, |p: &Progress<'_>| {
+        if stopped.get() {
+            return Control::Stop;
+        }
+        rule.observe(|| direction(p.x), direction_change)
+    })?;
+    let evaluations = watched.evaluations;
+    if !result.value.is_finite() {
+        // The objective rejects only a zero or non-finite A, which the start is not.
+        return Err(CoreError::DegenerateMatrix { norm: norm(x0) });
+    }
+    let stop = fit_stop(stopped.get(), &rule, result.stop);
+    Ok(Stage { stop, ..Stage::new(&flat, result.x, result.value, result.trace, evaluations) })
+}
+
+/// [`run_stage`] for [`Rows::Orthonormal`]: `x0` is taken apart into its row space and the
+/// width `||x0||_F / sqrt(d)`, and the result is put back together as `w Q`.
+fn run_orthonormal_stage(
+    flat: &mut FlatObjective<'_, '_>,
+    params: &FitParams,
+    x0: &[f64],
+    budget: usize,
+    offsets: (usize, usize),
+    observer: &mut dyn FnMut(&FitProgress) -> Control,
+) -> Result<Stage> {
+    let d = params.n_components;
+    let k = x0.len() / d;
+    let norm = norm(x0);
+    let log_width = (norm / (d as f64).sqrt()).ln();
+    let mut rule = DirectionRule::new(params.direction_tol);
+    let stopped = Cell::new(false);
+    let mut watched = Watched::new(flat, observer, &stopped, offsets);
+    let result = minimize_stiefel_with_observer(
+        &mut watched,
+        d,
+        x0,
+        log_width,
+        &StiefelParams::default().length(Length::Evaluations(budget)),
+        |p: &StiefelProgress<'_>| {
+            if stopped.get() {
+                return Control::Stop;
+            }
+            // The direction is the row space of Q.
+            rule.observe(|| p.q.to_vec(), |prev, q| row_space_change(prev, q, d, k))
+        },
+    )?;
+    let evaluations = watched.evaluations;
+    if !result.value.is_finite() {
+        return Err(CoreError::DegenerateMatrix { norm });
+    }
+    let stop = fit_stop(stopped.get(), &rule, result.stop);
+    let w = result.log_width.exp();
+    let x = result.q.iter().map(|v| w * v).collect();
+    Ok(Stage { stop, width: Some(w), ..Stage::new(flat, x, result.value, result.trace, evaluations) })
+}
+
+/// A seeded random subsample for the warm start, or `None` when the data are small enough
+/// (at most twice the subsample) or the subsample would leave an action with one sample.
+fn warm_start_sample(data: &Transitions, w: WarmStart) -> Option<Transitions> {
+    let n = data.len();
+    if n <= 2 * w.samples {
+        return None;
+    }
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(w.seed);
+    let mut idx: Vec<usize> = (0..n).collect();
+    for i in 0..w.samples {
+        let j = rng.random_range(i..n);
+        idx.swap(i, j);
+    }
+    let mut keep = idx[..w.samples].to_vec();
+    keep.sort_unstable();
+    let sub = data.select(&keep).ok()?;
+    let usable = PpObjective::new(&sub, &ObjectiveParams::default().mass(1.0)).is_ok();
+    usable.then_some(sub)
+}
+
+/// One start of the fit (one or two stages) on the whitened data.
+struct StartRun {
+    /// The stages with the number of samples each ran on.
+    stages: Vec<(Stage, usize)>,
+    /// Evaluations of the reward-led start's lead stage (on its heavier objective, so not
+    /// among `stages`); 0 for every other start.
+    lead_evaluations: usize,
+    seconds: f64,
+}
+
+impl StartRun {
+    fn last(&self) -> &Stage {
+        &self.stages.last().expect("at least one stage runs").0
+    }
+    fn evaluations(&self) -> usize {
+        self.lead_evaluations + self.stages.iter().map(|(s, _)| s.evaluations).sum::<usize>()
+    }
+}
+
+/// Runs one start from `x0`: the warm start's subsample stage when it applies, then all the
+/// data. `used` evaluations were spent by earlier starts, of `total`.
+fn run_start(
+    white: &Transitions,
+    sub: Option<&Transitions>,
+    params: &FitParams,
+    x0: Vec<f64>,
+    (used, total): (usize, usize),
+    observer: &mut dyn FnMut(&FitProgress) -> Control,
+) -> Result<StartRun> {
+    let started = Instant::now();
+    let mut stages = Vec::new();
+    let mut x = x0;
+    let mut offset = used;
+    if let Some(sub) = sub {
+        let stage = run_stage(sub, params, &x, params.max_evals, (offset, total), observer)?;
+        offset += stage.evaluations;
+        // With n / m times more points, neighbourhoods of the same population are
+        // (n / m)^(1/d) times smaller: scale A up so that the refinement starts where each
+        // point has as many effective neighbours as it had in the subsample (the objective
+        // falls as A grows, and the state map uses only A's direction).
+        let grow = (white.len() as f64 / sub.len() as f64).powf(1.0 / params.n_components as f64);
+        x = stage.x.iter().map(|v| v * grow).collect();
+        stages.push((stage, sub.len()));
+    }
+    let budget = if stages.is_empty() { params.max_evals } else { params.warm_start.map_or(0, |w| w.refine_evals) };
+    let stopped = stages.last().is_some_and(|(s, _)| s.stop == FitStop::Stopped);
+    if budget > 0 && !stopped {
+        let stage = run_stage(white, params, &x, budget, (offset, total), observer)?;
+        stages.push((stage, white.len()));
+    }
+    Ok(StartRun { stages, lead_evaluations: 0, seconds: started.elapsed().as_secs_f64() })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn random_restart_starts_have_orthonormal_rows() {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(5);
+        let q = orthonormal_matrix(&mut rng, 3, 7);
+        let g = &q * q.transpose();
+        for i in 0..3 {
+            for j in 0..3 {
+                assert!((g[(i, j)] - if i == j { 1.0 } else { 0.0 }).abs() < 1e-12);
+            }
+        }
+    }
+}

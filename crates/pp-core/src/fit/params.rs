@@ -1,0 +1,413 @@
+//! The fit's settings as one value: [`FitParams`], its parts ([`Init`], [`Rows`],
+//! [`WarmStart`]) and their defaults. Every part serialises (serde) and is checked when read
+//! back, so a saved setting is valid or an error, and a fitted map's trace records the
+//! settings it was fitted with ([`FitTrace::params`](crate::FitTrace::params)).
+use crate::error::{CoreError, Result};
+use crate::objective::ObjectiveParams;
+use faer::Mat;
+use pp_linalg::KeepComponents;
+use serde::{Deserialize, Serialize};
+
+/// Default tolerance of the direction stopping rule ([`FitParams::direction_tol`]); how it
+/// was chosen is measured in docs/performance.md, section "The fit's stopping rule".
+pub const DEFAULT_DIRECTION_TOL: f64 = 1e-3;
+
+/// How [`FitParams::new`] treats the rows of `A` ([`FitParams::rows`]): [`Rows::Free`], the
+/// paper's unconstrained fit. The orthonormal fit matches it on the pendulum but, started
+/// from `[I 0]`, stays on noise directions on the robot task and on tasks where the plain fit
+/// collapses; the numbers are in docs/reproducing.md, "Orthonormal fit".
+pub const DEFAULT_ROWS: Rows = Rows::Free;
+
+/// Default evaluation budget of a fit ([`FitParams::max_evals`]), for the library and `pp fit`.
+pub const DEFAULT_MAX_EVALS: usize = 150;
+
+/// Default number of random restarts after the first start ([`FitParams::restarts`]).
+pub const DEFAULT_RESTARTS: usize = 0;
+
+/// Whether a fit with the reward term on also runs the reward-led start
+/// ([`FitParams::reward_start`]): `true`. From `[I 0]` alone a fit can stay at a predictable
+/// but reward-irrelevant part of the observation (docs/extensions.md measures it).
+pub const DEFAULT_REWARD_START: bool = true;
+
+/// The whitening of [`FitParams::new`] ([`FitParams::whitening`]): every non-null principal
+/// direction, as the paper does.
+pub const DEFAULT_WHITENING: Option<KeepComponents> = Some(KeepComponents::All);
+
+/// How many times heavier the reward term weighs in the lead stage of the reward-led start
+/// ([`FitParams::reward_start`]) than in the fit: `10^4`, enough that the reward error
+/// steers that stage wherever the data have any reward signal (at the default weight 100 the
+/// term weighs `10^6` there, the state term `10` to `50`).
+pub const REWARD_LEAD_FACTOR: f64 = 1e4;
+
+/// The initial projection.
+///
+/// Serialised in snake case: `"identity"`, `"linear"`, `{"random": {"seed": 3}}`,
+/// `{"given": [[...], ...]}` (the matrix row by row).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Init {
+    /// `[I_d 0]`: the first `d` (whitened) principal coordinates (the paper's choice).
+    #[default]
+    Identity,
+    /// Entries uniform in `[-1, 1]` from `Xoshiro256PlusPlus` seeded with `seed`.
+    Random {
+        /// The seed.
+        seed: u64,
+    },
+    /// A given `d x k` matrix (`k` = the width after whitening).
+    Given(#[serde(with = "pp_linalg::serde_mat")] Mat<f64>),
+    /// The linear predictive projection of the (whitened) training data
+    /// ([`baseline::linear_predictive_projection`](crate::baseline::linear_predictive_projection)):
+    /// the directions a per-action linear model predicts best, unit rows.
+    Linear,
+}
+
+/// What the fit does with the rows of `A` ([`FitParams::rows`]).
+///
+/// Serialised as `"free"`, `"gram_schmidt"` or `"orthonormal"`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Rows {
+    /// Nothing: the paper's unconstrained fit (its rows may lose rank, paper §2).
+    #[default]
+    Free,
+    /// The unconstrained fit, its rows orthonormalised afterwards (Gram-Schmidt; the paper's
+    /// robot task). The state map is the fitted `A`'s row space in another basis.
+    GramSchmidt,
+    /// Orthonormal rows during the fit, with one learned width: minimise over `A = w Q`,
+    /// `Q Q^T = I`, `w > 0` with [`minimize_stiefel`](crate::minimize_stiefel). It cannot lose
+    /// a dimension. It starts from the initial `A`'s row space (orthonormalised) and the width
+    /// `||A_0||_F / sqrt(d)`, the root-mean-square row norm of the initial `A` (1 for
+    /// `[I 0]`, where the start is the plain fit's own). The direction stopping rule then
+    /// watches the row space of `Q`, the width plays the part of the growing `||A||`, and the
+    /// trace records the final width ([`FitTrace::width`](crate::FitTrace::width)). See
+    /// docs/algorithm.md.
+    Orthonormal,
+}
+
+/// Fit large data sets in two stages: first on a seeded random subsample, then on everything
+/// from there (see [`FitParams::warm_start`]). Build with [`Default`] and the setters; read
+/// back from JSON, missing fields take their defaults and the settings are checked.
+///
+/// ```
+/// use pp_core::WarmStart;
+/// let w: WarmStart = serde_json::from_str(r#"{"samples": 2000}"#).unwrap();
+/// assert_eq!(w, WarmStart::default().samples(2000));
+/// assert!(serde_json::from_str::<WarmStart>(r#"{"samples": 1}"#).is_err());
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(remote = "Self", deny_unknown_fields)]
+pub struct WarmStart {
+    #[serde(default = "defaults::warm_samples")]
+    pub(super) samples: usize,
+    #[serde(default = "defaults::warm_refine_evals")]
+    pub(super) refine_evals: usize,
+    #[serde(default)]
+    pub(super) seed: u64,
+}
+crate::checked_serde!(WarmStart);
+
+impl Default for WarmStart {
+    fn default() -> Self {
+        Self { samples: defaults::warm_samples(), refine_evals: defaults::warm_refine_evals(), seed: 0 }
+    }
+}
+
+impl WarmStart {
+    /// Size of the subsample, at least 2 (default 5000). Data sets of at most twice this size
+    /// are fitted on all their samples from the start.
+    #[must_use]
+    pub fn samples(mut self, samples: usize) -> Self {
+        self.samples = samples;
+        self
+    }
+    /// Evaluations on all the data after the subsample's fit (default 5; 0 keeps the
+    /// subsample's `A`, scaled).
+    #[must_use]
+    pub fn refine_evals(mut self, refine_evals: usize) -> Self {
+        self.refine_evals = refine_evals;
+        self
+    }
+    /// Seed of the subsample (default 0).
+    #[must_use]
+    pub fn seed(mut self, seed: u64) -> Self {
+        self.seed = seed;
+        self
+    }
+    /// Checks the settings.
+    ///
+    /// Errors: [`CoreError::InvalidParameter`] for a subsample of fewer than 2 samples.
+    pub fn check(&self) -> Result<()> {
+        if self.samples < 2 {
+            return Err(CoreError::InvalidParameter {
+                name: "warm_start.samples",
+                value: self.samples.to_string(),
+                expected: "at least 2",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The defaults of the serialised forms (the same as the setters').
+mod defaults {
+    use super::*;
+    pub(super) fn warm_samples() -> usize {
+        5000
+    }
+    pub(super) fn warm_refine_evals() -> usize {
+        5
+    }
+    pub(super) fn max_evals() -> usize {
+        DEFAULT_MAX_EVALS
+    }
+    pub(super) fn direction_tol() -> Option<f64> {
+        Some(DEFAULT_DIRECTION_TOL)
+    }
+    pub(super) fn whitening() -> Option<KeepComponents> {
+        DEFAULT_WHITENING
+    }
+    pub(super) fn warm_start() -> Option<WarmStart> {
+        Some(WarmStart::default())
+    }
+    pub(super) fn restarts() -> usize {
+        DEFAULT_RESTARTS
+    }
+    pub(super) fn reward_start() -> bool {
+        DEFAULT_REWARD_START
+    }
+}
+
+/// The settings of [`fit`](crate::fit), as one value. Build with [`FitParams::new`] and the
+/// consuming setters; the fit checks them ([`FitParams::check`]) before any work.
+///
+/// It serialises (the `pp` command, the Python package and a fitted map's trace use that
+/// form); reading it back fills in the default of every field but `n_components`, rejects
+/// unknown fields and checks the settings:
+///
+/// ```
+/// use pp_core::{FitParams, Rows};
+/// let p = FitParams::from_json(r#"{"n_components": 2, "rows": "orthonormal", "restarts": 4}"#).unwrap();
+/// assert_eq!(p, FitParams::new(2).rows(Rows::Orthonormal).restarts(4));
+/// assert_eq!(FitParams::from_json(&p.to_json()).unwrap(), p);
+/// assert!(FitParams::from_json(r#"{"n_components": 2, "max_evals": 0}"#).is_err());
+/// assert!(FitParams::from_json(r#"{"n_components": 2, "orthonormal": true}"#).is_err());
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(remote = "Self", deny_unknown_fields)]
+pub struct FitParams {
+    pub(super) n_components: usize,
+    #[serde(default)]
+    pub(super) init: Init,
+    #[serde(default)]
+    pub(super) objective: ObjectiveParams,
+    #[serde(default = "defaults::max_evals")]
+    pub(super) max_evals: usize,
+    #[serde(default = "defaults::direction_tol")]
+    pub(super) direction_tol: Option<f64>,
+    #[serde(default)]
+    pub(super) rows: Rows,
+    #[serde(default = "defaults::whitening")]
+    pub(super) whitening: Option<KeepComponents>,
+    #[serde(default = "defaults::warm_start")]
+    pub(super) warm_start: Option<WarmStart>,
+    #[serde(default = "defaults::restarts")]
+    pub(super) restarts: usize,
+    #[serde(default = "defaults::reward_start")]
+    pub(super) reward_start: bool,
+    #[serde(default)]
+    pub(super) seed: u64,
+}
+crate::checked_serde!(FitParams);
+
+impl FitParams {
+    /// A fit to `n_components` dimensions (`d`) with every other setting at its default
+    /// (stated on each setter).
+    pub fn new(n_components: usize) -> Self {
+        Self {
+            n_components,
+            init: Init::Identity,
+            objective: ObjectiveParams::default(),
+            max_evals: DEFAULT_MAX_EVALS,
+            direction_tol: Some(DEFAULT_DIRECTION_TOL),
+            rows: DEFAULT_ROWS,
+            whitening: DEFAULT_WHITENING,
+            warm_start: Some(WarmStart::default()),
+            restarts: DEFAULT_RESTARTS,
+            reward_start: DEFAULT_REWARD_START,
+            seed: 0,
+        }
+    }
+    /// Two-stage fitting for large data (default: `Some(WarmStart::default())`): with more
+    /// than `2 * samples` transitions, minimise first on a seeded subsample of `samples`
+    /// (where every evaluation is cheap and the direction of `A` settles), then scale `A` by
+    /// `(n / samples)^(1/d)` (so each point keeps about as many effective neighbours as in
+    /// the subsample) and refine on all the data for at most `refine_evals` evaluations (by
+    /// then the direction has long settled; docs/performance.md, section "A million
+    /// transitions", measures both stages). `None` always fits on all the data from the start.
+    #[must_use]
+    pub fn warm_start(mut self, warm_start: Option<WarmStart>) -> Self {
+        self.warm_start = warm_start;
+        self
+    }
+    /// The initial `A` (default [`Init::Identity`], `[I 0]`).
+    #[must_use]
+    pub fn init(mut self, init: Init) -> Self {
+        self.init = init;
+        self
+    }
+    /// The objective's settings: truncation mass, kernel choice, fast-kernel tolerance
+    /// (default [`ObjectiveParams::default`]).
+    #[must_use]
+    pub fn objective(mut self, objective: ObjectiveParams) -> Self {
+        self.objective = objective;
+        self
+    }
+    /// The weight of the reward term (default 0, off: the paper's objective): the fit
+    /// minimises `U / ||A||_F^2 + reward_weight * sum_i nu_i / (2 n var(r))` with the rewards of
+    /// the data ([`Transitions::rewards`](pp_linalg::Transitions::rewards)), `nu_i` the
+    /// expected squared error of predicting sample `i`'s reward from its soft neighbours
+    /// (docs/extensions.md). Turn it on with
+    /// [`DEFAULT_REWARD_WEIGHT`](crate::DEFAULT_REWARD_WEIGHT). This sets the objective's
+    /// [`ObjectiveParams::reward_weight`] (a later [`objective`](Self::objective) call
+    /// replaces it).
+    #[must_use]
+    pub fn reward_weight(mut self, reward_weight: f64) -> Self {
+        self.objective = self.objective.reward_weight(reward_weight);
+        self
+    }
+    /// The budget of objective evaluations of each start, at least 1 (default
+    /// [`DEFAULT_MAX_EVALS`]).
+    #[must_use]
+    pub fn max_evals(mut self, max_evals: usize) -> Self {
+        self.max_evals = max_evals;
+        self
+    }
+    /// Stop once the direction `A / ||A||_F` moves by less than `tol` (Frobenius) over three
+    /// line searches in a row (default `Some(`[`DEFAULT_DIRECTION_TOL`]`)`); `None` runs to the
+    /// budget or to convergence of the value. The objective keeps falling as `A` grows
+    /// (sharper neighbourhoods) long after the direction, which is all the state map uses
+    /// after scaling, has settled (docs/algorithm.md, section "Stopping the fit").
+    #[must_use]
+    pub fn direction_tol(mut self, direction_tol: Option<f64>) -> Self {
+        self.direction_tol = direction_tol;
+        self
+    }
+    /// What the fit does with the rows of `A` (default [`DEFAULT_ROWS`], [`Rows::Free`]: the
+    /// paper's unconstrained fit): orthonormalise them after the fit
+    /// ([`Rows::GramSchmidt`]) or keep them orthonormal during it ([`Rows::Orthonormal`]).
+    #[must_use]
+    pub fn rows(mut self, rows: Rows) -> Self {
+        self.rows = rows;
+        self
+    }
+    /// The PCA whitening of the states before the fit (default [`DEFAULT_WHITENING`], every
+    /// non-null direction, as the paper does): `Some(KeepComponents::Count(25))` is the
+    /// paper's PCA to 25 dimensions on the robot's images, `None` fits on the raw states.
+    /// Takes a [`KeepComponents`] or an `Option` of one.
+    #[must_use]
+    pub fn whitening(mut self, whitening: impl Into<Option<KeepComponents>>) -> Self {
+        self.whitening = whitening.into();
+        self
+    }
+    /// After the start [`init`](Self::init) asks for, fit again from `restarts` random starts
+    /// with orthonormal rows (seeded by [`seed`](Self::seed)) and keep the fit with the lowest
+    /// final objective; the trace lists every start's outcome
+    /// ([`FitTrace::starts`](crate::FitTrace::starts)). Default [`DEFAULT_RESTARTS`]; each
+    /// restart costs about as much as the first fit.
+    #[must_use]
+    pub fn restarts(mut self, restarts: usize) -> Self {
+        self.restarts = restarts;
+        self
+    }
+    /// With the reward term on ([`reward_weight`](Self::reward_weight) > 0), fit a second time
+    /// by the reward-led start and keep the lower (reward-aware) objective (default
+    /// [`DEFAULT_REWARD_START`], `true`; ignored with the term off). The reward-led start
+    /// begins where the first start does ([`init`](Self::init)) with a lead stage of a third
+    /// of the budget ([`max_evals`](Self::max_evals), rounded up; on the warm start's
+    /// subsample when there is one) in which the reward term weighs [`REWARD_LEAD_FACTOR`]
+    /// times more, so that the fit first moves to directions that predict the reward; then,
+    /// from the lead's direction at the first start's scale (the lead grows `A` to
+    /// nearest-neighbour scale, where the fit's own objective is flat), it minimises the fit's
+    /// own objective with the usual budget. It runs after the first start and before any
+    /// random restart ([`FitStart::RewardLed`](crate::FitStart::RewardLed) in the trace; its
+    /// `evaluations` include the lead stage's, its values and `final_value` are the fit's own
+    /// objective).
+    #[must_use]
+    pub fn reward_start(mut self, reward_start: bool) -> Self {
+        self.reward_start = reward_start;
+        self
+    }
+    /// Seed of the random restarts (default 0). [`Init::Random`] has a seed of its own.
+    #[must_use]
+    pub fn seed(mut self, seed: u64) -> Self {
+        self.seed = seed;
+        self
+    }
+    /// The output dimension `d`.
+    pub fn n_components(&self) -> usize {
+        self.n_components
+    }
+    /// The settings as JSON (the form [`from_json`](Self::from_json) reads).
+    ///
+    /// # Panics
+    ///
+    /// Never: every part serialises (a failure would be a bug in the derived serialisation).
+    #[track_caller]
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(self).expect("fit settings always serialise")
+    }
+    /// Reads settings written by [`to_json`](Self::to_json), or any JSON object with
+    /// `n_components` and some of the other fields (the rest take their defaults).
+    ///
+    /// Errors: [`CoreError::Serde`] for text that is not such an object (an unknown field, a
+    /// value of the wrong type) or settings that fail [`check`](Self::check) (the message
+    /// says which).
+    pub fn from_json(s: &str) -> Result<Self> {
+        serde_json::from_str(s).map_err(|e| CoreError::Serde(format!("fit settings: {e}")))
+    }
+    /// Checks every setting that does not depend on the data (the fit also checks `d`
+    /// against the state width).
+    ///
+    /// Errors: `d = 0`, invalid objective settings
+    /// ([`ObjectiveParams::check`]), a zero budget ([`CoreError::InvalidBudget`]), a direction
+    /// tolerance that is not finite and positive, or an invalid warm start
+    /// ([`CoreError::InvalidParameter`]).
+    pub fn check(&self) -> Result<()> {
+        if self.n_components == 0 {
+            return Err(CoreError::InvalidParameter {
+                name: "n_components",
+                value: "0".into(),
+                expected: "at least 1",
+            });
+        }
+        self.objective.check()?;
+        if self.max_evals == 0 {
+            return Err(CoreError::InvalidBudget(0));
+        }
+        if let Some(tol) = self.direction_tol
+            && !(tol.is_finite() && tol > 0.0)
+        {
+            return Err(CoreError::InvalidParameter {
+                name: "direction_tol",
+                value: tol.to_string(),
+                expected: "finite and positive (None turns the rule off)",
+            });
+        }
+        if let Some(w) = &self.warm_start {
+            w.check()?;
+        }
+        Ok(())
+    }
+    /// Checks `d` against the width the fit works on.
+    pub(super) fn check_width(&self, width: usize) -> Result<()> {
+        if self.n_components == 0 || self.n_components > width {
+            return Err(CoreError::InvalidComponents { n_components: self.n_components, n_features: width });
+        }
+        Ok(())
+    }
+    /// The evaluation budget of one start (both stages of a warm start).
+    pub(super) fn start_budget(&self) -> usize {
+        self.max_evals + self.warm_start.map_or(0, |w| w.refine_evals)
+    }
+}

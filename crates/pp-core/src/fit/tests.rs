@@ -1,0 +1,391 @@
+//! The fit's tests (the driver through its public entry points).
+use super::*;
+use crate::error::CoreError;
+use crate::minimize::Control;
+use crate::objective::ObjectiveParams;
+use crate::state_map::StateMap;
+use faer::{Mat, MatRef};
+use pp_linalg::{KeepComponents, Transitions, TransitionsView};
+
+pub(crate) fn rotation_data(n: usize, noise_dims: usize) -> Transitions {
+    // Two true coordinates rotating slowly, plus deterministic distractors, mixed.
+    let dim = 2 + noise_dims;
+    let raw = |i: usize| -> Vec<f64> {
+        let t = i as f64 * 0.21;
+        let mut v = vec![t.cos() * (1.0 + 0.3 * (t * 0.07).sin()), t.sin()];
+        for k in 0..noise_dims {
+            v.push((((i * 7919 + k * 104_729) % 1000) as f64 / 1000.0 - 0.5) * 3.0);
+        }
+        v
+    };
+    let mix = |v: Vec<f64>| -> Vec<f64> {
+        (0..dim)
+            .map(|r| {
+                (0..dim)
+                    .map(|c| {
+                        v[c] * (1.0 + ((r * 3 + c * 5) % 7) as f64 / 7.0)
+                            * if (r + c) % 2 == 0 { 1.0 } else { -0.5 }
+                    })
+                    .sum()
+            })
+            .collect()
+    };
+    let mut b = Transitions::builder(dim, 1);
+    for i in 0..n {
+        b.push(&mix(raw(i)), 0, 0.0, &mix(raw(i + 1)), false).unwrap();
+    }
+    b.build().unwrap()
+}
+
+#[test]
+fn fit_lowers_the_objective_and_maps_to_the_unit_box() {
+    let data = rotation_data(200, 3);
+    let map = fit(&data, &FitParams::new(2).max_evals(60)).unwrap();
+    let t = map.trace().unwrap();
+    assert!(t.final_value < t.initial_value, "{t:?}");
+    assert!(t.evaluations <= 61);
+    let z = map.transform(data.states()).unwrap();
+    for c in 0..2 {
+        let col: Vec<f64> = (0..z.nrows()).map(|i| z[(i, c)]).collect();
+        assert_eq!(col.iter().cloned().fold(f64::INFINITY, f64::min), 0.0);
+        assert_eq!(col.iter().cloned().fold(f64::NEG_INFINITY, f64::max), 1.0);
+    }
+}
+
+#[test]
+fn params_are_validated_before_work() {
+    let data = rotation_data(30, 1);
+    assert!(matches!(
+        fit(&data, &FitParams::new(0)),
+        Err(CoreError::InvalidComponents { n_components: 0, n_features: 3 })
+    ));
+    assert!(matches!(
+        fit(&data, &FitParams::new(4)),
+        Err(CoreError::InvalidComponents { n_components: 4, n_features: 3 })
+    ));
+    let no_mass = FitParams::new(2).objective(ObjectiveParams::default().mass(0.0));
+    assert!(matches!(fit(&data, &no_mass), Err(CoreError::InvalidMass(_))));
+    assert!(matches!(no_mass.check(), Err(CoreError::InvalidMass(_))));
+    assert!(matches!(
+        fit(&data, &FitParams::new(2).direction_tol(Some(f64::NAN))),
+        Err(CoreError::InvalidParameter { name: "direction_tol", .. })
+    ));
+    assert!(matches!(
+        fit(&data, &FitParams::new(2).warm_start(Some(WarmStart::default().samples(1)))),
+        Err(CoreError::InvalidParameter { name: "warm_start.samples", .. })
+    ));
+    assert!(matches!(fit(&data, &FitParams::new(2).max_evals(0)), Err(CoreError::InvalidBudget(0))));
+    let bad = Init::Given(Mat::zeros(2, 2));
+    assert!(matches!(fit(&data, &FitParams::new(2).init(bad)), Err(CoreError::MatrixShape { .. })));
+    assert!(StateMap::from_json("{").is_err());
+}
+
+#[test]
+fn warm_start_fits_a_subsample_then_refines() {
+    let data = rotation_data(400, 2);
+    let w = WarmStart::default().samples(100).refine_evals(5).seed(3);
+    let map = fit(&data, &FitParams::new(2).max_evals(40).warm_start(Some(w))).unwrap();
+    let t = map.trace().unwrap();
+    let ws = t.warm_start.as_ref().expect("400 > 2 * 100 samples");
+    assert_eq!(ws.samples, 100);
+    assert!(ws.evaluations <= 40 && t.evaluations <= ws.evaluations + 5, "{t:?}");
+    assert!(matches!(t.stop, FitStop::Budget | FitStop::Converged | FitStop::DirectionSettled { .. }), "{t:?}");
+    assert_ne!(ws.stop, FitStop::LineSearchFailed, "{t:?}");
+    // The refinement ran on all 400 samples: at most 400 * 399 ordered pairs.
+    assert!(t.pairs > 0 && t.pairs <= 400 * 399, "{t:?}");
+    // Without a warm start (or with too little data for one) the trace says so.
+    let plain = fit(&data, &FitParams::new(2).max_evals(10).warm_start(None)).unwrap();
+    assert!(plain.trace().unwrap().warm_start.is_none());
+    let small = fit(&data, &FitParams::new(2).max_evals(10).warm_start(Some(w.samples(300)))).unwrap();
+    assert!(small.trace().unwrap().warm_start.is_none());
+}
+
+#[test]
+fn orthonormal_fit_keeps_orthonormal_rows_and_learns_a_width() {
+    let data = rotation_data(300, 3);
+    for method in [crate::Method::Exact, crate::Method::Truncated, crate::Method::Fast, crate::Method::Auto] {
+        let params =
+            FitParams::new(2).rows(Rows::Orthonormal).objective(ObjectiveParams::default().method(method)).max_evals(40);
+        let map = fit(&data, &params).unwrap();
+        let t = map.trace().expect("a fitted map has a trace");
+        let w = t.width.expect("an orthonormal fit records its width");
+        assert!(w.is_finite() && w > 0.0, "{t:?}");
+        assert!(t.final_value < t.initial_value && t.evaluations <= 40, "{method:?}: {t:?}");
+        assert!(t.values.windows(2).all(|v| v[1] <= v[0]), "{t:?}");
+        // A = w Q with orthonormal rows.
+        let a = map.projection();
+        let g = a * a.transpose();
+        for i in 0..2 {
+            for j in 0..2 {
+                let expected = if i == j { w * w } else { 0.0 };
+                assert!((g[(i, j)] - expected).abs() <= 1e-10 * w * w, "{method:?}: A A^T = {g:?}, w = {w}");
+            }
+        }
+        // The plain fit has no width.
+        assert!(fit(&data, &FitParams::new(2).max_evals(5)).unwrap().trace().unwrap().width.is_none());
+    }
+}
+
+#[test]
+fn orthonormal_fit_with_a_warm_start_and_a_given_start() {
+    let data = rotation_data(400, 2);
+    let w = WarmStart { samples: 100, refine_evals: 4, seed: 3 };
+    let map = fit(&data, &FitParams::new(2).rows(Rows::Orthonormal).max_evals(30).warm_start(Some(w))).unwrap();
+    let t = map.trace().expect("a fitted map has a trace");
+    assert!(t.warm_start.is_some() && t.width.is_some(), "{t:?}");
+    // The start's row space and width: a rank-deficient start cannot be orthonormalised.
+    let rank_one = Init::Given(Mat::from_fn(2, 4, |i, _| (i + 1) as f64));
+    let err = fit(&data, &FitParams::new(2).rows(Rows::Orthonormal).init(rank_one.clone())).unwrap_err();
+    assert!(matches!(err, CoreError::DegenerateMatrix { .. }), "{err}");
+    // The plain fit starts from it (its rank is free to change).
+    assert!(fit(&data, &FitParams::new(2).init(rank_one).max_evals(5)).is_ok());
+    // A scaled start keeps its scale as the width: [2I 0] starts at w = 2, the plain start's ||A||.
+    let scaled = Init::Given(Mat::from_fn(2, 4, |i, j| if i == j { 2.0 } else { 0.0 }));
+    let one = fit(&data, &FitParams::new(2).rows(Rows::Orthonormal).init(scaled).max_evals(1)).unwrap();
+    assert_eq!(one.trace().unwrap().width, Some(2.0));
+}
+
+#[test]
+fn random_init_is_seeded() {
+    let data = rotation_data(60, 2);
+    let p = FitParams::new(2).init(Init::Random { seed: 4 }).max_evals(5);
+    let (a, b) = (fit(&data, &p).unwrap(), fit(&data, &p).unwrap());
+    assert_eq!(a.projection(), b.projection());
+}
+
+#[test]
+fn restarts_keep_the_lowest_objective_and_list_every_start() {
+    let data = rotation_data(150, 3);
+    let single = fit(&data, &FitParams::new(2).max_evals(20)).unwrap();
+    let params = FitParams::new(2).max_evals(20).restarts(3).seed(11);
+    let map = fit(&data, &params).unwrap();
+    let t = map.trace().unwrap();
+    assert_eq!(t.starts.len(), 4);
+    assert_eq!(t.starts[0].init, FitStart::Identity);
+    assert_eq!(t.starts[0].final_value, single.trace().unwrap().final_value);
+    for (r, s) in t.starts.iter().enumerate().skip(1) {
+        assert_eq!(s.init, FitStart::Orthonormal { restart: r });
+        assert!(s.evaluations >= 1 && s.evaluations <= 20, "{s:?}");
+    }
+    let lowest = t.starts.iter().map(|s| s.final_value).fold(f64::INFINITY, f64::min);
+    assert_eq!(t.final_value, lowest);
+    assert_eq!(t.starts[t.best_start].final_value, lowest);
+    assert_eq!(t.evaluations, t.starts[t.best_start].evaluations);
+    // Seeded: the same restarts again, other ones with another seed.
+    let again = fit(&data, &params).unwrap();
+    let values = |m: &StateMap| m.trace().unwrap().starts.iter().map(|s| s.final_value).collect::<Vec<_>>();
+    assert_eq!(values(&again), values(&map));
+    assert_eq!(again.projection(), map.projection());
+    let other = fit(&data, &params.clone().seed(12)).unwrap();
+    assert_ne!(values(&other)[1..], values(&map)[1..]);
+}
+
+#[test]
+fn an_observer_stop_ends_the_fit_and_skips_the_restarts() {
+    let data = rotation_data(150, 3);
+    for rows in [Rows::Free, Rows::Orthonormal] {
+        let params = FitParams::new(2).max_evals(50).restarts(2).rows(rows);
+        let full = fit(&data, &params.clone().restarts(0)).unwrap();
+        let mut seen = Vec::new();
+        let map = fit_with_observer(&data, &params, &mut |p| {
+            seen.push(*p);
+            if seen.len() == 5 { Control::Stop } else { Control::Continue }
+        })
+        .unwrap();
+        let t = map.trace().unwrap();
+        assert_eq!(seen.len(), 5, "no evaluation is reported after the stop");
+        assert_eq!(seen.iter().map(|p| p.evaluations).collect::<Vec<_>>(), [1, 2, 3, 4, 5]);
+        assert!(seen.windows(2).all(|w| w[1].value <= w[0].value), "the lowest value so far");
+        assert_eq!(t.stop, FitStop::Stopped);
+        assert_eq!(t.evaluations, 5);
+        assert_eq!(t.starts.len(), 1, "no restart runs after a stop");
+        // The line searches completed before the stop are the uninterrupted fit's; the cut
+        // one ends at the best point it had evaluated.
+        assert!(t.final_value.is_finite() && t.final_value <= t.initial_value);
+        let full_values = &full.trace().unwrap().values;
+        assert_eq!(t.values[0], full_values[0]);
+        let done = &t.values[..t.values.len() - 1];
+        assert_eq!(done, &full_values[..done.len()]);
+    }
+}
+
+#[test]
+fn a_row_major_view_fits_the_same_bits_as_the_owned_batch() {
+    let data = rotation_data(300, 3);
+    let (n, k) = (data.len(), data.n_features());
+    let (s, s2) = (pp_linalg::to_row_major(data.states()), pp_linalg::to_row_major(data.next_states()));
+    let view = TransitionsView::new(
+        MatRef::from_row_major_slice(&s, n, k),
+        data.actions(),
+        data.rewards(),
+        MatRef::from_row_major_slice(&s2, n, k),
+        data.terminal(),
+        data.n_actions(),
+    )
+    .unwrap();
+    for params in [FitParams::new(2).max_evals(30), FitParams::new(2).max_evals(30).whitening(None)] {
+        let owned = fit(&data, &params).unwrap();
+        let viewed = fit_view(view, &params, &mut |_| Control::Continue).unwrap();
+        assert_eq!(owned.projection(), viewed.projection());
+        assert_eq!(owned.trace().unwrap().values, viewed.trace().unwrap().values);
+        assert_eq!(owned.transform(data.states()).unwrap(), viewed.transform(data.states()).unwrap());
+    }
+}
+
+#[test]
+fn fit_stop_reads_as_before_and_round_trips() {
+    assert_eq!(FitStop::Budget.to_string(), "the budget is used up");
+    assert_eq!(FitStop::Converged.to_string(), "converged");
+    assert_eq!(FitStop::LineSearchFailed.to_string(), "the line search failed twice in a row");
+    let settled = FitStop::DirectionSettled { tol: 1e-3 };
+    assert_eq!(settled.to_string(), "the direction of A settled (moved < 1e-3 over 3 line searches)");
+    let json = serde_json::to_string(&settled).unwrap();
+    assert_eq!(serde_json::from_str::<FitStop>(&json).unwrap(), settled);
+}
+
+#[test]
+fn a_fitted_whitening_keeps_the_components_asked_for() {
+    let data = rotation_data(200, 3);
+    let map = fit(&data, &FitParams::new(2).whitening(KeepComponents::Count(3)).max_evals(10)).unwrap();
+    assert_eq!(map.whitening().unwrap().n_components(), 3);
+    assert_eq!(map.projection().ncols(), 3);
+    assert!(fit(&data, &FitParams::new(4).whitening(KeepComponents::Count(3))).is_err());
+}
+
+/// A large, predictable rotation that says nothing about the reward (whitened components
+/// 0 and 1), a smaller noisy drift that decides it (component 2) and weak noise (3).
+fn distractor_data(n: usize) -> Transitions {
+    let mut x = 0.0f64;
+    let mut rows = Vec::with_capacity(n + 1);
+    for i in 0..=n {
+        let t = i as f64 * 0.3;
+        let h = ((i * 7919) % 1000) as f64 / 1000.0 - 0.5;
+        x = 0.9 * x + h;
+        let noise = (((i * 104_729) % 997) as f64 / 997.0 - 0.5) * 0.5;
+        rows.push([5.0 * t.cos(), 5.0 * t.sin(), x, noise]);
+    }
+    let s = Mat::from_fn(n, 4, |i, j| rows[i][j]);
+    let s2 = Mat::from_fn(n, 4, |i, j| rows[i + 1][j]);
+    let r = (0..n).map(|i| if rows[i][2] > 0.3 { -1.0 } else { 0.0 }).collect();
+    Transitions::new(s, vec![0; n], r, s2, vec![false; n], 1).unwrap()
+}
+
+fn a_bits(m: &StateMap) -> Vec<u64> {
+    let a = m.projection();
+    (0..a.nrows()).flat_map(|i| (0..a.ncols()).map(move |j| a[(i, j)].to_bits())).collect()
+}
+
+#[test]
+fn reward_weight_zero_is_the_plain_fit() {
+    let data = distractor_data(300);
+    let plain = fit(&data, &FitParams::new(2).max_evals(25)).unwrap();
+    let zero = fit(&data, &FitParams::new(2).max_evals(25).reward_weight(0.0)).unwrap();
+    assert_eq!(a_bits(&plain), a_bits(&zero));
+    let (p, z) = (plain.trace().unwrap(), zero.trace().unwrap());
+    assert_eq!((&p.values, p.evaluations, p.starts.len()), (&z.values, z.evaluations, 1));
+    assert_eq!((p.reward_error, z.reward_error), (None, None));
+}
+
+#[test]
+fn the_reward_led_start_runs_second_counts_its_lead_and_the_lower_objective_is_kept() {
+    let data = distractor_data(300);
+    let params = FitParams::new(1).max_evals(25).reward_weight(crate::DEFAULT_REWARD_WEIGHT);
+    let map = fit(&data, &params).unwrap();
+    let trace = map.trace().unwrap();
+    assert_eq!(trace.starts.len(), 2);
+    assert_eq!((&trace.starts[0].init, &trace.starts[1].init), (&FitStart::Identity, &FitStart::RewardLed));
+    let best = trace.starts.iter().map(|s| s.final_value).fold(f64::INFINITY, f64::min);
+    assert_eq!(trace.final_value, best);
+    assert!(trace.reward_error.is_some_and(|e| e > 0.0 && e < 1.5), "{:?}", trace.reward_error);
+    // The lead stage has a third of the budget (9 of 25) on top of the start's own 25; its
+    // values are not among the trace's (they are of the heavier objective).
+    let led = &trace.starts[1];
+    assert!(led.evaluations > 25 && led.evaluations <= 25 + 9, "{led:?}");
+    // Off: one start only, the same as the first start above.
+    let first = fit(&data, &params.clone().reward_start(false)).unwrap();
+    assert_eq!(
+        first.trace().unwrap().starts,
+        trace.starts[..1]
+            .iter()
+            .map(|s| FitStartSummary { seconds: first.trace().unwrap().starts[0].seconds, ..s.clone() })
+            .collect::<Vec<_>>()
+    );
+}
+
+#[test]
+fn reward_aware_fits_are_thread_independent_and_work_orthonormal() {
+    let data = distractor_data(400);
+    let params = FitParams::new(2).max_evals(20).reward_weight(crate::DEFAULT_REWARD_WEIGHT);
+    let run = |threads: usize, p: &FitParams| {
+        rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(|| fit(&data, p).unwrap())
+    };
+    assert_eq!(a_bits(&run(1, &params)), a_bits(&run(2, &params)));
+    let ortho = params.clone().rows(Rows::Orthonormal);
+    let (m1, m2) = (run(1, &ortho), run(2, &ortho));
+    assert_eq!(a_bits(&m1), a_bits(&m2));
+    let t = m1.trace().unwrap();
+    assert!(t.final_value < t.initial_value && t.width.is_some() && t.reward_error.is_some());
+    // A = w Q with orthonormal rows.
+    let (a, w) = (m1.projection(), t.width.unwrap());
+    for i in 0..2 {
+        for j in 0..2 {
+            let dot: f64 = (0..a.ncols()).map(|c| a[(i, c)] * a[(j, c)]).sum::<f64>() / (w * w);
+            assert!((dot - f64::from(u8::from(i == j))).abs() < 1e-10, "{dot}");
+        }
+    }
+}
+
+#[test]
+fn settings_round_trip_through_json_and_are_checked_when_read() {
+    let given = Init::Given(Mat::from_fn(2, 3, |i, j| (i * 3 + j) as f64 - 1.5));
+    let all = [
+        FitParams::new(2),
+        FitParams::new(3)
+            .rows(Rows::Orthonormal)
+            .init(Init::Random { seed: 7 })
+            .whitening(KeepComponents::Count(5))
+            .direction_tol(None)
+            .restarts(4)
+            .seed(9)
+            .warm_start(None)
+            .reward_weight(crate::DEFAULT_REWARD_WEIGHT)
+            .reward_start(false),
+        FitParams::new(2).rows(Rows::GramSchmidt).init(given).whitening(None).max_evals(17),
+        FitParams::new(1).init(Init::Linear).whitening(KeepComponents::VarianceFraction(0.9)),
+    ];
+    for p in all {
+        let json = p.to_json();
+        assert_eq!(FitParams::from_json(&json).unwrap(), p, "{json}");
+    }
+    // Missing fields take the defaults; n_components is required; unknown fields and invalid
+    // values are errors that say what is wrong.
+    assert_eq!(FitParams::from_json(r#"{"n_components": 2}"#).unwrap(), FitParams::new(2));
+    let err = |json: &str| FitParams::from_json(json).unwrap_err().to_string();
+    assert!(err("{}").contains("n_components"), "{}", err("{}"));
+    assert!(err(r#"{"n_components": 2, "whiten": false}"#).contains("unknown field `whiten`"));
+    assert!(err(r#"{"n_components": 0}"#).contains("n_components"));
+    assert!(err(r#"{"n_components": 2, "max_evals": 0}"#).contains("budget"));
+    assert!(err(r#"{"n_components": 2, "direction_tol": -1.0}"#).contains("direction_tol"));
+    assert!(err(r#"{"n_components": 2, "objective": {"mass": 2.0}}"#).contains("mass"));
+    assert!(err(r#"{"n_components": 2, "warm_start": {"samples": 1}}"#).contains("warm_start.samples"));
+    assert!(err(r#"{"n_components": 2, "rows": "sideways"}"#).contains("unknown variant"));
+    // The minimisers' settings are checked the same way.
+    assert!(serde_json::from_str::<crate::CgParams>(r#"{"value_tol": -1.0}"#).is_err());
+    assert!(serde_json::from_str::<crate::StiefelParams>(r#"{"gradient_tol": -1.0}"#).is_err());
+    let cg: crate::CgParams = serde_json::from_str(r#"{"red": 2.0}"#).unwrap();
+    assert_eq!(cg, crate::CgParams::default().red(2.0));
+}
+
+#[test]
+fn a_fitted_map_records_its_settings_and_keeps_them_through_json() {
+    let data = rotation_data(80, 2);
+    let params = FitParams::new(2).max_evals(8).rows(Rows::GramSchmidt).whitening(KeepComponents::Count(3));
+    let map = fit(&data, &params).unwrap();
+    assert_eq!(map.trace().unwrap().params.as_ref(), Some(&params));
+    let back = StateMap::from_json(&map.to_json()).unwrap();
+    assert_eq!(back.trace().unwrap().params.as_ref(), Some(&params));
+    // A map saved without them still reads.
+    let mut v: serde_json::Value = serde_json::from_str(&map.to_json()).unwrap();
+    v["trace"].as_object_mut().unwrap().remove("params");
+    assert!(StateMap::from_json(&v.to_string()).unwrap().trace().unwrap().params.is_none());
+}

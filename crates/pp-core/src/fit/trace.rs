@@ -1,0 +1,171 @@
+//! What a fit did: [`FitTrace`] (with one [`FitStartSummary`] per start), why it stopped
+//! ([`FitStop`]) and the progress its observer sees ([`FitProgress`]).
+use super::params::FitParams;
+use crate::minimize::StopReason;
+use serde::{Deserialize, Serialize};
+use std::fmt;
+
+/// Why a fit (or one stage of it) stopped.
+///
+/// ```
+/// use pp_core::FitStop;
+/// assert_eq!(FitStop::Budget.to_string(), "the budget is used up");
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum FitStop {
+    /// The evaluation budget is used up.
+    Budget,
+    /// The minimiser converged (the value or the gradient fell below its tolerance).
+    Converged,
+    /// Two line searches in a row failed: no further progress is possible.
+    LineSearchFailed,
+    /// The direction of `A` moved by less than `tol` over three line searches in a row
+    /// ([`FitParams::direction_tol`]).
+    DirectionSettled {
+        /// The tolerance.
+        tol: f64,
+    },
+    /// The caller's observer stopped the fit ([`fit_with_observer`](crate::fit_with_observer)); later stages and
+    /// restarts did not run.
+    Stopped,
+}
+
+impl fmt::Display for FitStop {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Budget => f.write_str(&StopReason::Budget.to_string()),
+            Self::Converged => f.write_str(&StopReason::Converged.to_string()),
+            Self::LineSearchFailed => f.write_str(&StopReason::LineSearchFailed.to_string()),
+            Self::DirectionSettled { tol } => {
+                write!(f, "the direction of A settled (moved < {tol:e} over 3 line searches)")
+            }
+            Self::Stopped => f.write_str("stopped by the caller"),
+        }
+    }
+}
+
+/// Where one start of a fit began ([`FitStartSummary::init`]).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum FitStart {
+    /// `[I 0]` ([`Init::Identity`](crate::Init::Identity)).
+    Identity,
+    /// [`Init::Random`](crate::Init::Random) with this seed.
+    Random {
+        /// The seed.
+        seed: u64,
+    },
+    /// A given matrix ([`Init::Given`](crate::Init::Given)).
+    Given,
+    /// The linear predictive projection ([`Init::Linear`](crate::Init::Linear)).
+    Linear,
+    /// Restart number `restart` (from 1): random orthonormal rows ([`FitParams::restarts`]).
+    Orthonormal {
+        /// Which restart.
+        restart: usize,
+    },
+    /// The reward-led start ([`FitParams::reward_start`]): from the first start's matrix, a
+    /// lead stage with the reward term [`REWARD_LEAD_FACTOR`](crate::REWARD_LEAD_FACTOR)
+    /// times heavier, then the fit's
+    /// objective.
+    RewardLed,
+}
+
+/// The outcome of one start of a fit.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FitStartSummary {
+    /// Where it began.
+    pub init: FitStart,
+    /// Objective evaluations it used (both stages of a warm start).
+    pub evaluations: usize,
+    /// `f` where it ended, on all the data.
+    pub final_value: f64,
+    /// Why its last stage stopped.
+    pub stop: FitStop,
+    /// Wall-clock seconds of its minimisation.
+    pub seconds: f64,
+}
+
+/// What the fit did. With restarts, every field but [`starts`](Self::starts) describes the
+/// start that was kept ([`best_start`](Self::best_start)).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct FitTrace {
+    /// The objective after each accepted line search, starting with the initial value.
+    pub values: Vec<f64>,
+    /// Objective evaluations used.
+    pub evaluations: usize,
+    /// `f` at the initial `A` (on the subsample, with a warm start).
+    pub initial_value: f64,
+    /// `f` at the returned `A` on all the data (before any orthonormalisation).
+    pub final_value: f64,
+    /// Wall-clock seconds of the minimisation (every start together).
+    pub seconds: f64,
+    /// Why the minimiser stopped.
+    pub stop: FitStop,
+    /// Null directions dropped by whitening.
+    pub whitening_dropped: usize,
+    /// Partitions evaluated with the truncated kernel at the last evaluation (the automatic
+    /// choice, reported).
+    pub truncated_partitions: usize,
+    /// Partitions evaluated with the fast kernel at the last evaluation.
+    #[serde(default)]
+    pub fast_partitions: usize,
+    /// Ordered pairs that entered the sums at the last evaluation (all `n_a (n_a - 1)` of
+    /// each partition for the exact kernel; fewer once truncation drops block pairs; the fast
+    /// kernel's only where it computed sparse rows exactly).
+    #[serde(default)]
+    pub pairs: usize,
+    /// The subsample stage, when the fit used one.
+    pub warm_start: Option<WarmStartTrace>,
+    /// The learned width `w` of an orthonormal fit ([`Rows::Orthonormal`](crate::Rows::Orthonormal)), where the
+    /// returned `A` is `w Q`; `None` for the plain fit.
+    #[serde(default)]
+    pub width: Option<f64>,
+    /// Every start in order: the first from [`FitParams::init`], then the reward-led one
+    /// ([`FitParams::reward_start`], with the reward term on), then the restarts.
+    #[serde(default)]
+    pub starts: Vec<FitStartSummary>,
+    /// Index into [`starts`](Self::starts) of the start that was kept (the lowest final
+    /// objective; the earliest of equals).
+    #[serde(default)]
+    pub best_start: usize,
+    /// With the reward term on: the normalised reward error at the last evaluation
+    /// ([`Evaluation::reward_error`](crate::Evaluation::reward_error), unweighted; `final_value`
+    /// includes it times the weight). `None` with the term off.
+    #[serde(default)]
+    pub reward_error: Option<f64>,
+    /// The settings the map was fitted with (`None` in maps saved before the trace recorded
+    /// them).
+    #[serde(default)]
+    pub params: Option<FitParams>,
+}
+
+/// What the warm-start stage did.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct WarmStartTrace {
+    /// Samples in the subsample.
+    pub samples: usize,
+    /// Evaluations spent on it.
+    pub evaluations: usize,
+    /// The objective on the subsample at its end.
+    pub final_value: f64,
+    /// Why the subsample's minimisation stopped (the fit's own `stop` is the refinement's).
+    pub stop: FitStop,
+}
+
+/// Progress reported to [`fit_with_progress`](crate::fit_with_progress)'s and
+/// [`fit_with_observer`](crate::fit_with_observer)'s callback after each evaluation of the
+/// objective.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FitProgress {
+    /// Evaluations so far (every start together).
+    pub evaluations: usize,
+    /// The evaluation budget (every start together).
+    pub max_evals: usize,
+    /// The lowest objective value so far in the current stage (the subsample's while a warm
+    /// start runs on it).
+    pub value: f64,
+}
