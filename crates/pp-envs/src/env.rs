@@ -72,6 +72,14 @@ pub trait Env {
     /// The hidden state behind the last observation, where the environment knows it (a
     /// simulator does, a robot does not). For experiments and plots only; learners must not
     /// use it. `None` by default.
+    ///
+    /// It should answer after a terminal step too, with the state behind that step's
+    /// observation (the state the episode ended in), until the next `reset`: a caller that
+    /// records `(state, next state)` pairs needs the last one. The pendulum, [`NoisyMixed`]
+    /// and [`Distractor`] (through the environment they wrap) and the simulated robot do.
+    ///
+    /// [`NoisyMixed`]: crate::NoisyMixed
+    /// [`Distractor`]: crate::Distractor
     fn true_state(&self) -> Option<Vec<f64>> {
         None
     }

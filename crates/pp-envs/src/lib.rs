@@ -53,5 +53,5 @@ pub use create::SimCreate;
 pub use distractor::{DEFAULT_DISTRACTOR_AMPLITUDE, DEFAULT_DISTRACTOR_RATE, Distractor};
 pub use env::{CheckError, Env, Step, check_env};
 pub use error::{EnvError, Result};
-pub use noisy::NoisyMixed;
+pub use noisy::{NoisyMixed, PAPER_NOISE_DIMS, PAPER_NOISE_VAR};
 pub use pendulum::Pendulum;

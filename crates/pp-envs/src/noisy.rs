@@ -6,6 +6,13 @@ use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};
 use rand_distr::{Distribution, Normal};
 
+/// The paper's number of noise dimensions (§3.1): the noisy-mixed pendulum observes its two
+/// state values beside six Gaussian noise values ([`NoisyMixed::pendulum`], [`NoisyMixed::task`]).
+pub const PAPER_NOISE_DIMS: usize = 6;
+
+/// The variance of each of the paper's noise dimensions (§3.1).
+pub const PAPER_NOISE_VAR: f64 = 10.0;
+
 /// Separates the noise stream of a seeded reset from the inner environment's stream, which is
 /// seeded with the same seed.
 const NOISE_STREAM: u64 = 0x9e37_79b9_7f4a_7c15;
@@ -14,10 +21,11 @@ const NOISE_STREAM: u64 = 0x9e37_79b9_7f4a_7c15;
 /// noise values `z ~ N(0, variance)`, drawn afresh every step, and observes `X [o; z]`, where
 /// `X` is a `(D + k) x (D + k)` matrix with entries uniform in `[-1, 1]`, drawn once at
 /// construction. Actions, rewards, flags and [`true_state`](Env::true_state) are the inner
-/// environment's.
+/// environment's (so the true state is there after a terminal step when the inner
+/// environment keeps it, as the pendulum does).
 ///
 /// The noisy-mixed pendulum of the predictive-projections paper (§3.1) is
-/// [`NoisyMixed::pendulum`]: `k = 6`, variance 10.
+/// [`NoisyMixed::pendulum`]: `k = `[`PAPER_NOISE_DIMS`] (6), variance [`PAPER_NOISE_VAR`] (10).
 ///
 /// `reset(Some(seed))` passes `seed` unchanged to the inner environment, so the hidden
 /// trajectory is the one the inner environment alone gives under that seed and the same
@@ -51,7 +59,7 @@ impl NoisyMixed<Pendulum> {
     /// The paper's noisy-mixed pendulum: [`Pendulum::new`] with six noise dimensions of
     /// variance 10, mixed by an 8 x 8 matrix drawn from `seed`.
     pub fn pendulum(seed: u64) -> Self {
-        Self::new(Pendulum::new(), 6, 10.0, seed).expect("the paper's setting is valid")
+        Self::new(Pendulum::new(), PAPER_NOISE_DIMS, PAPER_NOISE_VAR, seed).expect("the paper's setting is valid")
     }
 }
 
@@ -60,7 +68,7 @@ impl<E: Env> NoisyMixed<E> {
     /// mixed by a matrix drawn from `seed` (for the [`tasks`](crate::tasks), or any
     /// environment).
     pub fn task(inner: E, seed: u64) -> Self {
-        Self::new(inner, 6, 10.0, seed).expect("the paper's setting is valid")
+        Self::new(inner, PAPER_NOISE_DIMS, PAPER_NOISE_VAR, seed).expect("the paper's setting is valid")
     }
 
     /// Wraps `inner` with `n_noise` noise dimensions of variance `variance`; the mixing matrix
@@ -173,7 +181,34 @@ mod tests {
         assert!(a.mixing().iter().all(|x| (-1.0..=1.0).contains(x)));
         assert_eq!(a.mixing(), NoisyMixed::pendulum(5).mixing());
         assert_ne!(a.mixing(), NoisyMixed::pendulum(6).mixing());
-        assert_eq!((a.n_noise(), a.variance()), (6, 10.0));
+        assert_eq!((a.n_noise(), a.variance()), (PAPER_NOISE_DIMS, PAPER_NOISE_VAR));
+        // The paper's §3.1 setting.
+        assert_eq!((PAPER_NOISE_DIMS, PAPER_NOISE_VAR), (6, 10.0));
+    }
+
+    #[test]
+    fn true_state_after_a_terminal_step() {
+        // Without noise the observation is X [theta, theta_dot; 0]: the terminal observation
+        // is the mix of the true state the pendulum fell to.
+        let mut env = NoisyMixed::new(Pendulum::with_noise(0.0).unwrap(), 1, 0.0, 3).unwrap();
+        env.reset(Some(0)).unwrap();
+        let step = loop {
+            let step = env.step(0).unwrap();
+            if step.terminated {
+                break step;
+            }
+        };
+        let state = env.true_state().expect("the true state after the terminal step");
+        assert!(state[0].abs() > std::f64::consts::FRAC_PI_2, "{state:?}");
+        let x = env.mixing().to_vec();
+        for (i, &o) in step.obs.iter().enumerate() {
+            let expected = x[3 * i] * state[0] + x[3 * i + 1] * state[1];
+            assert!((o - expected).abs() < 1e-12, "{o} vs {expected}");
+        }
+        assert_eq!(env.true_state(), env.inner().true_state());
+        assert!(matches!(env.step(0), Err(EnvError::NeedsReset)));
+        env.reset(Some(0)).unwrap();
+        assert_eq!(env.true_state(), Some(vec![0.0, 0.0]));
     }
 
     #[test]

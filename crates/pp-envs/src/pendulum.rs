@@ -94,7 +94,11 @@ pub fn advance(state: [f64; 2], force: f64) -> [f64; 2] {
 #[derive(Debug, Clone)]
 pub struct Pendulum {
     noise: f64,
+    /// The state behind the last observation (kept after a terminal step, for
+    /// [`Env::true_state`]); `None` before the first reset.
     state: Option<[f64; 2]>,
+    /// The last step terminated: stepping needs a reset first.
+    terminated: bool,
     rng: Xoshiro256PlusPlus,
 }
 
@@ -107,7 +111,7 @@ impl Default for Pendulum {
 impl Pendulum {
     /// The paper's pendulum, with force noise uniform in `[-10, 10]` N.
     pub fn new() -> Self {
-        Self { noise: FORCE_NOISE, state: None, rng: Xoshiro256PlusPlus::seed_from_u64(0) }
+        Self { noise: FORCE_NOISE, state: None, terminated: false, rng: Xoshiro256PlusPlus::seed_from_u64(0) }
     }
 
     /// A pendulum whose force noise is uniform in `[-amplitude, amplitude]` N (0: noise-free;
@@ -135,12 +139,13 @@ impl Pendulum {
             }
         }
         self.state = Some([theta, theta_dot]);
+        self.terminated = false;
         Ok(vec![theta, theta_dot])
     }
 
     /// The current `[theta, theta_dot]`, or `None` before a reset and after termination.
     pub fn state(&self) -> Option<[f64; 2]> {
-        self.state
+        self.state.filter(|_| !self.terminated)
     }
 }
 
@@ -162,15 +167,17 @@ impl Env for Pendulum {
 
     fn step(&mut self, action: usize) -> Result<Step> {
         check_action(action, FORCES.len())?;
-        let state = self.state.ok_or(EnvError::NeedsReset)?;
+        let state = self.state().ok_or(EnvError::NeedsReset)?;
         let noise = if self.noise > 0.0 { self.rng.random_range(-self.noise..=self.noise) } else { 0.0 };
         let next = advance(state, FORCES[action] + noise);
         let terminated = next[0].abs() > FRAC_PI_2;
-        self.state = if terminated { None } else { Some(next) };
+        self.state = Some(next);
+        self.terminated = terminated;
         Ok(Step { obs: next.to_vec(), reward: if terminated { -1.0 } else { 0.0 }, terminated, truncated: false })
     }
 
-    /// `[theta, theta_dot]`, the same as the observation; `None` after termination.
+    /// `[theta, theta_dot]`, the same as the observation, also after the terminal step (the
+    /// state the pole fell to, until the next reset); `None` before the first reset.
     fn true_state(&self) -> Option<Vec<f64>> {
         self.state.map(|s| s.to_vec())
     }
@@ -213,8 +220,13 @@ mod tests {
         let step = env.step(1).unwrap();
         assert!(step.terminated && !step.truncated && step.obs[0] > FRAC_PI_2);
         assert_eq!(step.reward, -1.0);
-        assert_eq!(env.true_state(), None);
+        // The fallen state is still the true state; stepping on needs a reset.
+        assert_eq!(env.true_state(), Some(step.obs.clone()));
+        assert_eq!(env.state(), None);
         assert!(matches!(env.step(1), Err(EnvError::NeedsReset)));
+        assert_eq!(env.true_state(), Some(step.obs));
+        env.reset(None).unwrap();
+        assert_eq!((env.true_state(), env.state()), (Some(vec![0.0, 0.0]), Some([0.0, 0.0])));
     }
 
     #[test]

@@ -3,13 +3,15 @@
 use numpy::ndarray::{Array2, Array3};
 use numpy::{PyArray1, PyArray2, PyArray3};
 use pp_envs::create::SimCreate;
-use pp_envs::{Env, NoisyMixed, Pendulum, Step};
+use pp_envs::{Env, NoisyMixed, PAPER_NOISE_DIMS, PAPER_NOISE_VAR, Pendulum, Step};
 use pyo3::prelude::*;
 
 use crate::{error, to_numpy};
 
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyEnv>()?;
+    m.add("PAPER_NOISE_DIMS", PAPER_NOISE_DIMS)?;
+    m.add("PAPER_NOISE_VAR", PAPER_NOISE_VAR)?;
     m.add_function(wrap_pyfunction!(rust_rollout, m)?)?;
     Ok(())
 }
@@ -63,46 +65,19 @@ fn build(kind: &str, noise_dims: usize, noise_var: f64, mix_seed: u64) -> PyResu
 #[pyclass(name = "NativeEnv", module = "predictive_projections._native")]
 pub struct PyEnv {
     inner: Inner,
-    /// The hidden state behind the last observation, kept after a terminal step too (the
-    /// pendulum's own `true_state` is `None` once it has fallen; its last state is the
-    /// observation before the mix).
-    state: Option<Vec<f64>>,
-}
-
-impl Inner {
-    /// One step and the hidden state behind its observation.
-    fn step_with_state(&mut self, action: usize) -> pp_envs::Result<(Step, Option<Vec<f64>>)> {
-        match self {
-            Inner::Pendulum(e) => {
-                let step = e.step(action)?;
-                let state = step.obs.clone();
-                Ok((step, Some(state)))
-            }
-            // What `NoisyMixed::step` does, keeping the unmixed observation.
-            Inner::Noisy(e) => {
-                let step = e.inner_mut().step(action)?;
-                let obs = e.mix(&step.obs)?;
-                Ok((Step { obs, ..step.clone() }, Some(step.obs)))
-            }
-            Inner::Create(e) => {
-                let step = e.step(action)?;
-                Ok((step, e.true_state()))
-            }
-        }
-    }
 }
 
 #[pymethods]
 impl PyEnv {
     #[new]
-    #[pyo3(signature = (kind, noise_dims=6, noise_var=10.0, mix_seed=0))]
+    #[pyo3(signature = (kind, noise_dims=PAPER_NOISE_DIMS, noise_var=PAPER_NOISE_VAR, mix_seed=0))]
     fn new(kind: &str, noise_dims: usize, noise_var: f64, mix_seed: u64) -> PyResult<Self> {
-        Ok(Self { inner: build(kind, noise_dims, noise_var, mix_seed)?, state: None })
+        Ok(Self { inner: build(kind, noise_dims, noise_var, mix_seed)? })
     }
 
     /// A copy in the same state, random stream included (`copy.copy` / `copy.deepcopy`).
     fn __copy__(&self) -> Self {
-        Self { inner: self.inner.clone(), state: self.state.clone() }
+        Self { inner: self.inner.clone() }
     }
 
     fn __deepcopy__(&self, _memo: &Bound<'_, PyAny>) -> Self {
@@ -161,7 +136,6 @@ impl PyEnv {
             self.inner.env().reset(seed)
         }
         .map_err(error)?;
-        self.state = self.inner.env_ref().true_state();
         Ok(PyArray1::from_vec(py, obs))
     }
 
@@ -174,20 +148,19 @@ impl PyEnv {
             .ok_or_else(|| error(format!("action {action} is not an action id; expected 0..{}", n - 1)))?;
         let step = if self.inner.slow() {
             let inner = &mut self.inner;
-            py.detach(|| inner.step_with_state(action))
+            py.detach(|| inner.env().step(action))
         } else {
-            self.inner.step_with_state(action)
+            self.inner.env().step(action)
         }
         .map_err(error)?;
-        let (step, state) = step;
-        self.state = state;
         let Step { obs, reward, terminated, truncated } = step;
         Ok((PyArray1::from_vec(py, obs), reward, terminated, truncated))
     }
 
-    /// The hidden state behind the last observation (`None` before the first reset).
+    /// The hidden state behind the last observation, also after a terminal step (`None`
+    /// before the first reset): `Env::true_state`.
     fn true_state<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray1<f64>>> {
-        self.state.clone().map(|s| PyArray1::from_vec(py, s))
+        self.inner.env_ref().true_state().map(|s| PyArray1::from_vec(py, s))
     }
 
     /// The robot's last camera frame, `(height, width, 3)` `uint8`; `None` for the pendulums
@@ -215,7 +188,7 @@ impl PyEnv {
 /// with the Rust ones.
 #[allow(clippy::type_complexity)]
 #[pyfunction]
-#[pyo3(signature = (kind, seed, actions, noise_dims=6, noise_var=10.0, mix_seed=0))]
+#[pyo3(signature = (kind, seed, actions, noise_dims=PAPER_NOISE_DIMS, noise_var=PAPER_NOISE_VAR, mix_seed=0))]
 fn rust_rollout<'py>(
     py: Python<'py>,
     kind: &str,

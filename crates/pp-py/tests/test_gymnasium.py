@@ -125,6 +125,40 @@ def test_pendulum_falls_with_reward_minus_one_and_keeps_its_state():
     np.testing.assert_array_equal(info["true_state"], obs)
 
 
+def test_noisy_pendulum_true_state_is_the_pendulums_to_the_terminal_step():
+    # The noisy pendulum passes its seed to the pendulum inside, so under the same seed and
+    # actions its true states are the plain pendulum's observations, the fallen one included.
+    plain, noisy = gym.make("pp/Pendulum-v0"), gym.make("pp/NoisyPendulum-v0")
+    p_obs, _ = plain.reset(seed=4)
+    _, info = noisy.reset(seed=4)
+    np.testing.assert_array_equal(info["true_state"], p_obs)
+    for t in range(200):
+        p_obs, p_r, p_term, _, _ = plain.step(2)
+        obs, r, term, _, info = noisy.step(2)
+        np.testing.assert_array_equal(info["true_state"], p_obs)
+        assert (r, term) == (p_r, p_term)
+        if term:
+            break
+    assert term and abs(info["true_state"][0]) > np.pi / 2
+    # The terminal observation is the mix of that state and the noise.
+    x = noisy.unwrapped.mixing
+    noise = np.linalg.lstsq(x[:, 2:], obs - x[:, :2] @ info["true_state"], rcond=None)
+    np.testing.assert_allclose(x[:, 2:] @ noise[0], obs - x[:, :2] @ info["true_state"], atol=1e-9)
+    # The native environment answers the same after termination.
+    np.testing.assert_array_equal(noisy.unwrapped._env.true_state(), info["true_state"])
+
+
+def test_the_papers_noise_setting_comes_from_the_rust_library():
+    from predictive_projections import envs
+
+    assert (envs.PAPER_NOISE_DIMS, envs.PAPER_NOISE_VAR) == (_native.PAPER_NOISE_DIMS, _native.PAPER_NOISE_VAR)
+    assert (_native.PAPER_NOISE_DIMS, _native.PAPER_NOISE_VAR) == (6, 10.0)
+    env = gym.make("pp/NoisyPendulum-v0")
+    assert env.observation_space.shape == (2 + envs.PAPER_NOISE_DIMS,)
+    assert _native.NativeEnv("noisy_pendulum").obs_dim == 2 + _native.PAPER_NOISE_DIMS
+    assert pp.NoisyMix(gym.make("CartPole-v1")).observation_space.shape == (4 + envs.PAPER_NOISE_DIMS,)
+
+
 def test_create_image_rgb_and_render_agree():
     env = gym.make("pp/Create-v0", render_mode="rgb_array")
     obs, _ = env.reset(seed=3)

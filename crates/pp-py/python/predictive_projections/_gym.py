@@ -13,7 +13,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ._map import StateMap
-from ._native import PredictiveProjectionError
+from ._native import PAPER_NOISE_DIMS, PAPER_NOISE_VAR, PredictiveProjectionError
 from ._rl import GreedyPolicy, LspiResult
 
 __all__ = ["Transitions", "Evaluation", "collect", "NoisyMix", "ProjectedObservation", "evaluate"]
@@ -170,7 +170,9 @@ class NoisyMix(gym.Wrapper):
     """Hides a ``Box``-observation environment's observation ``o`` (``D`` values, flattened)
     among ``noise_dims`` Gaussian noise values ``z ~ N(0, noise_var)``, drawn afresh every step,
     and observes ``X [o; z]``, with ``X`` a ``(D + k) x (D + k)`` matrix of entries uniform in
-    ``[-1, 1]`` drawn from ``seed``: what the paper does to the pendulum (§3.1).
+    ``[-1, 1]`` drawn from ``seed``: what the paper does to the pendulum (§3.1), whose
+    setting (six dimensions of variance 10, ``pp_envs::PAPER_NOISE_DIMS`` and
+    ``PAPER_NOISE_VAR``) is the default.
 
     ``info["true_state"]`` is kept where the inner environment gives it, else it is the
     unmixed observation ``o``. ``reset(seed=s)`` also reseeds the noise (from ``s``).
@@ -182,7 +184,9 @@ class NoisyMix(gym.Wrapper):
     ((10,), (4,))
     """
 
-    def __init__(self, env: gym.Env, noise_dims: int = 6, noise_var: float = 10.0, seed: int = 0) -> None:
+    def __init__(
+        self, env: gym.Env, noise_dims: int = PAPER_NOISE_DIMS, noise_var: float = PAPER_NOISE_VAR, seed: int = 0
+    ) -> None:
         super().__init__(env)
         if not isinstance(env.observation_space, spaces.Box):
             raise PredictiveProjectionError(

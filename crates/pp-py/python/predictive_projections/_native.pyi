@@ -15,6 +15,8 @@ DEFAULT_REWARD_START: bool
 DEFAULT_EPSILON: float
 DEFAULT_MAX_ITERATIONS: int
 DEFAULT_RIDGE: float
+PAPER_NOISE_DIMS: int
+PAPER_NOISE_VAR: float
 
 class PredictiveProjectionError(ValueError): ...
 
@@ -152,7 +154,7 @@ def rust_rollout(
     kind: str,
     seed: int,
     actions: List[int],
-    noise_dims: int = 6,
-    noise_var: float = 10.0,
+    noise_dims: int = PAPER_NOISE_DIMS,
+    noise_var: float = PAPER_NOISE_VAR,
     mix_seed: int = 0,
 ) -> Tuple[np.ndarray, List[float], List[bool]]: ...

@@ -7,7 +7,8 @@ Importing this module registers:
   -1 on falling past horizontal, which terminates the episode);
 * ``pp/NoisyPendulum-v0``: the paper's §3.1 observation: the state beside ``noise_dims``
   Gaussian noise dimensions of variance ``noise_var``, mixed by a random square matrix drawn
-  from ``mix_seed`` (keywords; defaults 6, 10.0 and 0);
+  from ``mix_seed`` (keywords; defaults the paper's :data:`PAPER_NOISE_DIMS` = 6 and
+  :data:`PAPER_NOISE_VAR` = 10.0, and 0);
 * ``pp/Create-v0``: the simulated iRobot Create in its 1.32 m enclosure (§3.2), observing its
   camera: ``observation="image"`` gives the ``(120, 160)`` ``uint8`` greyscale frame (BT.601
   luma), ``observation="rgb"`` the ``(120, 160, 3)`` colour frame, ``observation="processed"``
@@ -39,7 +40,13 @@ from gymnasium import spaces
 
 from . import _native
 
-__all__ = ["PendulumEnv", "NoisyPendulumEnv", "CreateEnv"]
+__all__ = ["PendulumEnv", "NoisyPendulumEnv", "CreateEnv", "PAPER_NOISE_DIMS", "PAPER_NOISE_VAR"]
+
+#: The paper's number of noise dimensions beside the pendulum's state (§3.1), from the Rust
+#: library (``pp_envs::PAPER_NOISE_DIMS``).
+PAPER_NOISE_DIMS: int = _native.PAPER_NOISE_DIMS
+#: The variance of each of the paper's noise dimensions (§3.1; ``pp_envs::PAPER_NOISE_VAR``).
+PAPER_NOISE_VAR: float = _native.PAPER_NOISE_VAR
 
 #: The largest finite float64: the bound of observations the simulator does not bound (a
 #: Box with infinite bounds draws Gymnasium's checker's warnings).
@@ -97,7 +104,11 @@ class NoisyPendulumEnv(_RustEnv):
     """The noisy-mixed pendulum of the paper's §3.1 (``pp/NoisyPendulum-v0``)."""
 
     def __init__(
-        self, noise_dims: int = 6, noise_var: float = 10.0, mix_seed: int = 0, render_mode: Optional[str] = None
+        self,
+        noise_dims: int = PAPER_NOISE_DIMS,
+        noise_var: float = PAPER_NOISE_VAR,
+        mix_seed: int = 0,
+        render_mode: Optional[str] = None,
     ) -> None:
         super().__init__(_native.NativeEnv("noisy_pendulum", noise_dims, noise_var, mix_seed), render_mode)
         self.observation_space = spaces.Box(-_BIG, _BIG, (self._env.obs_dim,), np.float64)
