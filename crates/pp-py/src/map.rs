@@ -86,14 +86,14 @@ impl PyStateMap {
         self.inner.trace().map(|t| serde_json::to_string(t).map_err(error)).transpose()
     }
 
-    /// The trace's stop reason in words.
-    fn trace_stop(&self) -> Option<String> {
-        self.inner.trace().map(|t| t.stop.to_string())
-    }
-
-    /// Each start's stop reason in words.
-    fn start_stops(&self) -> Vec<String> {
-        self.inner.trace().map_or_else(Vec::new, |t| t.starts.iter().map(|s| s.stop.to_string()).collect())
+    /// The trace's stop reasons in words (`FitStop`'s `Display`), beside the snake_case
+    /// identifiers of `trace_json`: the fit's, the warm-start stage's (`None` without one)
+    /// and each start's, in order; `None` for a map nothing was minimised for.
+    fn stop_messages(&self) -> Option<(String, Option<String>, Vec<String>)> {
+        self.inner.trace().map(|t| {
+            let warm = t.warm_start.as_ref().map(|w| w.stop.to_string());
+            (t.stop.to_string(), warm, t.starts.iter().map(|s| s.stop.to_string()).collect())
+        })
     }
 
     /// `(n, d)` from `(n, D)`, without the GIL.
@@ -122,8 +122,9 @@ fn state_map_from_json(s: &str) -> PyResult<PyStateMap> {
 }
 
 /// The fit. Every setting arrives explicitly (the Python layer fills in the defaults);
-/// `observer(evaluations, max_evals, value)` runs after each line search with the GIL held,
-/// and a false result, an exception from it or a pending signal (Ctrl-C) stops the fit.
+/// `observer(evaluations, max_evals, value)` runs after every evaluation of the objective
+/// (`value` the lowest so far in the current stage) with the GIL held, and a false result,
+/// an exception from it or a pending signal (Ctrl-C) stops the fit.
 #[pyfunction]
 #[pyo3(signature = (
     states, next_states, actions, n_components, *, mass, method, tolerance, whiten,

@@ -19,7 +19,44 @@ def test_fit_recovers_the_noisy_pendulum(pendulum):
     assert canonical_correlations(z, x).min() >= 0.99
     t = m.trace
     assert t["evaluations"] >= 1 and t["final_value"] < t["initial_value"]
-    assert t["values"][0] == t["initial_value"] and isinstance(t["stop"], str)
+    assert t["values"][0] == t["initial_value"]
+    assert t["stop"] in STOPS and isinstance(t["stop_message"], str) and t["stop_message"]
+
+
+# The snake_case identifiers of pp_core::FitStop, as the JSON writes them.
+STOPS = {"budget", "converged", "line_search_failed", "direction_settled", "stopped"}
+
+
+def json_stop_name(stop):
+    """A stop reason as the JSON writes it: a string, or a one-key dict for one with fields."""
+    return stop if isinstance(stop, str) else next(iter(stop))
+
+
+def test_trace_stop_is_the_json_identifier(pendulum):
+    s, s2, a, _ = pendulum
+    budget = pp.fit(s, s2, a, 2, max_evals=4, warm_start=False)
+    settled = pp.fit(s, s2, a, 2)
+    stopped = pp.fit(s, s2, a, 2, callback=lambda evaluation, value: evaluation < 3)
+    warm = pp.fit(s, s2, a, 2, warm_start={"samples": 500, "refine_evals": 2}, restarts=1, max_evals=30)
+    cases = [(budget, "budget"), (settled, "direction_settled"), (stopped, "stopped")]
+    for m, want in cases:
+        t, doc = m.trace, json.loads(m.to_json())["trace"]
+        assert t["stop"] == want == json_stop_name(doc["stop"])
+        assert [st["stop"] for st in t["starts"]] == [json_stop_name(st["stop"]) for st in doc["starts"]]
+    assert budget.trace["stop_message"] == "the budget is used up"
+    assert stopped.trace["stop_message"] == "stopped by the caller"
+    # The JSON keeps the direction rule's tolerance; the message says it in words.
+    assert json.loads(settled.to_json())["trace"]["stop"] == {"direction_settled": {"tol": 1e-3}}
+    assert settled.trace["stop_message"].startswith("the direction of A settled") and "1e-3" in settled.trace["stop_message"]
+    t, doc = warm.trace, json.loads(warm.to_json())["trace"]
+    assert t["warm_start"]["stop"] == json_stop_name(doc["warm_start"]["stop"]) in STOPS
+    assert t["warm_start"]["stop_message"] and len(t["starts"]) == 2
+    for st in t["starts"]:
+        assert st["stop"] in STOPS and st["stop_message"]
+    # The dict is the JSON's but for the identifiers and the added messages.
+    for part in ("values", "evaluations", "final_value", "starts", "warm_start"):
+        assert (part in t) == (part in doc)
+    assert t["values"] == doc["values"] and t["evaluations"] == doc["evaluations"]
 
 
 def test_orthonormal_fit_and_the_linear_baseline_recover_it(pendulum):

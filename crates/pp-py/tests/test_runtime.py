@@ -65,7 +65,7 @@ def test_callback_stops_the_fit():
 
     m = pp.fit(s, s2, a, 2, callback=callback)
     assert len(seen) == 3
-    assert m.trace["stop"] == "stopped by the caller"
+    assert m.trace["stop"] == "stopped" and m.trace["stop_message"] == "stopped by the caller"
     assert m.trace["evaluations"] == seen[-1][0]
     assert all(np.isfinite(v) for _, v in seen)
 

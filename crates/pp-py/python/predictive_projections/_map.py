@@ -108,21 +108,52 @@ class StateMap(JsonBacked):
 
     @property
     def trace(self) -> Optional[dict]:
-        """What the fit did (``None`` for a baseline): ``evaluations``, ``initial_value``,
-        ``final_value``, ``stop`` (in words), ``values`` (after each line search), ``seconds``,
-        ``starts`` (one entry per start), ``width`` (orthonormal fits) and the kernel counts."""
+        """What the fit did (``None`` for a baseline), the ``trace`` of :meth:`to_json` as a
+        dict: ``evaluations``, ``initial_value``, ``final_value``, ``values`` (after each line
+        search), ``seconds``, ``stop``, ``starts`` (one entry per start), ``warm_start`` (the
+        subsample stage, or ``None``), ``width`` (orthonormal fits) and the kernel counts.
+
+        ``stop`` is why the fit stopped, as the JSON's snake_case identifier: ``"budget"``
+        (``max_evals`` used up), ``"converged"``, ``"line_search_failed"``,
+        ``"direction_settled"`` (the ``direction_tol`` rule) or ``"stopped"`` (the
+        ``callback`` or Ctrl-C); ``stop_message`` says it in words (for
+        ``direction_settled`` with the tolerance, which the JSON keeps as
+        ``{"direction_settled": {"tol": ...}}``). Each start and the warm-start stage have
+        their own ``stop`` and ``stop_message``.
+
+        >>> import numpy as np, predictive_projections as pp
+        >>> rng = np.random.default_rng(0)
+        >>> s = rng.normal(size=(200, 3)); s2 = 0.9 * s + 0.1 * rng.normal(size=(200, 3))
+        >>> t = pp.fit(s, s2, np.arange(200) % 2, 1, max_evals=3, warm_start=False).trace
+        >>> t["stop"], t["stop_message"], t["starts"][0]["stop"]
+        ('budget', 'the budget is used up', 'budget')
+        """
         s = self._native.trace_json()
-        if s is None:
+        messages = self._native.stop_messages()
+        if s is None or messages is None:
             return None
         t = json.loads(s)
-        t["stop"] = self._native.trace_stop()
-        for start, stop in zip(t.get("starts", []), self._native.start_stops()):
-            start["stop"] = stop
+        fit_message, warm_message, start_messages = messages
+        _name_stop(t, fit_message)
+        if t.get("warm_start") is not None and warm_message is not None:
+            _name_stop(t["warm_start"], warm_message)
+        for start, message in zip(t.get("starts", []), start_messages):
+            _name_stop(start, message)
         return t
 
     def __repr__(self) -> str:
         kind = "fitted" if self._native.trace_json() is not None else "closed-form"
         return f"StateMap(n_features={self.n_features}, n_components={self.n_components}, {kind})"
+
+
+def _name_stop(part: dict, message: str) -> None:
+    """Replaces ``part["stop"]``, a stop reason as the JSON writes it (a string, or a one-key
+    dict for a reason with fields), by its snake_case identifier, and adds the sentence."""
+    stop = part["stop"]
+    if isinstance(stop, dict):
+        (stop,) = stop.keys()
+    part["stop"] = stop
+    part["stop_message"] = message
 
 
 class _ProgressBar:
@@ -253,8 +284,10 @@ def fit(
     reward-irrelevant but predictable directions.
 
     ``progress=True`` draws a progress bar on stderr; ``callback(evaluation, value)`` runs after
-    each line search and may return False to stop (the map found so far is returned, its
-    ``trace["stop"]`` says so). Ctrl-C stops the fit with ``KeyboardInterrupt``. The GIL is
+    every evaluation of the objective (``evaluation`` counts them, every start together;
+    ``value`` is the lowest objective so far in the current stage) and may return False to
+    stop (the map found so far is returned, its ``trace["stop"]`` is ``"stopped"``). Ctrl-C
+    stops the fit with ``KeyboardInterrupt`` at the end of the current evaluation. The GIL is
     released while it runs.
 
     >>> import numpy as np, predictive_projections as pp
