@@ -1,7 +1,10 @@
 """The fit, the baselines, the state map and the estimator."""
 
+import importlib.util
 import json
 import pickle
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -143,12 +146,122 @@ def test_estimator_conventions(pendulum):
     np.testing.assert_array_equal(p.transform(s), est.transform(s))
 
 
+def test_estimator_parameters_are_the_fit_keywords():
+    import inspect
+
+    fit_keywords = [n for n, p in inspect.signature(pp.fit).parameters.items()
+                    if p.kind is inspect.Parameter.KEYWORD_ONLY and n != "rewards"]
+    est = pp.PredictiveProjection()
+    assert sorted(est.get_params()) == sorted(["n_components"] + fit_keywords)
+    assert list(inspect.signature(pp.PredictiveProjection).parameters) == ["n_components"] + fit_keywords
+
+
+def unit_box(y, m):
+    """The map's unit-box scaling of projected states ``y``, from its JSON."""
+    box = json.loads(m.to_json())["scaling"]
+    lo, hi = np.array(box["min"]), np.array(box["max"])
+    return (y - lo) / (hi - lo)
+
+
+@pytest.mark.parametrize("kw", [{}, {"whitening": 5}, {"whiten": False}, {"orthonormal": True, "init": "linear"}])
+def test_components_are_in_the_callers_coordinates(pendulum, kw):
+    s, s2, a, _ = pendulum
+    est = pp.PredictiveProjection(2, max_evals=20, **kw).fit(s, s2, a)
+    width = 5 if "whitening" in kw else 8
+    assert est.components_.shape == (2, 8) and est.mean_.shape == (8,)
+    assert est.projection_.shape == (2, width)
+    np.testing.assert_array_equal(est.projection_, est.state_map_.projection)
+    # (X - mean_) @ components_.T is the learned state before the unit box: the map's
+    # transform is that, scaled into the box.
+    for X in (s, s2, s[:7] * 3.0 - 1.0):
+        y = (X - est.mean_) @ est.components_.T
+        np.testing.assert_allclose(unit_box(y, est.state_map_), est.transform(X), rtol=0, atol=1e-9)
+    y = (s - est.mean_) @ est.components_.T
+    np.testing.assert_allclose(y.min(axis=0), json.loads(est.state_map_.to_json())["scaling"]["min"], atol=1e-9)
+    if kw.get("whiten", True):
+        np.testing.assert_allclose(est.mean_, s.mean(axis=0), rtol=1e-12, atol=1e-12)
+    else:
+        np.testing.assert_array_equal(est.mean_, np.zeros(8))
+        np.testing.assert_array_equal(est.components_, est.projection_)
+
+
+def test_estimator_repr_shows_changed_parameters():
+    assert repr(pp.PredictiveProjection()) == "PredictiveProjection()"
+    # Parameters equal to the defaults (by value) are not shown; the others in name order.
+    assert repr(pp.PredictiveProjection(2, progress=False, mass=None)) == "PredictiveProjection()"
+    assert repr(pp.PredictiveProjection(n_components=3, mass=0.99)) == "PredictiveProjection(mass=0.99, n_components=3)"
+    assert repr(pp.PredictiveProjection(n_components=1000)) == "PredictiveProjection(n_components=1000)"
+    assert "warm_start={'samples': 500}" in repr(pp.PredictiveProjection(warm_start={"samples": 500}))
+
+
 def test_sklearn_clone():
     base = pytest.importorskip("sklearn.base")
     est = pp.PredictiveProjection(n_components=3, mass=0.99, orthonormal=True)
     c = base.clone(est)
     assert c is not est and c.get_params() == est.get_params()
     assert not hasattr(c, "state_map_")
+    assert isinstance(est, base.BaseEstimator) and isinstance(est, base.TransformerMixin)
+
+
+def test_sklearn_check_is_fitted(pendulum):
+    validation = pytest.importorskip("sklearn.utils.validation")
+    from sklearn.exceptions import NotFittedError
+
+    s, s2, a, _ = pendulum
+    est = pp.PredictiveProjection(max_evals=5)
+    with pytest.raises(NotFittedError):
+        validation.check_is_fitted(est)
+    with pytest.raises(NotFittedError, match="not fitted"):
+        est.transform(s)
+    with pytest.raises(pp.PredictiveProjectionError):  # also the package's own error
+        est.transform(s)
+    est.fit(s, s2, a)
+    validation.check_is_fitted(est)
+    from sklearn.base import clone
+
+    with pytest.raises(NotFittedError):
+        validation.check_is_fitted(clone(est))
+
+
+def test_estimator_without_sklearn():
+    code = """
+import sys; sys.modules["sklearn"] = None
+import numpy as np, predictive_projections as pp
+assert "sklearn" not in sys.modules or sys.modules["sklearn"] is None
+est = pp.PredictiveProjection(n_components=3, mass=0.99)
+assert repr(est) == "PredictiveProjection(mass=0.99, n_components=3)", repr(est)
+assert repr(pp.PredictiveProjection(2, progress=False)) == "PredictiveProjection()"
+assert est.get_params()["mass"] == 0.99 and len(est.get_params()) == 18
+assert est.set_params(n_components=2, max_evals=5) is est and est.max_evals == 5
+try:
+    est.set_params(nonsense=1)
+except pp.PredictiveProjectionError as e:
+    assert "unknown parameter" in str(e)
+else:
+    raise AssertionError("set_params accepted an unknown name")
+assert not est.__sklearn_is_fitted__()
+rng = np.random.default_rng(0)
+s = rng.normal(size=(200, 4)); s2 = 0.9 * s + 0.1 * rng.normal(size=(200, 4)); a = np.arange(200) % 2
+try:
+    est.transform(s)
+except pp.PredictiveProjectionError as e:
+    assert isinstance(e, AttributeError) and "not fitted" in str(e)
+else:
+    raise AssertionError("transform before fit")
+est.fit(s, s2, a)
+assert est.__sklearn_is_fitted__() and est.components_.shape == (2, 4)
+print("ok")
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
+
+
+def test_importing_the_package_does_not_import_sklearn():
+    code = "import sys, predictive_projections as pp; print('sklearn' in sys.modules); pp.PredictiveProjection; print('sklearn' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    first, second = out.stdout.split()
+    assert first == "False"
+    assert second == str(importlib.util.find_spec("sklearn") is not None)
 
 
 def test_principal_components_keeps_the_largest_directions():

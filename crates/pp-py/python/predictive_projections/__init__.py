@@ -7,6 +7,10 @@ The pipeline: :func:`fit` (or a closed-form :func:`baseline`) gives a :class:`St
 :func:`random_cover`, :func:`lstdq` and :func:`lspi` learn a :class:`GreedyPolicy` there.
 Every bad input raises :class:`PredictiveProjectionError` (a ``ValueError``).
 
+:class:`PredictiveProjection` is the fit as a scikit-learn estimator (it derives from
+scikit-learn's ``BaseEstimator`` when scikit-learn is installed, which is not needed
+otherwise; the package imports its module, and so scikit-learn, on first use of the name).
+
 With ``gymnasium`` installed: :func:`collect`, :class:`NoisyMix`,
 :class:`ProjectedObservation` and :func:`evaluate` take any Gymnasium environment through the
 pipeline, and ``import predictive_projections.envs`` registers the paper's environments
@@ -20,7 +24,6 @@ from ._native import VERSION as __version__
 from ._native import PredictiveProjectionError
 from ._map import StateMap, baseline, fit, objective
 from ._rl import GreedyPolicy, LspiResult, RbfBasis, lspi, lstdq, random_cover
-from ._estimator import PredictiveProjection
 
 __all__ = [
     "PredictiveProjectionError",
@@ -48,7 +51,13 @@ _GYM_NAMES = ("collect", "evaluate", "NoisyMix", "ProjectedObservation", "Transi
 
 
 def __getattr__(name: str) -> Any:
-    """The Gymnasium helpers, imported on first use (gymnasium is an optional dependency)."""
+    """The estimator and the Gymnasium helpers, imported on first use (importing
+    scikit-learn takes seconds; gymnasium is an optional dependency)."""
+    if name == "PredictiveProjection":
+        from ._estimator import PredictiveProjection
+
+        globals()["PredictiveProjection"] = PredictiveProjection
+        return PredictiveProjection
     if name in _GYM_NAMES:
         try:
             from . import _gym
@@ -60,3 +69,7 @@ def __getattr__(name: str) -> Any:
             raise
         return getattr(_gym, name)
     raise AttributeError(f"module 'predictive_projections' has no attribute {name!r}")
+
+
+def __dir__() -> "list[str]":
+    return sorted(set(globals()) | set(__all__))
