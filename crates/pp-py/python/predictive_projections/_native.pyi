@@ -3,6 +3,39 @@ from typing import Callable, List, Optional, Tuple, final
 
 import numpy as np
 
+__all__ = [
+    "PredictiveProjectionError",
+    "DEFAULT_MASS",
+    "DEFAULT_TOLERANCE",
+    "DEFAULT_MAX_EVALS",
+    "DEFAULT_RESTARTS",
+    "DEFAULT_ORTHONORMAL",
+    "DEFAULT_DIRECTION_TOL",
+    "DEFAULT_REWARD_WEIGHT",
+    "DEFAULT_REWARD_START",
+    "DEFAULT_EPSILON",
+    "DEFAULT_MAX_ITERATIONS",
+    "DEFAULT_RIDGE",
+    "VERSION",
+    "NativeStateMap",
+    "fit",
+    "baseline",
+    "principal_components",
+    "objective",
+    "state_map_from_json",
+    "NativeRbfBasis",
+    "NativeGreedyPolicy",
+    "random_cover",
+    "lstdq",
+    "lspi",
+    "rbf_basis_from_json",
+    "policy_from_json",
+    "NativeEnv",
+    "PAPER_NOISE_DIMS",
+    "PAPER_NOISE_VAR",
+    "rust_rollout",
+]
+
 VERSION: str
 DEFAULT_MASS: float
 DEFAULT_TOLERANCE: float
@@ -80,13 +113,19 @@ def objective(
     tolerance: float,
 ) -> Tuple[float, np.ndarray]: ...
 
+@final
 class NativeRbfBasis:
-    sigma: float
-    n_actions: int
-    state_dim: int
-    n_basis_functions: int
-    centres: np.ndarray
-    def __init__(self, centres: np.ndarray, sigma: float, n_actions: int) -> None: ...
+    @property
+    def sigma(self) -> float: ...
+    @property
+    def n_actions(self) -> int: ...
+    @property
+    def state_dim(self) -> int: ...
+    @property
+    def n_basis_functions(self) -> int: ...
+    @property
+    def centres(self) -> np.ndarray: ...
+    def __new__(cls, centres: np.ndarray, sigma: float, n_actions: int) -> NativeRbfBasis: ...
     @staticmethod
     def grid(levels: List[List[float]], sigma: float, n_actions: int) -> "NativeRbfBasis": ...
     def to_json(self) -> str: ...
@@ -95,11 +134,15 @@ class NativeRbfBasis:
 def rbf_basis_from_json(s: str) -> NativeRbfBasis: ...
 def random_cover(points: np.ndarray, radius: float, seed: int) -> np.ndarray: ...
 
+@final
 class NativeGreedyPolicy:
-    weights: np.ndarray
-    basis: NativeRbfBasis
-    n_actions: int
-    def __init__(self, basis: NativeRbfBasis, weights: np.ndarray) -> None: ...
+    @property
+    def weights(self) -> np.ndarray: ...
+    @property
+    def basis(self) -> NativeRbfBasis: ...
+    @property
+    def n_actions(self) -> int: ...
+    def __new__(cls, basis: NativeRbfBasis, weights: np.ndarray) -> NativeGreedyPolicy: ...
     def to_json(self) -> str: ...
     def act(self, z: np.ndarray) -> int: ...
     def act_batch(self, z: np.ndarray) -> np.ndarray: ...
@@ -133,8 +176,11 @@ def lspi(
     init: Optional[np.ndarray],
 ) -> Tuple[NativeGreedyPolicy, str, List[np.ndarray]]: ...
 
+@final
 class NativeEnv:
-    def __init__(self, kind: str, noise_dims: int = 6, noise_var: float = 10.0, mix_seed: int = 0) -> None: ...
+    def __new__(
+        cls, kind: str, noise_dims: int = PAPER_NOISE_DIMS, noise_var: float = PAPER_NOISE_VAR, mix_seed: int = 0
+    ) -> NativeEnv: ...
     def __copy__(self) -> "NativeEnv": ...
     def __deepcopy__(self, memo: object) -> "NativeEnv": ...
     @property
