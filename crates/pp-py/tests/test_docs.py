@@ -1,18 +1,62 @@
-"""The Python examples in the docs run."""
+"""The Python examples in the docs run and do what their text says."""
 
 import re
 
+import numpy as np
 import pytest
 
 from conftest import REPO
 
-PAGES = ["docs/python.md", "docs/gymnasium.md"]
+# The snake_case identifiers of a fit's stop reason (pp_core::FitStop as the JSON writes it).
+STOPS = {"budget", "converged", "line_search_failed", "direction_settled", "stopped"}
 
 
-@pytest.mark.parametrize("page", PAGES)
-def test_python_blocks_run(page):
+def blocks(page):
     text = (REPO / page).read_text()
-    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
-    assert blocks, f"{page} has no Python examples"
-    for code in blocks:
-        exec(compile(code, page, "exec"), {"__name__": "__docs__"})
+    found = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    assert found, f"{page} has no Python examples"
+    return found
+
+
+def run(code, page):
+    namespace = {"__name__": "__docs__"}
+    exec(compile(code, page, "exec"), namespace)
+    return namespace
+
+
+def test_python_md_pipeline_balances_the_pendulum(capsys):
+    """docs/python.md, "The pipeline": the paper's protocol learns a policy that balances
+    the pendulum for the whole of every one of its 10 evaluation episodes."""
+    (code,) = blocks("docs/python.md")
+    ns = run(code, "docs/python.md")
+    out = capsys.readouterr().out
+    # About 4500 samples from 500 random episodes, each ending in a fall (reward -1).
+    n = len(ns["actions"])
+    assert 4000 < n < 5000 and ns["terminal"].sum() == 500
+    np.testing.assert_array_equal(ns["rewards"], -ns["terminal"].astype(float))
+    assert f"{n} samples, 500 falls" in out
+    assert ns["m"].trace["stop"] in STOPS and f"stopped: {ns['m'].trace['stop']}" in out
+    assert ns["result"].termination.startswith("converged")
+    balanced = ns["balanced"]
+    assert balanced.shape == (10,) and (balanced == 3000).all(), balanced
+    assert "balanced 3000.0 steps on average over 10 episodes" in out
+
+
+def test_readme_example_balances_the_pendulum(capsys):
+    """crates/pp-py/README.md: the Gymnasium version prints 3000.0, every one of the 10
+    episodes balanced to the environment's 3000-step limit."""
+    pytest.importorskip("gymnasium")
+    (code,) = blocks("crates/pp-py/README.md")
+    ns = run(code, "crates/pp-py/README.md")
+    out = capsys.readouterr().out
+    assert ns["data"].states.shape[1] == 8 and ns["m"].n_components == 2
+    steps = ns["steps"]
+    assert steps.shape == (10,) and (steps == 3000).all(), steps
+    assert out.strip().splitlines()[-1] == "3000.0"
+
+
+@pytest.mark.parametrize("page", ["docs/gymnasium.md"])
+def test_python_blocks_run(page):
+    pytest.importorskip("gymnasium")
+    for code in blocks(page):
+        run(code, page)
