@@ -1,7 +1,40 @@
 # Type stubs of the extension module (the Rust layer under the Python API).
-from typing import Callable, List, Optional, Tuple
+from typing import Callable, List, Optional, Tuple, final
 
 import numpy as np
+
+__all__ = [
+    "PredictiveProjectionError",
+    "DEFAULT_MASS",
+    "DEFAULT_TOLERANCE",
+    "DEFAULT_MAX_EVALS",
+    "DEFAULT_RESTARTS",
+    "DEFAULT_ORTHONORMAL",
+    "DEFAULT_DIRECTION_TOL",
+    "DEFAULT_REWARD_WEIGHT",
+    "DEFAULT_REWARD_START",
+    "DEFAULT_EPSILON",
+    "DEFAULT_MAX_ITERATIONS",
+    "DEFAULT_RIDGE",
+    "VERSION",
+    "NativeStateMap",
+    "fit",
+    "baseline",
+    "principal_components",
+    "objective",
+    "state_map_from_json",
+    "NativeRbfBasis",
+    "NativeGreedyPolicy",
+    "random_cover",
+    "lstdq",
+    "lspi",
+    "rbf_basis_from_json",
+    "policy_from_json",
+    "NativeEnv",
+    "PAPER_NOISE_DIMS",
+    "PAPER_NOISE_VAR",
+    "rust_rollout",
+]
 
 VERSION: str
 DEFAULT_MASS: float
@@ -15,17 +48,22 @@ DEFAULT_REWARD_START: bool
 DEFAULT_EPSILON: float
 DEFAULT_MAX_ITERATIONS: int
 DEFAULT_RIDGE: float
+PAPER_NOISE_DIMS: int
+PAPER_NOISE_VAR: float
 
 class PredictiveProjectionError(ValueError): ...
 
+@final
 class NativeStateMap:
-    n_features: int
-    n_components: int
-    projection: np.ndarray
+    @property
+    def n_features(self) -> int: ...
+    @property
+    def n_components(self) -> int: ...
+    @property
+    def projection(self) -> np.ndarray: ...
     def to_json(self) -> str: ...
     def trace_json(self) -> Optional[str]: ...
-    def trace_stop(self) -> Optional[str]: ...
-    def start_stops(self) -> List[str]: ...
+    def stop_messages(self) -> Optional[Tuple[str, Optional[str], List[str]]]: ...
     def transform(self, x: np.ndarray) -> np.ndarray: ...
     def transform_one(self, x: np.ndarray) -> np.ndarray: ...
 
@@ -75,13 +113,19 @@ def objective(
     tolerance: float,
 ) -> Tuple[float, np.ndarray]: ...
 
+@final
 class NativeRbfBasis:
-    sigma: float
-    n_actions: int
-    n_features: int
-    n_basis_functions: int
-    centres: np.ndarray
-    def __init__(self, centres: np.ndarray, sigma: float, n_actions: int) -> None: ...
+    @property
+    def sigma(self) -> float: ...
+    @property
+    def n_actions(self) -> int: ...
+    @property
+    def n_features(self) -> int: ...
+    @property
+    def n_basis_functions(self) -> int: ...
+    @property
+    def centres(self) -> np.ndarray: ...
+    def __new__(cls, centres: np.ndarray, sigma: float, n_actions: int) -> NativeRbfBasis: ...
     @staticmethod
     def grid(levels: List[List[float]], sigma: float, n_actions: int) -> "NativeRbfBasis": ...
     def to_json(self) -> str: ...
@@ -90,11 +134,15 @@ class NativeRbfBasis:
 def rbf_basis_from_json(s: str) -> NativeRbfBasis: ...
 def random_cover(points: np.ndarray, radius: float, seed: int) -> np.ndarray: ...
 
+@final
 class NativeGreedyPolicy:
-    weights: np.ndarray
-    basis: NativeRbfBasis
-    n_actions: int
-    def __init__(self, basis: NativeRbfBasis, weights: np.ndarray) -> None: ...
+    @property
+    def weights(self) -> np.ndarray: ...
+    @property
+    def basis(self) -> NativeRbfBasis: ...
+    @property
+    def n_actions(self) -> int: ...
+    def __new__(cls, basis: NativeRbfBasis, weights: np.ndarray) -> NativeGreedyPolicy: ...
     def to_json(self) -> str: ...
     def act(self, z: np.ndarray) -> int: ...
     def act_batch(self, z: np.ndarray) -> np.ndarray: ...
@@ -128,8 +176,11 @@ def lspi(
     init: Optional[np.ndarray],
 ) -> Tuple[NativeGreedyPolicy, str, List[np.ndarray]]: ...
 
+@final
 class NativeEnv:
-    def __init__(self, kind: str, noise_dims: int = 6, noise_var: float = 10.0, mix_seed: int = 0) -> None: ...
+    def __new__(
+        cls, kind: str, noise_dims: int = PAPER_NOISE_DIMS, noise_var: float = PAPER_NOISE_VAR, mix_seed: int = 0
+    ) -> NativeEnv: ...
     def __copy__(self) -> "NativeEnv": ...
     def __deepcopy__(self, memo: object) -> "NativeEnv": ...
     @property
@@ -152,7 +203,7 @@ def rust_rollout(
     kind: str,
     seed: int,
     actions: List[int],
-    noise_dims: int = 6,
-    noise_var: float = 10.0,
+    noise_dims: int = PAPER_NOISE_DIMS,
+    noise_var: float = PAPER_NOISE_VAR,
     mix_seed: int = 0,
 ) -> Tuple[np.ndarray, List[float], List[bool]]: ...
