@@ -213,8 +213,19 @@ fn fit_then_transform() {
     // Other initialisations and orthonormalisation.
     let m = dir.arg("m.csv");
     for extra in [&["--init", "random", "--seed", "7"][..], &["--init", &m, "--gram-schmidt"][..]] {
-        let mut args =
-            vec!["fit", "--states", &s, "--next-states", &s2, "--actions", &a, "--n-components", "2", "--max-evals", "10"];
+        let mut args = vec![
+            "fit",
+            "--states",
+            &s,
+            "--next-states",
+            &s2,
+            "--actions",
+            &a,
+            "--n-components",
+            "2",
+            "--max-evals",
+            "10",
+        ];
         args.extend(["--out", &map]);
         args.extend(extra);
         let out = pp(&args);
@@ -293,7 +304,10 @@ fn bad_inputs_exit_2_with_one_line() {
     objective(&arg("c.csv"), &arg("c2.csv"), &a, &m, &[], "whitening kept only 3 of the D = 4");
     let (c, c2, out) = (arg("c.csv"), arg("c2.csv"), arg("map.json"));
     let dropped = ["fit", "--states", &c, "--next-states", &c2, "--actions", &a, "--out", &out, "--n-components", "4"];
-    expect_error(&dropped, "--n-components: n_components d = 4 must be between 1 and the state width D = 3; whitening kept");
+    expect_error(
+        &dropped,
+        "--n-components: n_components d = 4 must be between 1 and the state width D = 3; whitening kept",
+    );
 
     // Bad flag values.
     objective(&s, &s2, &a, &m, &["--mass", "2"], "--mass: mass must be in (0, 1]");
@@ -350,7 +364,8 @@ fn bad_inputs_exit_2_with_one_line() {
 fn restarts_list_every_start() {
     let (dir, _) = setup("restarts");
     let (s, s2, a, map) = (dir.arg("s.csv"), dir.arg("s2.csv"), dir.arg("a.npy"), dir.arg("map.json"));
-    let args = ["fit", "--states", &s, "--next-states", &s2, "--actions", &a, "--n-components", "2", "--max-evals", "10"];
+    let args =
+        ["fit", "--states", &s, "--next-states", &s2, "--actions", &a, "--n-components", "2", "--max-evals", "10"];
     let out = pp(&[&args[..], &["--restarts", "2", "--seed", "5", "--out", &map]].concat());
     assert_eq!(out.code, Some(0), "{}", out.stderr);
     assert!(out.stderr.contains("restarts: kept start") && out.stderr.contains("of 3"), "{}", out.stderr);
@@ -450,7 +465,20 @@ fn baselines_then_transform() {
     assert_eq!(out.code, Some(0), "{}", out.stderr);
     // Errors name what to fix.
     let base = |dim: &'static str| {
-        vec!["baseline", "tica", "--states", &s, "--next-states", &s2, "--actions", &a, "--n-components", dim, "--out", &map]
+        vec![
+            "baseline",
+            "tica",
+            "--states",
+            &s,
+            "--next-states",
+            &s2,
+            "--actions",
+            &a,
+            "--n-components",
+            dim,
+            "--out",
+            &map,
+        ]
     };
     expect_error(&base("5"), "--n-components");
     expect_error(&base("0"), "n_components");
@@ -482,7 +510,8 @@ fn rewards_turn_the_reward_term_on() {
     write_npy(&dir.path("flat.npy"), &[N as u64], &vec![0.5; N]);
     write_npy(&dir.path("short.npy"), &[3], &[0.0, 1.0, 0.0]);
     let rewards = dir.arg("r.npy");
-    let args = ["fit", "--states", &s, "--next-states", &s2, "--actions", &a, "--n-components", "2", "--max-evals", "10"];
+    let args =
+        ["fit", "--states", &s, "--next-states", &s2, "--actions", &a, "--n-components", "2", "--max-evals", "10"];
     let out = pp(&[&args[..], &["--rewards", &rewards, "--out", &map]].concat());
     assert_eq!(out.code, Some(0), "{}", out.stderr);
     assert!(out.stderr.contains("reward term: weight 100,"), "{}", out.stderr);

@@ -227,7 +227,7 @@ impl CgParams {
     /// Relative decrease below which an accepted line search counts as convergence: the run
     /// stops with [`StopReason::Converged`] when `f_old - f_new <= value_tol * max(|f_old|,
     /// |f_new|)`. At least 0 (default [`DEFAULT_TOL`]); 0 switches the test off. Both
-    /// minimisers read their tolerances the same way ([`check_tolerances`]).
+    /// minimisers read their tolerances the same way.
     #[must_use]
     pub fn value_tol(mut self, value_tol: f64) -> Self {
         self.value_tol = value_tol;
@@ -609,7 +609,8 @@ impl<'f, O: Objective + ?Sized> Cg<'f, O> {
                         return self.finish(StopReason::Observer);
                     }
                     let scale = f_old.abs().max(value.abs());
-                    if (self.value_tol > 0.0 && f_old - value <= self.value_tol * scale) || self.gradient_small(&self.g) {
+                    if (self.value_tol > 0.0 && f_old - value <= self.value_tol * scale) || self.gradient_small(&self.g)
+                    {
                         return self.finish(StopReason::Converged);
                     }
                     let d_old = self.d0;

@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 
 /// A fitted map from raw observations to the learned state space: whitening, `A`, unit box.
 ///
-/// Built by [`fit`](crate::fit), by [`StateMap::principal_components`] (the PCA baseline),
+/// Built by [`fit`](crate::fit()), by [`StateMap::principal_components`] (the PCA baseline),
 /// [`StateMap::tica`], [`StateMap::linear_predictive`] or [`StateMap::from_projection`] (any
 /// given `A`); read back by [`StateMap::from_json`], which checks that the parts agree.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -480,7 +480,9 @@ mod tests {
     fn the_affine_form_agrees_with_transform() {
         for whiten in [true, false] {
             let data = rotation_data(300, 3);
-            let map = fit(&data, &FitParams::new(2).whitening(if whiten { DEFAULT_WHITENING } else { None }).max_evals(15)).unwrap();
+            let map =
+                fit(&data, &FitParams::new(2).whitening(if whiten { DEFAULT_WHITENING } else { None }).max_evals(15))
+                    .unwrap();
             let affine = map.affine();
             assert_eq!((affine.n_features(), affine.n_components()), (5, 2));
             let slow = map.transform(data.states()).unwrap();

@@ -190,8 +190,9 @@ impl StiefelParams {
     /// Checks the parameters.
     ///
     /// Errors: [`CoreError::InvalidBudget`] for a zero budget, [`CoreError::InvalidParameter`]
-    /// for a tolerance that is negative or not finite ([`check_tolerances`]), or a step bound
-    /// that is not positive and finite.
+    /// for a tolerance that is negative or not finite (the rule of
+    /// [`CgParams::value_tol`](crate::CgParams::value_tol)), or a step bound that is not
+    /// positive and finite.
     pub fn check(&self) -> Result<()> {
         check_length(self.length)?;
         check_tolerances(self.value_tol, self.gradient_tol)?;
@@ -780,7 +781,9 @@ mod tests {
         for budget in 1..40 {
             let (mut f, _) = brockett(2, 5, 8);
             let q0 = [0.6, 0.8, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0];
-            let min = minimize_stiefel(&mut f, 2, &q0, 0.0, &StiefelParams::default().length(Length::Evaluations(budget))).unwrap();
+            let min =
+                minimize_stiefel(&mut f, 2, &q0, 0.0, &StiefelParams::default().length(Length::Evaluations(budget)))
+                    .unwrap();
             check_result(&min, 2, 5, budget);
             assert_eq!(f.calls, min.evaluations);
             if min.stop == StopReason::Budget {

@@ -96,9 +96,11 @@ mod tests {
     fn the_rule_stops_after_three_calm_line_searches() {
         let mut rule = DirectionRule::new(Some(0.1));
         let steps = [[1.0, 0.0], [0.0, 1.0], [0.0, 1.0], [0.0, 1.0], [0.0, 1.0]];
-        let verdicts: Vec<Control> =
-            steps.iter().map(|x| rule.observe(|| direction(x), direction_change)).collect();
-        assert_eq!(verdicts, [Control::Continue, Control::Continue, Control::Continue, Control::Continue, Control::Stop]);
+        let verdicts: Vec<Control> = steps.iter().map(|x| rule.observe(|| direction(x), direction_change)).collect();
+        assert_eq!(
+            verdicts,
+            [Control::Continue, Control::Continue, Control::Continue, Control::Continue, Control::Stop]
+        );
         assert_eq!(rule.settled(), Some(0.1));
         let mut off = DirectionRule::new(None);
         assert!(steps.iter().all(|x| off.observe(|| direction(x), direction_change) == Control::Continue));

@@ -32,7 +32,9 @@ pub enum EnvError {
         requirement: &'static str,
     },
     /// An observation has the wrong number of values (a wrapped environment broke its `n_features`).
-    #[error("observation has {found} values but n_features() is {expected}; the environment must return n_features() values")]
+    #[error(
+        "observation has {found} values but n_features() is {expected}; the environment must return n_features() values"
+    )]
     ObservationWidth {
         /// The promised width, `n_features()`.
         expected: usize,

@@ -5,7 +5,7 @@ settings on five state spaces:
 
 * ``pp``: the paper's fit (``pp.fit``, the defaults);
 * ``pp_orthonormal``: the fit with orthonormal rows from the linear start
-  (``orthonormal=True, init="linear"``; the plain fit can lose rank, docs/linear-baselines.md);
+  (``rows="orthonormal", init="linear"``; the plain fit can lose rank, docs/linear-baselines.md);
 * ``pca``: the first principal components of the mixed observations;
 * ``random``: a random orthonormal projection of the whitened observations;
 * ``true``: the unmixed observation itself (the best any projection can do).
@@ -112,7 +112,7 @@ def one_seed(task: str, cfg: dict, seed: int, args) -> Dict[str, dict]:
             m = pp.fit(s, s2, a, d, seed=seed, max_evals=args.max_evals)
             maps[name] = m.transform
         elif name == "pp_orthonormal":
-            m = pp.fit(s, s2, a, d, seed=seed, orthonormal=True, init="linear", max_evals=args.max_evals)
+            m = pp.fit(s, s2, a, d, seed=seed, rows="orthonormal", init="linear", max_evals=args.max_evals)
             maps[name] = m.transform
         elif name == "pca":
             maps[name] = pp.baseline("pca", s, s2, a, n_components=d).transform

@@ -94,9 +94,9 @@ impl PyEnv {
         self.inner.env_ref().n_features()
     }
 
-    /// The state dimension (`true_state`'s length): 2 for the pendulums, 3 for the robot.
+    /// The length of `true_state`: 2 for the pendulums, 3 for the robot.
     #[getter]
-    fn n_features(&self) -> usize {
+    fn true_state_size(&self) -> usize {
         match self.inner {
             Inner::Create(_) => 3,
             _ => 2,

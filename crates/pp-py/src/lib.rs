@@ -82,10 +82,10 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("DEFAULT_TOLERANCE", pp_core::DEFAULT_TOLERANCE)?;
     m.add("DEFAULT_MAX_EVALS", pp_core::DEFAULT_MAX_EVALS)?;
     m.add("DEFAULT_RESTARTS", pp_core::DEFAULT_RESTARTS)?;
-    m.add("DEFAULT_ORTHONORMAL", pp_core::DEFAULT_ORTHONORMAL)?;
     m.add("DEFAULT_DIRECTION_TOL", pp_core::DEFAULT_DIRECTION_TOL)?;
     m.add("DEFAULT_REWARD_WEIGHT", pp_core::DEFAULT_REWARD_WEIGHT)?;
     m.add("DEFAULT_REWARD_START", pp_core::DEFAULT_REWARD_START)?;
+    m.add("REWARD_LEAD_FACTOR", pp_core::REWARD_LEAD_FACTOR)?;
     m.add("DEFAULT_EPSILON", pp_lspi::DEFAULT_EPSILON)?;
     m.add("DEFAULT_MAX_ITERATIONS", pp_lspi::DEFAULT_MAX_ITERATIONS)?;
     m.add("DEFAULT_RIDGE", pp_lspi::DEFAULT_RIDGE)?;

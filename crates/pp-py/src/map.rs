@@ -1,8 +1,6 @@
 //! The fit, the baselines, the objective and the state map.
 use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
-use pp_core::{
-    Control, FitParams, FitProgress, Init, Method, ObjectiveParams, PpObjective, StateMap, WarmStart, fit_view,
-};
+use pp_core::{Control, FitParams, FitProgress, Init, ObjectiveParams, PpObjective, StateMap, fit_view};
 use pp_linalg::{KeepComponents, MatRef, Transitions, TransitionsView, Whitening};
 use pyo3::prelude::*;
 
@@ -11,6 +9,7 @@ use crate::{actions, error, mat_to_numpy, matrix, to_mat, values, vec_to_numpy};
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyStateMap>()?;
     m.add_function(wrap_pyfunction!(fit, m)?)?;
+    m.add_function(wrap_pyfunction!(default_fit_params, m)?)?;
     m.add_function(wrap_pyfunction!(baseline, m)?)?;
     m.add_function(wrap_pyfunction!(principal_components, m)?)?;
     m.add_function(wrap_pyfunction!(objective, m)?)?;
@@ -42,16 +41,6 @@ pub(crate) fn transitions(
     };
     let n_actions = n_actions.unwrap_or_else(|| a.iter().max().map_or(0, |&m| m + 1));
     Transitions::new(s, a, r, s2, t, n_actions).map_err(error)
-}
-
-fn parse_method(method: &str) -> PyResult<Method> {
-    method.parse::<Method>().map_err(error)
-}
-
-fn objective_params(mass: f64, method: &str, tolerance: f64) -> PyResult<ObjectiveParams> {
-    let params = ObjectiveParams::default().mass(mass).method(parse_method(method)?).tolerance(tolerance);
-    params.check().map_err(error)?;
-    Ok(params)
 }
 
 /// A fitted state map (the Python class `StateMap` wraps it).
@@ -121,80 +110,34 @@ fn state_map_from_json(s: &str) -> PyResult<PyStateMap> {
     Ok(PyStateMap { inner: StateMap::from_json(s).map_err(error)? })
 }
 
-/// The fit. Every setting arrives explicitly (the Python layer fills in the defaults);
-/// `observer(evaluations, max_evals, value)` runs after every evaluation of the objective
-/// (`value` the lowest so far in the current stage) with the GIL held, and a false result,
-/// an exception from it or a pending signal (Ctrl-C) stops the fit.
+/// The settings of a fit to `n_components` dimensions with every default, as `FitParams`
+/// JSON: the Python layer starts from it, so no default is copied there.
 #[pyfunction]
-#[pyo3(signature = (
-    states, next_states, actions, n_components, *, mass, method, tolerance, whiten,
-    whitening_count, whitening_fraction, max_evals, direction_tol, gram_schmidt, orthonormal,
-    restarts, seed, init, init_matrix, warm_start, warm_start_samples, warm_start_refine_evals,
-    warm_start_seed, rewards, reward_weight, reward_start, observer
-))]
-#[allow(clippy::too_many_arguments)]
+fn default_fit_params(n_components: usize) -> String {
+    FitParams::new(n_components).to_json()
+}
+
+/// The fit. `params` is a `FitParams` as JSON (checked here, with errors that name the
+/// setting); `init_matrix`, when given, is the start `Init::Given` (arrays travel apart from
+/// the JSON). `observer(evaluations, max_evals, value)` runs after every evaluation of the
+/// objective with the GIL held, and a false result, an exception from it or a pending signal
+/// (Ctrl-C) stops the fit.
+#[pyfunction]
+#[pyo3(signature = (states, next_states, actions, params, *, init_matrix=None, rewards=None, observer=None))]
 fn fit(
-    py: Python<'_>,
     states: PyReadonlyArray2<'_, f64>,
     next_states: PyReadonlyArray2<'_, f64>,
     actions: PyReadonlyArray1<'_, i64>,
-    n_components: usize,
-    mass: f64,
-    method: &str,
-    tolerance: f64,
-    whiten: bool,
-    whitening_count: Option<usize>,
-    whitening_fraction: Option<f64>,
-    max_evals: usize,
-    direction_tol: Option<f64>,
-    gram_schmidt: bool,
-    orthonormal: bool,
-    restarts: usize,
-    seed: u64,
-    init: &str,
+    params: &str,
     init_matrix: Option<PyReadonlyArray2<'_, f64>>,
-    warm_start: bool,
-    warm_start_samples: usize,
-    warm_start_refine_evals: usize,
-    warm_start_seed: u64,
     rewards: Option<PyReadonlyArray1<'_, f64>>,
-    reward_weight: f64,
-    reward_start: bool,
     observer: Option<Py<PyAny>>,
 ) -> PyResult<PyStateMap> {
-    let init = match (init, &init_matrix) {
-        ("identity", None) => Init::Identity,
-        ("linear", None) => Init::Linear,
-        ("random", None) => Init::Random { seed },
-        ("given", Some(a)) => Init::Given(to_mat(a, "init")?),
-        (other, _) => {
-            return Err(error(format!(
-                "init: unknown start '{other}': use \"identity\", \"linear\", \"random\" or a (d, D) array"
-            )));
-        }
-    };
-    let whitening = match (whitening_count, whitening_fraction) {
-        (Some(k), _) => KeepComponents::Count(k),
-        (None, Some(f)) => KeepComponents::VarianceFraction(f),
-        (None, None) => KeepComponents::All,
-    };
-    let warm = warm_start.then(|| {
-        WarmStart::default().samples(warm_start_samples).refine_evals(warm_start_refine_evals).seed(warm_start_seed)
-    });
-    let params = FitParams::new(n_components)
-        .objective(objective_params(mass, method, tolerance)?)
-        .whiten(whiten)
-        .whitening(whitening)
-        .max_evals(max_evals)
-        .direction_tol(direction_tol)
-        .gram_schmidt(gram_schmidt)
-        .orthonormal(orthonormal)
-        .restarts(restarts)
-        .seed(seed)
-        .init(init)
-        .warm_start(warm)
-        .reward_weight(reward_weight)
-        .reward_start(reward_start);
+    let py = states.py();
+    let mut params = FitParams::from_json(params).map_err(error)?;
+    if let Some(a) = &init_matrix {
+        params = params.init(Init::Given(to_mat(a, "init")?));
+    }
     params.check().map_err(error)?;
     // The states are read in place (row-major views of the caller's arrays): the fit's only
     // copy is the whitened one it works on.
@@ -281,23 +224,22 @@ fn principal_components(
     Ok(PyStateMap { inner })
 }
 
-/// `(value, gradient)` of the objective at `a`, whitening the states first if asked (as
+/// `(value, gradient)` of the objective at `a` with the settings `params` (an
+/// `ObjectiveParams` as JSON, checked here), whitening the states first if asked (as
 /// `pp objective` does).
 #[pyfunction]
-#[pyo3(signature = (states, next_states, actions, a, *, mass, whiten, method, tolerance))]
-#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (states, next_states, actions, a, *, params, whiten))]
 fn objective<'py>(
-    py: Python<'py>,
     states: PyReadonlyArray2<'py, f64>,
     next_states: PyReadonlyArray2<'py, f64>,
     actions: PyReadonlyArray1<'py, i64>,
     a: PyReadonlyArray2<'py, f64>,
-    mass: f64,
+    params: &str,
     whiten: bool,
-    method: &str,
-    tolerance: f64,
 ) -> PyResult<(f64, Bound<'py, PyArray2<f64>>)> {
-    let params = objective_params(mass, method, tolerance)?;
+    let py = states.py();
+    let params: ObjectiveParams =
+        serde_json::from_str(params).map_err(|e| error(format!("objective settings: {e}")))?;
     let raw = transitions(&states, &next_states, &actions, None, None, None)?;
     let a = to_mat(&a, "A")?;
     let evaluation = py

@@ -14,7 +14,7 @@ def test_fit_matches_the_command(tmp_path, pp_binary):
     s, s2, a, _ = noisy_pendulum(1200, seed=7)
     for name, arr in (("s", s), ("s2", s2), ("a", a)):
         np.save(tmp_path / f"{name}.npy", arr)
-    for flags, kw in (([], {}), (["--orthonormal", "--init", "linear"], {"orthonormal": True, "init": "linear"}),
+    for flags, kw in (([], {}), (["--orthonormal", "--init", "linear"], {"rows": "orthonormal", "init": "linear"}),
                       (["--restarts", "1", "--seed", "3"], {"restarts": 1, "seed": 3})):
         out = tmp_path / "map.json"
         subprocess.run(

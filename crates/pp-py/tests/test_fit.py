@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import predictive_projections as pp
+from predictive_projections import _native
 from conftest import canonical_correlations, noisy_pendulum
 
 
@@ -64,7 +65,7 @@ def test_trace_stop_is_the_json_identifier(pendulum):
 
 def test_orthonormal_fit_and_the_linear_baseline_recover_it(pendulum):
     s, s2, a, x = pendulum
-    m = pp.fit(s, s2, a, 2, orthonormal=True, init="linear")
+    m = pp.fit(s, s2, a, 2, rows="orthonormal", init="linear")
     assert canonical_correlations(m.transform(s), x).min() >= 0.99
     assert m.trace["width"] > 0
     q = m.projection / m.trace["width"]
@@ -117,12 +118,25 @@ def test_integral_float_actions_are_accepted(pendulum):
 def test_every_fit_keyword_is_accepted(pendulum):
     s, s2, a, _ = pendulum
     m = pp.fit(
-        s, s2, a, 2, mass=0.99, method="truncated", tolerance=1e-3, whiten=True, whitening=8,
-        max_evals=15, direction_tol=False, gram_schmidt=True, orthonormal=False, restarts=1, seed=3,
-        init="random", warm_start={"samples": 500, "refine_evals": 2},
+        s, s2, a, 2, mass=0.99, method="truncated", tolerance=1e-3, whitening=8,
+        max_evals=15, direction_tol=False, rows="gram_schmidt", restarts=1, seed=3,
+        init={"random": {"seed": 4}}, warm_start={"samples": 500, "refine_evals": 2},
     )
     np.testing.assert_allclose(m.projection @ m.projection.T, np.eye(2), atol=1e-10)
     assert m.trace["warm_start"]["samples"] == 500
+    # The trace records the one settings value the keywords built, as Rust reads it.
+    p = m.trace["params"]
+    assert (p["rows"], p["whitening"], p["direction_tol"], p["restarts"], p["seed"]) == (
+        "gram_schmidt", {"count": 8}, None, 1, 3)
+    assert p["init"] == {"random": {"seed": 4}} and p["objective"]["mass"] == 0.99
+    assert p["warm_start"] == {"samples": 500, "refine_evals": 2, "seed": 0}
+    # "random" is Init::Random { seed: 0 }, whatever the restarts' seed.
+    r0 = pp.fit(s, s2, a, 2, init="random", seed=7, max_evals=5)
+    assert r0.trace["params"]["init"] == {"random": {"seed": 0}}
+    np.testing.assert_array_equal(
+        r0.projection, pp.fit(s, s2, a, 2, init={"random": {"seed": 0}}, max_evals=5).projection)
+    raw = pp.fit(s, s2, a, 2, whitening=False, max_evals=5)
+    assert raw.trace["params"]["whitening"] is None and raw.projection.shape == (2, 8)
     g = pp.fit(s, s2, a, 2, init=np.eye(2, 8), max_evals=5, warm_start=False)
     assert g.trace["starts"][0]["init"] == "given"
     v = pp.fit(s, s2, a, 2, whitening=0.99, max_evals=5)
@@ -163,11 +177,11 @@ def unit_box(y, m):
     return (y - lo) / (hi - lo)
 
 
-@pytest.mark.parametrize("kw", [{}, {"whitening": 5}, {"whiten": False}, {"orthonormal": True, "init": "linear"}])
+@pytest.mark.parametrize("kw", [{}, {"whitening": 5}, {"whitening": False}, {"rows": "orthonormal", "init": "linear"}])
 def test_components_are_in_the_callers_coordinates(pendulum, kw):
     s, s2, a, _ = pendulum
     est = pp.PredictiveProjection(2, max_evals=20, **kw).fit(s, s2, a)
-    width = 5 if "whitening" in kw else 8
+    width = 5 if kw.get("whitening") == 5 else 8
     assert est.components_.shape == (2, 8) and est.mean_.shape == (8,)
     assert est.projection_.shape == (2, width)
     np.testing.assert_array_equal(est.projection_, est.state_map_.projection)
@@ -178,7 +192,7 @@ def test_components_are_in_the_callers_coordinates(pendulum, kw):
         np.testing.assert_allclose(unit_box(y, est.state_map_), est.transform(X), rtol=0, atol=1e-9)
     y = (s - est.mean_) @ est.components_.T
     np.testing.assert_allclose(y.min(axis=0), json.loads(est.state_map_.to_json())["scaling"]["min"], atol=1e-9)
-    if kw.get("whiten", True):
+    if kw.get("whitening", True) is not False:
         np.testing.assert_allclose(est.mean_, s.mean(axis=0), rtol=1e-12, atol=1e-12)
     else:
         np.testing.assert_array_equal(est.mean_, np.zeros(8))
@@ -196,7 +210,7 @@ def test_estimator_repr_shows_changed_parameters():
 
 def test_sklearn_clone():
     base = pytest.importorskip("sklearn.base")
-    est = pp.PredictiveProjection(n_components=3, mass=0.99, orthonormal=True)
+    est = pp.PredictiveProjection(n_components=3, mass=0.99, rows="orthonormal")
     c = base.clone(est)
     assert c is not est and c.get_params() == est.get_params()
     assert not hasattr(c, "state_map_")
@@ -231,7 +245,7 @@ assert "sklearn" not in sys.modules or sys.modules["sklearn"] is None
 est = pp.PredictiveProjection(n_components=3, mass=0.99)
 assert repr(est) == "PredictiveProjection(mass=0.99, n_components=3)", repr(est)
 assert repr(pp.PredictiveProjection(2, progress=False)) == "PredictiveProjection()"
-assert est.get_params()["mass"] == 0.99 and len(est.get_params()) == 18
+assert est.get_params()["mass"] == 0.99 and len(est.get_params()) == 16
 assert est.set_params(n_components=2, max_evals=5) is est and est.max_evals == 5
 try:
     est.set_params(nonsense=1)
@@ -296,3 +310,28 @@ def test_the_reward_term(pendulum):
         pp.fit(s, s2, a, 2, rewards=r[:-1])
     est = pp.PredictiveProjection(2, max_evals=20).fit(s, s2, a, r)
     assert "reward_error" in est.state_map_.trace
+
+
+def test_the_defaults_come_from_rust():
+    d = pp.fit_defaults(3)
+    assert d["n_components"] == 3
+    assert d["max_evals"] == _native.DEFAULT_MAX_EVALS and d["restarts"] == _native.DEFAULT_RESTARTS
+    assert d["objective"]["mass"] == _native.DEFAULT_MASS and d["direction_tol"] == _native.DEFAULT_DIRECTION_TOL
+    # The docstring quotes them from there too.
+    assert f"``max_evals`` {_native.DEFAULT_MAX_EVALS}" in pp.fit.__doc__
+    assert "{" + "mass}" not in pp.fit.__doc__
+
+
+@pytest.mark.parametrize("bad, message", [
+    (dict(rows="sideways"), "rows: use"),
+    (dict(whitening="most"), "whitening: pass"),
+    (dict(init="spiral"), "init: unknown start"),
+    (dict(init={"random": 3}), "init: a dict start"),
+    (dict(max_evals=0), "max_evals: must be at least 1"),
+    (dict(warm_start={"samples": 1}), "warm_start.samples"),
+    (dict(mass=2.0), "mass"),
+])
+def test_bad_settings_name_the_setting(pendulum, bad, message):
+    s, s2, a, _ = pendulum
+    with pytest.raises(pp.PredictiveProjectionError, match=message):
+        pp.fit(s, s2, a, 2, **bad)

@@ -76,10 +76,8 @@ pub fn fit_view(
     let sub = params.warm_start.and_then(|w| warm_start_sample(&white, w));
     let plan = plan(params);
     let lead_budget = lead_budget(params);
-    let total = plan
-        .iter()
-        .map(|s| params.start_budget() + if *s == FitStart::RewardLed { lead_budget } else { 0 })
-        .sum();
+    let total =
+        plan.iter().map(|s| params.start_budget() + if *s == FitStart::RewardLed { lead_budget } else { 0 }).sum();
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(params.seed);
     let mut runs: Vec<(FitStart, StartRun)> = Vec::with_capacity(plan.len());
     let mut used = 0;

@@ -24,9 +24,9 @@
 //! ```
 mod driver;
 pub mod params;
-pub mod trace;
 #[cfg(test)]
 pub(crate) mod tests;
+pub mod trace;
 
 pub use driver::{fit, fit_view, fit_with_observer, fit_with_progress};
 pub use params::{

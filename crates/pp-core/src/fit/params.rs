@@ -178,7 +178,7 @@ mod defaults {
     }
 }
 
-/// The settings of [`fit`](crate::fit), as one value. Build with [`FitParams::new`] and the
+/// The settings of [`fit`](crate::fit()), as one value. Build with [`FitParams::new`] and the
 /// consuming setters; the fit checks them ([`FitParams::check`]) before any work.
 ///
 /// It serialises (the `pp` command, the Python package and a fitted map's trace use that

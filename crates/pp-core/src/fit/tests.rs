@@ -23,8 +23,7 @@ pub(crate) fn rotation_data(n: usize, noise_dims: usize) -> Transitions {
             .map(|r| {
                 (0..dim)
                     .map(|c| {
-                        v[c] * (1.0 + ((r * 3 + c * 5) % 7) as f64 / 7.0)
-                            * if (r + c) % 2 == 0 { 1.0 } else { -0.5 }
+                        v[c] * (1.0 + ((r * 3 + c * 5) % 7) as f64 / 7.0) * if (r + c) % 2 == 0 { 1.0 } else { -0.5 }
                     })
                     .sum()
             })
@@ -104,8 +103,10 @@ fn warm_start_fits_a_subsample_then_refines() {
 fn orthonormal_fit_keeps_orthonormal_rows_and_learns_a_width() {
     let data = rotation_data(300, 3);
     for method in [crate::Method::Exact, crate::Method::Truncated, crate::Method::Fast, crate::Method::Auto] {
-        let params =
-            FitParams::new(2).rows(Rows::Orthonormal).objective(ObjectiveParams::default().method(method)).max_evals(40);
+        let params = FitParams::new(2)
+            .rows(Rows::Orthonormal)
+            .objective(ObjectiveParams::default().method(method))
+            .max_evals(40);
         let map = fit(&data, &params).unwrap();
         let t = map.trace().expect("a fitted map has a trace");
         let w = t.width.expect("an orthonormal fit records its width");

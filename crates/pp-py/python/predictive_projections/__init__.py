@@ -22,13 +22,14 @@ from typing import Any
 
 from ._native import VERSION as __version__
 from ._native import PredictiveProjectionError
-from ._map import StateMap, baseline, fit, objective
+from ._map import StateMap, baseline, fit, fit_defaults, objective
 from ._rl import GreedyPolicy, LspiResult, RbfBasis, lspi, lstdq, random_cover
 
 __all__ = [
     "PredictiveProjectionError",
     "StateMap",
     "fit",
+    "fit_defaults",
     "baseline",
     "objective",
     "RbfBasis",

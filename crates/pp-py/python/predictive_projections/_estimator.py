@@ -74,7 +74,7 @@ class PredictiveProjection(*_BASES):  # type: ignore[misc]
       and :meth:`transform` maps each of its ``d`` columns affinely onto ``[0, 1]`` over the
       training states (the unit box);
     * ``mean_``, ``(D,)``: the training states' mean, which the whitening subtracts (zeros
-      with ``whiten=False``);
+      with ``whitening=False``);
     * ``projection_``, ``(d, D')``: ``A`` itself, on the whitened coordinates (``D'`` the
       whitening's width; ``D' = D`` and ``projection_ == components_`` without whitening);
     * ``state_map_`` (the :class:`StateMap`), ``n_iter_`` (objective evaluations) and
@@ -105,12 +105,10 @@ class PredictiveProjection(*_BASES):  # type: ignore[misc]
         mass: Optional[float] = None,
         method: Optional[str] = None,
         tolerance: Optional[float] = None,
-        whiten: Optional[bool] = None,
         whitening: Any = None,
         max_evals: Optional[int] = None,
         direction_tol: Any = None,
-        gram_schmidt: Optional[bool] = None,
-        orthonormal: Optional[bool] = None,
+        rows: Optional[str] = None,
         restarts: Optional[int] = None,
         seed: Optional[int] = None,
         init: Any = None,
@@ -124,12 +122,10 @@ class PredictiveProjection(*_BASES):  # type: ignore[misc]
         self.mass = mass
         self.method = method
         self.tolerance = tolerance
-        self.whiten = whiten
         self.whitening = whitening
         self.max_evals = max_evals
         self.direction_tol = direction_tol
-        self.gram_schmidt = gram_schmidt
-        self.orthonormal = orthonormal
+        self.rows = rows
         self.restarts = restarts
         self.seed = seed
         self.init = init

@@ -13,26 +13,6 @@ from . import _arrays, _native
 from ._native import PredictiveProjectionError
 from ._saved import JsonBacked
 
-#: The fit's defaults, read from the Rust library (``None`` in a keyword means these).
-DEFAULTS = {
-    "mass": _native.DEFAULT_MASS,
-    "method": "auto",
-    "tolerance": _native.DEFAULT_TOLERANCE,
-    "whiten": True,
-    "whitening": None,
-    "max_evals": _native.DEFAULT_MAX_EVALS,
-    "direction_tol": _native.DEFAULT_DIRECTION_TOL,
-    "gram_schmidt": False,
-    "orthonormal": _native.DEFAULT_ORTHONORMAL,
-    "restarts": _native.DEFAULT_RESTARTS,
-    "seed": 0,
-    "init": "identity",
-    "warm_start": {"samples": 5000, "refine_evals": 5, "seed": 0},
-    "reward_weight": _native.DEFAULT_REWARD_WEIGHT,
-    "reward_start": _native.DEFAULT_REWARD_START,
-}
-
-
 class StateMap(JsonBacked):
     """A fitted map from raw observations to the learned state space: whitening, the
     projection ``A`` and the scaling to the unit box.
@@ -181,60 +161,105 @@ class _ProgressBar:
             sys.stderr.flush()
 
 
-def _fit_settings(**kw: Any) -> dict:
-    """The fit's settings with ``None`` replaced by the defaults, checked and in the form the
-    extension takes."""
-    v = {k: (DEFAULTS[k] if kw[k] is None else kw[k]) for k in DEFAULTS}
-    out: dict = {
-        "mass": _arrays.real(v["mass"], "mass"),
-        "tolerance": _arrays.real(v["tolerance"], "tolerance"),
-        "whiten": bool(v["whiten"]),
-        "max_evals": _arrays.count(v["max_evals"], "max_evals", minimum=1),
-        "gram_schmidt": bool(v["gram_schmidt"]),
-        "orthonormal": bool(v["orthonormal"]),
-        "restarts": _arrays.count(v["restarts"], "restarts"),
-        "seed": _arrays.count(v["seed"], "seed"),
-    }
-    if not isinstance(v["method"], str):
-        raise PredictiveProjectionError(f"method: expected a string, got {v['method']!r}")
-    out["method"] = v["method"]
-    w = v["whitening"]
-    out["whitening_count"] = out["whitening_fraction"] = None
-    if isinstance(w, bool):
-        raise PredictiveProjectionError("whitening: pass None (every direction), an int (how many) or a float (a variance fraction); to turn whitening off use whiten=False")
+def fit_defaults(n_components: int = 2) -> dict:
+    """The fit's settings with every default, as the Rust library states them: the
+    ``FitParams`` of ``pp fit`` and of :func:`fit` before any keyword (the form a fitted map's
+    ``trace["params"]`` records).
+
+    >>> import predictive_projections as pp
+    >>> d = pp.fit_defaults(2)
+    >>> d["max_evals"], d["rows"], d["whitening"], d["objective"]["mass"]
+    (150, 'free', 'all', 0.999)
+    """
+    return json.loads(_native.default_fit_params(_arrays.count(n_components, "n_components", minimum=1)))
+
+
+def _whitening(w: Any) -> Any:
+    """The ``whitening`` keyword in the JSON form of ``KeepComponents`` (or ``None``: off)."""
+    if w is False:
+        return None
+    if w == "all":
+        return "all"
+    if isinstance(w, bool) or isinstance(w, str):
+        raise PredictiveProjectionError(
+            f"whitening: pass \"all\" (every direction), an int (how many), a float (a variance "
+            f"fraction) or False (no whitening); got {w!r}"
+        )
     if isinstance(w, (int, np.integer)):
-        out["whitening_count"] = _arrays.count(w, "whitening", minimum=1)
-    elif w is not None:
-        out["whitening_fraction"] = _arrays.real(w, "whitening")
-    tol = v["direction_tol"]
-    out["direction_tol"] = None if tol is False else _arrays.real(tol, "direction_tol")
-    init = v["init"]
-    out["init_matrix"] = None
+        return {"count": _arrays.count(w, "whitening", minimum=1)}
+    return {"variance_fraction": _arrays.real(w, "whitening")}
+
+
+def _init(init: Any) -> tuple:
+    """The ``init`` keyword as (the JSON form of ``Init``, the matrix of a given start)."""
     if isinstance(init, str):
-        out["init"] = init
-    else:
-        out["init"] = "given"
-        out["init_matrix"] = _arrays.matrix(init, "init")
-    ws = v["warm_start"]
+        if init == "random":
+            return {"random": {"seed": 0}}, None
+        if init in ("identity", "linear"):
+            return init, None
+        raise PredictiveProjectionError(
+            f"init: unknown start {init!r}: use \"identity\", \"linear\", \"random\", "
+            "{\"random\": {\"seed\": k}} or a (d, D) array"
+        )
+    if isinstance(init, dict):
+        if set(init) != {"random"} or not isinstance(init["random"], dict) or set(init["random"]) != {"seed"}:
+            raise PredictiveProjectionError(f"init: a dict start is {{\"random\": {{\"seed\": k}}}}, got {init!r}")
+        return {"random": {"seed": _arrays.count(init["random"]["seed"], "init['random']['seed']")}}, None
+    # A given matrix travels as an array; the JSON holds a placeholder the extension replaces.
+    return "identity", _arrays.matrix(init, "init")
+
+
+def _fit_params(n_components: int, kw: dict) -> tuple:
+    """``FitParams`` as JSON from the keywords of :func:`fit` (``None`` keeps the library's
+    default, read from Rust by :func:`fit_defaults`), and the matrix of a given start."""
+    p = fit_defaults(n_components)
+    obj = p["objective"]
+    if kw["mass"] is not None:
+        obj["mass"] = _arrays.real(kw["mass"], "mass")
+    if kw["method"] is not None:
+        if not isinstance(kw["method"], str):
+            raise PredictiveProjectionError(f"method: expected a string, got {kw['method']!r}")
+        obj["method"] = kw["method"]
+    if kw["tolerance"] is not None:
+        obj["tolerance"] = _arrays.real(kw["tolerance"], "tolerance")
+    if kw["reward_weight"] is not None:
+        obj["reward_weight"] = _arrays.real(kw["reward_weight"], "reward_weight")
+    if kw["whitening"] is not None:
+        p["whitening"] = _whitening(kw["whitening"])
+    if kw["max_evals"] is not None:
+        p["max_evals"] = _arrays.count(kw["max_evals"], "max_evals", minimum=1)
+    if kw["direction_tol"] is not None:
+        tol = kw["direction_tol"]
+        p["direction_tol"] = None if tol is False else _arrays.real(tol, "direction_tol")
+    if kw["rows"] is not None:
+        if kw["rows"] not in ("free", "gram_schmidt", "orthonormal"):
+            raise PredictiveProjectionError(
+                f"rows: use \"free\" (the paper's fit), \"gram_schmidt\" (orthonormalised after the fit) "
+                f"or \"orthonormal\" (orthonormal during the fit); got {kw['rows']!r}"
+            )
+        p["rows"] = kw["rows"]
+    for name in ("restarts", "seed"):
+        if kw[name] is not None:
+            p[name] = _arrays.count(kw[name], name)
+    if kw["reward_start"] is not None:
+        p["reward_start"] = bool(kw["reward_start"])
+    matrix = None
+    if kw["init"] is not None:
+        p["init"], matrix = _init(kw["init"])
+    ws = kw["warm_start"]
     if ws is False:
-        out["warm_start"] = False
-        ws = DEFAULTS["warm_start"]
-    else:
-        out["warm_start"] = True
-        if ws is True:
-            ws = DEFAULTS["warm_start"]
+        p["warm_start"] = None
+    elif ws is not None and ws is not True:
         if not isinstance(ws, dict):
-            raise PredictiveProjectionError(f"warm_start: expected None, True, False or a dict of samples, refine_evals, seed; got {ws!r}")
-        unknown = set(ws) - set(DEFAULTS["warm_start"])
+            raise PredictiveProjectionError(
+                f"warm_start: expected None, True, False or a dict of samples, refine_evals, seed; got {ws!r}"
+            )
+        unknown = set(ws) - {"samples", "refine_evals", "seed"}
         if unknown:
             raise PredictiveProjectionError(f"warm_start: unknown key(s) {sorted(unknown)}; use samples, refine_evals, seed")
-        ws = {**DEFAULTS["warm_start"], **ws}
-    out["warm_start_samples"] = _arrays.count(ws["samples"], "warm_start['samples']")
-    out["warm_start_refine_evals"] = _arrays.count(ws["refine_evals"], "warm_start['refine_evals']")
-    out["warm_start_seed"] = _arrays.count(ws["seed"], "warm_start['seed']")
-    out["reward_weight"] = _arrays.real(v["reward_weight"], "reward_weight")
-    out["reward_start"] = bool(v["reward_start"])
-    return out
+        base = p["warm_start"] or fit_defaults(n_components)["warm_start"]
+        p["warm_start"] = {**base, **{k: _arrays.count(v, f"warm_start[{k!r}]") for k, v in ws.items()}}
+    return json.dumps(p), matrix
 
 
 def fit(
@@ -246,12 +271,10 @@ def fit(
     mass: Optional[float] = None,
     method: Optional[str] = None,
     tolerance: Optional[float] = None,
-    whiten: Optional[bool] = None,
-    whitening: Union[None, int, float] = None,
+    whitening: Union[None, str, int, float, bool] = None,
     max_evals: Optional[int] = None,
     direction_tol: Union[None, float, bool] = None,
-    gram_schmidt: Optional[bool] = None,
-    orthonormal: Optional[bool] = None,
+    rows: Optional[str] = None,
     restarts: Optional[int] = None,
     seed: Optional[int] = None,
     init: Any = None,
@@ -266,22 +289,26 @@ def fit(
     neighbours in the projected states predict the projected next states (Sprague 2009).
 
     ``states`` and ``next_states`` are ``(n, D)``, ``actions`` ``(n,)`` integer ids (integral
-    floats accepted). ``None`` in a keyword means the library's default:
-    ``mass`` 0.999 (the neighbour mass kept by truncation), ``method`` ``"auto"`` (or
-    ``"exact"``, ``"truncated"``, ``"fast"``), ``tolerance`` 1e-4 (the fast kernel's),
-    ``whiten`` True, ``whitening`` every direction (an int keeps that many, a float a
-    variance fraction), ``max_evals`` 150, ``direction_tol`` 1e-3 (False: off), ``gram_schmidt``
-    False (orthonormalise the rows after the fit), ``orthonormal`` False (keep the rows
-    orthonormal during the fit, with one learned width), ``restarts`` 0 (random orthonormal
-    restarts, the lowest objective kept), ``seed`` 0, ``init`` ``"identity"`` (or
-    ``"linear"``, ``"random"`` or a ``(d, D')`` array), ``warm_start`` a 5000-sample first stage on
-    large data (False: off; a dict of ``samples``, ``refine_evals``, ``seed``).
+    floats accepted). The keywords build the Rust library's one ``FitParams`` value (the form
+    ``pp fit`` uses and a fitted map's ``trace["params"]`` records); ``None`` keeps the
+    library's default, read from Rust (:func:`fit_defaults` lists them all): ``mass``
+    {mass} (the neighbour mass kept by truncation), ``method`` ``"auto"`` (or ``"exact"``,
+    ``"truncated"``, ``"fast"``), ``tolerance`` {tolerance} (the fast kernel's),
+    ``whitening`` ``"all"`` (every non-null principal direction; an int keeps that many, a
+    float a variance fraction, False fits on the raw states), ``max_evals`` {max_evals},
+    ``direction_tol`` {direction_tol} (False: off), ``rows`` ``"{rows}"`` (the paper's fit;
+    ``"gram_schmidt"`` orthonormalises the rows after the fit, ``"orthonormal"`` keeps them
+    orthonormal during it, with one learned width), ``restarts`` {restarts} (random
+    orthonormal restarts, the lowest objective kept), ``seed`` 0 (the restarts'),
+    ``init`` ``"identity"`` (or ``"linear"``, ``{{"random": {{"seed": k}}}}`` with ``"random"``
+    short for seed 0, or a ``(d, D')`` array), ``warm_start`` a {warm_samples}-sample first
+    stage on large data (False: off; a dict of ``samples``, ``refine_evals``, ``seed``).
 
     ``rewards`` (``(n,)``) turns on the reward term (docs/extensions.md): the soft-neighbour
     prediction error of the rewards, normalised by their variance, weighted by
-    ``reward_weight`` (100); ``reward_start`` (True) adds the reward-led start (a first stage
-    with the reward term weighing 10^4 times more, then the fit), which keeps the fit off
-    reward-irrelevant but predictable directions.
+    ``reward_weight`` ({reward_weight}); ``reward_start`` ({reward_start}) adds the reward-led
+    start (a first stage with the reward term weighing {lead_factor:g} times more, then the
+    fit), which keeps the fit off reward-irrelevant but predictable directions.
 
     ``progress=True`` draws a progress bar on stderr; ``callback(evaluation, value)`` runs after
     every evaluation of the objective (``evaluation`` counts them, every start together;
@@ -297,7 +324,7 @@ def fit(
     >>> x2 = 0.95 * x + 0.1 * np.c_[2 * a - 1, 1 - 2 * a]  # their effect
     >>> states = np.c_[x, rng.normal(size=(600, 3))]       # plus noise dimensions
     >>> next_states = np.c_[x2, rng.normal(size=(600, 3))]
-    >>> m = pp.fit(states, next_states, a, n_components=2, orthonormal=True)
+    >>> m = pp.fit(states, next_states, a, n_components=2, rows="orthonormal")
     >>> m.transform(states).shape, m.transform(states[0]).shape
     ((600, 2), (2,))
     >>> z = np.c_[m.transform(states), np.ones(600)]          # the learned state predicts x:
@@ -309,25 +336,25 @@ def fit(
     loses rank, as the paper's §2 warns); the orthonormal fit cannot. See
     docs/linear-baselines.md for when each wins.
     """
-    settings = _fit_settings(
-        mass=mass, method=method, tolerance=tolerance, whiten=whiten, whitening=whitening,
-        max_evals=max_evals, direction_tol=direction_tol, gram_schmidt=gram_schmidt,
-        orthonormal=orthonormal, restarts=restarts, seed=seed, init=init, warm_start=warm_start,
-        reward_weight=reward_weight, reward_start=reward_start,
-    )
     if rewards is None:
         if reward_weight is not None:
             raise PredictiveProjectionError("reward_weight: the reward term needs rewards=(n,) array")
-        settings["reward_weight"] = 0.0
         r = None
     else:
         r = _arrays.vector(rewards, "rewards")
+        if reward_weight is None:
+            reward_weight = _native.DEFAULT_REWARD_WEIGHT
+    d = _arrays.count(n_components, "n_components", minimum=1)
+    params, init_matrix = _fit_params(d, dict(
+        mass=mass, method=method, tolerance=tolerance, whitening=whitening, max_evals=max_evals,
+        direction_tol=direction_tol, rows=rows, restarts=restarts, seed=seed, init=init,
+        warm_start=warm_start, reward_weight=reward_weight, reward_start=reward_start,
+    ))
     if callback is not None and not callable(callback):
         raise PredictiveProjectionError(f"callback: expected a callable (evaluation, value) -> bool, got {callback!r}")
     s = _arrays.matrix(states, "states", allow_1d_column=True)
     s2 = _arrays.matrix(next_states, "next_states", allow_1d_column=True)
     a = _arrays.actions(actions)
-    d = _arrays.count(n_components, "n_components", minimum=1)
     bar = _ProgressBar() if progress else None
     last = [0, 0, float("nan")]
 
@@ -340,7 +367,7 @@ def fit(
         return True
 
     try:
-        native = _native.fit(s, s2, a, d, rewards=r, observer=observer, **settings)
+        native = _native.fit(s, s2, a, params, init_matrix=init_matrix, rewards=r, observer=observer)
     finally:
         if bar is not None:
             if last[1]:
@@ -400,10 +427,24 @@ def objective(
     s2 = _arrays.matrix(next_states, "next_states", allow_1d_column=True)
     a = _arrays.actions(actions)
     m = _arrays.matrix(A, "A")
-    tol = DEFAULTS["tolerance"] if tolerance is None else tolerance
     if not isinstance(method, str):
         raise PredictiveProjectionError(f"method: expected a string, got {method!r}")
-    return _native.objective(
-        s, s2, a, m, mass=_arrays.real(mass, "mass"), whiten=bool(whiten), method=method,
-        tolerance=_arrays.real(tol, "tolerance"),
+    params = {"mass": _arrays.real(mass, "mass"), "method": method}
+    if tolerance is not None:
+        params["tolerance"] = _arrays.real(tolerance, "tolerance")
+    return _native.objective(s, s2, a, m, params=json.dumps(params), whiten=bool(whiten))
+
+
+def _fit_doc_defaults() -> dict:
+    """The defaults quoted in :func:`fit`'s docstring, from the Rust library."""
+    p = fit_defaults(2)
+    return dict(
+        mass=p["objective"]["mass"], tolerance=p["objective"]["tolerance"], max_evals=p["max_evals"],
+        direction_tol=p["direction_tol"], rows=p["rows"], restarts=p["restarts"],
+        warm_samples=p["warm_start"]["samples"], reward_weight=_native.DEFAULT_REWARD_WEIGHT,
+        reward_start=p["reward_start"], lead_factor=_native.REWARD_LEAD_FACTOR,
     )
+
+
+if fit.__doc__ is not None:  # None under python -OO
+    fit.__doc__ = fit.__doc__.format(**_fit_doc_defaults())

@@ -9,7 +9,8 @@ __all__ = [
     "DEFAULT_TOLERANCE",
     "DEFAULT_MAX_EVALS",
     "DEFAULT_RESTARTS",
-    "DEFAULT_ORTHONORMAL",
+    "REWARD_LEAD_FACTOR",
+    "default_fit_params",
     "DEFAULT_DIRECTION_TOL",
     "DEFAULT_REWARD_WEIGHT",
     "DEFAULT_REWARD_START",
@@ -41,7 +42,7 @@ DEFAULT_MASS: float
 DEFAULT_TOLERANCE: float
 DEFAULT_MAX_EVALS: int
 DEFAULT_RESTARTS: int
-DEFAULT_ORTHONORMAL: bool
+REWARD_LEAD_FACTOR: float
 DEFAULT_DIRECTION_TOL: float
 DEFAULT_REWARD_WEIGHT: float
 DEFAULT_REWARD_START: bool
@@ -68,34 +69,16 @@ class NativeStateMap:
     def transform_one(self, x: np.ndarray) -> np.ndarray: ...
 
 def state_map_from_json(s: str) -> NativeStateMap: ...
+def default_fit_params(n_components: int) -> str: ...
 def fit(
     states: np.ndarray,
     next_states: np.ndarray,
     actions: np.ndarray,
-    n_components: int,
+    params: str,
     *,
-    mass: float,
-    method: str,
-    tolerance: float,
-    whiten: bool,
-    whitening_count: Optional[int],
-    whitening_fraction: Optional[float],
-    max_evals: int,
-    direction_tol: Optional[float],
-    gram_schmidt: bool,
-    orthonormal: bool,
-    restarts: int,
-    seed: int,
-    init: str,
-    init_matrix: Optional[np.ndarray],
-    warm_start: bool,
-    warm_start_samples: int,
-    warm_start_refine_evals: int,
-    warm_start_seed: int,
-    rewards: Optional[np.ndarray],
-    reward_weight: float,
-    reward_start: bool,
-    observer: Optional[Callable[[int, int, float], bool]],
+    init_matrix: Optional[np.ndarray] = None,
+    rewards: Optional[np.ndarray] = None,
+    observer: Optional[Callable[[int, int, float], bool]] = None,
 ) -> NativeStateMap: ...
 def baseline(
     method: str, states: np.ndarray, next_states: np.ndarray, actions: np.ndarray, n_components: int
@@ -107,10 +90,8 @@ def objective(
     actions: np.ndarray,
     a: np.ndarray,
     *,
-    mass: float,
+    params: str,
     whiten: bool,
-    method: str,
-    tolerance: float,
 ) -> Tuple[float, np.ndarray]: ...
 
 @final
@@ -188,7 +169,7 @@ class NativeEnv:
     @property
     def n_features(self) -> int: ...
     @property
-    def n_features(self) -> int: ...
+    def true_state_size(self) -> int: ...
     @property
     def frame_shape(self) -> Optional[Tuple[int, int]]: ...
     @property
