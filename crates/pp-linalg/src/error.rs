@@ -136,6 +136,42 @@ pub enum LinalgError {
         /// Its maximum.
         max: f64,
     },
+    /// A data matrix to fit has no rows or no columns.
+    #[error(
+        "{what} is {rows} x {cols}, which holds no values; PCA needs at least two samples (rows) of at least one feature (column)"
+    )]
+    EmptyData {
+        /// Which input.
+        what: &'static str,
+        /// Its rows.
+        rows: usize,
+        /// Its columns.
+        cols: usize,
+    },
+    /// A flat buffer does not hold the `rows * cols` values it is said to.
+    #[error(
+        "{what}: a buffer of {len} values cannot be {rows} x {cols}, which needs {expected}; pass the number of samples and the values per sample (e.g. pixels per frame) that the buffer holds"
+    )]
+    BufferLength {
+        /// Which input.
+        what: &'static str,
+        /// The buffer's length.
+        len: usize,
+        /// The rows it was said to have.
+        rows: usize,
+        /// The columns it was said to have.
+        cols: usize,
+        /// `rows * cols` (saturating).
+        expected: usize,
+    },
+    /// The randomized PCA solver was asked for something other than a number of components.
+    #[error(
+        "the randomized PCA solver computes a fixed number of components and cannot keep {keep}; pass KeepComponents::Count(k) (explained_variance_ratio() then says how much of the variance the k components keep), or use PcaSolver::Exact or PcaSolver::Auto, which decompose the full covariance"
+    )]
+    RandomizedNeedsCount {
+        /// What was asked for, e.g. `"KeepComponents::All"`.
+        keep: &'static str,
+    },
 }
 
 /// `Result` with [`LinalgError`].

@@ -5,6 +5,10 @@
 //! * [`transitions`]: a validated batch of `(s, a, r, s', terminal)` samples and its action partitions;
 //! * [`whiten`]: PCA and PCA whitening (components by decreasing variance, fixed signs,
 //!   rank deficiency handled explicitly);
+//! * [`randomized`]: the randomized PCA solver for wide data (camera frames), and
+//!   [`PcaSolver`], the choice between it and the exact one;
+//! * [`rows`]: data read a block of rows at a time ([`Rows`]; row-major `u8`, `f32` or `f64`
+//!   slices through [`RowMajor`]);
 //! * [`eigen`]: symmetric and generalised symmetric eigenproblems (decreasing eigenvalues,
 //!   fixed signs), for the linear baselines;
 //! * [`orthonormal`]: Gram-Schmidt orthonormalisation of the rows of a matrix;
@@ -23,6 +27,8 @@ pub mod decompose;
 pub mod eigen;
 pub mod error;
 pub mod orthonormal;
+pub mod randomized;
+pub mod rows;
 pub mod scale;
 pub mod serde_mat;
 pub mod transitions;
@@ -34,6 +40,8 @@ pub use error::{LinalgError, Result};
 use faer::Par;
 pub use faer::{Accum, Mat, MatMut, MatRef};
 pub use orthonormal::gram_schmidt_rows;
+pub use randomized::PcaSolver;
+pub use rows::{Element, RowMajor, Rows};
 pub use scale::UnitBox;
 pub use transitions::{Transitions, TransitionsBuilder, TransitionsView, check_finite};
 pub use whiten::{KeepComponents, Pca, Whitening};

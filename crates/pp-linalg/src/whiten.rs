@@ -4,8 +4,20 @@
 //! largest-magnitude entry is positive), so results are reproducible. Directions whose variance
 //! is below `1e-10` of the largest (a constant column, duplicated columns, fewer samples than
 //! dimensions) are *dropped* and counted in [`Pca::dropped`]; nothing is ever divided by ~0.
+//!
+//! [`Pca::fit`] forms the `D x D` covariance: right for the paper's feature vectors (`D` in
+//! the tens to about a thousand), out of reach for camera frames (`D = 19,200`). For those,
+//! [`Pca::fit_rows`] reads a [`Rows`] source (a `u8` pixel log, say) a block of rows at a
+//! time and, with [`PcaSolver::Randomized`], finds the leading `k` directions by a randomized
+//! range finder ([`randomized`](mod@crate::randomized)); [`Whitening::apply_rows`] whitens such
+//! a source the same way.
 use crate::error::{LinalgError, Result};
-use faer::{Mat, MatRef, Side};
+use crate::randomized::{self, PcaSolver};
+use crate::rows::{Blocks, Rows};
+use faer::diag::Diag;
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::evd::{self, ComputeEigenvectors};
+use faer::{Mat, MatRef, Par, Side};
 use serde::{Deserialize, Serialize};
 
 /// Relative variance below which a principal direction counts as null.
@@ -83,15 +95,172 @@ impl Pca {
         crate::clear_upper_registers();
         let evd = evd?;
         let (u, s) = (evd.U(), evd.S());
-        let mut order: Vec<usize> = (0..dim).collect();
-        let lambda = |c: usize| s[c].max(0.0);
-        order.sort_by(|&a, &b| lambda(b).total_cmp(&lambda(a)).then(a.cmp(&b)));
-        let top = lambda(order[0]);
-        let total_variance: f64 = (0..dim).map(lambda).sum();
+        let lambda: Vec<f64> = (0..dim).map(|c| s[c].max(0.0)).collect();
+        let total_variance: f64 = lambda.iter().sum();
+        Self::assemble(mean, n, &lambda, u, total_variance, keep, false)
+    }
+
+    /// Fits like [`fit`](Self::fit) with the given [`PcaSolver`].
+    ///
+    /// [`PcaSolver::Exact`] is [`fit`](Self::fit) itself (the same bits);
+    /// [`PcaSolver::Randomized`] is [`fit_rows`](Self::fit_rows) on `x`; [`PcaSolver::Auto`]
+    /// picks one by its rule ([`PcaSolver::resolve`]: randomized only for
+    /// [`KeepComponents::Count`] on data at least 2048 columns wide), so every narrower fit
+    /// stays exactly what [`fit`](Self::fit) gives.
+    ///
+    /// ```
+    /// use pp_linalg::{KeepComponents, Mat, Pca, PcaSolver};
+    /// let x = Mat::from_fn(300, 40, |i, j| ((i * 7 + j * 13) % 17) as f64 * (1 + j % 3) as f64);
+    /// let exact = Pca::fit(x.as_ref(), KeepComponents::Count(3)).unwrap();
+    /// let fast = Pca::fit_with(x.as_ref(), KeepComponents::Count(3), PcaSolver::randomized(7)).unwrap();
+    /// for (a, b) in exact.variances().iter().zip(fast.variances()) {
+    ///     assert!((a - b).abs() <= 1e-6 * a);
+    /// }
+    /// ```
+    pub fn fit_with(x: MatRef<'_, f64>, keep: KeepComponents, solver: PcaSolver) -> Result<Self> {
+        match solver.resolve(keep, x.ncols()) {
+            PcaSolver::Exact => Self::fit(x, keep),
+            solver => Self::fit_rows(&x, keep, solver),
+        }
+    }
+
+    /// Fits on the rows of any [`Rows`] source (a row-major `u8`, `f32` or `f64` slice wrapped
+    /// in [`RowMajor`](crate::RowMajor), or a faer matrix), reading it a block of rows at a
+    /// time: the data are never copied whole to `f64`.
+    ///
+    /// The mean, the variance convention (`1 / (n - 1)`), the order (decreasing variance), the
+    /// sign of each component (its largest-magnitude entry positive) and the total variance
+    /// (the exact sum of the column variances) are those of [`fit`](Self::fit), so the two are
+    /// interchangeable; the bits differ, since the sums run over row blocks.
+    ///
+    /// * [`PcaSolver::Exact`] accumulates the `D x D` covariance block by block and
+    ///   decomposes it (memory: the data plus `O(D^2)`).
+    /// * [`PcaSolver::Randomized`] finds the leading `k` directions of
+    ///   [`KeepComponents::Count`]`(k)` by the randomized range finder of
+    ///   [`randomized`](mod@crate::randomized) (memory: the data plus `O((n + D)(k + p))`; on
+    ///   data with a clear gap after the `k`-th variance it agrees with the exact fit to
+    ///   about 1e-6 or better). `All` and `VarianceFraction` are
+    ///   [`LinalgError::RandomizedNeedsCount`]: the solver never sees the directions past
+    ///   its sketch, so it cannot tell how many reach a fraction; fit `Count(k_max)` and read
+    ///   [`explained_variance_ratio`](Self::explained_variance_ratio) instead. Null
+    ///   directions (variance below [`NULL_VARIANCE`] of the largest) are found only inside
+    ///   the sketch: [`dropped`](Self::dropped) is exact when the data span fewer than
+    ///   `k + p` directions (then asking for more than they span is
+    ///   [`LinalgError::RankTooLow`], as for the exact fit), and otherwise counts only the
+    ///   directions that `n` centred samples cannot span (`D - (n - 1)` when `n <= D`, else
+    ///   0), as the exact fit does for data of full rank.
+    /// * [`PcaSolver::Auto`] picks one of the two by [`PcaSolver::resolve`].
+    ///
+    /// The result depends only on the data, `keep` and the solver (with its seed), never on
+    /// the number of rayon threads.
+    ///
+    /// Errors: no rows or no columns ([`LinalgError::EmptyData`]), a non-finite value (the
+    /// first in row-major order), no variance, zero components or more than the data span,
+    /// a variance fraction outside (0, 1], and `All` or a fraction with the randomized
+    /// solver.
+    ///
+    /// ```
+    /// use pp_linalg::{KeepComponents, Pca, PcaSolver, RowMajor};
+    /// // 200 frames of 64 pixels: two moving gradients plus a little texture.
+    /// let pixels: Vec<u8> = (0..200 * 64)
+    ///     .map(|v| {
+    ///         let (i, j) = (v / 64, v % 64);
+    ///         let t = i as f64 * 0.1;
+    ///         (128.0 + 60.0 * (t + j as f64 * 0.1).sin() + 30.0 * (2.0 * t).cos() + ((i * 31 + j * 17) % 5) as f64)
+    ///             as u8
+    ///     })
+    ///     .collect();
+    /// let frames = RowMajor::new(&pixels, 200, 64).unwrap();
+    /// let pca = Pca::fit_rows(&frames, KeepComponents::Count(3), PcaSolver::randomized(1)).unwrap();
+    /// assert_eq!(pca.components().shape(), (3, 64));
+    /// assert!(pca.explained_variance_ratio() > 0.9);
+    /// ```
+    pub fn fit_rows<R: Rows + ?Sized>(rows: &R, keep: KeepComponents, solver: PcaSolver) -> Result<Self> {
+        const WHAT: &str = "PCA input";
+        let (n, dim) = (rows.n_rows(), rows.n_cols());
+        if let KeepComponents::VarianceFraction(f) = keep
+            && !(f > 0.0 && f <= 1.0)
+        {
+            return Err(LinalgError::InvalidVarianceFraction(f));
+        }
+        if n == 0 || dim == 0 {
+            return Err(LinalgError::EmptyData { what: WHAT, rows: n, cols: dim });
+        }
+        let solver = solver.resolve(keep, dim);
+        if let PcaSolver::Randomized { .. } = solver {
+            match keep {
+                KeepComponents::All => return Err(LinalgError::RandomizedNeedsCount { keep: "KeepComponents::All" }),
+                KeepComponents::VarianceFraction(_) => {
+                    return Err(LinalgError::RandomizedNeedsCount { keep: "KeepComponents::VarianceFraction" });
+                }
+                KeepComponents::Count(0) => return Err(LinalgError::Empty("PCA components (asked for 0)")),
+                KeepComponents::Count(_) => {}
+            }
+        }
+        let blocks = Blocks::new(rows);
+        let (mean, same) = blocks.mean(WHAT)?;
+        if same {
+            return Err(LinalgError::NoVariance { n });
+        }
+        match solver {
+            PcaSolver::Randomized { oversampling, power_iterations, seed } => {
+                let KeepComponents::Count(k) = keep else { unreachable!("checked above") };
+                let sketch = randomized::sketch(&blocks, &mean, k, oversampling, power_iterations, seed)?;
+                let (variances, directions) = (sketch.variances, sketch.directions);
+                Self::assemble(mean, n, &variances, directions.as_ref(), sketch.total_variance, keep, true)
+            }
+            _ => {
+                let scale = 1.0 / (n.max(2) - 1) as f64;
+                let mut cov = blocks.centred_gram(&mean);
+                for col in cov.col_iter_mut() {
+                    col.iter_mut().for_each(|v| *v *= scale);
+                }
+                let (mut s, mut u) = (Diag::<f64>::zeros(dim), Mat::<f64>::zeros(dim, dim));
+                let mut mem = MemBuffer::new(evd::self_adjoint_evd_scratch::<f64>(
+                    dim,
+                    ComputeEigenvectors::Yes,
+                    Par::Seq,
+                    Default::default(),
+                ));
+                let done = evd::self_adjoint_evd(
+                    cov.as_ref(),
+                    s.as_mut(),
+                    Some(u.as_mut()),
+                    Par::Seq,
+                    MemStack::new(&mut mem),
+                    Default::default(),
+                );
+                crate::clear_upper_registers();
+                done.map_err(|_| LinalgError::NoConvergence("PCA covariance eigendecomposition"))?;
+                drop(cov);
+                let s = s.column_vector();
+                let lambda: Vec<f64> = (0..dim).map(|c| s[c].max(0.0)).collect();
+                let total_variance: f64 = lambda.iter().sum();
+                Self::assemble(mean, n, &lambda, u.as_ref(), total_variance, keep, false)
+            }
+        }
+    }
+
+    /// Keeps the leading directions that `keep` asks for: candidate `c` has the variance
+    /// `lambda[c]` (at least 0) and the unit direction `vectors.col(c)`. With `sketch`, the
+    /// candidates are a randomized sketch's, not every direction of the data.
+    fn assemble(
+        mean: Vec<f64>,
+        n: usize,
+        lambda: &[f64],
+        vectors: MatRef<'_, f64>,
+        total_variance: f64,
+        keep: KeepComponents,
+        sketch: bool,
+    ) -> Result<Self> {
+        let dim = mean.len();
+        let mut order: Vec<usize> = (0..lambda.len()).collect();
+        order.sort_by(|&a, &b| lambda[b].total_cmp(&lambda[a]).then(a.cmp(&b)));
+        let top = lambda[order[0]];
         if top.is_nan() || top <= f64::MIN_POSITIVE {
             return Err(LinalgError::NoVariance { n });
         }
-        let rank = order.iter().filter(|&&c| lambda(c) > NULL_VARIANCE * top).count();
+        let rank = order.iter().filter(|&&c| lambda[c] > NULL_VARIANCE * top).count();
         let k = match keep {
             KeepComponents::Count(k) if k > rank => return Err(LinalgError::RankTooLow { asked: k, rank, dim }),
             KeepComponents::Count(0) => return Err(LinalgError::Empty("PCA components (asked for 0)")),
@@ -100,24 +269,30 @@ impl Pca {
             KeepComponents::VarianceFraction(f) => {
                 let mut sum = 0.0;
                 let needed = order.iter().take(rank).position(|&c| {
-                    sum += lambda(c);
+                    sum += lambda[c];
                     sum >= f * total_variance
                 });
                 needed.map_or(rank, |i| i + 1)
             }
         };
+        // A sketch that found null directions, or that spans every direction, saw the rank.
+        let dropped = if !sketch || rank < lambda.len() || lambda.len() == dim {
+            dim - rank
+        } else {
+            dim.saturating_sub(n.saturating_sub(1)).min(dim - k)
+        };
         let mut components = Mat::zeros(k, dim);
         let mut variances = Vec::with_capacity(k);
         for (r, &c) in order.iter().take(k).enumerate() {
-            let col = u.col(c);
+            let col = vectors.col(c);
             let pivot = (0..dim).max_by(|&a, &b| col[a].abs().total_cmp(&col[b].abs()).then(b.cmp(&a))).unwrap_or(0);
             let sign = if col[pivot] < 0.0 { -1.0 } else { 1.0 };
             for j in 0..dim {
                 components[(r, j)] = sign * col[j];
             }
-            variances.push(lambda(c));
+            variances.push(lambda[c]);
         }
-        Ok(Self { mean, components, variances, total_variance, dropped: dim - rank })
+        Ok(Self { mean, components, variances, total_variance, dropped })
     }
 
     /// Input width `D`.
@@ -136,7 +311,13 @@ impl Pca {
     pub fn explained_variance_ratio(&self) -> f64 {
         self.variances.iter().sum::<f64>() / self.total_variance
     }
-    /// How many null directions (variance below [`NULL_VARIANCE`] of the largest) were dropped.
+    /// The total variance of the data: the sum of the variances along every direction (the
+    /// trace of the covariance), of which [`variances`](Self::variances) are the kept part.
+    pub fn total_variance(&self) -> f64 {
+        self.total_variance
+    }
+    /// How many null directions (variance below [`NULL_VARIANCE`] of the largest) were dropped
+    /// (see [`fit_rows`](Self::fit_rows) for the randomized solver's count).
     pub fn dropped(&self) -> usize {
         self.dropped
     }
@@ -166,6 +347,23 @@ impl Pca {
         let centred = Mat::from_fn(x.nrows(), x.ncols(), |i, j| x[(i, j)] - self.mean[j]);
         Ok(centred * self.components.transpose())
     }
+
+    /// Projects the rows of a [`Rows`] source onto the kept components, `(x - mean) U`
+    /// (`n x k`), reading it a block of rows at a time (the same numbers as
+    /// [`project`](Self::project) up to rounding; independent of the number of threads).
+    ///
+    /// Errors: a width other than [`n_features`](Self::n_features), or a non-finite value
+    /// (the first in row-major order).
+    pub fn project_rows<R: Rows + ?Sized>(&self, rows: &R) -> Result<Mat<f64>> {
+        if rows.n_cols() != self.n_features() {
+            return Err(LinalgError::ColumnMismatch {
+                what: "data to project",
+                expected: self.n_features(),
+                found: rows.n_cols(),
+            });
+        }
+        Blocks::new(rows).centred_times(&self.mean, self.components.transpose(), Some("data to project"))
+    }
 }
 
 /// PCA whitening: `x -> (x - mean) U diag(lambda)^-1/2`, so the output has identity covariance.
@@ -190,6 +388,15 @@ impl Whitening {
     pub fn fit(x: MatRef<'_, f64>, keep: KeepComponents) -> Result<Self> {
         Ok(Self { pca: Pca::fit(x, keep)? })
     }
+    /// Fits with the given solver (see [`Pca::fit_with`]; [`PcaSolver::Exact`] is
+    /// [`fit`](Self::fit)).
+    pub fn fit_with(x: MatRef<'_, f64>, keep: KeepComponents, solver: PcaSolver) -> Result<Self> {
+        Ok(Self { pca: Pca::fit_with(x, keep, solver)? })
+    }
+    /// Fits on the rows of a [`Rows`] source, read in blocks (see [`Pca::fit_rows`]).
+    pub fn fit_rows<R: Rows + ?Sized>(rows: &R, keep: KeepComponents, solver: PcaSolver) -> Result<Self> {
+        Ok(Self { pca: Pca::fit_rows(rows, keep, solver)? })
+    }
     /// The underlying PCA (components, variances, dropped directions).
     pub fn pca(&self) -> &Pca {
         &self.pca
@@ -205,6 +412,21 @@ impl Whitening {
     /// Whitens rows of `x` (`n x D` to `n x k`).
     pub fn apply(&self, x: MatRef<'_, f64>) -> Result<Mat<f64>> {
         let mut y = self.pca.project(x)?;
+        for (c, &v) in self.pca.variances.iter().enumerate() {
+            let s = 1.0 / v.sqrt();
+            for i in 0..y.nrows() {
+                y[(i, c)] *= s;
+            }
+        }
+        Ok(y)
+    }
+    /// Whitens the rows of a [`Rows`] source (`n x D` to `n x k`), reading it a block of rows
+    /// at a time, so that a `u8` pixel log is whitened without an `f64` copy of it (the same
+    /// numbers as [`apply`](Self::apply) up to rounding).
+    ///
+    /// Errors: a width other than [`n_features`](Self::n_features), or a non-finite value.
+    pub fn apply_rows<R: Rows + ?Sized>(&self, rows: &R) -> Result<Mat<f64>> {
+        let mut y = self.pca.project_rows(rows)?;
         for (c, &v) in self.pca.variances.iter().enumerate() {
             let s = 1.0 / v.sqrt();
             for i in 0..y.nrows() {
