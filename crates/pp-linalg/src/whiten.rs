@@ -14,10 +14,7 @@
 use crate::error::{LinalgError, Result};
 use crate::randomized::{self, PcaSolver};
 use crate::rows::{Blocks, Rows};
-use faer::diag::Diag;
-use faer::dyn_stack::{MemBuffer, MemStack};
-use faer::linalg::evd::{self, ComputeEigenvectors};
-use faer::{Mat, MatRef, Par, Side};
+use faer::{Mat, MatRef, Side};
 use serde::{Deserialize, Serialize};
 
 /// Relative variance below which a principal direction counts as null.
@@ -215,28 +212,13 @@ impl Pca {
                 for col in cov.col_iter_mut() {
                     col.iter_mut().for_each(|v| *v *= scale);
                 }
-                let (mut s, mut u) = (Diag::<f64>::zeros(dim), Mat::<f64>::zeros(dim, dim));
-                let mut mem = MemBuffer::new(evd::self_adjoint_evd_scratch::<f64>(
-                    dim,
-                    ComputeEigenvectors::Yes,
-                    Par::Seq,
-                    Default::default(),
-                ));
-                let done = evd::self_adjoint_evd(
-                    cov.as_ref(),
-                    s.as_mut(),
-                    Some(u.as_mut()),
-                    Par::Seq,
-                    MemStack::new(&mut mem),
-                    Default::default(),
-                );
-                crate::clear_upper_registers();
-                done.map_err(|_| LinalgError::NoConvergence("PCA covariance eigendecomposition"))?;
+                // The crate's symmetric eigendecomposition (decreasing values, rows the
+                // vectors); `assemble` orders, signs and counts them as for every solver.
+                let e = crate::symmetric_eigen(cov.as_ref())?;
                 drop(cov);
-                let s = s.column_vector();
-                let lambda: Vec<f64> = (0..dim).map(|c| s[c].max(0.0)).collect();
+                let lambda: Vec<f64> = e.values().iter().map(|v| v.max(0.0)).collect();
                 let total_variance: f64 = lambda.iter().sum();
-                Self::assemble(mean, n, &lambda, u.as_ref(), total_variance, keep, false)
+                Self::assemble(mean, n, &lambda, e.vectors().transpose(), total_variance, keep, false)
             }
         }
     }
