@@ -257,7 +257,7 @@ def _fit_params(n_components: int, kw: dict) -> tuple:
         unknown = set(ws) - {"samples", "refine_evals", "seed"}
         if unknown:
             raise PredictiveProjectionError(f"warm_start: unknown key(s) {sorted(unknown)}; use samples, refine_evals, seed")
-        base = p["warm_start"] or fit_defaults(n_components)["warm_start"]
+        base = p["warm_start"]  # the defaults' (a dict: FitParams::new has a warm start)
         p["warm_start"] = {**base, **{k: _arrays.count(v, f"warm_start[{k!r}]") for k, v in ws.items()}}
     return json.dumps(p), matrix
 
