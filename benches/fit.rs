@@ -1,10 +1,12 @@
 //! A whole default fit (`FitParams::new(2)`: whitening, `A = [I 0]`, the default stopping
 //! rule) on the paper's pendulum data: 500 random-action trials of at most 100 steps on the
-//! noisy-mixed pendulum (about 4400 transitions, D = 8), three mixing matrices.
+//! noisy-mixed pendulum (about 4400 transitions, D = 8), three mixing matrices; and the
+//! orthonormal fit after the search over starts (`pendulum_search`), whose target is under a
+//! second at this size and at most three plain fits (docs/results.md).
 //!
 //! `cargo bench --bench fit`
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
-use pp::core::{FitParams, fit};
+use pp::core::{FitParams, Rows, Search, fit};
 use pp::envs::{Env, NoisyMixed, collect_episodes, uniform_random};
 use std::hint::black_box;
 
@@ -28,6 +30,10 @@ fn bench(c: &mut Criterion) {
         );
         group.bench_with_input(BenchmarkId::new("pendulum", format!("mixing{seed}")), &data, |b, data| {
             b.iter(|| black_box(fit(black_box(data), &params).unwrap()))
+        });
+        let search = FitParams::new(2).rows(Rows::Orthonormal).search(Search::default());
+        group.bench_with_input(BenchmarkId::new("pendulum_search", format!("mixing{seed}")), &data, |b, data| {
+            b.iter(|| black_box(fit(black_box(data), &search).unwrap()))
         });
     }
     group.finish();

@@ -134,7 +134,7 @@ fn main() -> Result<(), Box<dyn Error>> {
     // Does the learned state space hold the true (x, x')? Check on a fresh rollout.
     let (observations, truth) = rollout(&mut env, 2000, seed + 1)?;
     let pca = StateMap::principal_components(&data, 2)?;
-    // The closed-form linear baselines (docs/linear-baselines.md).
+    // The closed-form linear baselines (docs/results.md).
     let linear = StateMap::linear_predictive(&data, 2)?;
     let tica = StateMap::tica(&data, 2)?;
     println!("mean steps on the hill over 100 episodes (at most 500), by state space:");

@@ -23,10 +23,25 @@ impl PvfArgs {
 }
 
 /// `--orthonormal-start`: where the orthonormal fit (the `pp_orthonormal` row) starts.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
 pub enum OrthonormalStart {
     /// The linear predictive projection (`Init::Linear`).
     Linear,
     /// `[I 0]`, as the plain fit.
     Identity,
+    /// The search over starts (`FitParams::search`): `[I 0]`, the linear and TICA projections
+    /// and random orthonormal starts screened on a subsample, the best fitted on all the data.
+    Search,
+}
+
+impl OrthonormalStart {
+    /// `params` (an orthonormal fit) started as this value says.
+    pub fn apply(self, params: pp::core::FitParams) -> pp::core::FitParams {
+        match self {
+            Self::Linear => params.init(pp::core::Init::Linear),
+            Self::Identity => params,
+            Self::Search => params.search(pp::core::Search::default()),
+        }
+    }
 }

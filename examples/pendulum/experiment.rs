@@ -1,7 +1,8 @@
 //! One run of the §3.1 protocol: data, fit, and the five methods learned and evaluated on it.
+use crate::common::args::OrthonormalStart;
 use crate::common::seeds::{hashed_random_action, sub_seed};
 use crate::common::stats::canonical_correlations;
-use pp::core::{AffineMap, FitParams, Init, Rows, StateMap, WarmStart, baseline, fit};
+use pp::core::{AffineMap, FitParams, Rows, StateMap, WarmStart, baseline, fit};
 use pp::envs::{Env, EpisodeStats, NoisyMixed, Pendulum, collect_episodes, evaluate_policy, uniform_random};
 use pp::linalg::{Mat, Transitions};
 use pp::lspi::{
@@ -25,7 +26,7 @@ pub enum Method {
     /// Predictive projections with proto-value functions instead of RBFs (docs/extensions.md).
     PpPvf,
     /// Predictive projections fitted with orthonormal rows and a learned width
-    /// (`FitParams::orthonormal`), the working RBF width.
+    /// (`FitParams::rows(Rows::Orthonormal)`), the working RBF width.
     PpOrthonormal,
     /// LSPI on the true (theta, theta') with L&P's 3 x 3 grid (the upper reference).
     TrueState,
@@ -33,7 +34,7 @@ pub enum Method {
     Pca,
     /// A seeded random 2 x 8 projection of the whitened observations.
     RandomProjection,
-    /// The linear predictive projection (closed form; docs/linear-baselines.md).
+    /// The linear predictive projection (closed form; docs/results.md).
     Linear,
     /// TICA, the linear slow features (closed form).
     Tica,
@@ -104,8 +105,11 @@ pub struct Settings {
     pub fit_subsample: Option<usize>,
     /// Random restarts of the fit (`FitParams::restarts`; default: the library's).
     pub fit_restarts: Option<usize>,
-    /// Start the orthonormal fit from the linear predictive projection (else from `[I 0]`).
-    pub orthonormal_linear_start: bool,
+    /// Where the orthonormal fit starts.
+    pub orthonormal_start: OrthonormalStart,
+    /// Run every method, not only the paper's five (PP at both widths, the true state, PCA,
+    /// the random projection).
+    pub all_methods: bool,
     pub true_state_sigma: f64,
     /// The proto-value basis of `pp_pvf` (its seed is replaced by the run's cover seed).
     pub pvf: ProtoValueParams,
@@ -180,28 +184,34 @@ pub struct RunResult {
     /// Both canonical correlations between the PP projection of the training states and
     /// their true (theta, theta'), largest first.
     pub pp_canonical_correlations: Vec<f64>,
-    /// The same for the orthonormal fit.
-    pub pp_orthonormal_canonical_correlations: Vec<f64>,
-    /// The orthonormal fit's evaluations, seconds, stop and learned width.
-    pub orthonormal_fit_evaluations: usize,
-    pub orthonormal_fit_seconds: f64,
-    pub orthonormal_fit_stop: String,
-    pub orthonormal_width: f64,
+    /// The orthonormal fit (with `--all-methods`).
+    pub orthonormal_fit: Option<OrthonormalFit>,
     /// The same for the first two principal components.
     pub pca_canonical_correlations: Vec<f64>,
     /// The same for the random projection.
     pub random_canonical_correlations: Vec<f64>,
-    /// The same for the linear predictive projection.
-    pub linear_canonical_correlations: Vec<f64>,
-    /// The same for TICA.
-    pub tica_canonical_correlations: Vec<f64>,
-    /// The proto-value graph of `pp_pvf`: its Gaussian width and its number of connected
-    /// components (Laplacian eigenvalues below 1e-9 among those kept).
-    pub pvf_sigma: f64,
-    pub pvf_components: usize,
+    /// The same for the linear predictive projection (with `--all-methods`).
+    pub linear_canonical_correlations: Option<Vec<f64>>,
+    /// The same for TICA (with `--all-methods`).
+    pub tica_canonical_correlations: Option<Vec<f64>>,
+    /// The proto-value graph of `pp_pvf` (with `--all-methods`): its Gaussian width and its
+    /// number of connected components (Laplacian eigenvalues below 1e-9 among those kept).
+    pub pvf_sigma: Option<f64>,
+    pub pvf_components: Option<usize>,
     pub methods: Vec<MethodRun>,
     #[serde(skip)]
     pub figure: Option<FigureData>,
+}
+
+/// The orthonormal fit of one run: its canonical correlations with the true state (largest
+/// first), evaluations, seconds, stop and learned width.
+#[derive(Debug, Clone, Serialize)]
+pub struct OrthonormalFit {
+    pub canonical_correlations: Vec<f64>,
+    pub evaluations: usize,
+    pub seconds: f64,
+    pub stop: String,
+    pub width: f64,
 }
 
 /// The first run's samples for Figure 1: the true states and the two projections (scaled).
@@ -339,6 +349,9 @@ fn fit_params(settings: &Settings, seeds: RunSeeds) -> FitParams {
     params
 }
 
+/// A map and the methods run on it: (method, RBF width), no width for the proto-value basis.
+type MapRuns<'a> = (&'a StateMap, Vec<(Method, Option<f64>)>);
+
 /// One run of the protocol.
 pub fn run(settings: &Settings, r: usize, keep_figure: bool) -> Result<RunResult, Error> {
     let seeds = RunSeeds::new(settings.seed, r);
@@ -365,14 +378,15 @@ pub fn run(settings: &Settings, r: usize, keep_figure: bool) -> Result<RunResult
     let fit_seconds = started.elapsed().as_secs_f64();
     let a = map.projection();
     let fit_norm = (0..a.nrows()).flat_map(|i| (0..a.ncols()).map(move |j| a[(i, j)] * a[(i, j)])).sum::<f64>().sqrt();
-    let started = Instant::now();
-    let mut ortho_params = fit_params(settings, seeds).rows(Rows::Orthonormal);
-    if settings.orthonormal_linear_start {
-        ortho_params = ortho_params.init(Init::Linear);
-    }
-    let ortho = fit(&data, &ortho_params)?;
-    let orthonormal_fit_seconds = started.elapsed().as_secs_f64();
-    let ortho_trace = ortho.trace().expect("a fitted map has a trace");
+    let extended = settings.all_methods;
+    let ortho = if extended {
+        let started = Instant::now();
+        let params = settings.orthonormal_start.apply(fit_params(settings, seeds).rows(Rows::Orthonormal));
+        let map = fit(&data, &params)?;
+        Some((map, started.elapsed().as_secs_f64()))
+    } else {
+        None
+    };
 
     // The baselines: the first two principal components (PP's initial A, without the fit),
     // and a seeded random 2 x 8 A on PP's whitening.
@@ -383,77 +397,92 @@ pub fn run(settings: &Settings, r: usize, keep_figure: bool) -> Result<RunResult
     let random_a = Mat::from_fn(2, k, |_, _| rng.random_range(-1.0..=1.0));
     let random = StateMap::from_projection(whitening.clone(), random_a, data.states())?;
     // The closed-form linear baselines, in the same whitened coordinates.
-    let white = match &whitening {
-        Some(w) => data.try_map_states(|m| w.apply(m))?,
-        None => data.clone(),
+    let closed_form = if extended {
+        let white = match &whitening {
+            Some(w) => data.try_map_states(|m| w.apply(m))?,
+            None => data.clone(),
+        };
+        let linear_a = baseline::linear_predictive_projection(&white, 2)?;
+        let linear = StateMap::from_projection(whitening.clone(), linear_a, data.states())?;
+        let tica_a = baseline::tica_projection(&white, 2)?;
+        let tica = StateMap::from_projection(whitening, tica_a, data.states())?;
+        Some((linear, tica))
+    } else {
+        None
     };
-    let linear_a = baseline::linear_predictive_projection(&white, 2)?;
-    let linear = StateMap::from_projection(whitening.clone(), linear_a, data.states())?;
-    let tica_a = baseline::tica_projection(&white, 2)?;
-    let tica = StateMap::from_projection(whitening, tica_a, data.states())?;
 
     // 4-5. For each map: project and scale to the unit square, cover the projected training
-    // states with RBF centres (the same cover seed for every map), LSPI, evaluate.
-    let mut by_map = Vec::with_capacity(6);
+    // states with RBF centres (the same cover seed for every map), LSPI, evaluate. Each map
+    // lists the methods it runs: (method, RBF width), or no width for the proto-value basis.
+    let mut maps: Vec<MapRuns<'_>> = vec![(
+        &map,
+        [(Method::Pp, Some(settings.sigma)), (Method::PpPaperSigma, Some(settings.paper_sigma))]
+            .into_iter()
+            .chain(extended.then_some((Method::PpPvf, None)))
+            .collect(),
+    )];
+    if let Some((ortho, _)) = &ortho {
+        maps.push((ortho, vec![(Method::PpOrthonormal, Some(settings.sigma))]));
+    }
+    maps.push((&pca, vec![(Method::Pca, Some(settings.sigma))]));
+    maps.push((&random, vec![(Method::RandomProjection, Some(settings.sigma))]));
+    if let Some((linear, tica)) = &closed_form {
+        maps.push((linear, vec![(Method::Linear, Some(settings.sigma))]));
+        maps.push((tica, vec![(Method::Tica, Some(settings.sigma))]));
+    }
+    let mut methods = Vec::with_capacity(Method::ALL.len());
+    let mut correlations = Vec::with_capacity(maps.len());
     let mut figure = None;
-    let mut pvf_graph = (f64::NAN, 0);
-    for (state_map, sigmas, with_pvf) in [
-        (&map, vec![settings.sigma, settings.paper_sigma], true),
-        (&ortho, vec![settings.sigma], false),
-        (&pca, vec![settings.sigma], false),
-        (&random, vec![settings.sigma], false),
-        (&linear, vec![settings.sigma], false),
-        (&tica, vec![settings.sigma], false),
-    ] {
+    let mut pvf_graph = None;
+    for (state_map, runs) in maps {
         let fast_map = state_map.affine();
         let projected = state_map.transform_transitions(&data)?;
         let mut cover_rng = Xoshiro256PlusPlus::seed_from_u64(seeds.cover);
         let centres = random_cover(projected.states(), settings.cover_radius, &mut cover_rng)?;
-        let cc = canonical_correlations(projected.states(), truth.states());
-        let mut runs = sigmas
-            .iter()
-            .map(|&sigma| {
-                let basis = RbfBasis::new(centres.clone(), sigma, projected.n_actions())?;
-                projected_method(settings, seeds, &fast_map, &projected, basis, 0.0)
-            })
-            .collect::<Result<Vec<_>, Error>>()?;
-        if with_pvf {
-            // The proto-value functions on the same projected samples, subsampled with the
-            // cover's seed.
-            let started = Instant::now();
-            let basis = ProtoValueBasis::from_transitions(&projected, &settings.pvf.seed(seeds.cover))?;
-            let components = basis.eigenvalues().iter().filter(|&&l| l < 1e-9).count();
-            pvf_graph = (basis.sigma(), components);
-            let seconds = started.elapsed().as_secs_f64();
-            runs.push(projected_method(settings, seeds, &fast_map, &projected, basis, seconds)?);
+        correlations.push((runs[0].0, canonical_correlations(projected.states(), truth.states())));
+        for (method, sigma) in runs {
+            let mut run = match sigma {
+                Some(sigma) => {
+                    let basis = RbfBasis::new(centres.clone(), sigma, projected.n_actions())?;
+                    projected_method(settings, seeds, &fast_map, &projected, basis, 0.0)?
+                }
+                None => {
+                    // The proto-value functions on the same projected samples, subsampled
+                    // with the cover's seed.
+                    let started = Instant::now();
+                    let basis = ProtoValueBasis::from_transitions(&projected, &settings.pvf.seed(seeds.cover))?;
+                    let components = basis.eigenvalues().iter().filter(|&&l| l < 1e-9).count();
+                    pvf_graph = Some((basis.sigma(), components));
+                    let seconds = started.elapsed().as_secs_f64();
+                    projected_method(settings, seeds, &fast_map, &projected, basis, seconds)?
+                }
+            };
+            run.method = method.key();
+            methods.push((method, run));
         }
         if keep_figure && figure.is_none() {
             let initial = pca.transform(data.states())?;
             figure =
                 Some(FigureData { truth: truth.states().to_owned(), initial, learned: projected.states().to_owned() });
         }
-        by_map.push((runs, cc));
     }
-    let [
-        (pp_runs, pp_cc),
-        (ortho_runs, ortho_cc),
-        (pca_runs, pca_cc),
-        (random_runs, random_cc),
-        (linear_runs, linear_cc),
-        (tica_runs, tica_cc),
-    ]: [_; 6] = by_map.try_into().expect("six maps");
-    // The table's order: pp, pp_paper_sigma, pp_pvf, pp_orthonormal, true_state, pca, random_projection,
-    // linear, tica.
-    let mut methods = pp_runs;
-    methods.extend(ortho_runs);
-    methods.push(true_state(settings, seeds, &truth)?);
-    methods.extend(pca_runs);
-    methods.extend(random_runs);
-    methods.extend(linear_runs);
-    methods.extend(tica_runs);
-    for (m, key) in methods.iter_mut().zip(Method::ALL.map(Method::key)) {
-        m.method = key;
-    }
+    let mut true_run = true_state(settings, seeds, &truth)?;
+    true_run.method = Method::TrueState.key();
+    methods.push((Method::TrueState, true_run));
+    // The table's order.
+    methods.sort_by_key(|(m, _)| Method::ALL.iter().position(|x| x == m));
+    let methods: Vec<MethodRun> = methods.into_iter().map(|(_, run)| run).collect();
+    let cc = |method: Method| correlations.iter().find(|(m, _)| *m == method).map(|(_, c)| c.clone());
+    let orthonormal_fit = ortho.as_ref().map(|(o, seconds)| {
+        let t = o.trace().expect("a fitted map has a trace");
+        OrthonormalFit {
+            canonical_correlations: cc(Method::PpOrthonormal).unwrap_or_default(),
+            evaluations: t.evaluations,
+            seconds: *seconds,
+            stop: t.stop.to_string(),
+            width: t.width.unwrap_or(f64::NAN),
+        }
+    });
 
     Ok(RunResult {
         run: r,
@@ -467,18 +496,14 @@ pub fn run(settings: &Settings, r: usize, keep_figure: bool) -> Result<RunResult
         fit_final_value: trace.final_value,
         fit_starts: trace.starts.iter().map(|s| s.final_value).collect(),
         fit_norm,
-        pp_canonical_correlations: pp_cc,
-        pp_orthonormal_canonical_correlations: ortho_cc,
-        orthonormal_fit_evaluations: ortho_trace.evaluations,
-        orthonormal_fit_seconds,
-        orthonormal_fit_stop: ortho_trace.stop.to_string(),
-        orthonormal_width: ortho_trace.width.unwrap_or(f64::NAN),
-        pca_canonical_correlations: pca_cc,
-        random_canonical_correlations: random_cc,
-        linear_canonical_correlations: linear_cc,
-        tica_canonical_correlations: tica_cc,
-        pvf_sigma: pvf_graph.0,
-        pvf_components: pvf_graph.1,
+        pp_canonical_correlations: cc(Method::Pp).unwrap_or_default(),
+        orthonormal_fit,
+        pca_canonical_correlations: cc(Method::Pca).unwrap_or_default(),
+        random_canonical_correlations: cc(Method::RandomProjection).unwrap_or_default(),
+        linear_canonical_correlations: cc(Method::Linear),
+        tica_canonical_correlations: cc(Method::Tica),
+        pvf_sigma: pvf_graph.map(|g| g.0),
+        pvf_components: pvf_graph.map(|g| g.1),
         methods,
         figure,
     })

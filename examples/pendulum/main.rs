@@ -86,9 +86,15 @@ struct Args {
     #[arg(long)]
     restarts: Option<usize>,
     /// Start of the orthonormal fit (the `pp_orthonormal` row): `linear` (the linear
-    /// predictive projection, `Init::Linear`) or `identity` (`[I 0]`, as the plain fit).
+    /// predictive projection, `Init::Linear`), `identity` (`[I 0]`, as the plain fit) or
+    /// `search` (`FitParams::search`).
     #[arg(long, value_enum, default_value_t = OrthonormalStart::Linear)]
     orthonormal_start: OrthonormalStart,
+    /// Also run the methods beyond the paper's (PP with proto-value functions, the orthonormal
+    /// fit, the linear predictive projection and TICA); the paper's five rows run always. The
+    /// suite example compares every method across tasks (docs/results.md).
+    #[arg(long)]
+    all_methods: bool,
     /// Evaluation trials per method and run.
     #[arg(long, default_value_t = 100)]
     eval_trials: usize,
@@ -129,7 +135,8 @@ fn run(args: Args) -> Result<(), experiment::Error> {
         fit_direction_tol: args.direction_tol.map(|t| (t > 0.0).then_some(t)),
         fit_subsample: args.fit_subsample,
         fit_restarts: args.restarts,
-        orthonormal_linear_start: args.orthonormal_start == OrthonormalStart::Linear,
+        orthonormal_start: args.orthonormal_start,
+        all_methods: args.all_methods,
         true_state_sigma: 1.0,
         pvf: args.pvf.params(),
     };

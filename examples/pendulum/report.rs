@@ -5,9 +5,9 @@ use pp::report::Summary;
 use serde_json::{Value, json};
 use std::collections::BTreeMap;
 
-/// The smaller canonical correlation of each run.
-fn smallest(results: &[RunResult], pick: impl Fn(&RunResult) -> &Vec<f64>) -> Vec<f64> {
-    results.iter().map(|r| pick(r).last().copied().unwrap_or(f64::NAN)).collect()
+/// The smaller canonical correlation of each run, where the method ran.
+fn smallest(results: &[RunResult], pick: impl Fn(&RunResult) -> Option<&Vec<f64>>) -> Option<Vec<f64>> {
+    results.iter().map(|r| pick(r).map(|c| c.last().copied().unwrap_or(f64::NAN))).collect()
 }
 
 /// How often each value occurs, as `"value: count"`, most frequent first.
@@ -39,8 +39,9 @@ pub struct Report {
     fit_seconds: Summary,
     fit_evaluations: Summary,
     fit_stops: String,
-    cc: [Vec<f64>; 6],
-    ortho_fit: (Summary, Summary, String, Summary),
+    /// The smaller canonical correlation of each run, for each map that ran.
+    cc: Vec<(&'static str, Vec<f64>)>,
+    ortho_fit: Option<(Summary, Summary, String, Summary)>,
     total_seconds: f64,
     threads: usize,
 }
@@ -50,9 +51,14 @@ impl Report {
     pub fn new(results: &[RunResult], total_seconds: f64, threads: usize, cap: usize) -> Self {
         let methods = Method::ALL
             .iter()
-            .enumerate()
-            .map(|(i, &method)| {
-                let runs: Vec<_> = results.iter().map(|r| &r.methods[i]).collect();
+            .filter(|m| results[0].methods.iter().any(|r| r.method == m.key()))
+            .map(|&method| {
+                let runs: Vec<_> = results
+                    .iter()
+                    .map(|r| {
+                        r.methods.iter().find(|m| m.method == method.key()).expect("every run runs the same methods")
+                    })
+                    .collect();
                 let run_means: Vec<f64> = runs.iter().map(|m| m.mean_steps).collect();
                 MethodSummary {
                     method,
@@ -73,19 +79,27 @@ impl Report {
             fit_evaluations: Summary::of(&results.iter().map(|r| r.fit_evaluations as f64).collect::<Vec<_>>()),
             fit_stops: tally(results.iter().map(|r| r.fit_stop.as_str())),
             cc: [
-                smallest(results, |r| &r.pp_canonical_correlations),
-                smallest(results, |r| &r.pp_orthonormal_canonical_correlations),
-                smallest(results, |r| &r.pca_canonical_correlations),
-                smallest(results, |r| &r.random_canonical_correlations),
-                smallest(results, |r| &r.linear_canonical_correlations),
-                smallest(results, |r| &r.tica_canonical_correlations),
-            ],
-            ortho_fit: (
-                Summary::of(&results.iter().map(|r| r.orthonormal_fit_seconds).collect::<Vec<_>>()),
-                Summary::of(&results.iter().map(|r| r.orthonormal_fit_evaluations as f64).collect::<Vec<_>>()),
-                tally(results.iter().map(|r| r.orthonormal_fit_stop.as_str())),
-                Summary::of(&results.iter().map(|r| r.orthonormal_width).collect::<Vec<_>>()),
-            ),
+                ("pp", smallest(results, |r| Some(&r.pp_canonical_correlations))),
+                (
+                    "pp_orthonormal",
+                    smallest(results, |r| r.orthonormal_fit.as_ref().map(|o| &o.canonical_correlations)),
+                ),
+                ("pca", smallest(results, |r| Some(&r.pca_canonical_correlations))),
+                ("random_projection", smallest(results, |r| Some(&r.random_canonical_correlations))),
+                ("linear", smallest(results, |r| r.linear_canonical_correlations.as_ref())),
+                ("tica", smallest(results, |r| r.tica_canonical_correlations.as_ref())),
+            ]
+            .into_iter()
+            .filter_map(|(name, cc)| cc.map(|cc| (name, cc)))
+            .collect(),
+            ortho_fit: results.iter().map(|r| r.orthonormal_fit.as_ref()).collect::<Option<Vec<_>>>().map(|o| {
+                (
+                    Summary::of(&o.iter().map(|f| f.seconds).collect::<Vec<_>>()),
+                    Summary::of(&o.iter().map(|f| f.evaluations as f64).collect::<Vec<_>>()),
+                    tally(o.iter().map(|f| f.stop.as_str())),
+                    Summary::of(&o.iter().map(|f| f.width).collect::<Vec<_>>()),
+                )
+            }),
             total_seconds,
             threads,
         }
@@ -125,18 +139,19 @@ impl Report {
             "fit: {:.3} s per run (min {:.3}, max {:.3}), {:.1} evaluations (min {}, max {}); stops: {}",
             f.mean, f.min, f.max, e.mean, e.min, e.max, self.fit_stops
         );
-        let (of, oe, stops, w) = &self.ortho_fit;
-        println!(
-            "orthonormal fit: {:.3} s per run (min {:.3}, max {:.3}), {:.1} evaluations (min {}, max {}), width {:.1} (min {:.1}, max {:.1}); stops: {}",
-            of.mean, of.min, of.max, oe.mean, oe.min, oe.max, w.mean, w.min, w.max, stops
-        );
+        if let Some((of, oe, stops, w)) = &self.ortho_fit {
+            println!(
+                "orthonormal fit: {:.3} s per run (min {:.3}, max {:.3}), {:.1} evaluations (min {}, max {}), width {:.1} (min {:.1}, max {:.1}); stops: {}",
+                of.mean, of.min, of.max, oe.mean, oe.min, oe.max, w.mean, w.min, w.max, stops
+            );
+        }
         let (median, poor) = local_minima(results);
         let restarted =
             results.iter().filter(|r| r.fit_starts.len() > 1 && r.fit_final_value < r.fit_starts[0]).count();
         println!(
             "fit objective: median {median:.3}; poor local minima (over 10 x the median): {poor}/{runs} runs; a restart kept in {restarted}/{runs} runs"
         );
-        for (name, cc) in ["pp", "pp_orthonormal", "pca", "random_projection", "linear", "tica"].iter().zip(&self.cc) {
+        for (name, cc) in &self.cc {
             let s = Summary::of(cc);
             println!(
                 "smaller canonical correlation with (theta, theta'), {name}: mean {:.6}, lowest {:.6}, above 0.9995 in {}/{} runs",
@@ -191,10 +206,23 @@ impl Report {
                 }),
             );
         }
-        let cc = |i: usize| {
-            let s = Summary::of(&self.cc[i]);
-            json!({"mean": s.mean, "min": s.min, "above_0.9995": self.cc[i].iter().filter(|&&c| c > 0.9995).count()})
-        };
+        let cc: serde_json::Map<String, Value> = self
+            .cc
+            .iter()
+            .map(|(name, cc)| {
+                let s = Summary::of(cc);
+                let above = cc.iter().filter(|&&c| c > 0.9995).count();
+                (name.to_string(), json!({"mean": s.mean, "min": s.min, "above_0.9995": above}))
+            })
+            .collect();
+        let orthonormal_fit = self.ortho_fit.as_ref().map(|(seconds, evaluations, stops, width)| {
+            json!({
+                "mean_seconds": seconds.mean,
+                "mean_evaluations": evaluations.mean,
+                "stops": stops,
+                "mean_width": width.mean,
+            })
+        });
         json!({
             "runs": results.len(),
             "seed": settings.seed,
@@ -207,20 +235,8 @@ impl Report {
                 "median_final_value": local_minima(results).0,
                 "poor_local_minima": local_minima(results).1,
             },
-            "orthonormal_fit": {
-                "mean_seconds": self.ortho_fit.0.mean,
-                "mean_evaluations": self.ortho_fit.1.mean,
-                "stops": self.ortho_fit.2,
-                "mean_width": self.ortho_fit.3.mean,
-            },
-            "smaller_canonical_correlation": {
-                "pp": cc(0),
-                "pp_orthonormal": cc(1),
-                "pca": cc(2),
-                "random_projection": cc(3),
-                "linear": cc(4),
-                "tica": cc(5)
-            },
+            "orthonormal_fit": orthonormal_fit,
+            "smaller_canonical_correlation": cc,
             "timing": {
                 "total_seconds": self.total_seconds,
                 "threads": self.threads,

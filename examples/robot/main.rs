@@ -27,7 +27,7 @@ mod structure;
 use clap::Parser;
 use common::args::{OrthonormalStart, PvfArgs};
 use indicatif::{ProgressBar, ProgressStyle};
-use pp::core::{AffineMap, FitParams, FitTrace, Init, Rows, StateMap, baseline, fit_with_progress};
+use pp::core::{AffineMap, FitParams, FitTrace, Rows, StateMap, baseline, fit_with_progress};
 use pp::envs::create::{
     Action, FrameRecord, Pose, RealismReport, Recorded, SimCreate, collect_with_recovery, wall_ahead,
 };
@@ -61,7 +61,8 @@ struct Args {
     #[arg(long, default_value_t = 80)]
     trials: usize,
     /// Start of the orthonormal fit (the `pp_orthonormal` row): `linear` (the linear
-    /// predictive projection, `Init::Linear`) or `identity` (`[I 0]`, as the plain fit).
+    /// predictive projection, `Init::Linear`), `identity` (`[I 0]`, as the plain fit) or
+    /// `search` (`FitParams::search`).
     #[arg(long, value_enum, default_value_t = OrthonormalStart::Linear)]
     orthonormal_start: OrthonormalStart,
     /// Steps per trial at most.
@@ -292,10 +293,7 @@ fn main() -> Result<(), Box<dyn Error>> {
         trace.initial_value, trace.final_value, trace.evaluations, trace.seconds, trace.stop
     );
     // The same fit with orthonormal rows and a learned width (`pp_orthonormal`).
-    let mut ortho_params = params.clone().rows(Rows::Orthonormal);
-    if args.orthonormal_start == OrthonormalStart::Linear {
-        ortho_params = ortho_params.init(Init::Linear);
-    }
+    let ortho_params = args.orthonormal_start.apply(params.clone().rows(Rows::Orthonormal));
     let ortho_map = fit_with_progress(raw, &ortho_params, &mut |_| {})?;
     let ortho_trace = ortho_map.trace().ok_or("a fitted map has a trace")?;
     println!(
@@ -314,7 +312,7 @@ fn main() -> Result<(), Box<dyn Error>> {
         pca_map.transform_transitions(raw)?,
         ortho_map.transform_transitions(raw)?,
     );
-    // The closed-form linear baselines in the fit's whitened coordinates (docs/linear-baselines.md).
+    // The closed-form linear baselines in the fit's whitened coordinates (docs/results.md).
     let white = raw.try_map_states(|m| whitening.apply(m))?;
     let closed_form = |a| StateMap::from_projection(Some(whitening.clone()), a, raw.states());
     let linear_map = closed_form(baseline::linear_predictive_projection(&white, 2)?)?;

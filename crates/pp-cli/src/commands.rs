@@ -3,7 +3,7 @@ use crate::error::{CliError, Result};
 use crate::io::{self, Format};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use pp_core::{CoreError, FitParams, FitProgress, Init, Method, ObjectiveParams, PpObjective, Rows, StateMap};
+use pp_core::{CoreError, FitParams, FitProgress, Init, Method, ObjectiveParams, PpObjective, Rows, Search, StateMap};
 use pp_linalg::{KeepComponents, LinalgError, Mat, Transitions, Whitening};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -88,6 +88,20 @@ pub struct FitArgs {
     #[arg(long, value_name = "BOOL", num_args = 0..=1, default_missing_value = "true",
           default_value_t = pp_core::DEFAULT_ROWS == Rows::Orthonormal)]
     pub orthonormal: bool,
+    /// Search over many starts first: screen the [I 0], linear, TICA and
+    /// --search-candidates random starts on a 1000-sample subsample and fit the best on all
+    /// the data (docs/algorithm.md, "The search"); `--search false` fits from --init alone.
+    #[arg(long, value_name = "BOOL", num_args = 0..=1, default_missing_value = "true",
+          default_value_t = pp_core::DEFAULT_SEARCH.is_some())]
+    pub search: bool,
+    /// Whitening before the fit: keep K principal components (an integer, `--whitening 30`) or
+    /// those explaining a fraction F of the variance (a decimal in (0, 1], `--whitening 0.99`);
+    /// default: every non-null direction, as the paper. `--no-whiten` fits on the raw states.
+    #[arg(long, value_name = "K|F", value_parser = parse_keep, conflicts_with = "no_whiten")]
+    pub whitening: Option<KeepComponents>,
+    /// Random starts the search screens (with --search).
+    #[arg(long, value_name = "N")]
+    pub search_candidates: Option<usize>,
     /// Reward of each sample (n values: a 1-D array or one column). Given, the fit adds the
     /// reward term (the soft-neighbour reward prediction error, docs/extensions.md) at
     /// --reward-weight.
@@ -133,6 +147,11 @@ pub struct BaselineArgs {
     /// Output dimension d (1 <= d <= D); `--dim` is an alias.
     #[arg(long, visible_alias = "dim", value_name = "D")]
     pub n_components: usize,
+    /// Whitening of tica and linear, as `pp fit --whitening`: keep K principal components (an
+    /// integer) or a variance fraction F (a decimal); default every non-null direction. (pca
+    /// keeps the d leading components.)
+    #[arg(long, value_name = "K|F", value_parser = parse_keep)]
+    pub whitening: Option<KeepComponents>,
     /// Where to write the state map (JSON; apply it with `pp transform`).
     #[arg(long, value_name = "MAP.json")]
     pub out: PathBuf,
@@ -376,6 +395,34 @@ fn rows(args: &FitArgs) -> Result<Rows> {
     }
 }
 
+/// `--whitening K|F`: an integer count of components or a decimal variance fraction.
+fn parse_keep(s: &str) -> std::result::Result<KeepComponents, String> {
+    if let Ok(k) = s.parse::<usize>() {
+        return if k >= 1 { Ok(KeepComponents::Count(k)) } else { Err("keep at least 1 component".to_string()) };
+    }
+    match s.parse::<f64>() {
+        Ok(f) if f > 0.0 && f <= 1.0 => Ok(KeepComponents::VarianceFraction(f)),
+        Ok(f) => Err(format!("a variance fraction must be in (0, 1], got {f}")),
+        Err(_) => Err(format!(
+            "expected a number of components (an integer such as 30) or a variance fraction (such as 0.99), got {s:?}"
+        )),
+    }
+}
+
+/// The search setting of `--search` and `--search-candidates`.
+fn search(args: &FitArgs) -> Result<Option<Search>> {
+    match (args.search, args.search_candidates) {
+        (false, Some(_)) => {
+            Err(CliError::Flag { flag: "--search-candidates", message: "only applies with --search".to_string() })
+        }
+        (false, None) => Ok(None),
+        (true, n) => {
+            let s = pp_core::DEFAULT_SEARCH.unwrap_or_default();
+            Ok(Some(n.map_or(s, |n| s.candidates(n))))
+        }
+    }
+}
+
 /// `pp fit`: fits a state map, writes it to `--out` and prints a summary on stderr.
 pub fn fit(args: &FitArgs) -> Result<()> {
     let data = &args.data;
@@ -400,7 +447,8 @@ pub fn fit(args: &FitArgs) -> Result<()> {
         .seed(args.seed.unwrap_or(0))
         .init(init)
         .rows(rows(args)?)
-        .whitening(if data.no_whiten { None } else { pp_core::DEFAULT_WHITENING });
+        .search(search(args)?)
+        .whitening(if data.no_whiten { None } else { args.whitening.or(pp_core::DEFAULT_WHITENING) });
     let bar = progress_bar(args.max_evals);
     let result = pp_core::fit_with_progress(&transitions, &params, &mut |p: &FitProgress| {
         bar.set_length(p.max_evals as u64);
@@ -438,6 +486,15 @@ pub fn fit(args: &FitArgs) -> Result<()> {
             "kernel at the last evaluation: truncated in {} partition(s), fast in {}, {} ordered pairs summed",
             t.truncated_partitions, t.fast_partitions, t.pairs
         );
+        if let Some(s) = &t.search {
+            let best = s.screened.iter().map(|c| c.value).fold(f64::INFINITY, f64::min);
+            eprintln!(
+                "search: {} starts screened on {} samples in {:.3} s (lowest screened objective {best:.6})",
+                s.screened.len(),
+                s.samples,
+                s.seconds
+            );
+        }
         if t.starts.len() > 1 {
             let values: Vec<String> = t.starts.iter().map(|s| format!("{:.6}", s.final_value)).collect();
             eprintln!(
@@ -469,10 +526,17 @@ pub fn baseline(args: &BaselineArgs) -> Result<()> {
     let files = DataFiles { states: &args.states, next_states: &args.next_states, actions: &args.actions };
     let transitions = read_files(&files)?;
     let dim = transitions.n_features();
+    let whitening = args.whitening.unwrap_or(KeepComponents::All);
+    if args.whitening.is_some() && args.method == BaselineMethod::Pca {
+        return Err(CliError::Flag {
+            flag: "--whitening",
+            message: "applies to tica and linear (pca keeps the d leading components)".to_string(),
+        });
+    }
     let map = match args.method {
         BaselineMethod::Pca => StateMap::principal_components(&transitions, args.n_components),
-        BaselineMethod::Tica => StateMap::tica(&transitions, args.n_components),
-        BaselineMethod::Linear => StateMap::linear_predictive(&transitions, args.n_components),
+        BaselineMethod::Tica => StateMap::tica_with(&transitions, args.n_components, whitening),
+        BaselineMethod::Linear => StateMap::linear_predictive_with(&transitions, args.n_components, whitening),
     }
     .map_err(|e| {
         let context = match &e {

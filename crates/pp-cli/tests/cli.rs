@@ -212,7 +212,13 @@ fn fit_then_transform() {
 
     // Other initialisations and orthonormalisation.
     let m = dir.arg("m.csv");
-    for extra in [&["--init", "random", "--seed", "7"][..], &["--init", &m, "--gram-schmidt"][..]] {
+    for extra in [
+        &["--init", "random", "--seed", "7"][..],
+        &["--init", &m, "--gram-schmidt"][..],
+        &["--orthonormal", "--search", "--search-candidates", "2"][..],
+        &["--whitening", "3"][..],
+        &["--whitening", "0.999"][..],
+    ] {
         let mut args = vec![
             "fit",
             "--states",
@@ -230,6 +236,20 @@ fn fit_then_transform() {
         args.extend(extra);
         let out = pp(&args);
         assert_eq!(out.code, Some(0), "{extra:?}: {}", out.stderr);
+        if extra.contains(&"--whitening") {
+            let json: serde_json::Value = serde_json::from_str(&fs::read_to_string(&map).unwrap()).unwrap();
+            let expected = if extra[1] == "3" {
+                serde_json::json!({"count": 3})
+            } else {
+                serde_json::json!({"variance_fraction": 0.999})
+            };
+            assert_eq!(json["trace"]["params"]["whitening"], expected, "{json}");
+        }
+        if extra.contains(&"--search") {
+            assert!(out.stderr.contains("starts screened on"), "{}", out.stderr);
+            let json: serde_json::Value = serde_json::from_str(&fs::read_to_string(&map).unwrap()).unwrap();
+            assert_eq!(json["trace"]["params"]["search"]["candidates"], 2, "{json}");
+        }
     }
 }
 
@@ -327,6 +347,10 @@ fn bad_inputs_exit_2_with_one_line() {
     fit(&["--n-components", "2", "--init", &arg("m3.csv")], "m3.csv: projection matrix is 1 x 3, expected 2 x 4");
     fit(&["--n-components", "2", "--init", &arg("missing.npy")], "missing.npy: cannot read the file");
     fit(&["--n-components", "2", "--orthonormal", "--gram-schmidt"], "--gram-schmidt: choose one of --orthonormal");
+    fit(&["--n-components", "2", "--search-candidates", "3"], "--search-candidates: only applies with --search");
+    fit(&["--n-components", "2", "--whitening", "1.5"], "a variance fraction must be in (0, 1]");
+    fit(&["--n-components", "2", "--whitening", "most"], "expected a number of components");
+    fit(&["--n-components", "2", "--whitening", "3", "--no-whiten"], "cannot be used with");
 
     // Transform: a bad map, states of the wrong width, a bad output name.
     fs::write(arg("bad.json"), "{\"not\": \"a map\"}").unwrap();
@@ -482,6 +506,20 @@ fn baselines_then_transform() {
     };
     expect_error(&base("5"), "--n-components");
     expect_error(&base("0"), "n_components");
+    // --whitening keeps that many components for tica and linear; pca has its own.
+    for method in ["tica", "linear"] {
+        let mut args = base("2");
+        args[1] = method;
+        args.extend(["--whitening", "3"]);
+        let out = pp(&args);
+        assert_eq!(out.code, Some(0), "{method}: {}", out.stderr);
+        let json: serde_json::Value = serde_json::from_str(&fs::read_to_string(&map).unwrap()).unwrap();
+        assert_eq!(json["projection"][0].as_array().map(Vec::len), Some(3), "{json}");
+    }
+    let mut pca = base("2");
+    pca[1] = "pca";
+    pca.extend(["--whitening", "3"]);
+    expect_error(&pca, "--whitening: applies to tica and linear");
     let out = pp(&[
         "baseline",
         "nonsense",

@@ -46,8 +46,16 @@ use faer::{Mat, MatRef};
 use pp_linalg::{KeepComponents, Transitions, Whitening, generalized_symmetric_eigen, symmetric_eigen};
 
 /// Relative eigenvalue of an action's state covariance below which its least squares is
-/// singular (see [`CoreError::SingularRegression`]).
+/// singular and the linear predictive projection adds the ridge [`SINGULAR_RIDGE`].
 const SINGULAR: f64 = 1e-10;
+
+/// The ridge of the linear predictive projection's least squares where an action's state
+/// covariance `G` is singular (its smallest eigenvalue below `1e-10` of its largest, as on
+/// pixels, where the whitened states of one action need not span every direction):
+/// `G + lambda (tr G / k) I` with `lambda = 1e-3`, the ridge solution in place of a least
+/// squares that has none. Where `G` is not singular nothing is added, so the projection is
+/// the plain least squares' (and its bits do not change).
+pub const SINGULAR_RIDGE: f64 = 1e-3;
 
 fn check_components(n_components: usize, width: usize) -> Result<()> {
     if n_components == 0 || n_components > width {
@@ -92,8 +100,9 @@ pub fn tica_projection(white: &Transitions, n_components: usize) -> Result<Mat<f
 /// unit length (see the [module](self) docs).
 ///
 /// Errors: `n_components` zero or above the state width `k`;
-/// [`CoreError::SingularRegression`] when an action that occurs has too few samples, or
-/// states that do not span all `k` whitened directions, for its least squares;
+/// [`CoreError::SingularRegression`] when an action that occurs has fewer than `k + 2`
+/// samples (an action whose states do not span all `k` whitened directions gets the ridge
+/// [`SINGULAR_RIDGE`] instead);
 /// [`pp_linalg::LinalgError::Singular`] when the next states have no variance in some
 /// direction.
 pub fn linear_predictive_projection(white: &Transitions, n_components: usize) -> Result<Mat<f64>> {
@@ -118,15 +127,20 @@ pub fn linear_predictive_projection(white: &Transitions, n_components: usize) ->
         let gram = cross(x.as_ref(), x.as_ref(), m as f64);
         let ge = symmetric_eigen(gram.as_ref())?;
         let (top, low) = (ge.values()[0], ge.values()[k - 1]);
-        if top.is_nan() || top <= 0.0 || low <= SINGULAR * top {
+        if top.is_nan() || top <= 0.0 {
             return Err(CoreError::SingularRegression { action, n_samples: m, n_features: k });
         }
-        // B = G^{-1} X^T Y / m through the eigendecomposition of G (already at hand, and
-        // well conditioned after the check above).
+        // The ridge only where the least squares has no unique solution.
+        let ridge =
+            if low <= SINGULAR * top { SINGULAR_RIDGE * ge.values().iter().sum::<f64>() / k as f64 } else { 0.0 };
+        // B = (G + ridge I)^{-1} X^T Y / m through the eigendecomposition of G (already at
+        // hand, and well conditioned with the ridge).
         let xty = cross(x.as_ref(), y.as_ref(), m as f64);
         let v = ge.vectors();
         let b = Mat::from_fn(k, k, |i, j| {
-            (0..k).map(|c| v[(c, i)] * (0..k).map(|l| v[(c, l)] * xty[(l, j)]).sum::<f64>() / ge.values()[c]).sum()
+            (0..k)
+                .map(|c| v[(c, i)] * (0..k).map(|l| v[(c, l)] * xty[(l, j)]).sum::<f64>() / (ge.values()[c] + ridge))
+                .sum()
         });
         let mut e = y.clone();
         pp_linalg::matmul(e.as_mut(), pp_linalg::Accum::Add, x.as_ref(), b.as_ref(), -1.0);
@@ -139,11 +153,11 @@ pub fn linear_predictive_projection(white: &Transitions, n_components: usize) ->
     Ok(unit_rows(e.vectors(), (0..n_components).map(|i| k - 1 - i)))
 }
 
-/// The states whitened on every non-null direction, and the whitening (the closed-form maps'
-/// first step, [`StateMap::tica`](crate::StateMap::tica) and
-/// [`StateMap::linear_predictive`](crate::StateMap::linear_predictive)).
-pub(crate) fn whiten(data: &Transitions) -> Result<(Whitening, Transitions)> {
-    let w = Whitening::fit(data.states(), KeepComponents::All)?;
+/// The states whitened on the components `keep` asks for, and the whitening (the closed-form
+/// maps' first step, [`StateMap::tica_with`](crate::StateMap::tica_with) and
+/// [`StateMap::linear_predictive_with`](crate::StateMap::linear_predictive_with)).
+pub(crate) fn whiten(data: &Transitions, keep: KeepComponents) -> Result<(Whitening, Transitions)> {
+    let w = Whitening::fit(data.states(), keep)?;
     let white = data.try_map_states(|m| w.apply(m))?;
     Ok((w, white))
 }
@@ -296,6 +310,26 @@ mod tests {
             StateMap::linear_predictive(&few, 1),
             Err(CoreError::SingularRegression { action: 2, n_samples: 1, n_features: 4 })
         ));
+        // One action's states miss a direction the others have: its least squares is
+        // singular, and the ridge solves it.
+        let mut states = data.states().to_owned();
+        for i in 0..600 {
+            if data.actions()[i] == 0 {
+                states[(i, 3)] = 0.5;
+            }
+        }
+        let deficient = Transitions::new(
+            states,
+            data.actions().to_vec(),
+            data.rewards().to_vec(),
+            data.next_states().to_owned(),
+            data.terminal().to_vec(),
+            3,
+        )
+        .unwrap();
+        let map = StateMap::linear_predictive(&deficient, 2).unwrap();
+        let z = map.transform(deficient.states()).unwrap();
+        assert!((0..600).all(|i| z[(i, 0)].is_finite() && z[(i, 1)].is_finite()));
         // Next states constant in one direction: T is singular.
         let flat = Transitions::new(
             data.states().to_owned(),

@@ -64,9 +64,9 @@ pub enum CoreError {
         /// What it must be.
         expected: &'static str,
     },
-    /// The least squares of the linear predictive projection is singular for one action.
+    /// One action has too few samples for the linear predictive projection's least squares.
     #[error(
-        "action {action} has {n_samples} samples whose (whitened) states do not span all {n_features} directions, so its linear least squares is singular; collect more varied samples of that action (at least {n_features} + 2) or drop it"
+        "action {action} has {n_samples} samples, too few for a linear least squares over {n_features} (whitened) directions; collect at least {n_features} + 2 samples of that action, whiten to fewer components, or drop it"
     )]
     SingularRegression {
         /// The action.

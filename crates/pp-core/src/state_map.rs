@@ -107,7 +107,16 @@ impl StateMap {
     ///
     /// Errors: those of the whitening and of [`tica_projection`].
     pub fn tica(data: &Transitions, n_components: usize) -> Result<Self> {
-        Self::closed_form(data, n_components, tica_projection)
+        Self::tica_with(data, n_components, KeepComponents::All)
+    }
+
+    /// [`tica`](Self::tica) with the whitening's components chosen by `whitening` (the fit's
+    /// [`FitParams::whitening`](crate::FitParams::whitening) setting: `Count(30)` on pixels,
+    /// where most of the non-null directions carry noise).
+    ///
+    /// Errors: those of [`tica`](Self::tica).
+    pub fn tica_with(data: &Transitions, n_components: usize, whitening: KeepComponents) -> Result<Self> {
+        Self::closed_form(data, n_components, whitening, tica_projection)
     }
 
     /// The linear predictive projection as a state map: whitening (fitted on `data`'s
@@ -116,16 +125,25 @@ impl StateMap {
     ///
     /// Errors: those of the whitening and of [`linear_predictive_projection`].
     pub fn linear_predictive(data: &Transitions, n_components: usize) -> Result<Self> {
-        Self::closed_form(data, n_components, linear_predictive_projection)
+        Self::linear_predictive_with(data, n_components, KeepComponents::All)
+    }
+
+    /// [`linear_predictive`](Self::linear_predictive) with the whitening's components chosen
+    /// by `whitening`, as [`tica_with`](Self::tica_with).
+    ///
+    /// Errors: those of [`linear_predictive`](Self::linear_predictive).
+    pub fn linear_predictive_with(data: &Transitions, n_components: usize, whitening: KeepComponents) -> Result<Self> {
+        Self::closed_form(data, n_components, whitening, linear_predictive_projection)
     }
 
     /// A closed-form projection of the whitened data as a state map.
     fn closed_form(
         data: &Transitions,
         n_components: usize,
+        whitening: KeepComponents,
         solve: fn(&Transitions, usize) -> Result<Mat<f64>>,
     ) -> Result<Self> {
-        let (w, white) = crate::baseline::whiten(data)?;
+        let (w, white) = crate::baseline::whiten(data, whitening)?;
         let a = solve(&white, n_components)?;
         Self::from_projection(Some(w), a, data.states())
     }

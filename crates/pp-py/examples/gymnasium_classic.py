@@ -5,7 +5,7 @@ settings on five state spaces:
 
 * ``pp``: the paper's fit (``pp.fit``, the defaults);
 * ``pp_orthonormal``: the fit with orthonormal rows from the linear start
-  (``rows="orthonormal", init="linear"``; the plain fit can lose rank, docs/linear-baselines.md);
+  (``rows="orthonormal", init="linear"``; the plain fit can lose rank, docs/results.md);
 * ``pca``: the first principal components of the mixed observations;
 * ``random``: a random orthonormal projection of the whitened observations;
 * ``true``: the unmixed observation itself (the best any projection can do).

@@ -1,6 +1,6 @@
 //! The fit, the baselines, the objective and the state map.
 use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
-use pp_core::{Control, FitParams, FitProgress, Init, ObjectiveParams, PpObjective, StateMap, fit_view};
+use pp_core::{Control, FitParams, FitProgress, Init, ObjectiveParams, PpObjective, Search, StateMap, fit_view};
 use pp_linalg::{KeepComponents, MatRef, Transitions, TransitionsView, Whitening};
 use pyo3::prelude::*;
 
@@ -10,6 +10,7 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyStateMap>()?;
     m.add_function(wrap_pyfunction!(fit, m)?)?;
     m.add_function(wrap_pyfunction!(default_fit_params, m)?)?;
+    m.add_function(wrap_pyfunction!(default_search, m)?)?;
     m.add_function(wrap_pyfunction!(baseline, m)?)?;
     m.add_function(wrap_pyfunction!(principal_components, m)?)?;
     m.add_function(wrap_pyfunction!(objective, m)?)?;
@@ -117,6 +118,13 @@ fn default_fit_params(n_components: usize) -> String {
     FitParams::new(n_components).to_json()
 }
 
+/// The search's settings with every default (`Search::default()`) as JSON, for
+/// `search=True` whether or not the fit's default searches.
+#[pyfunction]
+fn default_search() -> String {
+    serde_json::to_string(&Search::default()).expect("the search's settings always serialise")
+}
+
 /// The fit. `params` is a `FitParams` as JSON (checked here, with errors that name the
 /// setting); `init_matrix`, when given, is the start `Init::Given` (arrays travel apart from
 /// the JSON). `observer(evaluations, max_evals, value)` runs after every evaluation of the
@@ -187,8 +195,10 @@ fn fit(
     Ok(PyStateMap { inner: result.map_err(error)? })
 }
 
-/// A closed-form baseline: "linear", "tica" or "pca".
+/// A closed-form baseline: "linear", "tica" or "pca"; `whitening` the JSON of the
+/// whitening's `KeepComponents` for "linear" and "tica" (every non-null direction when None).
 #[pyfunction]
+#[pyo3(signature = (method, states, next_states, actions, n_components, whitening=None))]
 fn baseline(
     py: Python<'_>,
     method: &str,
@@ -196,17 +206,28 @@ fn baseline(
     next_states: PyReadonlyArray2<'_, f64>,
     actions: PyReadonlyArray1<'_, i64>,
     n_components: usize,
+    whitening: Option<&str>,
 ) -> PyResult<PyStateMap> {
-    let build = match method {
-        "linear" => StateMap::linear_predictive,
-        "tica" => StateMap::tica,
-        "pca" => StateMap::principal_components,
-        other => {
-            return Err(error(format!("method: unknown baseline '{other}': use \"linear\", \"tica\" or \"pca\"")));
-        }
+    // The whitening travels as the JSON of `KeepComponents` ("all", {"count": k}, ...).
+    let keep: KeepComponents = match whitening {
+        Some(json) => serde_json::from_str(json).map_err(|e| error(format!("whitening: {e}")))?,
+        None => KeepComponents::All,
     };
+    if method == "pca" && whitening.is_some() {
+        return Err(error(
+            "whitening: applies to \"linear\" and \"tica\" (\"pca\" keeps the n_components leading components)",
+        ));
+    }
     let data = transitions(&states, &next_states, &actions, None, None, None)?;
-    let inner = py.detach(|| build(&data, n_components)).map_err(error)?;
+    let inner = py
+        .detach(|| match method {
+            "linear" => Ok(StateMap::linear_predictive_with(&data, n_components, keep)),
+            "tica" => Ok(StateMap::tica_with(&data, n_components, keep)),
+            "pca" => Ok(StateMap::principal_components(&data, n_components)),
+            other => Err(format!("method: unknown baseline '{other}': use \"linear\", \"tica\" or \"pca\"")),
+        })
+        .map_err(error)?
+        .map_err(error)?;
     Ok(PyStateMap { inner })
 }
 

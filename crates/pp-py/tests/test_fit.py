@@ -143,6 +143,22 @@ def test_every_fit_keyword_is_accepted(pendulum):
     assert v.projection.shape[1] <= 8
 
 
+def test_the_search_screens_starts_and_is_traced(pendulum):
+    s, s2, a, x = pendulum
+    m = pp.fit(s, s2, a, 2, rows="orthonormal", search={"candidates": 3, "evals": 5}, max_evals=30)
+    t = m.trace
+    assert t["params"]["search"] == {**json.loads(_native.default_search()), "candidates": 3, "evals": 5}
+    screened = t["search"]["screened"]
+    assert [c["init"] for c in screened[:3]] == ["identity", "linear", "tica"]
+    assert [c["init"] for c in screened[3:]] == [{"candidate": {"index": i}} for i in (1, 2, 3)]
+    assert t["starts"][0]["init"] == min(screened, key=lambda c: c["value"])["init"]
+    assert canonical_correlations(m.transform(s), x).min() >= 0.99
+    # True takes every default; False (and the library's default) fit without it.
+    assert pp.fit(s, s2, a, 2, search=True, max_evals=3).trace["params"]["search"] == json.loads(_native.default_search())
+    assert pp.fit(s, s2, a, 2, search=False, max_evals=3).trace["search"] is None
+    assert pp.fit_defaults(2)["search"] is None
+
+
 def test_estimator_conventions(pendulum):
     s, s2, a, x = pendulum
     est = pp.PredictiveProjection(n_components=2, max_evals=40)
@@ -245,7 +261,7 @@ assert "sklearn" not in sys.modules or sys.modules["sklearn"] is None
 est = pp.PredictiveProjection(n_components=3, mass=0.99)
 assert repr(est) == "PredictiveProjection(mass=0.99, n_components=3)", repr(est)
 assert repr(pp.PredictiveProjection(2, progress=False)) == "PredictiveProjection()"
-assert est.get_params()["mass"] == 0.99 and len(est.get_params()) == 16
+assert est.get_params()["mass"] == 0.99 and len(est.get_params()) == 17
 assert est.set_params(n_components=2, max_evals=5) is est and est.max_evals == 5
 try:
     est.set_params(nonsense=1)
@@ -294,6 +310,23 @@ def test_tica_is_a_state_map():
     assert m.transform(s).shape == (800, 2)
 
 
+def test_baselines_take_the_whitening_and_survive_rank_deficient_actions():
+    s, s2, a, x = noisy_pendulum(800, seed=1)
+    for method in ("linear", "tica"):
+        assert pp.baseline(method, s, s2, a, 2, whitening=5).projection.shape == (2, 5)
+        assert pp.baseline(method, s, s2, a, 2, whitening=0.999).projection.shape[0] == 2
+    with pytest.raises(pp.PredictiveProjectionError, match="applies to"):
+        pp.baseline("pca", s, s2, a, 2, whitening=5)
+    with pytest.raises(pp.PredictiveProjectionError, match="whitening: pass"):
+        pp.baseline("tica", s, s2, a, 2, whitening="most")
+    # One action's states miss a direction the other's have (as pixels can): the least
+    # squares of that action is singular, and the ridge solves it.
+    flat = s.copy()
+    flat[a == 0, 7] = 0.25
+    z = pp.baseline("linear", flat, s2, a, 2).transform(flat)
+    assert np.isfinite(z).all() and z.shape == (800, 2)
+
+
 def test_the_reward_term(pendulum):
     s, s2, a, x = pendulum
     r = -(np.abs(x[:, 0]) > 0.5).astype(float)
@@ -329,6 +362,8 @@ def test_the_defaults_come_from_rust():
     (dict(init={"random": 3}), "init: a dict start"),
     (dict(max_evals=0), "max_evals: must be at least 1"),
     (dict(warm_start={"samples": 1}), "warm_start.samples"),
+    (dict(search={"keep": 0}), "search.keep"),
+    (dict(search={"width": 3}), "search: expected"),
     (dict(mass=2.0), "mass"),
 ])
 def test_bad_settings_name_the_setting(pendulum, bad, message):

@@ -1,8 +1,10 @@
 //! The fit's driver: whiten, plan the starts, run each (a warm start's subsample stage, then
 //! all the data; the reward-led start's lead stage first), keep the lowest objective, and
 //! assemble the state map.
-use super::params::{FitParams, Init, Rows, WarmStart};
-use super::trace::{FitProgress, FitStart, FitStartSummary, FitStop, FitTrace, WarmStartTrace};
+use super::params::{FitParams, Init, Rows, Search, WarmStart};
+use super::trace::{
+    FitProgress, FitStart, FitStartSummary, FitStop, FitTrace, ScreenedStart, SearchTrace, WarmStartTrace,
+};
 use crate::error::{CoreError, Result};
 use crate::minimize::{CgParams, Control, Length, Objective, Progress, StopReason, minimize_with_observer, norm};
 use crate::objective::{FlatObjective, ObjectiveParams, PpObjective};
@@ -76,18 +78,45 @@ pub fn fit_view(
     let sub = params.warm_start.and_then(|w| warm_start_sample(&white, w));
     let plan = plan(params);
     let lead_budget = lead_budget(params);
-    let total =
-        plan.iter().map(|s| params.start_budget() + if *s == FitStart::RewardLed { lead_budget } else { 0 }).sum();
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(params.seed);
-    let mut runs: Vec<(FitStart, StartRun)> = Vec::with_capacity(plan.len());
+    let finishes = params.search.map_or(0, |s| s.keep.min(s.screened()).saturating_sub(1));
+    let total = params.search.map_or(0, |s| s.screened() * s.evals)
+        + finishes * params.start_budget()
+        + plan
+            .iter()
+            .map(|s| params.start_budget() + if *s == FitStart::RewardLed { lead_budget } else { 0 })
+            .sum::<usize>();
     let mut used = 0;
-    for kind in plan {
+    let mut runs: Vec<(FitStart, StartRun)> = Vec::with_capacity(plan.len());
+    // The search's kept starts replace the first start of the plan.
+    let mut given: Vec<(FitStart, Vec<f64>)> = Vec::new();
+    let mut search = None;
+    if let Some(s) = params.search {
+        let screen = screen(&white, sub.as_ref(), &a0, params, s, total, observer)?;
+        used += screen.evaluations;
+        search = Some(screen.trace);
+        if let Some(run) = screen.stopped {
+            runs.push(run);
+        }
+        given = screen.kept;
+    }
+    let stopped_early = !runs.is_empty();
+    let mut plan = plan.into_iter();
+    if !given.is_empty() {
+        plan.next();
+    }
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(params.seed);
+    let starts = given.into_iter().map(|(kind, x)| (kind, Some(x))).chain(plan.map(|kind| (kind, None)));
+    for (kind, x) in starts {
+        if stopped_early {
+            break;
+        }
         let started = Instant::now();
-        let (x0, lead_evaluations) = match kind {
-            FitStart::Orthonormal { .. } => {
+        let (x0, lead_evaluations) = match (&kind, x) {
+            (_, Some(x)) => (x, 0),
+            (FitStart::Orthonormal { .. }, None) => {
                 (pp_linalg::to_row_major(orthonormal_matrix(&mut rng, params.n_components, k).as_ref()), 0)
             }
-            FitStart::RewardLed => {
+            (FitStart::RewardLed, None) => {
                 let x0 = pp_linalg::to_row_major(a0.as_ref());
                 let heavier = params.objective.reward_weight(params.objective.weight() * crate::REWARD_LEAD_FACTOR);
                 let lead_params = params.clone().objective(heavier);
@@ -103,7 +132,7 @@ pub fn fit_view(
                 let rescale = norm(&x0) / norm(&stage.x);
                 (stage.x.iter().map(|v| v * rescale).collect(), stage.evaluations)
             }
-            _ => (pp_linalg::to_row_major(a0.as_ref()), 0),
+            (_, None) => (pp_linalg::to_row_major(a0.as_ref()), 0),
         };
         let lead_seconds = started.elapsed().as_secs_f64();
         let mut run = run_start(&white, sub.as_ref(), params, x0, (used, total), observer)?;
@@ -131,7 +160,7 @@ pub fn fit_view(
             seconds: run.seconds,
         })
         .collect();
-    let seconds = runs.iter().map(|(_, r)| r.seconds).sum();
+    let seconds = runs.iter().map(|(_, r)| r.seconds).sum::<f64>() + search.as_ref().map_or(0.0, |s| s.seconds);
     let run = &runs[best].1;
     let stages = &run.stages;
     let last = run.last();
@@ -160,6 +189,7 @@ pub fn fit_view(
         starts,
         best_start: best,
         reward_error: params.objective.rewards_on().then_some(last.reward_error),
+        search,
         params: Some(params.clone()),
     };
     StateMap::assemble(whitening, a, data.states(), Some(trace))
@@ -169,17 +199,102 @@ pub fn fit_view(
 /// reward-led one ([`FitParams::reward_start`], with the reward term on), then the random
 /// restarts ([`FitParams::restarts`]).
 fn plan(params: &FitParams) -> Vec<FitStart> {
-    let first = match &params.init {
-        Init::Identity => FitStart::Identity,
-        Init::Random { seed } => FitStart::Random { seed: *seed },
-        Init::Given(_) => FitStart::Given,
-        Init::Linear => FitStart::Linear,
-    };
+    let first = first_start(&params.init);
     let led = params.reward_start && params.objective.rewards_on();
     std::iter::once(first)
         .chain(led.then_some(FitStart::RewardLed))
         .chain((1..=params.restarts).map(|restart| FitStart::Orthonormal { restart }))
         .collect()
+}
+
+/// How the trace names the start of [`FitParams::init`].
+fn first_start(init: &Init) -> FitStart {
+    match init {
+        Init::Identity => FitStart::Identity,
+        Init::Random { seed } => FitStart::Random { seed: *seed },
+        Init::Given(_) => FitStart::Given,
+        Init::Linear => FitStart::Linear,
+    }
+}
+
+/// What the search's screen hands to the fit.
+struct Screen {
+    /// The kept starts, the lowest screened objective first, scaled for the data they are
+    /// fitted on next.
+    kept: Vec<(FitStart, Vec<f64>)>,
+    trace: SearchTrace,
+    evaluations: usize,
+    /// When the caller stopped the fit during the screen: the best screened start as the
+    /// fit's result (its values on the subsample).
+    stopped: Option<(FitStart, StartRun)>,
+}
+
+/// The search ([`FitParams::search`]): every candidate start minimised for `s.evals`
+/// evaluations on a seeded subsample of `s.samples`, ranked by the objective there; the best
+/// `s.keep` are returned, scaled by `(n / m)^(1/d)` from the subsample's `m` samples to the
+/// `n` the next stage runs on (the warm start's subsample or all the data), as the warm start
+/// scales its result.
+fn screen(
+    white: &Transitions,
+    warm: Option<&Transitions>,
+    a0: &Mat<f64>,
+    params: &FitParams,
+    s: Search,
+    total: usize,
+    observer: &mut dyn FnMut(&FitProgress) -> Control,
+) -> Result<Screen> {
+    let started = Instant::now();
+    let (d, k) = (params.n_components, white.n_features());
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(s.seed);
+    let sample = subsample(white, s.samples, &mut rng);
+    let data = sample.as_ref().unwrap_or(white);
+    let mut candidates = vec![(first_start(&params.init), a0.clone())];
+    if params.init != Init::Identity {
+        candidates.push((FitStart::Identity, Mat::from_fn(d, k, |i, j| if i == j { 1.0 } else { 0.0 })));
+    }
+    // The closed-form starts are skipped where they do not exist (an action whose whitened
+    // states are rank-deficient, for example).
+    if params.init != Init::Linear
+        && let Ok(a) = crate::baseline::linear_predictive_projection(white, d)
+    {
+        candidates.push((FitStart::Linear, a));
+    }
+    if let Ok(a) = crate::baseline::tica_projection(white, d) {
+        candidates.push((FitStart::Tica, a));
+    }
+    for index in 1..=s.candidates {
+        candidates.push((FitStart::Candidate { index }, orthonormal_matrix(&mut rng, d, k)));
+    }
+    let mut screened = Vec::with_capacity(candidates.len());
+    let mut stages = Vec::with_capacity(candidates.len());
+    let mut used = 0;
+    for (kind, a) in candidates {
+        let stage = run_stage(data, params, &pp_linalg::to_row_major(a.as_ref()), s.evals, (used, total), observer)?;
+        used += stage.evaluations;
+        screened.push(ScreenedStart { init: kind.clone(), evaluations: stage.evaluations, value: stage.value });
+        let stopped = stage.stop == FitStop::Stopped;
+        stages.push((kind, stage));
+        if stopped {
+            break;
+        }
+    }
+    let mut order: Vec<usize> = (0..stages.len()).collect();
+    order.sort_by(|&i, &j| stages[i].1.value.total_cmp(&stages[j].1.value).then(i.cmp(&j)));
+    let trace = SearchTrace { samples: data.len(), screened, seconds: started.elapsed().as_secs_f64() };
+    if stages.last().is_some_and(|(_, st)| st.stop == FitStop::Stopped) {
+        let (kind, mut stage) = stages.swap_remove(order[0]);
+        stage.stop = FitStop::Stopped;
+        let run = StartRun { stages: vec![(stage, data.len())], lead_evaluations: 0, seconds: trace.seconds };
+        return Ok(Screen { kept: Vec::new(), trace, evaluations: used, stopped: Some((kind, run)) });
+    }
+    let next = warm.map_or(white.len(), Transitions::len);
+    let grow = (next as f64 / data.len() as f64).powf(1.0 / d as f64);
+    let kept = order
+        .into_iter()
+        .take(s.keep)
+        .map(|i| (stages[i].0.clone(), stages[i].1.x.iter().map(|v| v * grow).collect()))
+        .collect();
+    Ok(Screen { kept, trace, evaluations: used, stopped: None })
 }
 
 /// The lead stage's budget in the reward-led start: a third of a start's, rounded up.
@@ -400,17 +515,23 @@ fn run_orthonormal_stage(
 /// A seeded random subsample for the warm start, or `None` when the data are small enough
 /// (at most twice the subsample) or the subsample would leave an action with one sample.
 fn warm_start_sample(data: &Transitions, w: WarmStart) -> Option<Transitions> {
+    subsample(data, w.samples, &mut Xoshiro256PlusPlus::seed_from_u64(w.seed))
+}
+
+/// `samples` transitions drawn without replacement by `rng` (in the data's order), or `None`
+/// when the data have at most `2 * samples` or the subsample would leave an action with one
+/// sample.
+fn subsample(data: &Transitions, samples: usize, rng: &mut Xoshiro256PlusPlus) -> Option<Transitions> {
     let n = data.len();
-    if n <= 2 * w.samples {
+    if n <= 2 * samples {
         return None;
     }
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(w.seed);
     let mut idx: Vec<usize> = (0..n).collect();
-    for i in 0..w.samples {
+    for i in 0..samples {
         let j = rng.random_range(i..n);
         idx.swap(i, j);
     }
-    let mut keep = idx[..w.samples].to_vec();
+    let mut keep = idx[..samples].to_vec();
     keep.sort_unstable();
     let sub = data.select(&keep).ok()?;
     let usable = PpObjective::new(&sub, &ObjectiveParams::default().mass(1.0)).is_ok();

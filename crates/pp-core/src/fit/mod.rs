@@ -30,7 +30,9 @@ pub mod trace;
 
 pub use driver::{fit, fit_view, fit_with_observer, fit_with_progress};
 pub use params::{
-    DEFAULT_DIRECTION_TOL, DEFAULT_MAX_EVALS, DEFAULT_RESTARTS, DEFAULT_REWARD_START, DEFAULT_ROWS, DEFAULT_WHITENING,
-    FitParams, Init, REWARD_LEAD_FACTOR, Rows, WarmStart,
+    DEFAULT_DIRECTION_TOL, DEFAULT_MAX_EVALS, DEFAULT_RESTARTS, DEFAULT_REWARD_START, DEFAULT_ROWS, DEFAULT_SEARCH,
+    DEFAULT_WHITENING, FitParams, Init, REWARD_LEAD_FACTOR, Rows, Search, WarmStart,
 };
-pub use trace::{FitProgress, FitStart, FitStartSummary, FitStop, FitTrace, WarmStartTrace};
+pub use trace::{
+    FitProgress, FitStart, FitStartSummary, FitStop, FitTrace, ScreenedStart, SearchTrace, WarmStartTrace,
+};

@@ -18,6 +18,10 @@ pub const DEFAULT_DIRECTION_TOL: f64 = 1e-3;
 /// collapses; the numbers are in docs/reproducing.md, "Orthonormal fit".
 pub const DEFAULT_ROWS: Rows = Rows::Free;
 
+/// Whether [`FitParams::new`] searches over many starts before the fit ([`FitParams::search`]):
+/// `None`, the paper's single start.
+pub const DEFAULT_SEARCH: Option<Search> = None;
+
 /// Default evaluation budget of a fit ([`FitParams::max_evals`]), for the library and `pp fit`.
 pub const DEFAULT_MAX_EVALS: usize = 150;
 
@@ -149,6 +153,107 @@ impl WarmStart {
     }
 }
 
+/// A global search over starts before the fit ([`FitParams::search`]): screen many starts with
+/// a short budget on a small seeded subsample, keep the best few by their objective there, and
+/// fit those on all the data (one round of successive halving). The screened starts are the
+/// one [`FitParams::init`] asks for, `[I 0]`, the linear predictive projection, TICA and
+/// [`candidates`](Self::candidates) random starts with orthonormal rows. Build with
+/// [`Default`] and the setters; read back from JSON, missing fields take their defaults and
+/// the settings are checked.
+///
+/// ```
+/// use pp_core::Search;
+/// let s: Search = serde_json::from_str(r#"{"candidates": 8}"#).unwrap();
+/// assert_eq!(s, Search::default().candidates(8));
+/// assert!(serde_json::from_str::<Search>(r#"{"keep": 0}"#).is_err());
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(remote = "Self", deny_unknown_fields)]
+pub struct Search {
+    #[serde(default = "defaults::search_candidates")]
+    pub(super) candidates: usize,
+    #[serde(default = "defaults::search_samples")]
+    pub(super) samples: usize,
+    #[serde(default = "defaults::search_evals")]
+    pub(super) evals: usize,
+    #[serde(default = "defaults::search_keep")]
+    pub(super) keep: usize,
+    #[serde(default)]
+    pub(super) seed: u64,
+}
+crate::checked_serde!(Search);
+
+impl Default for Search {
+    fn default() -> Self {
+        Self {
+            candidates: defaults::search_candidates(),
+            samples: defaults::search_samples(),
+            evals: defaults::search_evals(),
+            keep: defaults::search_keep(),
+            seed: 0,
+        }
+    }
+}
+
+impl Search {
+    /// Random starts with orthonormal rows screened besides the closed-form ones (default 16).
+    #[must_use]
+    pub fn candidates(mut self, candidates: usize) -> Self {
+        self.candidates = candidates;
+        self
+    }
+    /// Size of the screening subsample, at least 2 (default 1000; data sets of at most
+    /// twice this size are screened on all their samples).
+    #[must_use]
+    pub fn samples(mut self, samples: usize) -> Self {
+        self.samples = samples;
+        self
+    }
+    /// Evaluations of each screened start, at least 1 (default 20).
+    #[must_use]
+    pub fn evals(mut self, evals: usize) -> Self {
+        self.evals = evals;
+        self
+    }
+    /// Screened starts fitted on all the data, the lowest screened objectives first, at
+    /// least 1 (default 1).
+    #[must_use]
+    pub fn keep(mut self, keep: usize) -> Self {
+        self.keep = keep;
+        self
+    }
+    /// Seed of the subsample and of the random starts (default 0).
+    #[must_use]
+    pub fn seed(mut self, seed: u64) -> Self {
+        self.seed = seed;
+        self
+    }
+    /// Checks the settings.
+    ///
+    /// Errors: [`CoreError::InvalidParameter`] for a subsample of fewer than 2 samples, or
+    /// zero evaluations or kept starts.
+    pub fn check(&self) -> Result<()> {
+        let bad = |name, value: usize, expected| {
+            Err(CoreError::InvalidParameter { name, value: value.to_string(), expected })
+        };
+        if self.samples < 2 {
+            return bad("search.samples", self.samples, "at least 2");
+        }
+        if self.evals == 0 {
+            return bad("search.evals", self.evals, "at least 1");
+        }
+        if self.keep == 0 {
+            return bad("search.keep", self.keep, "at least 1");
+        }
+        Ok(())
+    }
+    /// The number of screened starts at most: the first, `[I 0]`, the linear and TICA
+    /// projections, and the random ones.
+    pub(super) fn screened(&self) -> usize {
+        4 + self.candidates
+    }
+}
+
 /// The defaults of the serialised forms (the same as the setters').
 mod defaults {
     use super::*;
@@ -175,6 +280,21 @@ mod defaults {
     }
     pub(super) fn reward_start() -> bool {
         DEFAULT_REWARD_START
+    }
+    pub(super) fn search() -> Option<Search> {
+        DEFAULT_SEARCH
+    }
+    pub(super) fn search_candidates() -> usize {
+        16
+    }
+    pub(super) fn search_samples() -> usize {
+        1000
+    }
+    pub(super) fn search_evals() -> usize {
+        20
+    }
+    pub(super) fn search_keep() -> usize {
+        1
     }
 }
 
@@ -215,6 +335,8 @@ pub struct FitParams {
     pub(super) restarts: usize,
     #[serde(default = "defaults::reward_start")]
     pub(super) reward_start: bool,
+    #[serde(default = "defaults::search")]
+    pub(super) search: Option<Search>,
     #[serde(default)]
     pub(super) seed: u64,
 }
@@ -235,8 +357,22 @@ impl FitParams {
             warm_start: Some(WarmStart::default()),
             restarts: DEFAULT_RESTARTS,
             reward_start: DEFAULT_REWARD_START,
+            search: DEFAULT_SEARCH,
             seed: 0,
         }
+    }
+    /// The paper's fit (Sprague 2009, §2) to `n_components` dimensions, whatever the
+    /// defaults of [`new`](Self::new) become: whitening, one start from `[I 0]`, free rows, no
+    /// search and no restarts, the paper's objective (no reward term), with the library's
+    /// budget, stopping rule and warm start.
+    ///
+    /// ```
+    /// use pp_core::{FitParams, Init, Rows};
+    /// let p = FitParams::paper(2);
+    /// assert_eq!(p, FitParams::new(2).init(Init::Identity).rows(Rows::Free).restarts(0).search(None));
+    /// ```
+    pub fn paper(n_components: usize) -> Self {
+        Self::new(n_components).init(Init::Identity).rows(Rows::Free).restarts(0).search(None).reward_weight(0.0)
     }
     /// Two-stage fitting for large data (default: `Some(WarmStart::default())`): with more
     /// than `2 * samples` transitions, minimise first on a seeded subsample of `samples`
@@ -338,6 +474,15 @@ impl FitParams {
         self.reward_start = reward_start;
         self
     }
+    /// Search over many starts before the fit (default [`DEFAULT_SEARCH`]): screen them on a
+    /// subsample and fit the best on all the data in place of the single start of
+    /// [`init`](Self::init) (see [`Search`]). The reward-led start and the restarts still run
+    /// after it.
+    #[must_use]
+    pub fn search(mut self, search: impl Into<Option<Search>>) -> Self {
+        self.search = search.into();
+        self
+    }
     /// Seed of the random restarts (default 0). [`Init::Random`] has a seed of its own.
     #[must_use]
     pub fn seed(mut self, seed: u64) -> Self {
@@ -396,6 +541,9 @@ impl FitParams {
         }
         if let Some(w) = &self.warm_start {
             w.check()?;
+        }
+        if let Some(s) = &self.search {
+            s.check()?;
         }
         Ok(())
     }

@@ -390,3 +390,85 @@ fn a_fitted_map_records_its_settings_and_keeps_them_through_json() {
     v["trace"].as_object_mut().unwrap().remove("params");
     assert!(StateMap::from_json(&v.to_string()).unwrap().trace().unwrap().params.is_none());
 }
+
+#[test]
+fn the_search_screens_every_start_and_fits_the_lowest_on_all_the_data() {
+    let data = rotation_data(400, 3);
+    let search = Search::default().candidates(4).samples(100).evals(6).keep(2).seed(3);
+    for rows in [Rows::Free, Rows::Orthonormal] {
+        let params = FitParams::new(2).rows(rows).max_evals(20).search(search);
+        let map = fit(&data, &params).unwrap();
+        let t = map.trace().unwrap();
+        let s = t.search.as_ref().expect("the search is traced");
+        assert_eq!(s.samples, 100);
+        let kinds: Vec<&FitStart> = s.screened.iter().map(|c| &c.init).collect();
+        assert_eq!(kinds[..3], [&FitStart::Identity, &FitStart::Linear, &FitStart::Tica]);
+        assert_eq!(
+            kinds[3..],
+            (1..=4).map(|index| FitStart::Candidate { index }).collect::<Vec<_>>().iter().collect::<Vec<_>>()[..]
+        );
+        assert!(s.screened.iter().all(|c| (1..=6).contains(&c.evaluations) && c.value.is_finite()), "{s:?}");
+        // The two lowest screened starts, in that order, are the fit's starts.
+        let mut ranked = s.screened.clone();
+        ranked.sort_by(|a, b| a.value.total_cmp(&b.value));
+        assert_eq!(t.starts.len(), 2);
+        assert_eq!(t.starts[0].init, ranked[0].init);
+        assert_eq!(t.starts[1].init, ranked[1].init);
+        assert_eq!(t.final_value, t.starts[t.best_start].final_value);
+        assert!(t.starts.iter().all(|st| st.final_value >= t.final_value));
+        // Seeded and repeatable.
+        let again = fit(&data, &params).unwrap();
+        assert_eq!(again.projection(), map.projection());
+        assert_eq!(again.trace().unwrap().search.as_ref().unwrap().screened, s.screened);
+    }
+}
+
+#[test]
+fn the_search_keeps_the_restarts_and_small_data_are_screened_whole() {
+    let data = rotation_data(150, 3);
+    let params =
+        FitParams::new(2).max_evals(10).restarts(1).search(Search::default().candidates(2).samples(100).evals(3));
+    let t = fit(&data, &params).unwrap().trace().unwrap().clone();
+    assert_eq!(t.search.as_ref().unwrap().samples, 150, "150 <= 2 x 100: screened on everything");
+    assert_eq!(t.starts.len(), 2);
+    assert_eq!(t.starts[1].init, FitStart::Orthonormal { restart: 1 });
+    // Without the search, the same restart from the same seed.
+    let plain = fit(&data, &params.clone().search(None)).unwrap();
+    assert_eq!(
+        plain.trace().unwrap().starts[1],
+        FitStartSummary { seconds: plain.trace().unwrap().starts[1].seconds, ..t.starts[1].clone() }
+    );
+}
+
+#[test]
+fn an_observer_stop_during_the_search_returns_the_best_screened_start() {
+    let data = rotation_data(400, 3);
+    let params =
+        FitParams::new(2).rows(Rows::Orthonormal).search(Search::default().candidates(3).samples(100).evals(4));
+    let mut calls = 0;
+    let map = fit_with_observer(&data, &params, &mut |_| {
+        calls += 1;
+        if calls == 10 { Control::Stop } else { Control::Continue }
+    })
+    .unwrap();
+    let t = map.trace().unwrap();
+    assert_eq!(t.stop, FitStop::Stopped);
+    assert_eq!(t.starts.len(), 1);
+    let s = t.search.as_ref().unwrap();
+    assert!(s.screened.len() < 6, "the screen stops too: {s:?}");
+    let lowest = s.screened.iter().map(|c| c.value).fold(f64::INFINITY, f64::min);
+    assert_eq!(t.final_value, lowest);
+    assert!(map.transform(data.states()).unwrap().col_as_slice(0).iter().all(|v| v.is_finite()));
+}
+
+#[test]
+fn search_settings_are_checked() {
+    for bad in [r#"{"keep": 0}"#, r#"{"evals": 0}"#, r#"{"samples": 1}"#, r#"{"screen": 3}"#] {
+        assert!(serde_json::from_str::<Search>(bad).is_err(), "{bad}");
+    }
+    let p = FitParams::new(2).search(Search::default().keep(2));
+    assert_eq!(FitParams::from_json(&p.to_json()).unwrap(), p);
+    assert_eq!(FitParams::from_json(r#"{"n_components": 2}"#).unwrap().search, DEFAULT_SEARCH);
+    let e = FitParams::from_json(r#"{"n_components": 2, "search": {"keep": 0}}"#).unwrap_err().to_string();
+    assert!(e.contains("search.keep"), "{e}");
+}

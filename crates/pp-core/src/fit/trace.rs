@@ -62,6 +62,15 @@ pub enum FitStart {
     Given,
     /// The linear predictive projection ([`Init::Linear`](crate::Init::Linear)).
     Linear,
+    /// TICA's projection ([`StateMap::tica`](crate::StateMap::tica)), a screened start of the
+    /// search ([`FitParams::search`]).
+    Tica,
+    /// Random start number `index` (from 1) with orthonormal rows, screened by the search
+    /// ([`Search::candidates`](crate::Search::candidates)).
+    Candidate {
+        /// Which candidate.
+        index: usize,
+    },
     /// Restart number `restart` (from 1): random orthonormal rows ([`FitParams::restarts`]).
     Orthonormal {
         /// Which restart.
@@ -137,10 +146,36 @@ pub struct FitTrace {
     /// includes it times the weight). `None` with the term off.
     #[serde(default)]
     pub reward_error: Option<f64>,
+    /// The search's screen, when the fit ran one ([`FitParams::search`]); the starts it kept
+    /// are the first of [`starts`](Self::starts).
+    #[serde(default)]
+    pub search: Option<SearchTrace>,
     /// The settings the map was fitted with (`None` in maps saved before the trace recorded
     /// them).
     #[serde(default)]
     pub params: Option<FitParams>,
+}
+
+/// What the search's screen did ([`FitParams::search`]).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct SearchTrace {
+    /// Samples the starts were screened on.
+    pub samples: usize,
+    /// Every screened start in the order screened.
+    pub screened: Vec<ScreenedStart>,
+    /// Wall-clock seconds of the screen.
+    pub seconds: f64,
+}
+
+/// One screened start of the search.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ScreenedStart {
+    /// Where it began.
+    pub init: FitStart,
+    /// Evaluations it used on the subsample.
+    pub evaluations: usize,
+    /// The objective on the subsample at its end (the ranking).
+    pub value: f64,
 }
 
 /// What the warm-start stage did.

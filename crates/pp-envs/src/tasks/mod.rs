@@ -1,5 +1,5 @@
 //! Small tasks beyond the paper's, each isolating one way a linear method or the plain
-//! objective can fail (see docs/linear-baselines.md). Wrap each in [`NoisyMixed`](crate::NoisyMixed)
+//! objective can fail (see docs/results.md). Wrap each in [`NoisyMixed`](crate::NoisyMixed)
 //! with [`NoisyMixed::task`](crate::NoisyMixed::task) to hide its state among noise dimensions.
 //!
 //! * [`CartPole`]: Gymnasium's CartPole-v1 (four state variables, two actions);

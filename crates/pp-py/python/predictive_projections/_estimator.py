@@ -113,6 +113,7 @@ class PredictiveProjection(*_BASES):  # type: ignore[misc]
         seed: Optional[int] = None,
         init: Any = None,
         warm_start: Any = None,
+        search: Any = None,
         reward_weight: Optional[float] = None,
         reward_start: Optional[bool] = None,
         progress: bool = False,
@@ -130,6 +131,7 @@ class PredictiveProjection(*_BASES):  # type: ignore[misc]
         self.seed = seed
         self.init = init
         self.warm_start = warm_start
+        self.search = search
         self.reward_weight = reward_weight
         self.reward_start = reward_start
         self.progress = progress

@@ -246,6 +246,18 @@ def _fit_params(n_components: int, kw: dict) -> tuple:
     matrix = None
     if kw["init"] is not None:
         p["init"], matrix = _init(kw["init"])
+    sr = kw["search"]
+    if sr is False:
+        p["search"] = None
+    elif sr is True:
+        p["search"] = p["search"] or _search_defaults()
+    elif sr is not None:
+        keys = {"candidates", "samples", "evals", "keep", "seed"}
+        if not isinstance(sr, dict) or set(sr) - keys:
+            raise PredictiveProjectionError(
+                f"search: expected None, True, False or a dict of {', '.join(sorted(keys))}; got {sr!r}"
+            )
+        p["search"] = {**(p["search"] or _search_defaults()), **{k: _arrays.count(v, f"search[{k!r}]") for k, v in sr.items()}}
     ws = kw["warm_start"]
     if ws is False:
         p["warm_start"] = None
@@ -279,6 +291,7 @@ def fit(
     seed: Optional[int] = None,
     init: Any = None,
     warm_start: Union[None, bool, dict] = None,
+    search: Union[None, bool, dict] = None,
     rewards: Any = None,
     reward_weight: Optional[float] = None,
     reward_start: Optional[bool] = None,
@@ -302,7 +315,10 @@ def fit(
     orthonormal restarts, the lowest objective kept), ``seed`` 0 (the restarts'),
     ``init`` ``"identity"`` (or ``"linear"``, ``{{"random": {{"seed": k}}}}`` with ``"random"``
     short for seed 0, or a ``(d, D')`` array), ``warm_start`` a {warm_samples}-sample first
-    stage on large data (False: off; a dict of ``samples``, ``refine_evals``, ``seed``).
+    stage on large data (False: off; a dict of ``samples``, ``refine_evals``, ``seed``),
+    ``search`` {search} (True screens the ``init``, linear, TICA and {search_candidates} random
+    starts on a {search_samples}-sample subsample and fits the best on all the data; a dict of
+    ``candidates``, ``samples``, ``evals``, ``keep``, ``seed`` changes those settings).
 
     ``rewards`` (``(n,)``) turns on the reward term (docs/extensions.md): the soft-neighbour
     prediction error of the rewards, normalised by their variance, weighted by
@@ -334,7 +350,7 @@ def fit(
 
     On this task the plain fit (the default) keeps only one of the two directions (``A``
     loses rank, as the paper's §2 warns); the orthonormal fit cannot. See
-    docs/linear-baselines.md for when each wins.
+    docs/results.md for when each wins.
     """
     if rewards is None:
         if reward_weight is not None:
@@ -348,7 +364,7 @@ def fit(
     params, init_matrix = _fit_params(d, dict(
         mass=mass, method=method, tolerance=tolerance, whitening=whitening, max_evals=max_evals,
         direction_tol=direction_tol, rows=rows, restarts=restarts, seed=seed, init=init,
-        warm_start=warm_start, reward_weight=reward_weight, reward_start=reward_start,
+        warm_start=warm_start, search=search, reward_weight=reward_weight, reward_start=reward_start,
     ))
     if callback is not None and not callable(callback):
         raise PredictiveProjectionError(f"callback: expected a callable (evaluation, value) -> bool, got {callback!r}")
@@ -376,12 +392,23 @@ def fit(
     return StateMap(native)
 
 
-def baseline(method: str, states: Any, next_states: Any, actions: Any, n_components: int = 2) -> StateMap:
+def baseline(
+    method: str,
+    states: Any,
+    next_states: Any,
+    actions: Any,
+    n_components: int = 2,
+    *,
+    whitening: Union[str, int, float] = "all",
+) -> StateMap:
     """A closed-form linear baseline as a :class:`StateMap` (milliseconds, one
     eigendecomposition): ``"linear"`` (the linear predictive projection: per action, least
-    squares of the whitened next state on the state; the directions it predicts best),
+    squares of the whitened next state on the state; the directions it predicts best; a small
+    ridge where one action's states do not span every whitened direction),
     ``"tica"`` (time-lagged CCA: the slowest linear features) or ``"pca"`` (the leading
-    principal components of the states).
+    principal components of the states). ``whitening`` chooses the components kept before
+    ``"linear"`` and ``"tica"`` as in :func:`fit` (``"all"``, an int count, a float variance
+    fraction; on pixels a count such as 30 keeps the directions that carry the image).
 
     >>> import numpy as np, predictive_projections as pp
     >>> rng = np.random.default_rng(0)
@@ -396,7 +423,10 @@ def baseline(method: str, states: Any, next_states: Any, actions: Any, n_compone
     s = _arrays.matrix(states, "states", allow_1d_column=True)
     s2 = _arrays.matrix(next_states, "next_states", allow_1d_column=True)
     a = _arrays.actions(actions)
-    return StateMap(_native.baseline(method, s, s2, a, _arrays.count(n_components, "n_components", minimum=1)))
+    if whitening is False:
+        raise PredictiveProjectionError("whitening: the baselines whiten; pass \"all\", an int or a float")
+    w = None if method == "pca" and whitening == "all" else json.dumps(_whitening(whitening))
+    return StateMap(_native.baseline(method, s, s2, a, _arrays.count(n_components, "n_components", minimum=1), w))
 
 
 def objective(
@@ -443,7 +473,14 @@ def _fit_doc_defaults() -> dict:
         direction_tol=p["direction_tol"], rows=p["rows"], restarts=p["restarts"],
         warm_samples=p["warm_start"]["samples"], reward_weight=_native.DEFAULT_REWARD_WEIGHT,
         reward_start=p["reward_start"], lead_factor=_native.REWARD_LEAD_FACTOR,
+        search=bool(p["search"]), search_candidates=_search_defaults()["candidates"],
+        search_samples=_search_defaults()["samples"],
     )
+
+
+def _search_defaults() -> dict:
+    """The search's settings with every default (``FitParams::search``), from the Rust library."""
+    return json.loads(_native.default_search())
 
 
 if fit.__doc__ is not None:  # None under python -OO

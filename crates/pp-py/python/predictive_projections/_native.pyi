@@ -11,6 +11,7 @@ __all__ = [
     "DEFAULT_RESTARTS",
     "REWARD_LEAD_FACTOR",
     "default_fit_params",
+    "default_search",
     "DEFAULT_DIRECTION_TOL",
     "DEFAULT_REWARD_WEIGHT",
     "DEFAULT_REWARD_START",
@@ -70,6 +71,7 @@ class NativeStateMap:
 
 def state_map_from_json(s: str) -> NativeStateMap: ...
 def default_fit_params(n_components: int) -> str: ...
+def default_search() -> str: ...
 def fit(
     states: np.ndarray,
     next_states: np.ndarray,
@@ -81,7 +83,12 @@ def fit(
     observer: Optional[Callable[[int, int, float], bool]] = None,
 ) -> NativeStateMap: ...
 def baseline(
-    method: str, states: np.ndarray, next_states: np.ndarray, actions: np.ndarray, n_components: int
+    method: str,
+    states: np.ndarray,
+    next_states: np.ndarray,
+    actions: np.ndarray,
+    n_components: int,
+    whitening: Optional[str] = None,
 ) -> NativeStateMap: ...
 def principal_components(states: np.ndarray, n_components: int) -> NativeStateMap: ...
 def objective(

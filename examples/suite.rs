@@ -1,30 +1,39 @@
-//! What predictive projections add over closed-form linear methods: on the noisy-mixed
-//! pendulum (paper §3.1) and three tasks that isolate one effect each (`pp_envs::tasks`), all
-//! behind the paper's noise (six mixed dimensions of variance 10), over many seeds, the
-//! smallest canonical correlation between each projection of the training states and their
-//! true state, for
+//! The suite: every state-learning method on every task of the repository's generators, over
+//! many seeds, in one table. The tasks are the paper's noisy-mixed pendulum (paper §3.1) and
+//! three that isolate one effect each (`pp_envs::tasks`), all behind the paper's noise (six
+//! mixed dimensions of variance 10); data come from the uniformly random policy and seed `s`
+//! draws the mixing matrix and the episodes. For each method and data set: the smallest
+//! canonical correlation between the projected training states and their true state (1: the
+//! projection holds all of the true state, linearly), the seconds, and for the PP fits the
+//! singular values of `A` (a collapsed fit has some near zero), the evaluations and the final
+//! objective. The methods (`--methods` picks some):
 //!
-//! * `pp`: `fit` with `FitParams::new(d)` (whitening, `A = [I 0]`, today's defaults);
-//! * `pp_linear_start`: the same from the linear predictive projection (`Init::Linear`);
-//! * `linear`: the linear predictive projection (`StateMap::linear_predictive`);
-//! * `tica`: TICA (`StateMap::tica`);
-//! * `pca`: the first `d` whitened principal components (the fit's start).
-//!
-//! For the PP fits it also reports the singular values of `A` (a collapsed fit has some near
-//! zero), the evaluations and the final objective. Data come from the uniformly random
-//! policy; seed `s` draws the mixing matrix and the episodes.
+//! * `pp`: the paper's fit (`FitParams::paper(d)`: whitening, `A = [I 0]`, free rows);
+//! * `pp_search`: the orthonormal fit after the search over starts
+//!   (`FitParams::new(d).rows(Rows::Orthonormal).search(Search::default())`);
+//! * `pp_linear_start`: the paper's fit from the linear predictive projection (`Init::Linear`);
+//! * `pp_orthonormal`, `pp_orthonormal_linear_start`: the orthonormal fit from `[I 0]` and from
+//!   the linear start;
+//! * `linear`, `tica`, `pca`: the closed-form projections (`StateMap::linear_predictive`,
+//!   `StateMap::tica`, `StateMap::principal_components`);
+//! * `random`: a seeded random projection of the whitened states.
 //!
 //! ```text
-//! cargo run --release --example linear_baselines -- --seeds 20 --out results/linear_baselines
-//! cargo run --release --example linear_baselines -- --tasks pendulum --seeds 100 --pendulum-protocol-seed 7
+//! cargo run --release --example suite -- --seeds 20 --out results/suite
+//! cargo run --release --example suite -- --tasks pendulum --seeds 100 --pendulum-protocol-seed 7
 //! ```
 //!
-//! `--out DIR` writes `table.md` and `results.json`. See docs/linear-baselines.md.
+//! `--out DIR` writes `table.md`, `results.json` and `figure.svg` (the share of seeds that
+//! recover the state, per method and task). Control (LSPI) from the learned states is in the
+//! pendulum and robot examples; the Gymnasium tasks in `crates/pp-py/examples`. See
+//! docs/results.md.
 use clap::Parser;
-use pp::core::{FitParams, Init, Rows, StateMap, fit};
+use pp::core::{FitParams, Init, Rows, Search, StateMap, fit};
 use pp::envs::tasks::{CartPole, ChaoticMap, VelocityCart};
 use pp::envs::{Env, NoisyMixed, Pendulum, collect_episodes, uniform_random};
 use pp::linalg::Transitions;
+use pp::linalg::{KeepComponents, Mat, Whitening};
+use rand::{RngExt, SeedableRng, rngs::Xoshiro256PlusPlus};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -49,7 +58,10 @@ struct Args {
     /// mixing and collection seeds for run `r` of its `--seed K`.
     #[arg(long, value_name = "K")]
     pendulum_protocol_seed: Option<u64>,
-    /// Write `table.md` and `results.json` here.
+    /// Methods to run, comma-separated (default: all; see the module docs).
+    #[arg(long, value_delimiter = ',')]
+    methods: Option<Vec<String>>,
+    /// Write `table.md`, `results.json` and `figure.svg` here.
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
 }
@@ -135,18 +147,37 @@ impl Record {
 }
 
 /// The methods, in the table's order.
-const METHODS: [&str; 7] =
-    ["pp", "pp_linear_start", "pp_orthonormal", "pp_orthonormal_linear_start", "linear", "tica", "pca"];
+const METHODS: [&str; 9] = [
+    "pp",
+    "pp_search",
+    "pp_linear_start",
+    "pp_orthonormal",
+    "pp_orthonormal_linear_start",
+    "linear",
+    "tica",
+    "pca",
+    "random",
+];
 
-fn state_map(method: &str, data: &Transitions, d: usize) -> Result<StateMap, Error> {
+fn state_map(method: &str, data: &Transitions, d: usize, seed: usize) -> Result<StateMap, Error> {
+    let orthonormal = FitParams::new(d).rows(Rows::Orthonormal);
     Ok(match method {
-        "pp" => fit(data, &FitParams::new(d))?,
-        "pp_linear_start" => fit(data, &FitParams::new(d).init(Init::Linear))?,
-        "pp_orthonormal" => fit(data, &FitParams::new(d).rows(Rows::Orthonormal))?,
-        "pp_orthonormal_linear_start" => fit(data, &FitParams::new(d).rows(Rows::Orthonormal).init(Init::Linear))?,
+        "pp" => fit(data, &FitParams::paper(d))?,
+        "pp_search" => fit(data, &orthonormal.search(Search::default()))?,
+        "pp_linear_start" => fit(data, &FitParams::paper(d).init(Init::Linear))?,
+        "pp_orthonormal" => fit(data, &orthonormal)?,
+        "pp_orthonormal_linear_start" => fit(data, &orthonormal.init(Init::Linear))?,
         "linear" => StateMap::linear_predictive(data, d)?,
         "tica" => StateMap::tica(data, d)?,
         "pca" => StateMap::principal_components(data, d)?,
+        "random" => {
+            // Uniform entries on the whitened coordinates, seeded by the data set's seed.
+            let whitening = Whitening::fit(data.states(), KeepComponents::All)?;
+            let k = whitening.n_components();
+            let mut rng = Xoshiro256PlusPlus::seed_from_u64(sub_seed(7, seed, 3));
+            let a = Mat::from_fn(d, k, |_, _| rng.random_range(-1.0..=1.0));
+            StateMap::from_projection(Some(whitening), a, data.states())?
+        }
         other => return Err(format!("unknown method {other:?}").into()),
     })
 }
@@ -155,8 +186,11 @@ fn run_one(task: &Task, seed: usize, args: &Args) -> Result<Vec<Record>, Error> 
     let (data, truth) = task_data(task, seed, args)?;
     let mut out = Vec::new();
     for method in METHODS {
+        if args.methods.as_ref().is_some_and(|m| !m.iter().any(|x| x == method)) {
+            continue;
+        }
         let started = Instant::now();
-        let map = state_map(method, &data, task.n_components)?;
+        let map = state_map(method, &data, task.n_components, seed)?;
         let seconds = started.elapsed().as_secs_f64();
         let z = map.transform(data.states())?;
         let canonical_correlations = common::stats::canonical_correlations(z.as_ref(), truth.states());
@@ -243,6 +277,49 @@ fn table(records: &[Record], tasks: &[&Task], seeds: usize) -> String {
     s
 }
 
+/// `figure.svg`: one cell per method and task, shaded by the share of seeds whose smallest
+/// canonical correlation is at least 0.99, labelled with the count.
+fn figure(path: &std::path::Path, records: &[Record], tasks: &[&Task], seeds: usize) -> Result<(), Error> {
+    use plotters::prelude::*;
+    let methods: Vec<&str> = METHODS.iter().copied().filter(|m| records.iter().any(|r| r.method == *m)).collect();
+    let (cell_w, cell_h, left, top) = (130i32, 30i32, 220i32, 60i32);
+    let size = ((left + cell_w * tasks.len() as i32 + 20) as u32, (top + cell_h * methods.len() as i32 + 20) as u32);
+    let root = SVGBackend::new(path, size).into_drawing_area();
+    root.fill(&WHITE)?;
+    let font = ("sans-serif", 15).into_font();
+    root.draw(&Text::new(
+        format!("seeds (of {seeds}) whose smallest canonical correlation >= 0.99"),
+        (10, 10),
+        font.clone(),
+    ))?;
+    for (j, task) in tasks.iter().enumerate() {
+        root.draw(&Text::new(task.name.to_string(), (left + cell_w * j as i32 + 8, top - 22), font.clone()))?;
+    }
+    for (i, method) in methods.iter().enumerate() {
+        let y = top + cell_h * i as i32;
+        root.draw(&Text::new(method.to_string(), (10, y + 8), font.clone()))?;
+        for (j, task) in tasks.iter().enumerate() {
+            let cc: Vec<f64> =
+                records.iter().filter(|r| r.task == task.name && r.method == *method).map(Record::smallest).collect();
+            if cc.is_empty() {
+                continue;
+            }
+            let good = cc.iter().filter(|&&c| c >= 0.99).count();
+            let share = good as f64 / cc.len() as f64;
+            // White (none) to green (all).
+            let shade = |full: u8| (255.0 - share * (255.0 - f64::from(full))).round() as u8;
+            let x = left + cell_w * j as i32;
+            root.draw(&Rectangle::new(
+                [(x, y), (x + cell_w - 4, y + cell_h - 4)],
+                RGBColor(shade(46), shade(160), shade(67)).filled(),
+            ))?;
+            root.draw(&Text::new(format!("{good}/{}", cc.len()), (x + 45, y + 7), font.clone()))?;
+        }
+    }
+    root.present()?;
+    Ok(())
+}
+
 fn main() -> Result<(), Error> {
     let args = Args::parse();
     if args.seeds == 0 {
@@ -272,6 +349,7 @@ fn main() -> Result<(), Error> {
         std::fs::create_dir_all(dir)?;
         std::fs::write(dir.join("table.md"), &text)?;
         std::fs::write(dir.join("results.json"), serde_json::to_string_pretty(&records)?)?;
+        figure(&dir.join("figure.svg"), &records, &tasks, args.seeds)?;
         eprintln!("wrote {}", dir.display());
     }
     Ok(())
