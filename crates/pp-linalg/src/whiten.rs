@@ -88,13 +88,60 @@ impl Pca {
         let centred = Mat::from_fn(n, dim, |i, j| x[(i, j)] - mean[j]);
         let denom = (n.max(2) - 1) as f64;
         let cov = Mat::from_fn(dim, dim, |_, _| 0.0) + centred.transpose() * &centred * faer::Scale(1.0 / denom);
-        let evd = cov.self_adjoint_eigen(Side::Lower).map_err(|_| LinalgError::NoVariance { n });
+        let evd = cov.self_adjoint_eigen(Side::Lower);
         crate::clear_upper_registers();
-        let evd = evd?;
+        match evd {
+            Ok(evd) => {
+                let (u, s) = (evd.U(), evd.S());
+                let lambda: Vec<f64> = (0..dim).map(|c| s[c].max(0.0)).collect();
+                let total_variance: f64 = lambda.iter().sum();
+                Self::assemble(mean, n, &lambda, u, total_variance, keep, false)
+            }
+            // The eigensolver can fail to converge on covariances with many exactly zero rows
+            // and columns (pixels that never change: a rendered frame's background). Those
+            // columns are eigenvectors of eigenvalue 0, so decomposing the covariance of the
+            // other columns and embedding its vectors is the same decomposition.
+            Err(_) => Self::fit_varying_columns(&centred, &cov, mean, n, keep),
+        }
+    }
+
+    /// [`fit`](Self::fit)'s decomposition on the columns of `centred` that vary, the others
+    /// given eigenvalue 0 (see `fit`).
+    fn fit_varying_columns(
+        centred: &Mat<f64>,
+        cov: &Mat<f64>,
+        mean: Vec<f64>,
+        n: usize,
+        keep: KeepComponents,
+    ) -> Result<Self> {
+        let dim = cov.nrows();
+        let varying: Vec<usize> = (0..dim).filter(|&j| (0..n).any(|i| centred[(i, j)] != 0.0)).collect();
+        if varying.is_empty() {
+            return Err(LinalgError::NoVariance { n });
+        }
+        if varying.len() == dim {
+            return Err(LinalgError::NoConvergence("the eigendecomposition of the covariance"));
+        }
+        let m = varying.len();
+        let sub = Mat::from_fn(m, m, |a, b| cov[(varying[a], varying[b])]);
+        let evd = sub.self_adjoint_eigen(Side::Lower);
+        crate::clear_upper_registers();
+        let evd = evd.map_err(|_| LinalgError::NoConvergence("the eigendecomposition of the covariance"))?;
         let (u, s) = (evd.U(), evd.S());
-        let lambda: Vec<f64> = (0..dim).map(|c| s[c].max(0.0)).collect();
+        let mut lambda: Vec<f64> = (0..m).map(|c| s[c].max(0.0)).collect();
+        lambda.resize(dim, 0.0);
+        let mut vectors = Mat::<f64>::zeros(dim, dim);
+        for c in 0..m {
+            for (a, &j) in varying.iter().enumerate() {
+                vectors[(j, c)] = u[(a, c)];
+            }
+        }
+        // The constant columns' own unit vectors, after the varying ones.
+        for (c, j) in (0..dim).filter(|j| varying.binary_search(j).is_err()).enumerate() {
+            vectors[(j, m + c)] = 1.0;
+        }
         let total_variance: f64 = lambda.iter().sum();
-        Self::assemble(mean, n, &lambda, u, total_variance, keep, false)
+        Self::assemble(mean, n, &lambda, vectors.as_ref(), total_variance, keep, false)
     }
 
     /// Fits like [`fit`](Self::fit) with the given [`PcaSolver`].
@@ -592,6 +639,40 @@ mod tests {
     fn constant_data_is_an_error() {
         let x = Mat::from_fn(10, 2, |_, _| 1.5);
         assert!(matches!(Pca::fit(x.as_ref(), KeepComponents::All), Err(LinalgError::NoVariance { n: 10 })));
+    }
+
+    #[test]
+    fn the_varying_columns_decomposition_is_the_full_one() {
+        // Columns 1, 3 and 4 never change (a frame's background); the others vary.
+        let x = Mat::from_fn(40, 6, |i, j| match j {
+            1 | 3 | 4 => 7.0,
+            _ => ((i * (j + 3) * 31) % 17) as f64 + (i as f64 * 0.1 * j as f64).sin(),
+        });
+        let n = x.nrows();
+        let mean: Vec<f64> = (0..6).map(|j| (0..n).map(|i| x[(i, j)]).sum::<f64>() / n as f64).collect();
+        let centred = Mat::from_fn(n, 6, |i, j| x[(i, j)] - mean[j]);
+        let cov = centred.transpose() * &centred * faer::Scale(1.0 / (n - 1) as f64);
+        let full = Pca::fit(x.as_ref(), KeepComponents::All).unwrap();
+        let part = Pca::fit_varying_columns(&centred, &cov, mean, n, KeepComponents::All).unwrap();
+        assert_eq!(part.n_components(), 3);
+        assert_eq!(full.n_components(), 3);
+        for (a, b) in full.variances().iter().zip(part.variances()) {
+            assert!((a - b).abs() <= 1e-10 * a, "{a} {b}");
+        }
+        let (pf, pp) = (full.project(x.as_ref()).unwrap(), part.project(x.as_ref()).unwrap());
+        for i in 0..n {
+            for c in 0..3 {
+                assert!((pf[(i, c)] - pp[(i, c)]).abs() <= 1e-9 * (1.0 + pf[(i, c)].abs()), "{i} {c}");
+            }
+        }
+        // Nothing varies: no variance, as from the full decomposition.
+        let flat = Mat::from_fn(5, 3, |_, _| 2.0);
+        let zero = Mat::<f64>::zeros(5, 3);
+        assert!(matches!(
+            Pca::fit_varying_columns(&zero, &Mat::zeros(3, 3), vec![2.0; 3], 5, KeepComponents::All),
+            Err(LinalgError::NoVariance { n: 5 })
+        ));
+        assert!(Pca::fit(flat.as_ref(), KeepComponents::All).is_err());
     }
 
     #[test]
