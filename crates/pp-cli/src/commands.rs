@@ -3,8 +3,10 @@ use crate::error::{CliError, Result};
 use crate::io::{self, Format};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use pp_core::{CoreError, FitParams, FitProgress, Init, Method, ObjectiveParams, PpObjective, Rows, Search, StateMap};
-use pp_linalg::{KeepComponents, LinalgError, Mat, Transitions, Whitening};
+use pp_core::{
+    Control, CoreError, FitParams, FitProgress, Init, Method, ObjectiveParams, PpObjective, Rows, Search, StateMap,
+};
+use pp_linalg::{KeepComponents, LinalgError, Mat, PcaSolver, Transitions, Whitening};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -99,6 +101,11 @@ pub struct FitArgs {
     /// default: every non-null direction, as the paper. `--no-whiten` fits on the raw states.
     #[arg(long, value_name = "K|F", value_parser = parse_keep, conflicts_with = "no_whiten")]
     pub whitening: Option<KeepComponents>,
+    /// How the whitening finds its directions: `auto` (exact, except for --whitening K on
+    /// states at least 2048 wide, such as camera frames: the seeded randomized range finder),
+    /// `exact`, or `randomized` / `randomized:SEED` (needs --whitening K).
+    #[arg(long, value_name = "auto|exact|randomized[:SEED]", value_parser = parse_solver, default_value = "auto")]
+    pub whitening_solver: PcaSolver,
     /// Random starts the search screens (with --search).
     #[arg(long, value_name = "N")]
     pub search_candidates: Option<usize>,
@@ -259,6 +266,51 @@ fn read_files(data: &DataFiles<'_>) -> Result<Transitions> {
     })
 }
 
+/// The actions (and the rewards of `--rewards`, else zeros) beside memory-mapped frames,
+/// with the shape checks of [`read_files`].
+fn frame_companions(
+    data: &DataArgs,
+    rewards: Option<&Path>,
+    s: &io::MappedFrames,
+    s2: &io::MappedFrames,
+) -> Result<(Vec<usize>, Vec<f64>)> {
+    let n = s.n_rows();
+    let mismatch = |path: &Path, what: &str, found: usize, expected: usize, why: &str| CliError::Shape {
+        path: shown(path),
+        message: format!("has {found} {what} but {} has {expected}; {why}", shown(&data.states)),
+    };
+    let per_sample = "every sample needs a state, an action and a next state";
+    if s2.n_rows() != n {
+        return Err(mismatch(&data.next_states, "rows", s2.n_rows(), n, per_sample));
+    }
+    if s2.n_cols() != s.n_cols() {
+        let why = "states and next states need the same width";
+        return Err(mismatch(&data.next_states, "columns", s2.n_cols(), s.n_cols(), why));
+    }
+    let actions = io::read_actions(&data.actions)?;
+    if actions.len() != n {
+        return Err(mismatch(&data.actions, "rows", actions.len(), n, per_sample));
+    }
+    let rewards = match rewards {
+        None => vec![0.0; n],
+        Some(path) => {
+            let r = io::read_matrix(path)?;
+            if r.ncols() != 1 || r.nrows() != n {
+                return Err(CliError::Shape {
+                    path: shown(path),
+                    message: format!(
+                        "is {} x {}; give one reward per sample ({n}, a 1-D array or a single column)",
+                        r.nrows(),
+                        r.ncols()
+                    ),
+                });
+            }
+            (0..n).map(|i| r[(i, 0)]).collect()
+        }
+    };
+    Ok((actions, rewards))
+}
+
 /// `data` with the rewards read from `path` (one per sample).
 fn with_rewards(data: Transitions, path: &Path) -> Result<Transitions> {
     let r = io::read_matrix(path)?;
@@ -395,6 +447,20 @@ fn rows(args: &FitArgs) -> Result<Rows> {
     }
 }
 
+/// `--whitening-solver auto|exact|randomized[:SEED]`.
+fn parse_solver(text: &str) -> std::result::Result<PcaSolver, String> {
+    match text.split_once(':') {
+        None if text == "auto" => Ok(PcaSolver::Auto),
+        None if text == "exact" => Ok(PcaSolver::Exact),
+        None if text == "randomized" => Ok(PcaSolver::randomized(0)),
+        Some(("randomized", seed)) => seed
+            .parse()
+            .map(PcaSolver::randomized)
+            .map_err(|_| format!("the seed of randomized:SEED must be a non-negative integer, got '{seed}'")),
+        _ => Err(format!("use auto, exact, randomized or randomized:SEED; got '{text}'")),
+    }
+}
+
 /// `--whitening K|F`: an integer count of components or a decimal variance fraction.
 fn parse_keep(s: &str) -> std::result::Result<KeepComponents, String> {
     if let Ok(k) = s.parse::<usize>() {
@@ -432,13 +498,19 @@ pub fn fit(args: &FitArgs) -> Result<()> {
         Init::Given(_) => Some(Path::new(&args.init)),
         _ => None,
     };
-    let mut transitions = read_transitions(data)?;
-    let dim = transitions.n_features();
-    let mut reward_weight = 0.0;
-    if let Some(path) = &args.rewards {
-        transitions = with_rewards(transitions, path)?;
-        reward_weight = args.reward_weight.unwrap_or(pp_core::DEFAULT_REWARD_WEIGHT);
-    }
+    // uint8 and float32 frames (.npy) are memory-mapped and whitened a block of rows at a
+    // time; everything else is read into memory as float64.
+    let frames = match (io::map_frames(&data.states)?, io::map_frames(&data.next_states)?) {
+        (Some(s), Some(s2)) if !data.no_whiten => Some((s, s2)),
+        _ => None,
+    };
+    let transitions = match (&frames, &args.rewards) {
+        (Some(_), _) => None,
+        (None, None) => Some(read_transitions(data)?),
+        (None, Some(path)) => Some(with_rewards(read_transitions(data)?, path)?),
+    };
+    let reward_weight =
+        if args.rewards.is_some() { args.reward_weight.unwrap_or(pp_core::DEFAULT_REWARD_WEIGHT) } else { 0.0 };
     let params = FitParams::new(args.n_components)
         .objective(data.objective())
         .reward_weight(reward_weight)
@@ -448,13 +520,32 @@ pub fn fit(args: &FitArgs) -> Result<()> {
         .init(init)
         .rows(rows(args)?)
         .search(search(args)?)
-        .whitening(if data.no_whiten { None } else { args.whitening.or(pp_core::DEFAULT_WHITENING) });
+        .whitening(if data.no_whiten { None } else { args.whitening.or(pp_core::DEFAULT_WHITENING) })
+        .whitening_solver(args.whitening_solver);
     let bar = progress_bar(args.max_evals);
-    let result = pp_core::fit_with_progress(&transitions, &params, &mut |p: &FitProgress| {
+    let mut show = |p: &FitProgress| {
         bar.set_length(p.max_evals as u64);
         bar.set_position(p.evaluations.min(p.max_evals) as u64);
         bar.set_message(format!("{:.6}", p.value));
-    });
+        Control::Continue
+    };
+    let (result, dim) = match (&transitions, &frames) {
+        (Some(t), _) => (pp_core::fit_with_observer(t, &params, &mut show), t.n_features()),
+        (None, Some((s, s2))) => {
+            let (actions, rewards) = frame_companions(data, args.rewards.as_deref(), s, s2)?;
+            let result = pp_core::fit_rows(&*s.source(), &*s2.source(), &actions, &rewards, &params, &mut show);
+            if result.is_ok() {
+                eprintln!(
+                    "read {} x {} {} frames in place (memory-mapped), whitened a block of rows at a time",
+                    s.n_rows(),
+                    s.n_cols(),
+                    s.dtype()
+                );
+            }
+            (result, s.n_cols())
+        }
+        (None, None) => unreachable!("one of the two readers ran"),
+    };
     bar.finish_and_clear();
     let map = result.map_err(|e| {
         let note = match &e {
@@ -568,18 +659,28 @@ pub fn transform(args: &TransformArgs) -> Result<()> {
     Format::of(&args.out)?;
     let map = StateMap::from_json(&io::read_text(&args.map)?)
         .map_err(|source| CliError::Core { context: shown(&args.map), source })?;
-    let states: Mat<f64> = io::read_matrix(&args.states)?;
-    if states.ncols() != map.n_features() {
+    // uint8 / float32 frames are memory-mapped and read a block of rows at a time.
+    let frames = io::map_frames(&args.states)?;
+    let states = match &frames {
+        Some(_) => None,
+        None => Some(io::read_matrix(&args.states)?),
+    };
+    let width = frames.as_ref().map_or_else(|| states.as_ref().map_or(0, Mat::ncols), io::MappedFrames::n_cols);
+    if width != map.n_features() {
         return Err(CliError::Shape {
             path: shown(&args.states),
             message: format!(
-                "has {} columns but the state map {} was fitted on states with D = {}",
-                states.ncols(),
+                "has {width} columns but the state map {} was fitted on states with D = {}",
                 shown(&args.map),
                 map.n_features()
             ),
         });
     }
-    let z = map.transform(states.as_ref()).map_err(|source| CliError::Core { context: shown(&args.states), source })?;
+    let z = match (&frames, &states) {
+        (Some(f), _) => map.transform_rows(&*f.source()),
+        (None, Some(s)) => map.transform(s.as_ref()),
+        (None, None) => unreachable!("one of the two readers ran"),
+    }
+    .map_err(|source| CliError::Core { context: shown(&args.states), source })?;
     io::write_matrix(&args.out, z.as_ref())
 }

@@ -5,11 +5,15 @@
 //! * `.csv`: one row per line, comma-separated numbers, no header; blank lines are skipped.
 //!   Numbers are written in Rust's shortest round-trip form, so a write/read cycle is exact.
 //!
+//! C-order `u1` (`uint8`) and little-endian `f4` (`float32`) `.npy` states can also be
+//! memory-mapped ([`map_frames`]) and read a block of rows at a time, so `pp fit` whitens a
+//! camera log larger than memory without an `f64` copy of it.
+//!
 //! Error locations count from 1 in CSV files (`line 4, column 2`) and from 0 in `.npy` files
 //! (`element [3, 1]`, as numpy indexes them).
 use crate::error::{CliError, FileError, Result};
 use npyz::{NpyFile, Order, WriterBuilder};
-use pp_linalg::{Mat, MatRef};
+use pp_linalg::{Mat, MatRef, RowMajor, Rows};
 use std::fs;
 use std::io::{BufWriter, Write};
 use std::path::Path;
@@ -554,4 +558,116 @@ mod tests {
         assert!(e.contains("z.csv: cannot write the file"), "{e}");
         assert!(err_text(write_matrix(&dir.file("z.json"), m.as_ref())).contains("unsupported file extension"));
     }
+}
+
+/// The element type of a memory-mapped frame file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum FrameType {
+    U8,
+    F32,
+}
+
+/// A 2-D `.npy` array of `uint8` or `float32` frames, memory-mapped ([`map_frames`]): the
+/// operating system pages the file in as the fit reads it, a block of rows at a time.
+pub struct MappedFrames {
+    map: memmap2::Mmap,
+    offset: usize,
+    rows: usize,
+    cols: usize,
+    kind: FrameType,
+}
+
+impl std::fmt::Debug for MappedFrames {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "MappedFrames({} x {} {:?})", self.rows, self.cols, self.kind)
+    }
+}
+
+impl MappedFrames {
+    /// The number of frames (rows).
+    pub fn n_rows(&self) -> usize {
+        self.rows
+    }
+    /// The values per frame (columns).
+    pub fn n_cols(&self) -> usize {
+        self.cols
+    }
+    /// The numpy name of the element type.
+    pub fn dtype(&self) -> &'static str {
+        match self.kind {
+            FrameType::U8 => "uint8",
+            FrameType::F32 => "float32",
+        }
+    }
+    /// The frames as a row source for the fit.
+    pub fn source(&self) -> Box<dyn Rows + '_> {
+        let data = &self.map[self.offset..];
+        match self.kind {
+            FrameType::U8 => Box::new(RowMajor::new(data, self.rows, self.cols).expect("the length was checked")),
+            FrameType::F32 => Box::new(LeF32 { bytes: data, rows: self.rows, cols: self.cols }),
+        }
+    }
+}
+
+/// Little-endian `f32` values in a byte slice (a memory map need not align them for `f32`).
+struct LeF32<'a> {
+    bytes: &'a [u8],
+    rows: usize,
+    cols: usize,
+}
+
+impl Rows for LeF32<'_> {
+    fn n_rows(&self) -> usize {
+        self.rows
+    }
+    fn n_cols(&self) -> usize {
+        self.cols
+    }
+    fn block(&self, start: usize, len: usize, out: &mut [f64]) {
+        let from = start * self.cols * 4;
+        for (o, b) in out.iter_mut().zip(self.bytes[from..from + len * self.cols * 4].chunks_exact(4)) {
+            *o = f64::from(f32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+        }
+    }
+}
+
+/// Memory-maps `path` when it is a 2-D C-order `.npy` array of `uint8` or little-endian
+/// `float32` values; `None` for any other file (read it with [`read_matrix`]).
+///
+/// The map is read-only; the file must not change while the command runs.
+pub fn map_frames(path: &Path) -> Result<Option<MappedFrames>> {
+    if Format::of(path)? != Format::Npy {
+        return Ok(None);
+    }
+    let io = |source| CliError::file(path, FileError::Io { action: "read", source });
+    let file = fs::File::open(path).map_err(io)?;
+    // SAFETY: the map is only read, and the documentation asks that the file not change while
+    // the command runs (a change would alter the values read, not memory safety of this
+    // process's own allocations; memmap2 documents the same contract).
+    let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
+    check_npy_header_len(&map).map_err(|e| CliError::file(path, e))?;
+    let Ok(npy) = NpyFile::new(&map[..]) else { return Ok(None) };
+    let kind = match npy.dtype().descr().as_str() {
+        "'|u1'" => FrameType::U8,
+        "'<f4'" => FrameType::F32,
+        _ => return Ok(None),
+    };
+    let ([rows, cols], Order::C) = (npy.shape(), npy.order()) else { return Ok(None) };
+    let (Ok(rows), Ok(cols)) = (usize::try_from(*rows), usize::try_from(*cols)) else { return Ok(None) };
+    let width = match kind {
+        FrameType::U8 => 1,
+        FrameType::F32 => 4,
+    };
+    let Some(bytes) = rows.checked_mul(cols).and_then(|v| v.checked_mul(width)) else { return Ok(None) };
+    if rows == 0 || cols == 0 {
+        return Err(CliError::file(path, FileError::Empty));
+    }
+    // The data are the file's last bytes, after the header.
+    let Some(offset) = map.len().checked_sub(bytes) else {
+        return Err(CliError::file(
+            path,
+            FileError::Npy(format!("the data end early (the header announces {} values)", rows * cols)),
+        ));
+    };
+    Ok(Some(MappedFrames { map, offset, rows, cols, kind }))
 }

@@ -573,3 +573,80 @@ fn rewards_turn_the_reward_term_on() {
     let out = pp(&[&args[..], &["--reward-weight", "2", "--out", &map]].concat());
     assert_eq!(out.code, Some(2), "--reward-weight needs --rewards: {}", out.stderr);
 }
+
+#[test]
+fn uint8_and_float32_frames_are_memory_mapped_and_fit_alike() {
+    let (dir, d) = setup("frames");
+    // The states quantised to 0..=255 (as a camera would): u8 and the same values as f32.
+    let q = |rows: &[Vec<f64>]| -> Vec<u8> { flat(rows).iter().map(|v| ((v + 1.0) * 127.0).round() as u8).collect() };
+    let (s8, s28) = (q(&d.states), q(&d.next_states));
+    let shape = [N as u64, D as u64];
+    write_npy(&dir.path("s8.npy"), &shape, &s8);
+    write_npy(&dir.path("s28.npy"), &shape, &s28);
+    let widen = |v: &[u8]| -> Vec<f32> { v.iter().map(|&x| f32::from(x)).collect() };
+    write_npy(&dir.path("s32.npy"), &shape, &widen(&s8));
+    write_npy(&dir.path("s232.npy"), &shape, &widen(&s28));
+    write_npy(&dir.path("short.npy"), &[N as u64 - 1, D as u64], &s28[D..]);
+    let a = dir.arg("a.npy");
+    let mut maps = Vec::new();
+    for (s, s2, out) in [("s8.npy", "s28.npy", "m8.json"), ("s32.npy", "s232.npy", "m32.json")] {
+        let (s, s2, m) = (dir.arg(s), dir.arg(s2), dir.arg(out));
+        let args = ["fit", "--states", &s, "--next-states", &s2, "--actions", &a, "--n-components", "2"];
+        let out = pp(&[&args[..], &["--max-evals", "20", "--whitening", "3", "--out", &m]].concat());
+        assert_eq!(out.code, Some(0), "{}", out.stderr);
+        assert!(out.stderr.contains("memory-mapped"), "{}", out.stderr);
+        let json: serde_json::Value = serde_json::from_str(&fs::read_to_string(&m).unwrap()).unwrap();
+        maps.push(json["projection"].clone());
+    }
+    assert_eq!(maps[0], maps[1], "u8 and f32 frames of the same values fit the same A");
+    // The map reads the frames in place too, with the numbers of the float64 file.
+    write_npy(&dir.path("s8f64.npy"), &shape, &s8.iter().map(|&x| f64::from(x)).collect::<Vec<_>>());
+    let read = |name: &str| -> Vec<f64> {
+        let (m, s, z) = (dir.arg("m8.json"), dir.arg(name), dir.arg(&format!("z-{name}")));
+        let out = pp(&["transform", "--map", &m, "--states", &s, "--out", &z]);
+        assert_eq!(out.code, Some(0), "{}", out.stderr);
+        let bytes = fs::read(dir.path(&format!("z-{name}"))).unwrap();
+        npyz::NpyFile::new(&bytes[..]).unwrap().into_vec::<f64>().unwrap()
+    };
+    let (z8, z64) = (read("s8.npy"), read("s8f64.npy"));
+    assert!(z8.iter().zip(&z64).all(|(a, b)| (a - b).abs() < 1e-9));
+    let (s, short) = (dir.arg("s8.npy"), dir.arg("short.npy"));
+    expect_error(
+        &["fit", "--states", &s, "--next-states", &short, "--actions", &a, "--n-components", "2", "--out", "x.json"],
+        "rows but",
+    );
+    expect_error(
+        &[
+            "fit",
+            "--states",
+            &s,
+            "--next-states",
+            &s,
+            "--actions",
+            &a,
+            "--n-components",
+            "2",
+            "--whitening-solver",
+            "fast",
+        ],
+        "use auto, exact, randomized or randomized:SEED",
+    );
+    expect_error(
+        &[
+            "fit",
+            "--states",
+            &s,
+            "--next-states",
+            &s,
+            "--actions",
+            &a,
+            "--n-components",
+            "2",
+            "--whitening-solver",
+            "randomized",
+            "--out",
+            "x.json",
+        ],
+        "whitening_solver",
+    );
+}

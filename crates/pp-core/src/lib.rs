@@ -55,7 +55,7 @@ pub use error::{CoreError, Result};
 pub use fit::{
     DEFAULT_DIRECTION_TOL, DEFAULT_MAX_EVALS, DEFAULT_RESTARTS, DEFAULT_REWARD_START, DEFAULT_ROWS, DEFAULT_SEARCH,
     DEFAULT_WHITENING, FitParams, FitProgress, FitStart, FitStartSummary, FitStop, FitTrace, Init, REWARD_LEAD_FACTOR,
-    Rows, ScreenedStart, Search, SearchTrace, WarmStart, WarmStartTrace, fit, fit_view, fit_with_observer,
+    Rows, ScreenedStart, Search, SearchTrace, WarmStart, WarmStartTrace, fit, fit_rows, fit_view, fit_with_observer,
     fit_with_progress,
 };
 pub use minimize::{

@@ -161,6 +161,19 @@ impl StateMap {
         Ok(map)
     }
 
+    /// [`assemble`](Self::assemble) from the whitened training states (the states themselves
+    /// for a map without whitening), as the fit holds them.
+    pub(crate) fn assemble_whitened(
+        whitening: Option<Whitening>,
+        projection: Mat<f64>,
+        whitened_states: MatRef<'_, f64>,
+        trace: Option<FitTrace>,
+    ) -> Result<Self> {
+        let z = whitened_states * projection.transpose();
+        let scaling = UnitBox::fit(z.as_ref())?;
+        Ok(Self { whitening, projection, scaling, trace })
+    }
+
     /// Checks that the parts agree in shape and hold finite numbers (for maps read from a
     /// file).
     fn validate(&self) -> Result<()> {
@@ -249,6 +262,45 @@ impl StateMap {
     /// in `[0, 1]^d`).
     pub fn transform(&self, x: MatRef<'_, f64>) -> Result<Mat<f64>> {
         Ok(self.scaling.apply(self.project(x)?.as_ref())?)
+    }
+    /// [`transform`](Self::transform) of the rows of a [`pp_linalg::Rows`] source (a
+    /// row-major `u8`, `f32` or `f64` array in [`RowMajor`](pp_linalg::RowMajor)), read a
+    /// block of rows at a time when the map whitens, so a pixel log is mapped without an
+    /// `f64` copy of it. The same numbers as `transform` up to rounding.
+    ///
+    /// ```
+    /// # use pp_core::{FitParams, fit};
+    /// # use pp_linalg::{Mat, RowMajor, Transitions};
+    /// # let s = Mat::from_fn(40, 3, |i, j| ((i * (j + 2) * 37) % 23) as f64);
+    /// # let s2 = Mat::from_fn(40, 3, |i, j| s[((i + 1) % 40, j)]);
+    /// # let data = Transitions::new(s, vec![0; 40], vec![0.0; 40], s2, vec![false; 40], 1).unwrap();
+    /// let map = fit(&data, &FitParams::new(2).max_evals(10)).unwrap();
+    /// let frames: Vec<u8> = vec![3, 7, 11, 0, 22, 5];
+    /// let z = map.transform_rows(&RowMajor::new(&frames, 2, 3).unwrap()).unwrap();
+    /// let x = Mat::from_fn(2, 3, |i, j| f64::from(frames[i * 3 + j]));
+    /// assert!((z[(1, 0)] - map.transform(x.as_ref()).unwrap()[(1, 0)]).abs() < 1e-9);
+    /// ```
+    ///
+    /// Errors: a width other than [`n_features`](Self::n_features), or a non-finite value.
+    pub fn transform_rows<R: pp_linalg::Rows + ?Sized>(&self, rows: &R) -> Result<Mat<f64>> {
+        if rows.n_cols() != self.n_features() {
+            return Err(pp_linalg::LinalgError::ColumnMismatch {
+                what: "observations for the state map",
+                expected: self.n_features(),
+                found: rows.n_cols(),
+            }
+            .into());
+        }
+        let z = match &self.whitening {
+            Some(w) => w.apply_rows(rows)? * self.projection.transpose(),
+            None => {
+                let (n, c) = (rows.n_rows(), rows.n_cols());
+                let mut v = vec![0.0; n * c];
+                rows.block(0, n, &mut v);
+                return self.transform(MatRef::from_row_major_slice(&v, n, c));
+            }
+        };
+        Ok(self.scaling.apply(z.as_ref())?)
     }
     /// The whole map (whitening, `A`, unit box) folded into one affine map `z = M x + c`, for
     /// mapping one observation at a time without allocating (a control loop's every step).

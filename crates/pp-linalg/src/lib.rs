@@ -40,7 +40,7 @@ pub use error::{LinalgError, Result};
 use faer::Par;
 pub use faer::{Accum, Mat, MatMut, MatRef};
 pub use orthonormal::{gram_schmidt_rows, gram_schmidt_rows_in_place};
-pub use randomized::PcaSolver;
+pub use randomized::{AUTO_MIN_FEATURES, AUTO_SEED, DEFAULT_OVERSAMPLING, PcaSolver};
 pub use rows::{Element, RowMajor, Rows};
 pub use scale::UnitBox;
 pub use transitions::{Transitions, TransitionsBuilder, TransitionsView, check_finite};

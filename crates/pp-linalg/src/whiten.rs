@@ -101,21 +101,16 @@ impl Pca {
             // and columns (pixels that never change: a rendered frame's background). Those
             // columns are eigenvectors of eigenvalue 0, so decomposing the covariance of the
             // other columns and embedding its vectors is the same decomposition.
-            Err(_) => Self::fit_varying_columns(&centred, &cov, mean, n, keep),
+            Err(_) => Self::fit_varying_columns(&cov, mean, n, keep),
         }
     }
 
-    /// [`fit`](Self::fit)'s decomposition on the columns of `centred` that vary, the others
-    /// given eigenvalue 0 (see `fit`).
-    fn fit_varying_columns(
-        centred: &Mat<f64>,
-        cov: &Mat<f64>,
-        mean: Vec<f64>,
-        n: usize,
-        keep: KeepComponents,
-    ) -> Result<Self> {
+    /// The decomposition of the covariance `cov` on the columns that vary (a nonzero
+    /// diagonal: some centred value is not zero), the others given eigenvalue 0: the retry
+    /// of both exact fits when the eigensolver does not converge (see `fit`).
+    fn fit_varying_columns(cov: &Mat<f64>, mean: Vec<f64>, n: usize, keep: KeepComponents) -> Result<Self> {
         let dim = cov.nrows();
-        let varying: Vec<usize> = (0..dim).filter(|&j| (0..n).any(|i| centred[(i, j)] != 0.0)).collect();
+        let varying: Vec<usize> = (0..dim).filter(|&j| cov[(j, j)] != 0.0).collect();
         if varying.is_empty() {
             return Err(LinalgError::NoVariance { n });
         }
@@ -261,7 +256,12 @@ impl Pca {
                 }
                 // The crate's symmetric eigendecomposition (decreasing values, rows the
                 // vectors); `assemble` orders, signs and counts them as for every solver.
-                let e = crate::symmetric_eigen(cov.as_ref())?;
+                let e = match crate::symmetric_eigen(cov.as_ref()) {
+                    Ok(e) => e,
+                    // Rendered frames' constant background pixels (see `fit`).
+                    Err(LinalgError::NoConvergence(_)) => return Self::fit_varying_columns(&cov, mean, n, keep),
+                    Err(e) => return Err(e),
+                };
                 drop(cov);
                 let lambda: Vec<f64> = e.values().iter().map(|v| v.max(0.0)).collect();
                 let total_variance: f64 = lambda.iter().sum();
@@ -653,7 +653,7 @@ mod tests {
         let centred = Mat::from_fn(n, 6, |i, j| x[(i, j)] - mean[j]);
         let cov = centred.transpose() * &centred * faer::Scale(1.0 / (n - 1) as f64);
         let full = Pca::fit(x.as_ref(), KeepComponents::All).unwrap();
-        let part = Pca::fit_varying_columns(&centred, &cov, mean, n, KeepComponents::All).unwrap();
+        let part = Pca::fit_varying_columns(&cov, mean, n, KeepComponents::All).unwrap();
         assert_eq!(part.n_components(), 3);
         assert_eq!(full.n_components(), 3);
         for (a, b) in full.variances().iter().zip(part.variances()) {
@@ -667,9 +667,8 @@ mod tests {
         }
         // Nothing varies: no variance, as from the full decomposition.
         let flat = Mat::from_fn(5, 3, |_, _| 2.0);
-        let zero = Mat::<f64>::zeros(5, 3);
         assert!(matches!(
-            Pca::fit_varying_columns(&zero, &Mat::zeros(3, 3), vec![2.0; 3], 5, KeepComponents::All),
+            Pca::fit_varying_columns(&Mat::zeros(3, 3), vec![2.0; 3], 5, KeepComponents::All),
             Err(LinalgError::NoVariance { n: 5 })
         ));
         assert!(Pca::fit(flat.as_ref(), KeepComponents::All).is_err());

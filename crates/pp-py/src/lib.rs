@@ -1,7 +1,8 @@
 //! The extension module of the Python package `predictive_projections`.
 //!
-//! A thin layer over the crates: it takes C-contiguous `float64`/`int64` numpy arrays (the
-//! package's Python code converts anything else once), releases the GIL for the numerical
+//! A thin layer over the crates: it takes C-contiguous `float64`/`int64` numpy arrays (states
+//! for the fit and the state map also `float32`/`uint8`, read in place; the package's Python
+//! code converts anything else once), releases the GIL for the numerical
 //! work, and turns every library error into `PredictiveProjectionError`, a `ValueError`.
 //! The Python API, its defaults and its documentation live in `python/predictive_projections`.
 use numpy::ndarray::Array2;
@@ -86,6 +87,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("DEFAULT_REWARD_WEIGHT", pp_core::DEFAULT_REWARD_WEIGHT)?;
     m.add("DEFAULT_REWARD_START", pp_core::DEFAULT_REWARD_START)?;
     m.add("REWARD_LEAD_FACTOR", pp_core::REWARD_LEAD_FACTOR)?;
+    m.add("DEFAULT_OVERSAMPLING", pp_linalg::DEFAULT_OVERSAMPLING)?;
     m.add("DEFAULT_EPSILON", pp_lspi::DEFAULT_EPSILON)?;
     m.add("DEFAULT_MAX_ITERATIONS", pp_lspi::DEFAULT_MAX_ITERATIONS)?;
     m.add("DEFAULT_RIDGE", pp_lspi::DEFAULT_RIDGE)?;

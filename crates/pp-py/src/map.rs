@@ -1,6 +1,8 @@
 //! The fit, the baselines, the objective and the state map.
 use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
-use pp_core::{Control, FitParams, FitProgress, Init, ObjectiveParams, PpObjective, Search, StateMap, fit_view};
+use pp_core::{
+    Control, FitParams, FitProgress, Init, ObjectiveParams, PpObjective, Search, StateMap, fit_rows, fit_view,
+};
 use pp_linalg::{KeepComponents, MatRef, Transitions, TransitionsView, Whitening};
 use pyo3::prelude::*;
 
@@ -86,12 +88,25 @@ impl PyStateMap {
         })
     }
 
-    /// `(n, d)` from `(n, D)`, without the GIL.
-    fn transform<'py>(&self, py: Python<'py>, x: PyReadonlyArray2<'py, f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        // Read in place: a row-major view of the caller's array, no copy.
-        let (n, c, v) = matrix(&x, "X")?;
+    /// `(n, d)` from `(n, D)`, without the GIL: `float64` rows read in place, `float32` or
+    /// `uint8` rows a block at a time (no `float64` copy of them).
+    fn transform<'py>(&self, py: Python<'py>, x: Frames<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let map = &self.inner;
-        let z = py.detach(|| map.transform(MatRef::from_row_major_slice(v, n, c))).map_err(error)?;
+        let z = match &x {
+            Frames::F64(a) => {
+                let (n, c, v) = matrix(a, "X")?;
+                py.detach(|| map.transform(MatRef::from_row_major_slice(v, n, c)))
+            }
+            Frames::F32(a) => {
+                let rows = frame_values(a, "X")?;
+                py.detach(|| map.transform_rows(&rows))
+            }
+            Frames::U8(a) => {
+                let rows = frame_values(a, "X")?;
+                py.detach(|| map.transform_rows(&rows))
+            }
+        }
+        .map_err(error)?;
         mat_to_numpy(py, z.as_ref())
     }
 
@@ -125,70 +140,119 @@ fn default_search() -> String {
     serde_json::to_string(&Search::default()).expect("the search's settings always serialise")
 }
 
+/// A 2-D array of states in an element type the fit reads in place.
+#[derive(FromPyObject)]
+pub(crate) enum Frames<'py> {
+    F64(PyReadonlyArray2<'py, f64>),
+    F32(PyReadonlyArray2<'py, f32>),
+    U8(PyReadonlyArray2<'py, u8>),
+}
+
+impl Frames<'_> {
+    fn dtype(&self) -> &'static str {
+        match self {
+            Self::F64(_) => "float64",
+            Self::F32(_) => "float32",
+            Self::U8(_) => "uint8",
+        }
+    }
+}
+
+/// `(rows, cols)` and the row-major values of a C-contiguous 2-D array of any element type.
+fn frame_values<'a, T: numpy::Element + pp_linalg::Element>(
+    a: &'a PyReadonlyArray2<'_, T>,
+    what: &str,
+) -> PyResult<pp_linalg::RowMajor<'a, T>> {
+    use numpy::PyUntypedArrayMethods;
+    let shape = a.shape();
+    pp_linalg::RowMajor::new(values(a, what)?, shape[0], shape[1]).map_err(error)
+}
+
 /// The fit. `params` is a `FitParams` as JSON (checked here, with errors that name the
 /// setting); `init_matrix`, when given, is the start `Init::Given` (arrays travel apart from
-/// the JSON). `observer(evaluations, max_evals, value)` runs after every evaluation of the
-/// objective with the GIL held, and a false result, an exception from it or a pending signal
-/// (Ctrl-C) stops the fit.
+/// the JSON). `states` and `next_states` are C-contiguous `float64`, `float32` or `uint8`
+/// arrays of one dtype, read in place (a memory-mapped array too): `float64` through
+/// `fit_view`, the others a block of rows at a time through `fit_rows`. `observer(evaluations,
+/// max_evals, value)` runs after every evaluation of the objective with the GIL held, and a
+/// false result, an exception from it or a pending signal (Ctrl-C) stops the fit.
 #[pyfunction]
 #[pyo3(signature = (states, next_states, actions, params, *, init_matrix=None, rewards=None, observer=None))]
 fn fit(
-    states: PyReadonlyArray2<'_, f64>,
-    next_states: PyReadonlyArray2<'_, f64>,
+    states: Frames<'_>,
+    next_states: Frames<'_>,
     actions: PyReadonlyArray1<'_, i64>,
     params: &str,
     init_matrix: Option<PyReadonlyArray2<'_, f64>>,
     rewards: Option<PyReadonlyArray1<'_, f64>>,
     observer: Option<Py<PyAny>>,
 ) -> PyResult<PyStateMap> {
-    let py = states.py();
+    let py = actions.py();
     let mut params = FitParams::from_json(params).map_err(error)?;
     if let Some(a) = &init_matrix {
         params = params.init(Init::Given(to_mat(a, "init")?));
     }
     params.check().map_err(error)?;
-    // The states are read in place (row-major views of the caller's arrays): the fit's only
-    // copy is the whitened one it works on.
-    let (n, width, s) = matrix(&states, "states")?;
-    let (n2, width2, s2) = matrix(&next_states, "next_states")?;
     let a = crate::actions(&actions)?;
+    let n = a.len();
     let r = match &rewards {
         Some(r) => values(r, "rewards")?.to_vec(),
         None => vec![0.0; n],
     };
     let terminal = vec![false; n];
     let n_actions = a.iter().max().map_or(0, |&m| m + 1);
-    let data = TransitionsView::new(
-        MatRef::from_row_major_slice(s, n, width),
-        &a,
-        &r,
-        MatRef::from_row_major_slice(s2, n2, width2),
-        &terminal,
-        n_actions,
-    )
-    .map_err(error)?;
     let mut raised: Option<PyErr> = None;
-    let result = py.detach(|| {
-        fit_view(data, &params, &mut |p: &FitProgress| {
-            Python::attach(|py| {
-                let verdict = py.check_signals().and_then(|()| match &observer {
-                    Some(f) => {
-                        let r = f.bind(py).call1((p.evaluations, p.max_evals, p.value))?;
-                        Ok(r.is_none() || r.is_truthy()?)
-                    }
-                    None => Ok(true),
-                });
-                match verdict {
-                    Ok(true) => Control::Continue,
-                    Ok(false) => Control::Stop,
-                    Err(e) => {
-                        raised = Some(e);
-                        Control::Stop
-                    }
+    let mut watch = |p: &FitProgress| {
+        Python::attach(|py| {
+            let verdict = py.check_signals().and_then(|()| match &observer {
+                Some(f) => {
+                    let r = f.bind(py).call1((p.evaluations, p.max_evals, p.value))?;
+                    Ok(r.is_none() || r.is_truthy()?)
                 }
-            })
+                None => Ok(true),
+            });
+            match verdict {
+                Ok(true) => Control::Continue,
+                Ok(false) => Control::Stop,
+                Err(e) => {
+                    raised = Some(e);
+                    Control::Stop
+                }
+            }
         })
-    });
+    };
+    // The states are read in place (row-major views of the caller's arrays): the fit's only
+    // copy is the whitened one it works on.
+    let result = match (&states, &next_states) {
+        (Frames::F64(s), Frames::F64(s2)) => {
+            let (n, width, s) = matrix(s, "states")?;
+            let (n2, width2, s2) = matrix(s2, "next_states")?;
+            let data = TransitionsView::new(
+                MatRef::from_row_major_slice(s, n, width),
+                &a,
+                &r,
+                MatRef::from_row_major_slice(s2, n2, width2),
+                &terminal,
+                n_actions,
+            )
+            .map_err(error)?;
+            py.detach(|| fit_view(data, &params, &mut watch))
+        }
+        (Frames::F32(s), Frames::F32(s2)) => {
+            let (s, s2) = (frame_values(s, "states")?, frame_values(s2, "next_states")?);
+            py.detach(|| fit_rows(&s, &s2, &a, &r, &params, &mut watch))
+        }
+        (Frames::U8(s), Frames::U8(s2)) => {
+            let (s, s2) = (frame_values(s, "states")?, frame_values(s2, "next_states")?);
+            py.detach(|| fit_rows(&s, &s2, &a, &r, &params, &mut watch))
+        }
+        (s, s2) => {
+            return Err(error(format!(
+                "states and next_states: one dtype for both (float64, float32 or uint8), got {} and {}",
+                s.dtype(),
+                s2.dtype()
+            )));
+        }
+    };
     if let Some(e) = raised {
         return Err(e);
     }

@@ -27,7 +27,7 @@ def run(code, page):
 def test_python_md_pipeline_balances_the_pendulum(capsys):
     """docs/python.md, "The pipeline": the paper's protocol learns a policy that balances
     the pendulum for the whole of every one of its 10 evaluation episodes."""
-    (code,) = blocks("docs/python.md")
+    code = blocks("docs/python.md")[0]
     ns = run(code, "docs/python.md")
     out = capsys.readouterr().out
     # About 4500 samples from 500 random episodes, each ending in a fall (reward -1).
@@ -40,6 +40,18 @@ def test_python_md_pipeline_balances_the_pendulum(capsys):
     balanced = ns["balanced"]
     assert balanced.shape == (10,) and (balanced == 3000).all(), balanced
     assert "balanced 3000.0 steps on average over 10 episodes" in out
+
+
+def test_python_md_frames_fit_from_a_memory_mapped_log(capsys, tmp_path, monkeypatch):
+    """docs/python.md, "Frames": a uint8 log on disk, memory-mapped, fitted and mapped."""
+    monkeypatch.chdir(tmp_path)
+    code = blocks("docs/python.md")[1]
+    ns = run(code, "docs/python.md")
+    assert isinstance(ns["frames"], np.memmap) and ns["frames"].dtype == np.uint8
+    assert capsys.readouterr().out.strip() == "(2001, 1) float64"
+    # The learned coordinate is the bar's position (its offset from the centre of each 40-pixel cell).
+    offset = 15 * np.sin(0.05 * np.arange(2001))
+    assert abs(np.corrcoef(ns["z"][:, 0], offset)[0, 1]) > 0.95
 
 
 def test_readme_example_balances_the_pendulum(capsys):

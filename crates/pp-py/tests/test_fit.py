@@ -261,7 +261,7 @@ assert "sklearn" not in sys.modules or sys.modules["sklearn"] is None
 est = pp.PredictiveProjection(n_components=3, mass=0.99)
 assert repr(est) == "PredictiveProjection(mass=0.99, n_components=3)", repr(est)
 assert repr(pp.PredictiveProjection(2, progress=False)) == "PredictiveProjection()"
-assert est.get_params()["mass"] == 0.99 and len(est.get_params()) == 17
+assert est.get_params()["mass"] == 0.99 and len(est.get_params()) == 18
 assert est.set_params(n_components=2, max_evals=5) is est and est.max_evals == 5
 try:
     est.set_params(nonsense=1)

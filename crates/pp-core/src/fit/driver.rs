@@ -12,7 +12,7 @@ use crate::state_map::StateMap;
 use crate::stiefel::{StiefelParams, StiefelProgress, minimize_stiefel_with_observer};
 use crate::stop::{DirectionRule, direction, direction_change, row_space_change};
 use faer::Mat;
-use pp_linalg::{Transitions, TransitionsView, Whitening, gram_schmidt_rows};
+use pp_linalg::{LinalgError, Rows as RowSource, Transitions, TransitionsView, Whitening, gram_schmidt_rows};
 use rand::{RngExt, SeedableRng, rngs::Xoshiro256PlusPlus};
 use std::cell::Cell;
 use std::time::Instant;
@@ -67,15 +67,105 @@ pub fn fit_view(
 ) -> Result<StateMap> {
     params.check_width(data.n_features())?;
     params.check()?;
-    let whitening = params.whitening.map(|keep| Whitening::fit(data.states(), keep)).transpose()?;
+    let solver = params.whitening_solver_for(data.n_features());
+    let whitening = params.whitening.map(|keep| Whitening::fit_with(data.states(), keep, solver)).transpose()?;
     let white = match &whitening {
         Some(w) => data.try_map_states(|m| w.apply(m))?,
         None => data.to_owned(),
     };
+    fit_whitened(&white, whitening, params, observer)
+}
+
+/// [`fit_with_observer`] on states read from [`pp_linalg::Rows`] sources in place: row-major `u8`,
+/// `f32` or `f64` arrays wrapped in [`RowMajor`](pp_linalg::RowMajor) (a camera log, a
+/// caller's numpy array, a memory-mapped file), read a block of rows at a time, so that
+/// nothing is copied whole to `f64`: the whitening is fitted and applied block by block
+/// ([`Whitening::fit_rows`], with [`FitParams::whitening_solver`]) and the fit runs on the
+/// `n x k` whitened copy. Peak memory is the caller's data, the whitened states and the
+/// solver's `O((k + 10) D)` sketch (the exact solver: `O(D^2)`). Without whitening the
+/// states are copied to `f64` once. `n_actions` is one above the largest action id, the
+/// terminal flags are all false (the fit does not read them).
+///
+/// The numbers are those of [`fit_view`] on the same values up to rounding (the whitening's
+/// sums run over row blocks); the bits depend only on the data and the settings, never on
+/// the number of threads.
+///
+/// ```
+/// use pp_core::{Control, FitParams, fit_rows};
+/// use pp_linalg::RowMajor;
+/// // 300 "frames" of 6 pixels (u8): a drifting bar.
+/// let n = 301;
+/// let pixels: Vec<u8> = (0..n * 6)
+///     .map(|v| { let (i, j) = (v / 6, v % 6); (100.0 + 90.0 * ((i as f64 * 0.2) + j as f64).sin()) as u8 })
+///     .collect();
+/// let states = RowMajor::new(&pixels[..(n - 1) * 6], n - 1, 6).unwrap();
+/// let next_states = RowMajor::new(&pixels[6..], n - 1, 6).unwrap();
+/// let actions = vec![0; n - 1];
+/// let map = fit_rows(&states, &next_states, &actions, &vec![0.0; n - 1], &FitParams::new(2).max_evals(20), &mut |_| Control::Continue).unwrap();
+/// assert_eq!((map.n_features(), map.n_components()), (6, 2));
+/// ```
+///
+/// Errors: those of [`fit_with_observer`], and rows, actions or rewards whose counts differ,
+/// or next states of another width ([`pp_linalg::LinalgError::RowMismatch`],
+/// [`ColumnMismatch`](pp_linalg::LinalgError::ColumnMismatch)).
+pub fn fit_rows<R: RowSource + ?Sized>(
+    states: &R,
+    next_states: &R,
+    actions: &[usize],
+    rewards: &[f64],
+    params: &FitParams,
+    observer: &mut dyn FnMut(&FitProgress) -> Control,
+) -> Result<StateMap> {
+    let (n, width) = (states.n_rows(), states.n_cols());
+    if n == 0 || width == 0 {
+        return Err(LinalgError::EmptyData { what: "states", rows: n, cols: width }.into());
+    }
+    for (what, found) in [("next states", next_states.n_rows()), ("actions", actions.len()), ("rewards", rewards.len())]
+    {
+        if found != n {
+            return Err(LinalgError::RowMismatch { what, expected: n, found }.into());
+        }
+    }
+    if next_states.n_cols() != width {
+        return Err(
+            LinalgError::ColumnMismatch { what: "next states", expected: width, found: next_states.n_cols() }.into()
+        );
+    }
+    params.check_width(width)?;
+    params.check()?;
+    let n_actions = actions.iter().max().map_or(0, |&m| m + 1);
+    let (whitening, s, s2) = match params.whitening {
+        Some(keep) => {
+            let w = Whitening::fit_rows(states, keep, params.whitening_solver)?;
+            let (s, s2) = (w.apply_rows(states)?, w.apply_rows(next_states)?);
+            (Some(w), s, s2)
+        }
+        None => (None, rows_to_mat(states), rows_to_mat(next_states)),
+    };
+    let white = Transitions::new(s, actions.to_vec(), rewards.to_vec(), s2, vec![false; n], n_actions)?;
+    fit_whitened(&white, whitening, params, observer)
+}
+
+/// Every row of a row source as one `f64` matrix.
+fn rows_to_mat<R: RowSource + ?Sized>(rows: &R) -> Mat<f64> {
+    let (n, c) = (rows.n_rows(), rows.n_cols());
+    let mut v = vec![0.0; n * c];
+    rows.block(0, n, &mut v);
+    pp_linalg::from_row_major(n, c, &v)
+}
+
+/// The fit on whitened states (the states themselves without whitening): the plan of starts,
+/// each start's run, the lowest objective kept, the map assembled.
+fn fit_whitened(
+    white: &Transitions,
+    whitening: Option<Whitening>,
+    params: &FitParams,
+    observer: &mut dyn FnMut(&FitProgress) -> Control,
+) -> Result<StateMap> {
     let k = white.n_features();
     params.check_width(k)?;
-    let a0 = initial(params, &white)?;
-    let sub = params.warm_start.and_then(|w| warm_start_sample(&white, w));
+    let a0 = initial(params, white)?;
+    let sub = params.warm_start.and_then(|w| warm_start_sample(white, w));
     let plan = plan(params);
     let lead_budget = lead_budget(params);
     let finishes = params.search.map_or(0, |s| s.keep.min(s.screened()).saturating_sub(1));
@@ -91,7 +181,7 @@ pub fn fit_view(
     let mut given: Vec<(FitStart, Vec<f64>)> = Vec::new();
     let mut search = None;
     if let Some(s) = params.search {
-        let screen = screen(&white, sub.as_ref(), &a0, params, s, total, observer)?;
+        let screen = screen(white, sub.as_ref(), &a0, params, s, total, observer)?;
         used += screen.evaluations;
         search = Some(screen.trace);
         if let Some(run) = screen.stopped {
@@ -120,7 +210,7 @@ pub fn fit_view(
                 let x0 = pp_linalg::to_row_major(a0.as_ref());
                 let heavier = params.objective.reward_weight(params.objective.weight() * crate::REWARD_LEAD_FACTOR);
                 let lead_params = params.clone().objective(heavier);
-                let lead = sub.as_ref().unwrap_or(&white);
+                let lead = sub.as_ref().unwrap_or(white);
                 let stage = run_stage(lead, &lead_params, &x0, lead_budget, (used, total), observer)?;
                 used += stage.evaluations;
                 if stage.stop == FitStop::Stopped {
@@ -135,7 +225,7 @@ pub fn fit_view(
             (_, None) => (pp_linalg::to_row_major(a0.as_ref()), 0),
         };
         let lead_seconds = started.elapsed().as_secs_f64();
-        let mut run = run_start(&white, sub.as_ref(), params, x0, (used, total), observer)?;
+        let mut run = run_start(white, sub.as_ref(), params, x0, (used, total), observer)?;
         used += run.evaluations();
         if lead_evaluations > 0 {
             run.lead_evaluations = lead_evaluations;
@@ -192,7 +282,7 @@ pub fn fit_view(
         search,
         params: Some(params.clone()),
     };
-    StateMap::assemble(whitening, a, data.states(), Some(trace))
+    StateMap::assemble_whitened(whitening, a, white.states(), Some(trace))
 }
 
 /// The starts of a fit, in the order they run: the one [`FitParams::init`] asks for, the

@@ -28,7 +28,7 @@ pub mod params;
 pub(crate) mod tests;
 pub mod trace;
 
-pub use driver::{fit, fit_view, fit_with_observer, fit_with_progress};
+pub use driver::{fit, fit_rows, fit_view, fit_with_observer, fit_with_progress};
 pub use params::{
     DEFAULT_DIRECTION_TOL, DEFAULT_MAX_EVALS, DEFAULT_RESTARTS, DEFAULT_REWARD_START, DEFAULT_ROWS, DEFAULT_SEARCH,
     DEFAULT_WHITENING, FitParams, Init, REWARD_LEAD_FACTOR, Rows, Search, WarmStart,

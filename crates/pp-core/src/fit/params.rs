@@ -5,7 +5,7 @@
 use crate::error::{CoreError, Result};
 use crate::objective::ObjectiveParams;
 use faer::Mat;
-use pp_linalg::KeepComponents;
+use pp_linalg::{KeepComponents, PcaSolver};
 use serde::{Deserialize, Serialize};
 
 /// Default tolerance of the direction stopping rule ([`FitParams::direction_tol`]); how it
@@ -329,6 +329,8 @@ pub struct FitParams {
     pub(super) rows: Rows,
     #[serde(default = "defaults::whitening")]
     pub(super) whitening: Option<KeepComponents>,
+    #[serde(default)]
+    pub(super) whitening_solver: PcaSolver,
     #[serde(default = "defaults::warm_start")]
     pub(super) warm_start: Option<WarmStart>,
     #[serde(default = "defaults::restarts")]
@@ -354,6 +356,7 @@ impl FitParams {
             direction_tol: Some(DEFAULT_DIRECTION_TOL),
             rows: DEFAULT_ROWS,
             whitening: DEFAULT_WHITENING,
+            whitening_solver: PcaSolver::Auto,
             warm_start: Some(WarmStart::default()),
             restarts: DEFAULT_RESTARTS,
             reward_start: DEFAULT_REWARD_START,
@@ -446,6 +449,34 @@ impl FitParams {
         self.whitening = whitening.into();
         self
     }
+    /// How the whitening finds its principal directions (default [`PcaSolver::Auto`]: the
+    /// exact eigendecomposition, except for [`KeepComponents::Count`]`(k)` on states at least
+    /// 2048 wide with `k + 10 <= D / 4`, such as camera frames, where the seeded randomized
+    /// range finder finds the `k` leading directions in a fraction of the time and memory;
+    /// [`PcaSolver::resolve`] states the rule). Every narrower fit is exact, with the same bits
+    /// as before this setting existed. [`PcaSolver::Randomized`] asks for the randomized
+    /// solver whatever the width (it needs [`KeepComponents::Count`]; the fit reports
+    /// [`LinalgError::RandomizedNeedsCount`](pp_linalg::LinalgError::RandomizedNeedsCount)
+    /// otherwise), [`PcaSolver::Exact`] for the exact one.
+    ///
+    /// ```
+    /// use pp_core::FitParams;
+    /// use pp_linalg::{KeepComponents, PcaSolver};
+    /// // 30 components of 2 x 40 x 60 grey frames by the randomized solver (Auto's choice):
+    /// let p = FitParams::new(4).whitening(KeepComponents::Count(30));
+    /// assert_eq!(p.whitening_solver_for(4800), PcaSolver::randomized(0));
+    /// assert_eq!(p.clone().whitening_solver(PcaSolver::Exact).whitening_solver_for(4800), PcaSolver::Exact);
+    /// ```
+    #[must_use]
+    pub fn whitening_solver(mut self, solver: PcaSolver) -> Self {
+        self.whitening_solver = solver;
+        self
+    }
+    /// The solver the whitening runs on states `n_features` wide ([`PcaSolver::resolve`] of
+    /// [`whitening_solver`](Self::whitening_solver)); [`PcaSolver::Exact`] without whitening.
+    pub fn whitening_solver_for(&self, n_features: usize) -> PcaSolver {
+        self.whitening.map_or(PcaSolver::Exact, |keep| self.whitening_solver.resolve(keep, n_features))
+    }
     /// After the start [`init`](Self::init) asks for, fit again from `restarts` random starts
     /// with orthonormal rows (seeded by [`seed`](Self::seed)) and keep the fit with the lowest
     /// final objective; the trace lists every start's outcome
@@ -516,7 +547,8 @@ impl FitParams {
     ///
     /// Errors: `d = 0`, invalid objective settings
     /// ([`ObjectiveParams::check`]), a zero budget ([`CoreError::InvalidBudget`]), a direction
-    /// tolerance that is not finite and positive, or an invalid warm start
+    /// tolerance that is not finite and positive, an invalid warm start or search, or the
+    /// randomized whitening solver without a count of components
     /// ([`CoreError::InvalidParameter`]).
     pub fn check(&self) -> Result<()> {
         if self.n_components == 0 {
@@ -544,6 +576,16 @@ impl FitParams {
         }
         if let Some(s) = &self.search {
             s.check()?;
+        }
+        if let PcaSolver::Randomized { .. } = self.whitening_solver
+            && !matches!(self.whitening, Some(KeepComponents::Count(_)))
+        {
+            return Err(CoreError::InvalidParameter {
+                name: "whitening_solver",
+                value: "randomized".into(),
+                expected: "whitening to a count of components (the randomized solver finds the k leading \
+                           directions; use \"auto\" or \"exact\" with every direction or a variance fraction)",
+            });
         }
         Ok(())
     }

@@ -472,3 +472,91 @@ fn search_settings_are_checked() {
     let e = FitParams::from_json(r#"{"n_components": 2, "search": {"keep": 0}}"#).unwrap_err().to_string();
     assert!(e.contains("search.keep"), "{e}");
 }
+
+/// Frames of `w` "pixels" (u8): a bright bar drifting over a fixed background, the bar's
+/// position the state; `next` is the frame after.
+fn bar_frames(n: usize, w: usize) -> Vec<u8> {
+    (0..(n + 1) * w)
+        .map(|v| {
+            let (i, j) = (v / w, v % w);
+            let centre = (w as f64 / 2.0) * (1.0 + (i as f64 * 0.05).sin() * 0.8);
+            let bar = 150.0 * (-((j as f64 - centre) / 3.0).powi(2)).exp();
+            let texture = ((i * 31 + j * 17) % 7) as f64;
+            (40.0 + bar + texture) as u8
+        })
+        .collect()
+}
+
+#[test]
+fn fit_rows_reads_u8_f32_and_f64_to_the_same_bits_and_agrees_with_the_f64_fit() {
+    use pp_linalg::RowMajor;
+    let (n, w) = (240, 24);
+    let px = bar_frames(n, w);
+    let actions: Vec<usize> = (0..n).map(|i| i % 2).collect();
+    let rewards = vec![0.0; n];
+    let params = FitParams::new(2).max_evals(8).whitening(KeepComponents::Count(6));
+    let u8_map = {
+        let (s, s2) = (RowMajor::new(&px[..n * w], n, w).unwrap(), RowMajor::new(&px[w..], n, w).unwrap());
+        fit_rows(&s, &s2, &actions, &rewards, &params, &mut |_| Control::Continue).unwrap()
+    };
+    let f32s: Vec<f32> = px.iter().map(|&v| f32::from(v)).collect();
+    let f64s: Vec<f64> = px.iter().map(|&v| f64::from(v)).collect();
+    let f32_map = {
+        let (s, s2) = (RowMajor::new(&f32s[..n * w], n, w).unwrap(), RowMajor::new(&f32s[w..], n, w).unwrap());
+        fit_rows(&s, &s2, &actions, &rewards, &params, &mut |_| Control::Continue).unwrap()
+    };
+    let f64_map = {
+        let (s, s2) = (RowMajor::new(&f64s[..n * w], n, w).unwrap(), RowMajor::new(&f64s[w..], n, w).unwrap());
+        fit_rows(&s, &s2, &actions, &rewards, &params, &mut |_| Control::Continue).unwrap()
+    };
+    assert_eq!(a_bits(&u8_map), a_bits(&f32_map));
+    assert_eq!(a_bits(&u8_map), a_bits(&f64_map));
+    // The in-memory fit of the same numbers: equal up to the rounding of the block sums.
+    let s = MatRef::from_row_major_slice(&f64s[..n * w], n, w);
+    let s2 = MatRef::from_row_major_slice(&f64s[w..], n, w);
+    let view = TransitionsView::new(s, &actions, &rewards, s2, &[false; 240], 2).unwrap();
+    let mem = fit_view(view, &params, &mut |_| Control::Continue).unwrap();
+    let (z_rows, z_mem) = (u8_map.transform(s).unwrap(), mem.transform(s).unwrap());
+    let worst =
+        (0..n).flat_map(|i| (0..2).map(move |c| (i, c))).map(|ij| (z_rows[ij] - z_mem[ij]).abs()).fold(0.0, f64::max);
+    assert!(worst < 1e-6, "the two fits' states differ by {worst}");
+    assert_eq!(u8_map.trace().unwrap().evaluations, mem.trace().unwrap().evaluations);
+}
+
+#[test]
+fn fit_rows_whitens_wide_frames_by_the_randomized_solver_and_reports_bad_input() {
+    use pp_linalg::{LinalgError, PcaSolver, RowMajor};
+    let (n, w) = (300, 2100);
+    let px = bar_frames(n, w);
+    let (s, s2) = (RowMajor::new(&px[..n * w], n, w).unwrap(), RowMajor::new(&px[w..], n, w).unwrap());
+    let actions = vec![0; n];
+    let rewards = vec![0.0; n];
+    let params = FitParams::new(2).max_evals(5).whitening(KeepComponents::Count(8));
+    assert_eq!(params.whitening_solver_for(w), PcaSolver::randomized(0));
+    let map = fit_rows(&s, &s2, &actions, &rewards, &params, &mut |_| Control::Continue).unwrap();
+    assert_eq!((map.n_features(), map.whitening().unwrap().n_components()), (w, 8));
+    // Every direction of wide frames by the randomized solver is a settings error.
+    let every = FitParams::new(2).whitening_solver(PcaSolver::randomized(1));
+    assert!(matches!(
+        fit_rows(&s, &s2, &actions, &rewards, &every, &mut |_| Control::Continue),
+        Err(CoreError::InvalidParameter { name: "whitening_solver", .. })
+    ));
+    // Counts and widths that disagree are named before any work.
+    let short = RowMajor::new(&px[w..n * w], n - 1, w).unwrap();
+    assert!(matches!(
+        fit_rows(&s, &short, &actions, &rewards, &params, &mut |_| Control::Continue),
+        Err(CoreError::Linalg(LinalgError::RowMismatch { what: "next states", .. }))
+    ));
+    let narrow = RowMajor::new(&px[..n * (w - 1)], n, w - 1).unwrap();
+    assert!(matches!(
+        fit_rows(&s, &narrow, &actions, &rewards, &params, &mut |_| Control::Continue),
+        Err(CoreError::Linalg(LinalgError::ColumnMismatch { what: "next states", .. }))
+    ));
+    // A NaN in f32 frames is an error naming it, not a NaN map.
+    let mut f: Vec<f32> = px[..n * w].iter().map(|&v| f32::from(v)).collect();
+    f[5 * w + 3] = f32::NAN;
+    let g: Vec<f32> = px[w..].iter().map(|&v| f32::from(v)).collect();
+    let (fs, gs) = (RowMajor::new(&f, n, w).unwrap(), RowMajor::new(&g, n, w).unwrap());
+    let err = fit_rows(&fs, &gs, &actions, &rewards, &params, &mut |_| Control::Continue).unwrap_err();
+    assert!(matches!(err, CoreError::Linalg(LinalgError::NonFinite { row: 5, col: 3, .. })), "{err}");
+}

@@ -21,6 +21,28 @@ def matrix(x: Any, name: str, *, allow_1d_column: bool = False) -> np.ndarray:
     return np.ascontiguousarray(arr)
 
 
+#: The element types the fit and the state map read in place (anything else is converted to
+#: float64 once): camera frames stay uint8, float32 stays float32.
+FRAME_DTYPES = (np.dtype(np.float64), np.dtype(np.float32), np.dtype(np.uint8))
+
+
+def frames(x: Any, name: str, *, allow_1d_column: bool = False) -> np.ndarray:
+    """``x`` as a C-contiguous ``(n, D)`` array of float64, float32 or uint8, kept in its own
+    dtype and not copied when it already is one (a memory-mapped ``np.load(...,
+    mmap_mode="r")`` array is read in place); any other dtype becomes float64."""
+    arr = np.asarray(x)
+    if arr.dtype not in FRAME_DTYPES:
+        return matrix(arr, name, allow_1d_column=allow_1d_column)
+    if arr.ndim == 1 and allow_1d_column:
+        arr = arr.reshape(-1, 1)
+    if arr.ndim != 2:
+        raise PredictiveProjectionError(
+            f"{name}: expected a 2-D array (n, D), got shape {arr.shape}; flatten each observation "
+            "(for frames: x.reshape(len(x), -1))"
+        )
+    return np.ascontiguousarray(arr)
+
+
 def vector(x: Any, name: str) -> np.ndarray:
     """``x`` as a C-contiguous float64 1-D array."""
     arr = floats(x, name)

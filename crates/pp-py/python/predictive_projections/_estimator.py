@@ -106,6 +106,7 @@ class PredictiveProjection(*_BASES):  # type: ignore[misc]
         method: Optional[str] = None,
         tolerance: Optional[float] = None,
         whitening: Any = None,
+        whitening_solver: Any = None,
         max_evals: Optional[int] = None,
         direction_tol: Any = None,
         rows: Optional[str] = None,
@@ -124,6 +125,7 @@ class PredictiveProjection(*_BASES):  # type: ignore[misc]
         self.method = method
         self.tolerance = tolerance
         self.whitening = whitening
+        self.whitening_solver = whitening_solver
         self.max_evals = max_evals
         self.direction_tol = direction_tol
         self.rows = rows

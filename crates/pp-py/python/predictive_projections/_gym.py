@@ -28,7 +28,9 @@ _Z95 = 1.959963984540054
 @dataclasses.dataclass(frozen=True)
 class Transitions:
     """Samples collected by :func:`collect`, one row per step: ``states`` and
-    ``next_states`` ``(n, D)`` float64 (observations, flattened), ``actions`` ``(n,)`` int64
+    ``next_states`` ``(n, D)`` (observations, flattened; uint8 where the environment's
+    observations are uint8, such as rendered frames, which the fit reads in place, else
+    float64), ``actions`` ``(n,)`` int64
     (ids from 0), ``rewards`` ``(n,)`` float64, ``terminal`` ``(n,)`` bool (the MDP ended:
     the next state has no value) and ``truncated`` ``(n,)`` bool (a time limit cut the
     episode; the next state is not terminal). ``true_states`` and ``next_true_states`` are
@@ -71,7 +73,10 @@ def _discrete(env: Any) -> Tuple[int, int]:
 
 
 def _flat(obs: Any) -> np.ndarray:
-    return np.asarray(obs, dtype=np.float64).ravel()
+    """A copy of the observation, flattened: uint8 (camera frames) stays uint8, a quarter of
+    the memory of float32 and an eighth of float64; anything else becomes float64."""
+    arr = np.asarray(obs)
+    return np.array(arr, dtype=np.uint8 if arr.dtype == np.uint8 else np.float64).ravel()
 
 
 def _as_policy(policy: Any) -> Callable[[np.ndarray], int]:
@@ -155,10 +160,10 @@ def collect(
                 break
             obs, state = nxt, nstate
     return Transitions(
-        np.array(s),
+        np.stack(s),
         np.array(a, dtype=np.int64),
         np.array(r),
-        np.array(s2),
+        np.stack(s2),
         np.array(term, dtype=bool),
         np.array(trunc, dtype=bool),
         np.array(ts) if has_state else None,

@@ -66,10 +66,10 @@ class StateMap(JsonBacked):
     def transform(self, X: Any) -> np.ndarray:
         """Maps observations to the learned space: ``(n, D)`` gives ``(n, d)`` float64, one
         row ``(D,)`` gives ``(d,)``. Values of the training states lie in ``[0, 1]``."""
-        arr = _arrays.floats(X, "X")
+        arr = np.asarray(X)
         if arr.ndim == 1:
-            return self._native.transform_one(np.ascontiguousarray(arr))
-        return self._native.transform(_arrays.matrix(arr, "X"))
+            return self._native.transform_one(np.ascontiguousarray(_arrays.floats(arr, "X")))
+        return self._native.transform(_arrays.frames(arr, "X"))
 
     @property
     def projection(self) -> np.ndarray:
@@ -190,6 +190,24 @@ def _whitening(w: Any) -> Any:
     return {"variance_fraction": _arrays.real(w, "whitening")}
 
 
+def _solver(solver: Any) -> Any:
+    """The ``whitening_solver`` keyword in the JSON form of ``PcaSolver``."""
+    keys = {"seed", "oversampling", "power_iterations"}
+    if solver in ("auto", "exact"):
+        return solver
+    given = {} if solver == "randomized" else solver.get("randomized") if isinstance(solver, dict) and set(solver) == {"randomized"} else None
+    if not isinstance(given, dict) or set(given) - keys:
+        raise PredictiveProjectionError(
+            "whitening_solver: use \"auto\" (randomized for a count of components on frames at least 2048 wide), "
+            "\"exact\", \"randomized\" or {\"randomized\": {\"seed\": k, \"oversampling\": p, \"power_iterations\": q}}; "
+            f"got {solver!r}"
+        )
+    out = {"oversampling": _native.DEFAULT_OVERSAMPLING, "power_iterations": None, "seed": 0}
+    for k, v in given.items():
+        out[k] = None if (k == "power_iterations" and v is None) else _arrays.count(v, f"whitening_solver[{k!r}]")
+    return {"randomized": out}
+
+
 def _init(init: Any) -> tuple:
     """The ``init`` keyword as (the JSON form of ``Init``, the matrix of a given start)."""
     if isinstance(init, str):
@@ -226,6 +244,8 @@ def _fit_params(n_components: int, kw: dict) -> tuple:
         obj["reward_weight"] = _arrays.real(kw["reward_weight"], "reward_weight")
     if kw["whitening"] is not None:
         p["whitening"] = _whitening(kw["whitening"])
+    if kw["whitening_solver"] is not None:
+        p["whitening_solver"] = _solver(kw["whitening_solver"])
     if kw["max_evals"] is not None:
         p["max_evals"] = _arrays.count(kw["max_evals"], "max_evals", minimum=1)
     if kw["direction_tol"] is not None:
@@ -284,6 +304,7 @@ def fit(
     method: Optional[str] = None,
     tolerance: Optional[float] = None,
     whitening: Union[None, str, int, float, bool] = None,
+    whitening_solver: Union[None, str, dict] = None,
     max_evals: Optional[int] = None,
     direction_tol: Union[None, float, bool] = None,
     rows: Optional[str] = None,
@@ -302,13 +323,19 @@ def fit(
     neighbours in the projected states predict the projected next states (Sprague 2009).
 
     ``states`` and ``next_states`` are ``(n, D)``, ``actions`` ``(n,)`` integer ids (integral
-    floats accepted). The keywords build the Rust library's one ``FitParams`` value (the form
+    floats accepted). float64, float32 and uint8 states are read in place, never copied
+    whole to float64: camera frames (``uint8``) and memory-mapped logs (``np.load(path,
+    mmap_mode="r")``) are whitened a block of rows at a time, so the fit's memory is the
+    caller's array plus the ``(n, k)`` whitened copy it works on. The keywords build the Rust library's one ``FitParams`` value (the form
     ``pp fit`` uses and a fitted map's ``trace["params"]`` records); ``None`` keeps the
     library's default, read from Rust (:func:`fit_defaults` lists them all): ``mass``
     {mass} (the neighbour mass kept by truncation), ``method`` ``"auto"`` (or ``"exact"``,
     ``"truncated"``, ``"fast"``), ``tolerance`` {tolerance} (the fast kernel's),
     ``whitening`` ``"all"`` (every non-null principal direction; an int keeps that many, a
-    float a variance fraction, False fits on the raw states), ``max_evals`` {max_evals},
+    float a variance fraction, False fits on the raw states), ``whitening_solver`` ``"auto"``
+    (the exact eigendecomposition, or for an int ``whitening`` on frames at least 2048 wide
+    the seeded randomized range finder; ``"exact"``, ``"randomized"`` or ``{{"randomized":
+    {{"seed": k}}}}`` choose), ``max_evals`` {max_evals},
     ``direction_tol`` {direction_tol} (False: off), ``rows`` ``"{rows}"`` (the paper's fit;
     ``"gram_schmidt"`` orthonormalises the rows after the fit, ``"orthonormal"`` keeps them
     orthonormal during it, with one learned width), ``restarts`` {restarts} (random
@@ -362,14 +389,19 @@ def fit(
             reward_weight = _native.DEFAULT_REWARD_WEIGHT
     d = _arrays.count(n_components, "n_components", minimum=1)
     params, init_matrix = _fit_params(d, dict(
-        mass=mass, method=method, tolerance=tolerance, whitening=whitening, max_evals=max_evals,
+        mass=mass, method=method, tolerance=tolerance, whitening=whitening, whitening_solver=whitening_solver,
+        max_evals=max_evals,
         direction_tol=direction_tol, rows=rows, restarts=restarts, seed=seed, init=init,
         warm_start=warm_start, search=search, reward_weight=reward_weight, reward_start=reward_start,
     ))
     if callback is not None and not callable(callback):
         raise PredictiveProjectionError(f"callback: expected a callable (evaluation, value) -> bool, got {callback!r}")
-    s = _arrays.matrix(states, "states", allow_1d_column=True)
-    s2 = _arrays.matrix(next_states, "next_states", allow_1d_column=True)
+    s = _arrays.frames(states, "states", allow_1d_column=True)
+    s2 = _arrays.frames(next_states, "next_states", allow_1d_column=True)
+    if s.dtype != s2.dtype:
+        # One dtype for both, the narrower one widened (the values are the same).
+        wide = np.promote_types(s.dtype, s2.dtype)
+        s, s2 = s.astype(wide, copy=False), s2.astype(wide, copy=False)
     a = _arrays.actions(actions)
     bar = _ProgressBar() if progress else None
     last = [0, 0, float("nan")]
