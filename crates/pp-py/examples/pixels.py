@@ -35,7 +35,6 @@ from __future__ import annotations
 import argparse
 import base64
 import json
-import math
 import os
 import struct
 import sys
@@ -197,6 +196,12 @@ def lspi_on(z, z2, data, cfg, n_actions: int, seed: int):
     return res, len(centres)
 
 
+def random_policy(task: str, cfg: dict, n_actions: int, episodes: int, eval_seed: int) -> pp.Evaluation:
+    """The uniformly random policy on the evaluation episodes (its actions seeded too)."""
+    rng = np.random.default_rng(eval_seed)
+    return pp.evaluate(base_env(task, cfg, render=False), lambda o: int(rng.integers(n_actions)), episodes, seed=eval_seed)
+
+
 def one_seed(task: str, cfg: dict, seed: int, args) -> dict:
     times: Dict[str, float] = {}
     t = time.perf_counter()
@@ -276,8 +281,7 @@ def one_seed(task: str, cfg: dict, seed: int, args) -> dict:
     ev = pp.evaluate(base_env(task, cfg, render=False), lambda o: res.policy.act(box(o)), args.eval_episodes, seed=eval_seed)
     control["true"] = {"return": ev.mean, "returns": ev.returns.tolist(), "centres": centres,
                        "lspi_s": lspi_s, "eval_s": time.perf_counter() - t, "termination": res.termination}
-    rand = pp.evaluate(base_env(task, cfg, render=False), lambda o: int(np.random.default_rng().integers(n_actions)),
-                       args.eval_episodes, seed=eval_seed)
+    rand = random_policy(task, cfg, n_actions, args.eval_episodes, eval_seed)
     control["random_policy"] = {"return": rand.mean, "returns": rand.returns.tolist()}
     print(f"  {task} seed {seed} LSPI: " + "  ".join(f"{k} {v['return']:.1f}" for k, v in control.items()),
           file=sys.stderr, flush=True)
@@ -307,7 +311,7 @@ def summarise(results: Dict[str, List[dict]], methods: List[str]) -> str:
     for task, runs in results.items():
         cfg = TASKS[task]
         coords = cfg["coords"]
-        out += [f"### {task}: {len(runs)} seed(s), {np.mean([r['n'] for r in runs]):.0f} transitions, "
+        out += [f"### {task}: {len(runs)} seed(s), {np.mean([r['n'] for r in runs]):.0f} transitions (mean), "
                 f"{cfg['shape'][0]} x {cfg['shape'][1]} x 2 frames, d = {cfg['d']}", "",
                 "| method | " + " | ".join(f"R^2 {c}" for c in coords) + " | ratio to reference (min) | fit s |",
                 "|---|" + "---:|" * (len(coords) + 2)]
@@ -315,7 +319,7 @@ def summarise(results: Dict[str, List[dict]], methods: List[str]) -> str:
         out.append(f"| reference: 30 PCs | " + " | ".join(f"{v:.2f}" for v in ref) + " | 1.00 | "
                    f"{np.mean([r['reference']['fit_s'] for r in runs]):.1f} |")
         raw = mean_over([r["reference_unscaled"] for r in runs], "r2")
-        out.append(f"| 30 PCs, unscaled scores | " + " | ".join(f"{v:.2f} ({v / q:.2f})" for v, q in zip(raw, ref))
+        out.append(f"| 30 PCs, unscaled scores (numpy) | " + " | ".join(f"{v:.2f} ({v / q:.2f})" for v, q in zip(raw, ref))
                    + f" | {np.min(raw / ref):.2f} | {np.mean([r['reference_unscaled']['fit_s'] for r in runs]):.1f} |")
         for m in methods:
             rows = [r["methods"][m] for r in runs if m in r["methods"]]
@@ -327,11 +331,12 @@ def summarise(results: Dict[str, List[dict]], methods: List[str]) -> str:
         out += ["", "R^2 of a 10-NN regressor on the held-out half, (in brackets) its ratio to the reference's.", ""]
         out += ["| LSPI space | mean return | RBF centres | LSPI s | evaluation s |", "|---|---:|---:|---:|---:|"]
         names = list(dict.fromkeys(k for r in runs for k in r["control"]))
+        names = [k for k in names if k not in ("readout", "true", "random_policy")] + ["readout", "true", "random_policy"]
         for k in names:
             rows = [r["control"][k] for r in runs if k in r["control"]]
-            label = k if k not in ("pp",) else "pp"
-            if k not in ("readout", "true", "random_policy") and k != "pp":
-                label = f"{k} (best variant)"
+            label = k
+            if k not in ("readout", "true", "random_policy", "pp"):
+                label = f"{k} (best variant" + (f", {len(rows)} of {len(runs)} seeds)" if len(rows) < len(runs) else ")")
             cen = [x.get("centres") for x in rows if x.get("centres") is not None]
             out.append(f"| {label} | {np.mean([x['return'] for x in rows]):.1f} | "
                        + (f"{np.mean(cen):.0f} | {np.mean([x['lspi_s'] for x in rows]):.1f} | "
@@ -365,7 +370,7 @@ def colour(t: float) -> str:
 
 
 def figure(results: Dict[str, List[dict]]) -> str:
-    panel, gap, left, row_h = 200, 30, 150, 250
+    panel, gap, left, row_h = 200, 50, 150, 255
     width = left + 2 * (panel + gap) + 20
     height = 30 + row_h * len(results)
     out = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" font-family="sans-serif">',
@@ -390,16 +395,16 @@ def figure(results: Dict[str, List[dict]]) -> str:
             span = np.where(phi > plo, phi - plo, 1.0)
             q = (p - plo) / span
             r2 = r["methods"][name]["r2"][cfg["colour"]]
-            out.append(f'<text x="{x0}" y="{y0 + 6}" font-size="11">{name}: z1, z2 (held out), '
-                       f'colour {cname}</text>')
+            out.append(f'<text x="{x0}" y="{y0 + 6}" font-size="11">{name}: z1, z2 (held-out half)</text>')
             out.append(f'<rect x="{x0}" y="{y0 + 12}" width="{panel}" height="{panel}" fill="none" stroke="#999"/>')
             for (u, v), c in zip(q, col):
                 out.append(f'<circle cx="{x0 + 4 + u * (panel - 8):.1f}" cy="{y0 + 12 + panel - 4 - v * (panel - 8):.1f}" '
                            f'r="1.8" fill="{colour((c - lo) / (hi - lo) if hi > lo else 0.5)}"/>')
-            out.append(f'<text x="{x0}" y="{y0 + 26 + panel}" font-size="10">10-NN R^2 of {cname} from all '
-                       f'{cfg["d"]} coordinates: {r2:.2f}</text>')
-        out.append(f'<text x="{left + 2 * (panel + gap) - gap}" y="{y0 + 40 + panel}" font-size="9" text-anchor="end">'
-                   f'blue: {cname} = {lo:.2f}, red: {hi:.2f}</text>')
+            out.append(f'<text x="{x0}" y="{y0 + 26 + panel}" font-size="10">10-NN R^2 of {cname} '
+                       f'from the {cfg["d"]}-D state: {r2:.2f}</text>')
+        out.append(f'<text x="6" y="{y0 + 44 + h * sc:.0f}" font-size="10">colour: {cname}</text>')
+        out.append(f'<text x="6" y="{y0 + 58 + h * sc:.0f}" font-size="10" fill="{colour(0)}">blue {lo:.2f}</text>')
+        out.append(f'<text x="6" y="{y0 + 72 + h * sc:.0f}" font-size="10" fill="{colour(1)}">red {hi:.2f}</text>')
     out.append("</svg>")
     return "\n".join(out) + "\n"
 
