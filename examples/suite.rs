@@ -9,7 +9,7 @@
 //! objective. The methods (`--methods` picks some):
 //!
 //! * `pp`: the paper's fit (`FitParams::paper(d)`: whitening, `A = [I 0]`, free rows);
-//! * `pp_search`: the orthonormal fit after the search over starts
+//! * `pp_search_orthonormal`: the orthonormal fit after the search over starts
 //!   (`FitParams::new(d).rows(Rows::Orthonormal).search(Search::default())`);
 //! * `pp_linear_start`: the paper's fit from the linear predictive projection (`Init::Linear`);
 //! * `pp_orthonormal`, `pp_orthonormal_linear_start`: the orthonormal fit from `[I 0]` and from
@@ -149,7 +149,7 @@ impl Record {
 /// The methods, in the table's order.
 const METHODS: [&str; 9] = [
     "pp",
-    "pp_search",
+    "pp_search_orthonormal",
     "pp_linear_start",
     "pp_orthonormal",
     "pp_orthonormal_linear_start",
@@ -163,7 +163,7 @@ fn state_map(method: &str, data: &Transitions, d: usize, seed: usize) -> Result<
     let orthonormal = FitParams::new(d).rows(Rows::Orthonormal);
     Ok(match method {
         "pp" => fit(data, &FitParams::paper(d))?,
-        "pp_search" => fit(data, &orthonormal.search(Search::default()))?,
+        "pp_search_orthonormal" => fit(data, &orthonormal.search(Search::default()))?,
         "pp_linear_start" => fit(data, &FitParams::paper(d).init(Init::Linear))?,
         "pp_orthonormal" => fit(data, &orthonormal)?,
         "pp_orthonormal_linear_start" => fit(data, &orthonormal.init(Init::Linear))?,

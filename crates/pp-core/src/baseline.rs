@@ -155,9 +155,11 @@ pub fn linear_predictive_projection(white: &Transitions, n_components: usize) ->
 
 /// The states whitened on the components `keep` asks for, and the whitening (the closed-form
 /// maps' first step, [`StateMap::tica_with`](crate::StateMap::tica_with) and
-/// [`StateMap::linear_predictive_with`](crate::StateMap::linear_predictive_with)).
+/// [`StateMap::linear_predictive_with`](crate::StateMap::linear_predictive_with)), found by
+/// [`PcaSolver::Auto`](pp_linalg::PcaSolver::Auto) as the fit's default finds them (exact
+/// below 2048 columns; the randomized solver for a count of components on wider frames).
 pub(crate) fn whiten(data: &Transitions, keep: KeepComponents) -> Result<(Whitening, Transitions)> {
-    let w = Whitening::fit(data.states(), keep)?;
+    let w = Whitening::fit_with(data.states(), keep, pp_linalg::PcaSolver::Auto)?;
     let white = data.try_map_states(|m| w.apply(m))?;
     Ok((w, white))
 }

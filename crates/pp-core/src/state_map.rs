@@ -96,7 +96,9 @@ impl StateMap {
         if n_components == 0 || n_components > data.n_features() {
             return Err(CoreError::InvalidComponents { n_components, n_features: data.n_features() });
         }
-        let whitening = Whitening::fit(data.states(), KeepComponents::Count(n_components))?;
+        // Exact below 2048 columns; on wider frames the randomized solver (PcaSolver::Auto).
+        let whitening =
+            Whitening::fit_with(data.states(), KeepComponents::Count(n_components), pp_linalg::PcaSolver::Auto)?;
         let identity = Mat::from_fn(n_components, n_components, |i, j| if i == j { 1.0 } else { 0.0 });
         Self::assemble(Some(whitening), identity, data.states(), None)
     }

@@ -7,6 +7,11 @@ settings on five state spaces:
 * ``pp_orthonormal``: the fit with orthonormal rows from the linear start
   (``rows="orthonormal", init="linear"``; the plain fit can lose rank, docs/results.md);
 * ``pca``: the first principal components of the mixed observations;
+* ``pp_search``: the fit with the search over starts (``search=True``, seeded by the seed);
+* ``pp_search_orthonormal``: the search with orthonormal rows (``rows="orthonormal",
+  search=True``);
+* ``linear``, ``tica``: the closed-form linear predictive projection and TICA
+  (``pp.baseline``);
 * ``random``: a random orthonormal projection of the whitened observations;
 * ``true``: the unmixed observation itself (the best any projection can do).
 
@@ -43,7 +48,7 @@ TASKS: Dict[str, dict] = {
     "CartPole-v1": {"episodes": 300, "d": 4, "radius": 0.3, "gamma": 0.95, "options": None, "returns": (0, 500)},
     "Acrobot-v1": {"episodes": 20, "d": 6, "radius": 0.3, "gamma": 0.97, "options": None, "returns": (-500, 0)},
 }
-METHODS = ["pp", "pp_orthonormal", "pca", "random", "true"]
+METHODS = ["pp", "pp_orthonormal", "pp_search", "pp_search_orthonormal", "linear", "tica", "pca", "random", "true"]
 NOISE_DIMS, NOISE_VAR = 6, 10.0
 
 
@@ -106,7 +111,7 @@ def one_seed(task: str, cfg: dict, seed: int, args) -> Dict[str, dict]:
     d = cfg["d"]
     maps: Dict[str, Callable[[np.ndarray], np.ndarray]] = {}
     times: Dict[str, float] = {}
-    for name in METHODS:
+    for name in args.methods:
         t = time.perf_counter()
         if name == "pp":
             m = pp.fit(s, s2, a, d, seed=seed, max_evals=args.max_evals)
@@ -114,6 +119,13 @@ def one_seed(task: str, cfg: dict, seed: int, args) -> Dict[str, dict]:
         elif name == "pp_orthonormal":
             m = pp.fit(s, s2, a, d, seed=seed, rows="orthonormal", init="linear", max_evals=args.max_evals)
             maps[name] = m.transform
+        elif name == "pp_search":
+            maps[name] = pp.fit(s, s2, a, d, seed=seed, search={"seed": seed}, max_evals=args.max_evals).transform
+        elif name == "pp_search_orthonormal":
+            m = pp.fit(s, s2, a, d, seed=seed, rows="orthonormal", search={"seed": seed}, max_evals=args.max_evals)
+            maps[name] = m.transform
+        elif name in ("linear", "tica"):
+            maps[name] = pp.baseline(name, s, s2, a, n_components=d).transform
         elif name == "pca":
             maps[name] = pp.baseline("pca", s, s2, a, n_components=d).transform
         elif name == "random":
@@ -146,7 +158,7 @@ def summarise(results: Dict[str, Dict[str, List[dict]]]) -> str:
         "|---|---|---|---|---:|",
     ]
     for task, per_method in results.items():
-        for name in METHODS:
+        for name in per_method:
             rows = per_method[name]
             if not rows:
                 continue
@@ -167,6 +179,7 @@ def main() -> int:
     p.add_argument("--seeds", type=int, default=20)
     p.add_argument("--first-seed", type=int, default=0, help="run seeds first_seed .. first_seed + seeds - 1")
     p.add_argument("--tasks", nargs="+", default=list(TASKS), choices=list(TASKS))
+    p.add_argument("--methods", nargs="+", default=METHODS, choices=METHODS)
     p.add_argument("--eval-episodes", type=int, default=100)
     p.add_argument("--max-evals", type=int, default=150, help="the fit's budget of objective evaluations")
     p.add_argument("--episodes", type=int, help="training episodes per seed (default: the task's)")
@@ -177,21 +190,21 @@ def main() -> int:
     args = p.parse_args()
     if args.quick:
         args.seeds, args.eval_episodes, args.max_evals = 2, 10, 10
-    results: Dict[str, Dict[str, List[dict]]] = {t: {m: [] for m in METHODS} for t in args.tasks}
+    results: Dict[str, Dict[str, List[dict]]] = {t: {m: [] for m in args.methods} for t in args.tasks}
     start = time.perf_counter()
     for task in args.tasks:
         for seed in range(args.first_seed, args.first_seed + args.seeds):
             r = one_seed(task, TASKS[task], seed, args)
-            for m in METHODS:
+            for m in args.methods:
                 results[task][m].append(r[m])
-            summary = "  ".join(f"{m} {r[m]['return']:.0f} (cc {min(r[m]['cc']):.2f})" for m in METHODS)
+            summary = "  ".join(f"{m} {r[m]['return']:.0f} (cc {min(r[m]['cc']):.2f})" for m in args.methods)
             print(f"{task} seed {seed}: {summary}  [{time.perf_counter() - start:.0f} s]", file=sys.stderr, flush=True)
             if args.out:
                 with open(args.out, "w") as f:
                     json.dump({"args": vars(args), "results": results}, f)
     print(summarise(results))
     for task in args.tasks:
-        for m in METHODS:
+        for m in args.methods:
             for r in results[task][m]:
                 if not (np.all(np.isfinite(r["cc"])) and math.isfinite(r["return"])):
                     print(f"non-finite result for {task} {m}", file=sys.stderr)
