@@ -236,27 +236,8 @@ fn read_files(data: &DataFiles<'_>) -> Result<Transitions> {
     let states = io::read_matrix(data.states)?;
     let next_states = io::read_matrix(data.next_states)?;
     let actions = io::read_actions(data.actions)?;
-    let (n, dim) = (states.nrows(), states.ncols());
-    let mismatch = |path: &Path, what: &str, found: usize, expected: usize, why: &str| CliError::Shape {
-        path: shown(path),
-        message: format!("has {found} {what} but {} has {expected}; {why}", shown(data.states)),
-    };
-    let per_sample = "every sample needs a state, an action and a next state";
-    if next_states.nrows() != n {
-        return Err(mismatch(data.next_states, "rows", next_states.nrows(), n, per_sample));
-    }
-    if next_states.ncols() != dim {
-        return Err(mismatch(
-            data.next_states,
-            "columns",
-            next_states.ncols(),
-            dim,
-            "states and next states need the same width",
-        ));
-    }
-    if actions.len() != n {
-        return Err(mismatch(data.actions, "rows", actions.len(), n, per_sample));
-    }
+    let n = states.nrows();
+    check_shapes(data, states.shape(), next_states.shape(), actions.len())?;
     let n_actions = actions.iter().max().map_or(0, |&a| a + 1);
     Transitions::new(states, actions, vec![0.0; n], next_states, vec![false; n], n_actions).map_err(|source| {
         CliError::Linalg {
@@ -266,53 +247,29 @@ fn read_files(data: &DataFiles<'_>) -> Result<Transitions> {
     })
 }
 
-/// The actions (and the rewards of `--rewards`, else zeros) beside memory-mapped frames,
-/// with the shape checks of [`read_files`].
-fn frame_companions(
-    data: &DataArgs,
-    rewards: Option<&Path>,
-    s: &io::MappedFrames,
-    s2: &io::MappedFrames,
-) -> Result<(Vec<usize>, Vec<f64>)> {
-    let n = s.n_rows();
+/// Checks that the states `(n, D)`, the next states and the `n_actions` action ids fit
+/// together, naming the file that does not.
+fn check_shapes(data: &DataFiles<'_>, states: (usize, usize), next: (usize, usize), n_actions: usize) -> Result<()> {
+    let (n, dim) = states;
     let mismatch = |path: &Path, what: &str, found: usize, expected: usize, why: &str| CliError::Shape {
         path: shown(path),
-        message: format!("has {found} {what} but {} has {expected}; {why}", shown(&data.states)),
+        message: format!("has {found} {what} but {} has {expected}; {why}", shown(data.states)),
     };
     let per_sample = "every sample needs a state, an action and a next state";
-    if s2.n_rows() != n {
-        return Err(mismatch(&data.next_states, "rows", s2.n_rows(), n, per_sample));
+    if next.0 != n {
+        return Err(mismatch(data.next_states, "rows", next.0, n, per_sample));
     }
-    if s2.n_cols() != s.n_cols() {
-        let why = "states and next states need the same width";
-        return Err(mismatch(&data.next_states, "columns", s2.n_cols(), s.n_cols(), why));
+    if next.1 != dim {
+        return Err(mismatch(data.next_states, "columns", next.1, dim, "states and next states need the same width"));
     }
-    let actions = io::read_actions(&data.actions)?;
-    if actions.len() != n {
-        return Err(mismatch(&data.actions, "rows", actions.len(), n, per_sample));
+    if n_actions != n {
+        return Err(mismatch(data.actions, "rows", n_actions, n, per_sample));
     }
-    let rewards = match rewards {
-        None => vec![0.0; n],
-        Some(path) => {
-            let r = io::read_matrix(path)?;
-            if r.ncols() != 1 || r.nrows() != n {
-                return Err(CliError::Shape {
-                    path: shown(path),
-                    message: format!(
-                        "is {} x {}; give one reward per sample ({n}, a 1-D array or a single column)",
-                        r.nrows(),
-                        r.ncols()
-                    ),
-                });
-            }
-            (0..n).map(|i| r[(i, 0)]).collect()
-        }
-    };
-    Ok((actions, rewards))
+    Ok(())
 }
 
-/// `data` with the rewards read from `path` (one per sample).
-fn with_rewards(data: Transitions, path: &Path) -> Result<Transitions> {
+/// One reward per sample from `path` (a 1-D array or a single column of `n` rows).
+fn read_rewards(path: &Path, n: usize) -> Result<Vec<f64>> {
     let r = io::read_matrix(path)?;
     if r.ncols() != 1 {
         return Err(CliError::Shape {
@@ -320,13 +277,18 @@ fn with_rewards(data: Transitions, path: &Path) -> Result<Transitions> {
             message: format!("has {} columns; give one reward per sample (a 1-D array or a single column)", r.ncols()),
         });
     }
-    if r.nrows() != data.len() {
+    if r.nrows() != n {
         return Err(CliError::Shape {
             path: shown(path),
-            message: format!("has {} rows but the states have {}; every sample needs a reward", r.nrows(), data.len()),
+            message: format!("has {} rows but the states have {n}; every sample needs a reward", r.nrows()),
         });
     }
-    let rewards = (0..r.nrows()).map(|i| r[(i, 0)]).collect();
+    Ok((0..n).map(|i| r[(i, 0)]).collect())
+}
+
+/// `data` with the rewards read from `path` (one per sample).
+fn with_rewards(data: Transitions, path: &Path) -> Result<Transitions> {
+    let rewards = read_rewards(path, data.len())?;
     let context = |source| CliError::Linalg { context: shown(path), source };
     Transitions::new(
         data.states().to_owned(),
@@ -337,6 +299,62 @@ fn with_rewards(data: Transitions, path: &Path) -> Result<Transitions> {
         data.n_actions(),
     )
     .map_err(context)
+}
+
+/// The observations `pp transform` maps: memory-mapped frames, or a matrix in memory.
+enum StatesFile {
+    Frames(io::MappedFrames),
+    InMemory(Mat<f64>),
+}
+
+/// What `pp fit` fits on: transitions in memory, or memory-mapped `uint8`/`float32` frames
+/// with their actions and rewards.
+enum FitInput {
+    InMemory(Transitions),
+    Frames { states: io::MappedFrames, next_states: io::MappedFrames, actions: Vec<usize>, rewards: Vec<f64> },
+}
+
+impl FitInput {
+    /// Reads the data files (and `rewards`, one per sample): `.npy` frames of `uint8` or
+    /// `float32` to be whitened are memory-mapped and read a block of rows at a time,
+    /// everything else is read into memory as `float64`.
+    fn read(data: &DataArgs, rewards: Option<&Path>) -> Result<Self> {
+        let frames = match (io::map_frames(&data.states)?, io::map_frames(&data.next_states)?) {
+            (Some(s), Some(s2)) if !data.no_whiten => Some((s, s2)),
+            _ => None,
+        };
+        let Some((states, next_states)) = frames else {
+            let t = read_transitions(data)?;
+            return Ok(Self::InMemory(match rewards {
+                Some(path) => with_rewards(t, path)?,
+                None => t,
+            }));
+        };
+        let files = DataFiles { states: &data.states, next_states: &data.next_states, actions: &data.actions };
+        let actions = io::read_actions(&data.actions)?;
+        let shape = |f: &io::MappedFrames| (f.n_rows(), f.n_cols());
+        check_shapes(&files, shape(&states), shape(&next_states), actions.len())?;
+        let n = states.n_rows();
+        let rewards = rewards.map_or_else(|| Ok(vec![0.0; n]), |path| read_rewards(path, n))?;
+        Ok(Self::Frames { states, next_states, actions, rewards })
+    }
+
+    /// The states' width `D`.
+    fn n_features(&self) -> usize {
+        match self {
+            Self::InMemory(t) => t.n_features(),
+            Self::Frames { states, .. } => states.n_cols(),
+        }
+    }
+
+    fn fit(&self, params: &FitParams, observer: &mut dyn FnMut(&FitProgress) -> Control) -> pp_core::Result<StateMap> {
+        match self {
+            Self::InMemory(t) => pp_core::fit_with_observer(t, params, observer),
+            Self::Frames { states, next_states, actions, rewards } => {
+                pp_core::fit_rows(&*states.source(), &*next_states.source(), actions, rewards, params, observer)
+            }
+        }
+    }
 }
 
 /// A note for shape errors when whitening kept only `k` of the `dim` state directions.
@@ -498,17 +516,8 @@ pub fn fit(args: &FitArgs) -> Result<()> {
         Init::Given(_) => Some(Path::new(&args.init)),
         _ => None,
     };
-    // uint8 and float32 frames (.npy) are memory-mapped and whitened a block of rows at a
-    // time; everything else is read into memory as float64.
-    let frames = match (io::map_frames(&data.states)?, io::map_frames(&data.next_states)?) {
-        (Some(s), Some(s2)) if !data.no_whiten => Some((s, s2)),
-        _ => None,
-    };
-    let transitions = match (&frames, &args.rewards) {
-        (Some(_), _) => None,
-        (None, None) => Some(read_transitions(data)?),
-        (None, Some(path)) => Some(with_rewards(read_transitions(data)?, path)?),
-    };
+    let input = FitInput::read(data, args.rewards.as_deref())?;
+    let dim = input.n_features();
     let reward_weight =
         if args.rewards.is_some() { args.reward_weight.unwrap_or(pp_core::DEFAULT_REWARD_WEIGHT) } else { 0.0 };
     let params = FitParams::new(args.n_components)
@@ -529,23 +538,15 @@ pub fn fit(args: &FitArgs) -> Result<()> {
         bar.set_message(format!("{:.6}", p.value));
         Control::Continue
     };
-    let (result, dim) = match (&transitions, &frames) {
-        (Some(t), _) => (pp_core::fit_with_observer(t, &params, &mut show), t.n_features()),
-        (None, Some((s, s2))) => {
-            let (actions, rewards) = frame_companions(data, args.rewards.as_deref(), s, s2)?;
-            let result = pp_core::fit_rows(&*s.source(), &*s2.source(), &actions, &rewards, &params, &mut show);
-            if result.is_ok() {
-                eprintln!(
-                    "read {} x {} {} frames in place (memory-mapped), whitened a block of rows at a time",
-                    s.n_rows(),
-                    s.n_cols(),
-                    s.dtype()
-                );
-            }
-            (result, s.n_cols())
-        }
-        (None, None) => unreachable!("one of the two readers ran"),
-    };
+    let result = input.fit(&params, &mut show);
+    if let (Ok(_), FitInput::Frames { states, .. }) = (&result, &input) {
+        eprintln!(
+            "read {} x {} {} frames in place (memory-mapped), whitened a block of rows at a time",
+            states.n_rows(),
+            states.n_cols(),
+            states.dtype()
+        );
+    }
     bar.finish_and_clear();
     let map = result.map_err(|e| {
         let note = match &e {
@@ -660,12 +661,14 @@ pub fn transform(args: &TransformArgs) -> Result<()> {
     let map = StateMap::from_json(&io::read_text(&args.map)?)
         .map_err(|source| CliError::Core { context: shown(&args.map), source })?;
     // uint8 / float32 frames are memory-mapped and read a block of rows at a time.
-    let frames = io::map_frames(&args.states)?;
-    let states = match &frames {
-        Some(_) => None,
-        None => Some(io::read_matrix(&args.states)?),
+    let states = match io::map_frames(&args.states)? {
+        Some(frames) => StatesFile::Frames(frames),
+        None => StatesFile::InMemory(io::read_matrix(&args.states)?),
     };
-    let width = frames.as_ref().map_or_else(|| states.as_ref().map_or(0, Mat::ncols), io::MappedFrames::n_cols);
+    let width = match &states {
+        StatesFile::Frames(f) => f.n_cols(),
+        StatesFile::InMemory(m) => m.ncols(),
+    };
     if width != map.n_features() {
         return Err(CliError::Shape {
             path: shown(&args.states),
@@ -676,10 +679,9 @@ pub fn transform(args: &TransformArgs) -> Result<()> {
             ),
         });
     }
-    let z = match (&frames, &states) {
-        (Some(f), _) => map.transform_rows(&*f.source()),
-        (None, Some(s)) => map.transform(s.as_ref()),
-        (None, None) => unreachable!("one of the two readers ran"),
+    let z = match &states {
+        StatesFile::Frames(f) => map.transform_rows(&*f.source()),
+        StatesFile::InMemory(m) => map.transform(m.as_ref()),
     }
     .map_err(|source| CliError::Core { context: shown(&args.states), source })?;
     io::write_matrix(&args.out, z.as_ref())

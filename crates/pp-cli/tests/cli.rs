@@ -615,38 +615,10 @@ fn uint8_and_float32_frames_are_memory_mapped_and_fit_alike() {
         &["fit", "--states", &s, "--next-states", &short, "--actions", &a, "--n-components", "2", "--out", "x.json"],
         "rows but",
     );
+    let base = ["fit", "--states", &s, "--next-states", &s, "--actions", &a, "--n-components", "2"];
     expect_error(
-        &[
-            "fit",
-            "--states",
-            &s,
-            "--next-states",
-            &s,
-            "--actions",
-            &a,
-            "--n-components",
-            "2",
-            "--whitening-solver",
-            "fast",
-        ],
+        &[&base[..], &["--whitening-solver", "fast"]].concat(),
         "use auto, exact, randomized or randomized:SEED",
     );
-    expect_error(
-        &[
-            "fit",
-            "--states",
-            &s,
-            "--next-states",
-            &s,
-            "--actions",
-            &a,
-            "--n-components",
-            "2",
-            "--whitening-solver",
-            "randomized",
-            "--out",
-            "x.json",
-        ],
-        "whitening_solver",
-    );
+    expect_error(&[&base[..], &["--whitening-solver", "randomized", "--out", "x.json"]].concat(), "whitening_solver");
 }

@@ -241,14 +241,7 @@ impl StateMap {
     /// Errors: observations without `D` columns, or with a value that is not finite (a NaN
     /// in would otherwise come out as a NaN state).
     pub fn project(&self, x: MatRef<'_, f64>) -> Result<Mat<f64>> {
-        if x.ncols() != self.n_features() {
-            return Err(pp_linalg::LinalgError::ColumnMismatch {
-                what: "observations for the state map",
-                expected: self.n_features(),
-                found: x.ncols(),
-            }
-            .into());
-        }
+        self.check_width(x.ncols())?;
         pp_linalg::check_finite("observations for the state map", x)?;
         let white;
         let x = match &self.whitening {
@@ -285,24 +278,23 @@ impl StateMap {
     ///
     /// Errors: a width other than [`n_features`](Self::n_features), or a non-finite value.
     pub fn transform_rows<R: pp_linalg::Rows + ?Sized>(&self, rows: &R) -> Result<Mat<f64>> {
-        if rows.n_cols() != self.n_features() {
+        self.check_width(rows.n_cols())?;
+        match &self.whitening {
+            Some(w) => Ok(self.scaling.apply((w.apply_rows(rows)? * self.projection.transpose()).as_ref())?),
+            None => self.transform(rows.to_mat().as_ref()),
+        }
+    }
+    /// Observations of `width` columns fit this map, or the error that says they do not.
+    fn check_width(&self, width: usize) -> Result<()> {
+        if width != self.n_features() {
             return Err(pp_linalg::LinalgError::ColumnMismatch {
                 what: "observations for the state map",
                 expected: self.n_features(),
-                found: rows.n_cols(),
+                found: width,
             }
             .into());
         }
-        let z = match &self.whitening {
-            Some(w) => w.apply_rows(rows)? * self.projection.transpose(),
-            None => {
-                let (n, c) = (rows.n_rows(), rows.n_cols());
-                let mut v = vec![0.0; n * c];
-                rows.block(0, n, &mut v);
-                return self.transform(MatRef::from_row_major_slice(&v, n, c));
-            }
-        };
-        Ok(self.scaling.apply(z.as_ref())?)
+        Ok(())
     }
     /// The whole map (whitening, `A`, unit box) folded into one affine map `z = M x + c`, for
     /// mapping one observation at a time without allocating (a control loop's every step).

@@ -37,6 +37,15 @@ pub trait Rows: Sync {
     ///
     /// Callers pass `start + len <= n_rows()` and `out.len() == len * n_cols()`.
     fn block(&self, start: usize, len: usize, out: &mut [f64]);
+
+    /// Every row, converted to `f64`, as one matrix (for work that needs the whole data in
+    /// memory anyway, such as a fit without whitening).
+    fn to_mat(&self) -> Mat<f64> {
+        let (n, c) = (self.n_rows(), self.n_cols());
+        let mut v = vec![0.0; n * c];
+        self.block(0, n, &mut v);
+        crate::from_row_major(n, c, &v)
+    }
 }
 
 mod sealed {

@@ -36,7 +36,10 @@ pub(crate) fn values<'a, T: numpy::Element, D: numpy::ndarray::Dimension>(
 }
 
 /// `(rows, cols)` and the row-major values of a 2-D array.
-pub(crate) fn matrix<'a>(a: &'a PyReadonlyArray2<'_, f64>, what: &str) -> PyResult<(usize, usize, &'a [f64])> {
+pub(crate) fn matrix<'a, T: numpy::Element>(
+    a: &'a PyReadonlyArray2<'_, T>,
+    what: &str,
+) -> PyResult<(usize, usize, &'a [T])> {
     let shape = a.shape();
     Ok((shape[0], shape[1], values(a, what)?))
 }

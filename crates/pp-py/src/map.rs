@@ -163,9 +163,8 @@ fn frame_values<'a, T: numpy::Element + pp_linalg::Element>(
     a: &'a PyReadonlyArray2<'_, T>,
     what: &str,
 ) -> PyResult<pp_linalg::RowMajor<'a, T>> {
-    use numpy::PyUntypedArrayMethods;
-    let shape = a.shape();
-    pp_linalg::RowMajor::new(values(a, what)?, shape[0], shape[1]).map_err(error)
+    let (n, c, v) = matrix(a, what)?;
+    pp_linalg::RowMajor::new(v, n, c).map_err(error)
 }
 
 /// The fit. `params` is a `FitParams` as JSON (checked here, with errors that name the

@@ -140,18 +140,10 @@ pub fn fit_rows<R: RowSource + ?Sized>(
             let (s, s2) = (w.apply_rows(states)?, w.apply_rows(next_states)?);
             (Some(w), s, s2)
         }
-        None => (None, rows_to_mat(states), rows_to_mat(next_states)),
+        None => (None, states.to_mat(), next_states.to_mat()),
     };
     let white = Transitions::new(s, actions.to_vec(), rewards.to_vec(), s2, vec![false; n], n_actions)?;
     fit_whitened(&white, whitening, params, observer)
-}
-
-/// Every row of a row source as one `f64` matrix.
-fn rows_to_mat<R: RowSource + ?Sized>(rows: &R) -> Mat<f64> {
-    let (n, c) = (rows.n_rows(), rows.n_cols());
-    let mut v = vec![0.0; n * c];
-    rows.block(0, n, &mut v);
-    pp_linalg::from_row_major(n, c, &v)
 }
 
 /// The fit on whitened states (the states themselves without whitening): the plan of starts,
@@ -189,17 +181,14 @@ fn fit_whitened(
         }
         given = screen.kept;
     }
-    let stopped_early = !runs.is_empty();
-    let mut plan = plan.into_iter();
+    // A stop during the screen ends the fit with the screen's best start (and no kept ones).
+    let mut plan = if runs.is_empty() { plan } else { Vec::new() }.into_iter();
     if !given.is_empty() {
         plan.next();
     }
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(params.seed);
     let starts = given.into_iter().map(|(kind, x)| (kind, Some(x))).chain(plan.map(|kind| (kind, None)));
     for (kind, x) in starts {
-        if stopped_early {
-            break;
-        }
         let started = Instant::now();
         let (x0, lead_evaluations) = match (&kind, x) {
             (_, Some(x)) => (x, 0),
@@ -340,7 +329,7 @@ fn screen(
     let data = sample.as_ref().unwrap_or(white);
     let mut candidates = vec![(first_start(&params.init), a0.clone())];
     if params.init != Init::Identity {
-        candidates.push((FitStart::Identity, Mat::from_fn(d, k, |i, j| if i == j { 1.0 } else { 0.0 })));
+        candidates.push((FitStart::Identity, identity_start(d, k)));
     }
     // The closed-form starts are skipped where they do not exist (an action whose whitened
     // states are rank-deficient, for example).
@@ -397,7 +386,7 @@ fn initial(params: &FitParams, white: &Transitions) -> Result<Mat<f64>> {
     let (d, k) = (params.n_components, white.n_features());
     Ok(match &params.init {
         Init::Linear => crate::baseline::linear_predictive_projection(white, d)?,
-        Init::Identity => Mat::from_fn(d, k, |i, j| if i == j { 1.0 } else { 0.0 }),
+        Init::Identity => identity_start(d, k),
         Init::Random { seed } => uniform_matrix(&mut Xoshiro256PlusPlus::seed_from_u64(*seed), d, k),
         Init::Given(a) => {
             if a.nrows() != d || a.ncols() != k {
@@ -406,6 +395,11 @@ fn initial(params: &FitParams, white: &Transitions) -> Result<Mat<f64>> {
             a.clone()
         }
     })
+}
+
+/// `[I_d 0]`, `d x k`: the first `d` whitened coordinates.
+fn identity_start(d: usize, k: usize) -> Mat<f64> {
+    Mat::from_fn(d, k, |i, j| if i == j { 1.0 } else { 0.0 })
 }
 
 /// A `d x k` matrix of entries uniform in `[-1, 1]`, drawn row by row.

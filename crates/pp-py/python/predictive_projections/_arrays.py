@@ -13,11 +13,18 @@ from ._native import PredictiveProjectionError
 
 def matrix(x: Any, name: str, *, allow_1d_column: bool = False) -> np.ndarray:
     """``x`` as a C-contiguous float64 ``(n, D)`` array; no copy when it already is one."""
-    arr = floats(x, name)
+    return _two_d(floats(x, name), name, allow_1d_column)
+
+
+def _two_d(arr: np.ndarray, name: str, allow_1d_column: bool) -> np.ndarray:
+    """``arr`` as a C-contiguous ``(n, D)`` array (a 1-D one as a column where allowed)."""
     if arr.ndim == 1 and allow_1d_column:
         arr = arr.reshape(-1, 1)
     if arr.ndim != 2:
-        raise PredictiveProjectionError(f"{name}: expected a 2-D array (n, D), got shape {arr.shape}")
+        raise PredictiveProjectionError(
+            f"{name}: expected a 2-D array (n, D), got shape {arr.shape}; flatten each observation "
+            "(for frames: x.reshape(len(x), -1))"
+        )
     return np.ascontiguousarray(arr)
 
 
@@ -31,16 +38,7 @@ def frames(x: Any, name: str, *, allow_1d_column: bool = False) -> np.ndarray:
     dtype and not copied when it already is one (a memory-mapped ``np.load(...,
     mmap_mode="r")`` array is read in place); any other dtype becomes float64."""
     arr = np.asarray(x)
-    if arr.dtype not in FRAME_DTYPES:
-        return matrix(arr, name, allow_1d_column=allow_1d_column)
-    if arr.ndim == 1 and allow_1d_column:
-        arr = arr.reshape(-1, 1)
-    if arr.ndim != 2:
-        raise PredictiveProjectionError(
-            f"{name}: expected a 2-D array (n, D), got shape {arr.shape}; flatten each observation "
-            "(for frames: x.reshape(len(x), -1))"
-        )
-    return np.ascontiguousarray(arr)
+    return _two_d(arr if arr.dtype in FRAME_DTYPES else floats(arr, name), name, allow_1d_column)
 
 
 def vector(x: Any, name: str) -> np.ndarray:

@@ -195,7 +195,12 @@ def _solver(solver: Any) -> Any:
     keys = {"seed", "oversampling", "power_iterations"}
     if solver in ("auto", "exact"):
         return solver
-    given = {} if solver == "randomized" else solver.get("randomized") if isinstance(solver, dict) and set(solver) == {"randomized"} else None
+    if solver == "randomized":
+        given: Any = {}
+    elif isinstance(solver, dict) and set(solver) == {"randomized"}:
+        given = solver["randomized"]
+    else:
+        given = None
     if not isinstance(given, dict) or set(given) - keys:
         raise PredictiveProjectionError(
             "whitening_solver: use \"auto\" (randomized for a count of components on frames at least 2048 wide), "
