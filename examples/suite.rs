@@ -11,6 +11,8 @@
 //! * `pp`: the paper's fit (`FitParams::paper(d)`: whitening, `A = [I 0]`, free rows);
 //! * `pp_search_orthonormal`: the orthonormal fit after the search over starts
 //!   (`FitParams::new(d).rows(Rows::Orthonormal).search(Search::default())`);
+//! * `pp_paper_first`: the paper's fit first, kept unless a screened start beats it
+//!   (`Search::default().paper_first(true)`);
 //! * `pp_linear_start`: the paper's fit from the linear predictive projection (`Init::Linear`);
 //! * `pp_orthonormal`, `pp_orthonormal_linear_start`: the orthonormal fit from `[I 0]` and from
 //!   the linear start;
@@ -28,7 +30,7 @@
 //! pendulum and robot examples; the Gymnasium tasks in `crates/pp-py/examples`. See
 //! docs/results.md.
 use clap::Parser;
-use pp::core::{FitParams, Init, Rows, Search, StateMap, fit};
+use pp::core::{FitParams, Init, PaperVerdict, Rows, Search, StateMap, fit};
 use pp::envs::tasks::{CartPole, ChaoticMap, VelocityCart};
 use pp::envs::{Env, NoisyMixed, Pendulum, collect_episodes, uniform_random};
 use pp::linalg::Transitions;
@@ -138,6 +140,8 @@ struct Record {
     evaluations: usize,
     final_value: f64,
     seconds: f64,
+    /// `pp_paper_first`: how the search judged the paper's fit.
+    paper_verdict: Option<PaperVerdict>,
 }
 
 impl Record {
@@ -147,9 +151,10 @@ impl Record {
 }
 
 /// The methods, in the table's order.
-const METHODS: [&str; 9] = [
+const METHODS: [&str; 10] = [
     "pp",
     "pp_search_orthonormal",
+    "pp_paper_first",
     "pp_linear_start",
     "pp_orthonormal",
     "pp_orthonormal_linear_start",
@@ -164,6 +169,7 @@ fn state_map(method: &str, data: &Transitions, d: usize, seed: usize) -> Result<
     Ok(match method {
         "pp" => fit(data, &FitParams::paper(d))?,
         "pp_search_orthonormal" => fit(data, &orthonormal.search(Search::default()))?,
+        "pp_paper_first" => fit(data, &orthonormal.search(Search::default().paper_first(true)))?,
         "pp_linear_start" => fit(data, &FitParams::paper(d).init(Init::Linear))?,
         "pp_orthonormal" => fit(data, &orthonormal)?,
         "pp_orthonormal_linear_start" => fit(data, &orthonormal.init(Init::Linear))?,
@@ -205,6 +211,7 @@ fn run_one(task: &Task, seed: usize, args: &Args) -> Result<Vec<Record>, Error> 
             evaluations: map.trace().map_or(0, |t| t.evaluations),
             final_value: map.trace().map_or(f64::NAN, |t| t.final_value),
             seconds,
+            paper_verdict: map.trace().and_then(|t| t.search.as_ref()).and_then(|s| s.paper),
         });
     }
     Ok(out)

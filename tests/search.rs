@@ -37,3 +37,33 @@ fn the_search_recovers_the_chaotic_map_where_one_start_does_not() {
     // What won was a random start: the closed-form ones keep the linearly predictable y.
     assert!(matches!(trace.starts[0].init, FitStart::Candidate { .. }), "{:?}", trace.starts[0]);
 }
+
+/// `Search::paper_first` on the same chaotic data: the paper's collapsed answer scores worse
+/// than the best screened start, so the search's answer is returned, bit for bit.
+#[test]
+fn the_paper_first_search_drops_a_collapsed_paper_fit() {
+    let (mixing, collect) = (3, 1003);
+    let mut noisy = NoisyMixed::task(ChaoticMap::new(), mixing);
+    let data = collect_episodes(&mut noisy, 30, 100, collect, uniform_random(2).unwrap()).unwrap();
+    let search = Search::default().samples(1000);
+    let orthonormal = FitParams::new(2).rows(Rows::Orthonormal);
+    let searched = fit(&data, &orthonormal.clone().search(search)).unwrap();
+    let judged = fit(&data, &orthonormal.search(search.paper_first(true))).unwrap();
+    let verdict = judged.trace().unwrap().search.as_ref().unwrap().paper.unwrap();
+    assert!(!verdict.kept && verdict.value > 2.0 * verdict.best_screened, "{verdict:?}");
+    assert_eq!(judged.projection(), searched.projection());
+}
+
+/// On the paper's noisy pendulum, where the paper's fit finds the state, its answer stands:
+/// the same `A` as `FitParams::paper`, bit for bit.
+#[test]
+fn the_paper_first_search_keeps_the_paper_fit_on_the_pendulum() {
+    let mut noisy = NoisyMixed::pendulum(11);
+    let data = collect_episodes(&mut noisy, 200, 100, 12, uniform_random(3).unwrap()).unwrap();
+    let paper = fit(&data, &FitParams::paper(2)).unwrap();
+    let params = FitParams::paper(2).rows(Rows::Orthonormal).search(Search::default().paper_first(true));
+    let judged = fit(&data, &params).unwrap();
+    let verdict = judged.trace().unwrap().search.as_ref().unwrap().paper.unwrap();
+    assert!(verdict.kept, "{verdict:?}");
+    assert_eq!(judged.projection(), paper.projection());
+}

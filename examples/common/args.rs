@@ -33,6 +33,9 @@ pub enum OrthonormalStart {
     /// The search over starts (`FitParams::search`): `[I 0]`, the linear and TICA projections
     /// and random orthonormal starts screened on a subsample, the best fitted on all the data.
     Search,
+    /// The paper's fit first, kept unless a screened start of the search beats it
+    /// (`Search::paper_first`).
+    PaperFirst,
 }
 
 impl OrthonormalStart {
@@ -42,6 +45,7 @@ impl OrthonormalStart {
             Self::Linear => params.init(pp::core::Init::Linear),
             Self::Identity => params,
             Self::Search => params.search(pp::core::Search::default()),
+            Self::PaperFirst => params.search(pp::core::Search::default().paper_first(true)),
         }
     }
 }

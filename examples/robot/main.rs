@@ -61,8 +61,9 @@ struct Args {
     #[arg(long, default_value_t = 80)]
     trials: usize,
     /// Start of the orthonormal fit (the `pp_orthonormal` row): `linear` (the linear
-    /// predictive projection, `Init::Linear`), `identity` (`[I 0]`, as the plain fit) or
-    /// `search` (`FitParams::search`).
+    /// predictive projection, `Init::Linear`), `identity` (`[I 0]`, as the plain fit),
+    /// `search` (`FitParams::search`) or `paper-first` (`Search::paper_first`: the paper's fit,
+    /// kept unless a screened start beats it).
     #[arg(long, value_enum, default_value_t = OrthonormalStart::Linear)]
     orthonormal_start: OrthonormalStart,
     /// Steps per trial at most.
@@ -305,6 +306,15 @@ fn main() -> Result<(), Box<dyn Error>> {
         ortho_trace.width.unwrap_or(f64::NAN),
         ortho_trace.stop
     );
+    if let Some(v) = ortho_trace.search.as_ref().and_then(|s| s.paper) {
+        println!(
+            "  the paper's fit first: its row space scores {:.4} against the best screened {:.4} ({:.2}x): {}",
+            v.value,
+            v.best_screened,
+            v.value / v.best_screened,
+            if v.kept { "kept" } else { "the search's answer fitted" }
+        );
+    }
     // The baseline: the first two (whitened) principal components, scaled the same way.
     let pca_map = StateMap::principal_components(raw, 2)?;
     let (pp_data, pca_data, ortho_data) = (

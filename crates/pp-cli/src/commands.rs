@@ -109,6 +109,11 @@ pub struct FitArgs {
     /// Random starts the search screens (with --search).
     #[arg(long, value_name = "N")]
     pub search_candidates: Option<usize>,
+    /// With --search and --orthonormal: fit the paper's way first (free rows) and keep that
+    /// answer unless a screened start beats its row space (docs/algorithm.md, "The paper's
+    /// fit first").
+    #[arg(long)]
+    pub search_paper_first: bool,
     /// Reward of each sample (n values: a 1-D array or one column). Given, the fit adds the
     /// reward term (the soft-neighbour reward prediction error, docs/extensions.md) at
     /// --reward-weight.
@@ -493,18 +498,18 @@ fn parse_keep(s: &str) -> std::result::Result<KeepComponents, String> {
     }
 }
 
-/// The search setting of `--search` and `--search-candidates`.
+/// The search setting of `--search`, `--search-candidates` and `--search-paper-first`.
 fn search(args: &FitArgs) -> Result<Option<Search>> {
-    match (args.search, args.search_candidates) {
-        (false, Some(_)) => {
-            Err(CliError::Flag { flag: "--search-candidates", message: "only applies with --search".to_string() })
-        }
-        (false, None) => Ok(None),
-        (true, n) => {
-            let s = pp_core::DEFAULT_SEARCH.unwrap_or_default();
-            Ok(Some(n.map_or(s, |n| s.candidates(n))))
-        }
+    if !args.search {
+        let flag = match (args.search_candidates, args.search_paper_first) {
+            (Some(_), _) => "--search-candidates",
+            (None, true) => "--search-paper-first",
+            (None, false) => return Ok(None),
+        };
+        return Err(CliError::Flag { flag, message: "only applies with --search".to_string() });
     }
+    let s = pp_core::DEFAULT_SEARCH.unwrap_or_default().paper_first(args.search_paper_first);
+    Ok(Some(args.search_candidates.map_or(s, |n| s.candidates(n))))
 }
 
 /// `pp fit`: fits a state map, writes it to `--out` and prints a summary on stderr.
@@ -586,6 +591,14 @@ pub fn fit(args: &FitArgs) -> Result<()> {
                 s.samples,
                 s.seconds
             );
+            if let Some(v) = s.paper {
+                eprintln!(
+                    "paper's fit first: its row space scores {:.6} against the best screened {:.6}: {}",
+                    v.value,
+                    v.best_screened,
+                    if v.kept { "its answer is kept" } else { "the search's answer is fitted" }
+                );
+            }
         }
         if t.starts.len() > 1 {
             let values: Vec<String> = t.starts.iter().map(|s| format!("{:.6}", s.final_value)).collect();

@@ -216,6 +216,7 @@ fn fit_then_transform() {
         &["--init", "random", "--seed", "7"][..],
         &["--init", &m, "--gram-schmidt"][..],
         &["--orthonormal", "--search", "--search-candidates", "2"][..],
+        &["--orthonormal", "--search", "--search-candidates", "2", "--search-paper-first"][..],
         &["--whitening", "3"][..],
         &["--whitening", "0.999"][..],
     ] {
@@ -249,6 +250,10 @@ fn fit_then_transform() {
             assert!(out.stderr.contains("starts screened on"), "{}", out.stderr);
             let json: serde_json::Value = serde_json::from_str(&fs::read_to_string(&map).unwrap()).unwrap();
             assert_eq!(json["trace"]["params"]["search"]["candidates"], 2, "{json}");
+            let first = extra.contains(&"--search-paper-first");
+            assert_eq!(json["trace"]["params"]["search"]["paper_first"], first, "{json}");
+            assert_eq!(out.stderr.contains("paper's fit first: its row space scores"), first, "{}", out.stderr);
+            assert_eq!(json["trace"]["search"]["paper"].is_object(), first, "{json}");
         }
     }
 }
@@ -348,6 +353,8 @@ fn bad_inputs_exit_2_with_one_line() {
     fit(&["--n-components", "2", "--init", &arg("missing.npy")], "missing.npy: cannot read the file");
     fit(&["--n-components", "2", "--orthonormal", "--gram-schmidt"], "--gram-schmidt: choose one of --orthonormal");
     fit(&["--n-components", "2", "--search-candidates", "3"], "--search-candidates: only applies with --search");
+    fit(&["--n-components", "2", "--search-paper-first"], "--search-paper-first: only applies with --search");
+    fit(&["--n-components", "2", "--search", "--search-paper-first"], "search.paper_first");
     fit(&["--n-components", "2", "--whitening", "1.5"], "a variance fraction must be in (0, 1]");
     fit(&["--n-components", "2", "--whitening", "most"], "expected a number of components");
     fit(&["--n-components", "2", "--whitening", "3", "--no-whiten"], "cannot be used with");

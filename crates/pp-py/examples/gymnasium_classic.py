@@ -10,6 +10,8 @@ settings on five state spaces:
 * ``pp_search``: the fit with the search over starts (``search=True``, seeded by the seed);
 * ``pp_search_orthonormal``: the search with orthonormal rows (``rows="orthonormal",
   search=True``);
+* ``pp_paper_first``: the paper's fit first, kept unless a screened start of the search beats
+  its row space (``rows="orthonormal", search={"paper_first": True}``);
 * ``linear``, ``tica``: the closed-form linear predictive projection and TICA
   (``pp.baseline``);
 * ``random``: a random orthonormal projection of the whitened observations;
@@ -48,7 +50,8 @@ TASKS: Dict[str, dict] = {
     "CartPole-v1": {"episodes": 300, "d": 4, "radius": 0.3, "gamma": 0.95, "options": None, "returns": (0, 500)},
     "Acrobot-v1": {"episodes": 20, "d": 6, "radius": 0.3, "gamma": 0.97, "options": None, "returns": (-500, 0)},
 }
-METHODS = ["pp", "pp_orthonormal", "pp_search", "pp_search_orthonormal", "linear", "tica", "pca", "random", "true"]
+METHODS = ["pp", "pp_orthonormal", "pp_search", "pp_search_orthonormal", "pp_paper_first"]
+METHODS += ["linear", "tica", "pca", "random", "true"]
 NOISE_DIMS, NOISE_VAR = 6, 10.0
 
 
@@ -123,6 +126,10 @@ def one_seed(task: str, cfg: dict, seed: int, args) -> Dict[str, dict]:
             maps[name] = pp.fit(s, s2, a, d, seed=seed, search={"seed": seed}, max_evals=args.max_evals).transform
         elif name == "pp_search_orthonormal":
             m = pp.fit(s, s2, a, d, seed=seed, rows="orthonormal", search={"seed": seed}, max_evals=args.max_evals)
+            maps[name] = m.transform
+        elif name == "pp_paper_first":
+            search = {"seed": seed, "paper_first": True}
+            m = pp.fit(s, s2, a, d, seed=seed, rows="orthonormal", search=search, max_evals=args.max_evals)
             maps[name] = m.transform
         elif name in ("linear", "tica"):
             maps[name] = pp.baseline(name, s, s2, a, n_components=d).transform

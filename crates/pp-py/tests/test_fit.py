@@ -159,6 +159,20 @@ def test_the_search_screens_starts_and_is_traced(pendulum):
     assert pp.fit_defaults(2)["search"] is None
 
 
+def test_the_paper_first_search_keeps_the_paper_fit_where_it_finds_the_state(pendulum):
+    s, s2, a, x = pendulum
+    paper = pp.fit(s, s2, a, 2, max_evals=30)
+    m = pp.fit(s, s2, a, 2, rows="orthonormal", search={"paper_first": True, "candidates": 3}, max_evals=30)
+    verdict = m.trace["search"]["paper"]
+    assert set(verdict) == {"value", "best_screened", "kept"}
+    assert verdict["kept"] == (verdict["value"] <= verdict["best_screened"])
+    if verdict["kept"]:
+        np.testing.assert_array_equal(m.projection, paper.projection)
+    assert m.trace["params"]["search"]["paper_first"] is True
+    with pytest.raises(pp.PredictiveProjectionError, match="search.paper_first"):
+        pp.fit(s, s2, a, 2, search={"paper_first": True}, max_evals=3)
+
+
 def test_estimator_conventions(pendulum):
     s, s2, a, x = pendulum
     est = pp.PredictiveProjection(n_components=2, max_evals=40)

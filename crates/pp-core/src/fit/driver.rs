@@ -1,9 +1,9 @@
 //! The fit's driver: whiten, plan the starts, run each (a warm start's subsample stage, then
 //! all the data; the reward-led start's lead stage first), keep the lowest objective, and
 //! assemble the state map.
-use super::params::{FitParams, Init, Rows, Search, WarmStart};
+use super::params::{FitParams, Init, Rows, WarmStart};
 use super::trace::{
-    FitProgress, FitStart, FitStartSummary, FitStop, FitTrace, ScreenedStart, SearchTrace, WarmStartTrace,
+    FitProgress, FitStart, FitStartSummary, FitStop, FitTrace, PaperVerdict, ScreenedStart, SearchTrace, WarmStartTrace,
 };
 use crate::error::{CoreError, Result};
 use crate::minimize::{CgParams, Control, Length, Objective, Progress, StopReason, minimize_with_observer, norm};
@@ -154,27 +154,78 @@ fn fit_whitened(
     params: &FitParams,
     observer: &mut dyn FnMut(&FitProgress) -> Control,
 ) -> Result<StateMap> {
+    let dropped = whitening.as_ref().map_or(0, |w| w.pca().dropped());
+    let (a, trace) = fit_projection(white, dropped, params, observer)?;
+    StateMap::assemble_whitened(whitening, a, white.states(), Some(trace))
+}
+
+/// The evaluation budget of a whole fit (every start, the screen and, with
+/// [`Search::paper_first`](super::Search::paper_first), the paper's fit), for the progress
+/// reports.
+fn total_budget(params: &FitParams) -> usize {
+    let lead_budget = lead_budget(params);
+    let finishes = params.search.map_or(0, |s| s.keep.min(s.screened()).saturating_sub(1));
+    let paper = match params.search {
+        Some(s) if s.paper_first => total_budget(&paper_params(params)),
+        _ => 0,
+    };
+    paper
+        + params.search.map_or(0, |s| s.screened() * s.evals)
+        + finishes * params.start_budget()
+        + plan(params)
+            .iter()
+            .map(|s| params.start_budget() + if *s == FitStart::RewardLed { lead_budget } else { 0 })
+            .sum::<usize>()
+}
+
+/// The paper's fit of [`Search::paper_first`](super::Search::paper_first): the same settings
+/// with free rows and no search.
+fn paper_params(params: &FitParams) -> FitParams {
+    params.clone().rows(Rows::Free).search(None)
+}
+
+/// The fit on whitened data: `A` (`d x k`) and its trace (`dropped`: the components the
+/// whitening dropped, for the trace).
+fn fit_projection(
+    white: &Transitions,
+    dropped: usize,
+    params: &FitParams,
+    observer: &mut dyn FnMut(&FitProgress) -> Control,
+) -> Result<(Mat<f64>, FitTrace)> {
     let k = white.n_features();
     params.check_width(k)?;
     let a0 = initial(params, white)?;
     let sub = params.warm_start.and_then(|w| warm_start_sample(white, w));
     let plan = plan(params);
-    let lead_budget = lead_budget(params);
-    let finishes = params.search.map_or(0, |s| s.keep.min(s.screened()).saturating_sub(1));
-    let total = params.search.map_or(0, |s| s.screened() * s.evals)
-        + finishes * params.start_budget()
-        + plan
-            .iter()
-            .map(|s| params.start_budget() + if *s == FitStart::RewardLed { lead_budget } else { 0 })
-            .sum::<usize>();
+    let total = total_budget(params);
     let mut used = 0;
+    // Search::paper_first: the paper's fit runs first, reporting progress on this fit's scale.
+    let mut paper = None;
+    if params.search.is_some_and(|s| s.paper_first) {
+        let (a, mut trace) = fit_projection(white, dropped, &paper_params(params), &mut |p: &FitProgress| {
+            observer(&FitProgress { max_evals: total, ..*p })
+        })?;
+        used = trace.starts.iter().map(|s| s.evaluations).sum();
+        trace.params = Some(params.clone());
+        if trace.stop == FitStop::Stopped {
+            return Ok((a, trace));
+        }
+        paper = Some((a, trace));
+    }
     let mut runs: Vec<(FitStart, StartRun)> = Vec::with_capacity(plan.len());
     // The search's kept starts replace the first start of the plan.
     let mut given: Vec<(FitStart, Vec<f64>)> = Vec::new();
     let mut search = None;
-    if let Some(s) = params.search {
-        let screen = screen(white, sub.as_ref(), &a0, params, s, total, observer)?;
+    let paper_seconds = paper.as_ref().map_or(0.0, |(_, t): &(Mat<f64>, FitTrace)| t.seconds);
+    if params.search.is_some() {
+        let judged = paper.as_ref().map(|(a, _)| a);
+        let screen = screen(white, sub.as_ref(), &a0, params, (used, total), observer, judged)?;
         used += screen.evaluations;
+        if let (Some((a, mut trace)), Some(true)) = (paper, screen.trace.paper.map(|v| v.kept)) {
+            trace.seconds += screen.trace.seconds;
+            trace.search = Some(screen.trace);
+            return Ok((a, trace));
+        }
         search = Some(screen.trace);
         if let Some(run) = screen.stopped {
             runs.push(run);
@@ -200,7 +251,7 @@ fn fit_whitened(
                 let heavier = params.objective.reward_weight(params.objective.weight() * crate::REWARD_LEAD_FACTOR);
                 let lead_params = params.clone().objective(heavier);
                 let lead = sub.as_ref().unwrap_or(white);
-                let stage = run_stage(lead, &lead_params, &x0, lead_budget, (used, total), observer)?;
+                let stage = run_stage(lead, &lead_params, &x0, lead_budget(params), (used, total), observer)?;
                 used += stage.evaluations;
                 if stage.stop == FitStop::Stopped {
                     break;
@@ -239,7 +290,8 @@ fn fit_whitened(
             seconds: run.seconds,
         })
         .collect();
-    let seconds = runs.iter().map(|(_, r)| r.seconds).sum::<f64>() + search.as_ref().map_or(0.0, |s| s.seconds);
+    let seconds =
+        paper_seconds + runs.iter().map(|(_, r)| r.seconds).sum::<f64>() + search.as_ref().map_or(0.0, |s| s.seconds);
     let run = &runs[best].1;
     let stages = &run.stages;
     let last = run.last();
@@ -254,7 +306,7 @@ fn fit_whitened(
         final_value: last.value,
         seconds,
         stop: last.stop,
-        whitening_dropped: whitening.as_ref().map_or(0, |w| w.pca().dropped()),
+        whitening_dropped: dropped,
         truncated_partitions: last.truncated_partitions,
         fast_partitions: last.fast_partitions,
         pairs: last.pairs,
@@ -271,7 +323,7 @@ fn fit_whitened(
         search,
         params: Some(params.clone()),
     };
-    StateMap::assemble_whitened(whitening, a, white.states(), Some(trace))
+    Ok((a, trace))
 }
 
 /// The starts of a fit, in the order they run: the one [`FitParams::init`] asks for, the
@@ -312,16 +364,20 @@ struct Screen {
 /// evaluations on a seeded subsample of `s.samples`, ranked by the objective there; the best
 /// `s.keep` are returned, scaled by `(n / m)^(1/d)` from the subsample's `m` samples to the
 /// `n` the next stage runs on (the warm start's subsample or all the data), as the warm start
-/// scales its result.
+/// scales its result. With `judged` (the paper's `A`,
+/// [`Search::paper_first`](super::Search::paper_first)) the trace carries its verdict
+/// ([`paper_value`] against the best screened value).
 fn screen(
     white: &Transitions,
     warm: Option<&Transitions>,
     a0: &Mat<f64>,
     params: &FitParams,
-    s: Search,
-    total: usize,
+    (offset, total): (usize, usize),
     observer: &mut dyn FnMut(&FitProgress) -> Control,
+    judged: Option<&Mat<f64>>,
 ) -> Result<Screen> {
+    // Called only with a search set.
+    let s = params.search.unwrap_or_default();
     let started = Instant::now();
     let (d, k) = (params.n_components, white.n_features());
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(s.seed);
@@ -348,7 +404,8 @@ fn screen(
     let mut stages = Vec::with_capacity(candidates.len());
     let mut used = 0;
     for (kind, a) in candidates {
-        let stage = run_stage(data, params, &pp_linalg::to_row_major(a.as_ref()), s.evals, (used, total), observer)?;
+        let x0 = pp_linalg::to_row_major(a.as_ref());
+        let stage = run_stage(data, params, &x0, s.evals, (offset + used, total), observer)?;
         used += stage.evaluations;
         screened.push(ScreenedStart { init: kind.clone(), evaluations: stage.evaluations, value: stage.value });
         let stopped = stage.stop == FitStop::Stopped;
@@ -359,7 +416,16 @@ fn screen(
     }
     let mut order: Vec<usize> = (0..stages.len()).collect();
     order.sort_by(|&i, &j| stages[i].1.value.total_cmp(&stages[j].1.value).then(i.cmp(&j)));
-    let trace = SearchTrace { samples: data.len(), screened, seconds: started.elapsed().as_secs_f64() };
+    let stopped = stages.last().is_some_and(|(_, st)| st.stop == FitStop::Stopped);
+    let paper = match judged {
+        Some(a) if !stopped => {
+            let value = paper_value(data, white.len(), params, a)?;
+            let best_screened = stages[order[0]].1.value;
+            Some(PaperVerdict { value, best_screened, kept: value <= best_screened })
+        }
+        _ => None,
+    };
+    let trace = SearchTrace { samples: data.len(), screened, seconds: started.elapsed().as_secs_f64(), paper };
     if stages.last().is_some_and(|(_, st)| st.stop == FitStop::Stopped) {
         let (kind, mut stage) = stages.swap_remove(order[0]);
         stage.stop = FitStop::Stopped;
@@ -374,6 +440,46 @@ fn screen(
         .map(|i| (stages[i].0.clone(), stages[i].1.x.iter().map(|v| v * grow).collect()))
         .collect();
     Ok(Screen { kept, trace, evaluations: used, stopped: None })
+}
+
+/// The orthonormal objective on `data` at the row space of `a` (Gram-Schmidt of its rows,
+/// fitted on `n` samples) and its best single width: a golden-section search on `ln w` over
+/// a factor of `e^4` either side of `a`'s own width scaled to `data` as the search scales its
+/// starts, to within 2%. Infinite when `a` lost a direction.
+fn paper_value(data: &Transitions, n: usize, params: &FitParams, a: &Mat<f64>) -> Result<f64> {
+    let d = params.n_components;
+    let Ok(q) = gram_schmidt_rows(a.as_ref()) else {
+        return Ok(f64::INFINITY);
+    };
+    let q = pp_linalg::to_row_major(q.as_ref());
+    let objective = PpObjective::new(data, &params.objective)?;
+    let mut flat = objective.flat(d);
+    let mut grad = vec![0.0; q.len()];
+    let mut x = vec![0.0; q.len()];
+    let mut f = |t: f64| {
+        x.iter_mut().zip(&q).for_each(|(x, q)| *x = q * t.exp());
+        flat.value_and_gradient(&x, &mut grad)
+    };
+    let a_width = norm(&pp_linalg::to_row_major(a.as_ref())) / (d as f64).sqrt();
+    let centre = a_width.ln() - (n as f64 / data.len() as f64).ln() / d as f64;
+    let ratio = (5f64.sqrt() - 1.0) / 2.0;
+    let (mut lo, mut hi) = (centre - 4.0, centre + 4.0);
+    let (mut c, mut e) = (hi - ratio * (hi - lo), lo + ratio * (hi - lo));
+    let (mut fc, mut fe) = (f(c), f(e));
+    while hi - lo > 0.02 {
+        // A NaN (or infinite) value counts as the worse side.
+        if fc < fe || fe.is_nan() {
+            (hi, e, fe) = (e, c, fc);
+            c = hi - ratio * (hi - lo);
+            fc = f(c);
+        } else {
+            (lo, c, fc) = (c, e, fe);
+            e = lo + ratio * (hi - lo);
+            fe = f(e);
+        }
+    }
+    let best = fc.min(fe);
+    Ok(if best.is_finite() { best } else { f64::INFINITY })
 }
 
 /// The lead stage's budget in the reward-led start: a third of a start's, rounded up.

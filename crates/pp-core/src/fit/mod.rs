@@ -34,5 +34,5 @@ pub use params::{
     DEFAULT_WHITENING, FitParams, Init, REWARD_LEAD_FACTOR, Rows, Search, WarmStart,
 };
 pub use trace::{
-    FitProgress, FitStart, FitStartSummary, FitStop, FitTrace, ScreenedStart, SearchTrace, WarmStartTrace,
+    FitProgress, FitStart, FitStartSummary, FitStop, FitTrace, PaperVerdict, ScreenedStart, SearchTrace, WarmStartTrace,
 };

@@ -180,6 +180,8 @@ pub struct Search {
     pub(super) keep: usize,
     #[serde(default)]
     pub(super) seed: u64,
+    #[serde(default)]
+    pub(super) paper_first: bool,
 }
 crate::checked_serde!(Search);
 
@@ -191,6 +193,7 @@ impl Default for Search {
             evals: defaults::search_evals(),
             keep: defaults::search_keep(),
             seed: 0,
+            paper_first: false,
         }
     }
 }
@@ -227,6 +230,23 @@ impl Search {
     pub fn seed(mut self, seed: u64) -> Self {
         self.seed = seed;
         self
+    }
+    /// Run the paper's fit (the same settings with [`Rows::Free`] and no search) first, and
+    /// keep its answer unless a screened start beats it (default `false`; needs
+    /// [`Rows::Orthonormal`]). The judge is the orthonormal fit's objective on the screen's
+    /// subsample: the paper's row space (Gram-Schmidt of its `A`) at its best single width,
+    /// against every screened start after its screen. Where the paper's fit finds the state
+    /// it stands, bit for bit, and the search costs one screen; where it collapses, its row
+    /// space scores worse than the best screened start, which is fitted as usual. The trace's
+    /// [`SearchTrace::paper`](super::SearchTrace::paper) records the verdict.
+    #[must_use]
+    pub fn paper_first(mut self, paper_first: bool) -> Self {
+        self.paper_first = paper_first;
+        self
+    }
+    /// Whether the paper's fit runs first ([`paper_first`](Self::paper_first)).
+    pub fn is_paper_first(&self) -> bool {
+        self.paper_first
     }
     /// Checks the settings.
     ///
@@ -576,6 +596,13 @@ impl FitParams {
         }
         if let Some(s) = &self.search {
             s.check()?;
+            if s.paper_first && self.rows != Rows::Orthonormal {
+                return Err(CoreError::InvalidParameter {
+                    name: "search.paper_first",
+                    value: "true".into(),
+                    expected: "rows = orthonormal (the paper's fit is judged by the orthonormal objective)",
+                });
+            }
         }
         if let PcaSolver::Randomized { .. } = self.whitening_solver
             && !matches!(self.whitening, Some(KeepComponents::Count(_)))

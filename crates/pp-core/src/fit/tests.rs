@@ -462,6 +462,59 @@ fn an_observer_stop_during_the_search_returns_the_best_screened_start() {
 }
 
 #[test]
+fn the_paper_first_search_keeps_the_paper_fit_or_the_search_bit_for_bit() {
+    let data = rotation_data(400, 3);
+    let search = Search::default().candidates(3).samples(100).evals(6);
+    let orthonormal = FitParams::new(2).rows(Rows::Orthonormal).max_evals(20);
+    let paper = fit(&data, &orthonormal.clone().rows(Rows::Free)).unwrap();
+    let searched = fit(&data, &orthonormal.clone().search(search)).unwrap();
+    for candidates in [0, 3] {
+        let s = search.candidates(candidates).paper_first(true);
+        let map = fit(&data, &orthonormal.clone().search(s)).unwrap();
+        let t = map.trace().unwrap();
+        let screen = t.search.as_ref().unwrap();
+        let verdict = screen.paper.expect("the paper's fit is judged");
+        let best = screen.screened.iter().map(|c| c.value).fold(f64::INFINITY, f64::min);
+        assert_eq!(verdict.best_screened, best);
+        assert!(verdict.value.is_finite() && verdict.value > 0.0, "{verdict:?}");
+        assert_eq!(verdict.kept, verdict.value <= best);
+        assert_eq!(t.params.as_ref().unwrap().search, Some(s));
+        let expected = if verdict.kept { &paper } else { &searched };
+        if verdict.kept || candidates == 3 {
+            assert_eq!(a_bits(&map), a_bits(expected), "kept: {}", verdict.kept);
+        }
+        if verdict.kept {
+            let summary = |t: &FitTrace| {
+                t.starts.iter().map(|s| (s.init.clone(), s.evaluations, s.final_value.to_bits())).collect::<Vec<_>>()
+            };
+            assert_eq!(summary(t), summary(paper.trace().unwrap()));
+        }
+    }
+}
+
+#[test]
+fn the_paper_first_search_needs_orthonormal_rows_and_reports_progress_on_one_scale() {
+    let free = FitParams::new(2).search(Search::default().paper_first(true));
+    let e = free.check().unwrap_err().to_string();
+    assert!(e.contains("search.paper_first") && e.contains("orthonormal"), "{e}");
+    let p = FitParams::new(2)
+        .rows(Rows::Orthonormal)
+        .max_evals(10)
+        .search(Search::default().candidates(2).samples(100).evals(3).paper_first(true));
+    assert_eq!(FitParams::from_json(&p.to_json()).unwrap(), p);
+    let data = rotation_data(400, 3);
+    let mut seen = Vec::new();
+    fit_with_observer(&data, &p, &mut |progress| {
+        seen.push((progress.evaluations, progress.max_evals));
+        Control::Continue
+    })
+    .unwrap();
+    let total = seen[0].1;
+    assert!(seen.iter().all(|&(e, m)| m == total && e <= total), "{seen:?}");
+    assert!(seen.windows(2).all(|w| w[0].0 < w[1].0), "evaluations count up across the paper's fit and the screen");
+}
+
+#[test]
 fn search_settings_are_checked() {
     for bad in [r#"{"keep": 0}"#, r#"{"evals": 0}"#, r#"{"samples": 1}"#, r#"{"screen": 3}"#] {
         assert!(serde_json::from_str::<Search>(bad).is_err(), "{bad}");

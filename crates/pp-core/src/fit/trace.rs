@@ -110,7 +110,8 @@ pub struct FitTrace {
     pub initial_value: f64,
     /// `f` at the returned `A` on all the data (before any orthonormalisation).
     pub final_value: f64,
-    /// Wall-clock seconds of the minimisation (every start together).
+    /// Wall-clock seconds of the minimisation (every start together, the search and the
+    /// paper's fit of `Search::paper_first` included).
     pub seconds: f64,
     /// Why the minimiser stopped.
     pub stop: FitStop,
@@ -165,6 +166,22 @@ pub struct SearchTrace {
     pub screened: Vec<ScreenedStart>,
     /// Wall-clock seconds of the screen.
     pub seconds: f64,
+    /// With [`Search::paper_first`](super::Search::paper_first): the paper's fit judged
+    /// against the screened starts.
+    #[serde(default)]
+    pub paper: Option<PaperVerdict>,
+}
+
+/// The paper's fit judged by the search ([`Search::paper_first`](super::Search::paper_first)).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+pub struct PaperVerdict {
+    /// The orthonormal objective on the screen's subsample at the paper's row space and its
+    /// best single width (infinite when its `A` lost a direction).
+    pub value: f64,
+    /// The lowest value of the screened starts.
+    pub best_screened: f64,
+    /// Whether the paper's answer was kept (`value <= best_screened`).
+    pub kept: bool,
 }
 
 /// One screened start of the search.

@@ -277,12 +277,13 @@ def _fit_params(n_components: int, kw: dict) -> tuple:
     elif sr is True:
         p["search"] = p["search"] or _search_defaults()
     elif sr is not None:
-        keys = {"candidates", "samples", "evals", "keep", "seed"}
+        keys = {"candidates", "samples", "evals", "keep", "seed", "paper_first"}
         if not isinstance(sr, dict) or set(sr) - keys:
             raise PredictiveProjectionError(
                 f"search: expected None, True, False or a dict of {', '.join(sorted(keys))}; got {sr!r}"
             )
-        p["search"] = {**(p["search"] or _search_defaults()), **{k: _arrays.count(v, f"search[{k!r}]") for k, v in sr.items()}}
+        given = {k: bool(v) if k == "paper_first" else _arrays.count(v, f"search[{k!r}]") for k, v in sr.items()}
+        p["search"] = {**(p["search"] or _search_defaults()), **given}
     ws = kw["warm_start"]
     if ws is False:
         p["warm_start"] = None
@@ -350,7 +351,9 @@ def fit(
     stage on large data (False: off; a dict of ``samples``, ``refine_evals``, ``seed``),
     ``search`` {search} (True screens the ``init``, linear, TICA and {search_candidates} random
     starts on a {search_samples}-sample subsample and fits the best on all the data; a dict of
-    ``candidates``, ``samples``, ``evals``, ``keep``, ``seed`` changes those settings).
+    ``candidates``, ``samples``, ``evals``, ``keep``, ``seed`` changes those settings, and
+    ``paper_first=True``, with ``rows="orthonormal"``, fits the paper's way first and keeps
+    that answer unless a screened start beats its row space).
 
     ``rewards`` (``(n,)``) turns on the reward term (docs/extensions.md): the soft-neighbour
     prediction error of the rewards, normalised by their variance, weighted by
