@@ -171,6 +171,12 @@ def test_the_paper_first_search_keeps_the_paper_fit_where_it_finds_the_state(pen
     assert m.trace["params"]["search"]["paper_first"] is True
     with pytest.raises(pp.PredictiveProjectionError, match="search.paper_first"):
         pp.fit(s, s2, a, 2, search={"paper_first": True}, max_evals=3)
+    # Only a bool says yes or no: 1, "no" and None are refused, not read as truthy.
+    for bad in (1, "no", None):
+        with pytest.raises(pp.PredictiveProjectionError, match="expected True or False"):
+            pp.fit(s, s2, a, 2, rows="orthonormal", search={"paper_first": bad}, max_evals=3)
+    with pytest.raises(pp.PredictiveProjectionError, match="reward_start: expected True or False"):
+        pp.fit(s, s2, a, 2, reward_start="yes", max_evals=3)
 
 
 def test_estimator_conventions(pendulum):

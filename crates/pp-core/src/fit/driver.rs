@@ -192,9 +192,20 @@ fn fit_projection(
     params: &FitParams,
     observer: &mut dyn FnMut(&FitProgress) -> Control,
 ) -> Result<(Mat<f64>, FitTrace)> {
-    let k = white.n_features();
-    params.check_width(k)?;
+    params.check_width(white.n_features())?;
     let a0 = initial(params, white)?;
+    fit_from(white, dropped, params, a0, observer)
+}
+
+/// [`fit_projection`] from the first start's `A`, `a0` ([`initial`]).
+fn fit_from(
+    white: &Transitions,
+    dropped: usize,
+    params: &FitParams,
+    a0: Mat<f64>,
+    observer: &mut dyn FnMut(&FitProgress) -> Control,
+) -> Result<(Mat<f64>, FitTrace)> {
+    let k = white.n_features();
     let sub = params.warm_start.and_then(|w| warm_start_sample(white, w));
     let plan = plan(params);
     let total = total_budget(params);
@@ -202,7 +213,8 @@ fn fit_projection(
     // Search::paper_first: the paper's fit runs first, reporting progress on this fit's scale.
     let mut paper = None;
     if params.search.is_some_and(|s| s.paper_first) {
-        let (a, mut trace) = fit_projection(white, dropped, &paper_params(params), &mut |p: &FitProgress| {
+        // The paper's settings keep `init`, so its first start is `a0` too.
+        let (a, mut trace) = fit_from(white, dropped, &paper_params(params), a0.clone(), &mut |p: &FitProgress| {
             observer(&FitProgress { max_evals: total, ..*p })
         })?;
         used = trace.starts.iter().map(|s| s.evaluations).sum();
@@ -426,7 +438,7 @@ fn screen(
         _ => None,
     };
     let trace = SearchTrace { samples: data.len(), screened, seconds: started.elapsed().as_secs_f64(), paper };
-    if stages.last().is_some_and(|(_, st)| st.stop == FitStop::Stopped) {
+    if stopped {
         let (kind, mut stage) = stages.swap_remove(order[0]);
         stage.stop = FitStop::Stopped;
         let run = StartRun { stages: vec![(stage, data.len())], lead_evaluations: 0, seconds: trace.seconds };
@@ -460,7 +472,7 @@ fn paper_value(data: &Transitions, n: usize, params: &FitParams, a: &Mat<f64>) -
         x.iter_mut().zip(&q).for_each(|(x, q)| *x = q * t.exp());
         flat.value_and_gradient(&x, &mut grad)
     };
-    let a_width = norm(&pp_linalg::to_row_major(a.as_ref())) / (d as f64).sqrt();
+    let a_width = a.norm_l2() / (d as f64).sqrt();
     let centre = a_width.ln() - (n as f64 / data.len() as f64).ln() / d as f64;
     let ratio = (5f64.sqrt() - 1.0) / 2.0;
     let (mut lo, mut hi) = (centre - 4.0, centre + 4.0);

@@ -244,10 +244,7 @@ impl Search {
         self.paper_first = paper_first;
         self
     }
-    /// Whether the paper's fit runs first ([`paper_first`](Self::paper_first)).
-    pub fn is_paper_first(&self) -> bool {
-        self.paper_first
-    }
+
     /// Checks the settings.
     ///
     /// Errors: [`CoreError::InvalidParameter`] for a subsample of fewer than 2 samples, or

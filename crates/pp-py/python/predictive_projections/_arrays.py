@@ -130,6 +130,13 @@ def count(x: Any, name: str, *, minimum: int = 0) -> int:
     return v
 
 
+def flag(x: Any, name: str) -> bool:
+    """A yes/no setting (numpy bools accepted; integers, strings and None are not)."""
+    if not isinstance(x, (bool, np.bool_)):
+        raise PredictiveProjectionError(f"{name}: expected True or False, got {x!r}")
+    return bool(x)
+
+
 def real(x: Any, name: str) -> float:
     """A real-valued setting (the extension checks its range)."""
     if isinstance(x, bool) or not isinstance(x, numbers.Real):

@@ -267,7 +267,7 @@ def _fit_params(n_components: int, kw: dict) -> tuple:
         if kw[name] is not None:
             p[name] = _arrays.count(kw[name], name)
     if kw["reward_start"] is not None:
-        p["reward_start"] = bool(kw["reward_start"])
+        p["reward_start"] = _arrays.flag(kw["reward_start"], "reward_start")
     matrix = None
     if kw["init"] is not None:
         p["init"], matrix = _init(kw["init"])
@@ -282,7 +282,10 @@ def _fit_params(n_components: int, kw: dict) -> tuple:
             raise PredictiveProjectionError(
                 f"search: expected None, True, False or a dict of {', '.join(sorted(keys))}; got {sr!r}"
             )
-        given = {k: bool(v) if k == "paper_first" else _arrays.count(v, f"search[{k!r}]") for k, v in sr.items()}
+        given = {
+            k: _arrays.flag(v, f"search[{k!r}]") if k == "paper_first" else _arrays.count(v, f"search[{k!r}]")
+            for k, v in sr.items()
+        }
         p["search"] = {**(p["search"] or _search_defaults()), **given}
     ws = kw["warm_start"]
     if ws is False:
