@@ -11,7 +11,7 @@
 //! * `pp`: the paper's fit (`FitParams::paper(d)`: whitening, `A = [I 0]`, free rows);
 //! * `pp_search_orthonormal`: the orthonormal fit after the search over starts
 //!   (`FitParams::new(d).rows(Rows::Orthonormal).search(Search::default())`);
-//! * `pp_paper_first`: the paper's fit first, kept unless a screened start beats it
+//! * `pp_paper_first`: the paper's fit first, kept unless a screened start beats it clearly
 //!   (`Search::default().paper_first(true)`);
 //! * `pp_linear_start`: the paper's fit from the linear predictive projection (`Init::Linear`);
 //! * `pp_orthonormal`, `pp_orthonormal_linear_start`: the orthonormal fit from `[I 0]` and from

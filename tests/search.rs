@@ -7,8 +7,8 @@
 #[path = "../examples/common/stats.rs"]
 mod stats;
 
-use pp::core::{FitParams, FitStart, Rows, Search, StateMap, fit};
-use pp::envs::tasks::ChaoticMap;
+use pp::core::{FitParams, FitStart, PAPER_CONDITIONING, Rows, Search, StateMap, fit};
+use pp::envs::tasks::{CartPole, ChaoticMap};
 use pp::envs::{NoisyMixed, collect_episodes, uniform_random};
 use stats::canonical_correlations;
 
@@ -50,7 +50,7 @@ fn the_paper_first_search_drops_a_collapsed_paper_fit() {
     let searched = fit(&data, &orthonormal.clone().search(search)).unwrap();
     let judged = fit(&data, &orthonormal.search(search.paper_first(true))).unwrap();
     let verdict = judged.trace().unwrap().search.as_ref().unwrap().paper.unwrap();
-    assert!(!verdict.kept && verdict.value > 2.0 * verdict.best_screened, "{verdict:?}");
+    assert!(!verdict.kept && verdict.conditioning < PAPER_CONDITIONING, "{verdict:?}");
     assert_eq!(judged.projection(), searched.projection());
 }
 
@@ -65,5 +65,22 @@ fn the_paper_first_search_keeps_the_paper_fit_on_the_pendulum() {
     let judged = fit(&data, &params).unwrap();
     let verdict = judged.trace().unwrap().search.as_ref().unwrap().paper.unwrap();
     assert!(verdict.kept, "{verdict:?}");
+    assert_eq!(judged.projection(), paper.projection());
+}
+
+/// `Search::paper_first` on CartPole behind the noisy mix (the suite's seed 15), where the
+/// paper's fit finds the state without collapsing but its row space, judged with one width,
+/// scores a little above the best screened start: within `PAPER_TOLERANCE`, so its answer
+/// stands, bit for bit.
+#[test]
+fn the_paper_first_search_tolerates_an_uncollapsed_paper_fit() {
+    let mut noisy = NoisyMixed::task(CartPole::new(), 15);
+    let data = collect_episodes(&mut noisy, 300, 500, 1015, uniform_random(2).unwrap()).unwrap();
+    let paper = fit(&data, &FitParams::paper(4)).unwrap();
+    let params = FitParams::new(4).rows(Rows::Orthonormal).search(Search::default().paper_first(true));
+    let judged = fit(&data, &params).unwrap();
+    let verdict = judged.trace().unwrap().search.as_ref().unwrap().paper.unwrap();
+    assert!(verdict.kept && verdict.value > verdict.best_screened, "{verdict:?}");
+    assert!(verdict.conditioning >= PAPER_CONDITIONING, "{verdict:?}");
     assert_eq!(judged.projection(), paper.projection());
 }

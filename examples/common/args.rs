@@ -33,7 +33,7 @@ pub enum OrthonormalStart {
     /// The search over starts (`FitParams::search`): `[I 0]`, the linear and TICA projections
     /// and random orthonormal starts screened on a subsample, the best fitted on all the data.
     Search,
-    /// The paper's fit first, kept unless a screened start of the search beats it
+    /// The paper's fit first, kept unless a screened start of the search beats it clearly
     /// (`Search::paper_first`).
     PaperFirst,
 }

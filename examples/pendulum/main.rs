@@ -88,7 +88,7 @@ struct Args {
     /// Start of the orthonormal fit (the `pp_orthonormal` row): `linear` (the linear
     /// predictive projection, `Init::Linear`), `identity` (`[I 0]`, as the plain fit),
     /// `search` (`FitParams::search`) or `paper-first` (`Search::paper_first`: the paper's fit,
-    /// kept unless a screened start beats it).
+    /// kept unless a screened start beats it clearly).
     #[arg(long, value_enum, default_value_t = OrthonormalStart::Linear)]
     orthonormal_start: OrthonormalStart,
     /// Also run the methods beyond the paper's (PP with proto-value functions, the orthonormal

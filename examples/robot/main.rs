@@ -63,7 +63,7 @@ struct Args {
     /// Start of the orthonormal fit (the `pp_orthonormal` row): `linear` (the linear
     /// predictive projection, `Init::Linear`), `identity` (`[I 0]`, as the plain fit),
     /// `search` (`FitParams::search`) or `paper-first` (`Search::paper_first`: the paper's fit,
-    /// kept unless a screened start beats it).
+    /// kept unless a screened start beats it clearly).
     #[arg(long, value_enum, default_value_t = OrthonormalStart::Linear)]
     orthonormal_start: OrthonormalStart,
     /// Steps per trial at most.
@@ -308,10 +308,12 @@ fn main() -> Result<(), Box<dyn Error>> {
     );
     if let Some(v) = ortho_trace.search.as_ref().and_then(|s| s.paper) {
         println!(
-            "  the paper's fit first: its row space scores {:.4} against the best screened {:.4} ({:.2}x): {}",
+            "  the paper's fit first: its row space scores {:.4} against the best screened {:.4} ({:.2}x; \
+             singular value ratio {:.3}): {}",
             v.value,
             v.best_screened,
             v.value / v.best_screened,
+            v.conditioning,
             if v.kept { "kept" } else { "the search's answer fitted" }
         );
     }

@@ -110,8 +110,8 @@ pub struct FitArgs {
     #[arg(long, value_name = "N")]
     pub search_candidates: Option<usize>,
     /// With --search and --orthonormal: fit the paper's way first (free rows) and keep that
-    /// answer unless a screened start beats its row space (docs/algorithm.md, "The paper's
-    /// fit first").
+    /// answer unless a screened start beats its row space clearly (docs/algorithm.md, "The
+    /// paper's fit first").
     #[arg(long)]
     pub search_paper_first: bool,
     /// Reward of each sample (n values: a 1-D array or one column). Given, the fit adds the
@@ -593,9 +593,12 @@ pub fn fit(args: &FitArgs) -> Result<()> {
             );
             if let Some(v) = s.paper {
                 eprintln!(
-                    "paper's fit first: its row space scores {:.6} against the best screened {:.6}: {}",
+                    "paper's fit first: its row space scores {:.6} against the best screened {:.6} ({:.2}x; \
+                     its A's smallest/largest singular value {:.4}): {}",
                     v.value,
                     v.best_screened,
+                    v.value / v.best_screened,
+                    v.conditioning,
                     if v.kept { "its answer is kept" } else { "the search's answer is fitted" }
                 );
             }

@@ -11,7 +11,7 @@ settings on five state spaces:
 * ``pp_search_orthonormal``: the search with orthonormal rows (``rows="orthonormal",
   search=True``);
 * ``pp_paper_first``: the paper's fit first, kept unless a screened start of the search beats
-  its row space (``rows="orthonormal", search={"paper_first": True}``);
+  its row space clearly (``rows="orthonormal", search={"paper_first": True}``);
 * ``linear``, ``tica``: the closed-form linear predictive projection and TICA
   (``pp.baseline``);
 * ``random``: a random orthonormal projection of the whitened observations;

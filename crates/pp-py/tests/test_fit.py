@@ -164,8 +164,11 @@ def test_the_paper_first_search_keeps_the_paper_fit_where_it_finds_the_state(pen
     paper = pp.fit(s, s2, a, 2, max_evals=30)
     m = pp.fit(s, s2, a, 2, rows="orthonormal", search={"paper_first": True, "candidates": 3}, max_evals=30)
     verdict = m.trace["search"]["paper"]
-    assert set(verdict) == {"value", "best_screened", "kept"}
-    assert verdict["kept"] == (verdict["value"] <= verdict["best_screened"])
+    assert set(verdict) == {"value", "best_screened", "conditioning", "kept"}
+    # Kept when no higher than the best screened start, or within 2.5 times it for an A whose
+    # singular values are within a factor 1/0.03 of each other.
+    tolerance = 2.5 if verdict["conditioning"] >= 0.03 else 1.0
+    assert verdict["kept"] == (verdict["value"] <= tolerance * verdict["best_screened"])
     if verdict["kept"]:
         np.testing.assert_array_equal(m.projection, paper.projection)
     assert m.trace["params"]["search"]["paper_first"] is True

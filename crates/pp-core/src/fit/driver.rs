@@ -432,8 +432,7 @@ fn screen(
     let paper = match judged {
         Some(a) if !stopped => {
             let value = paper_value(data, white.len(), params, a)?;
-            let best_screened = stages[order[0]].1.value;
-            Some(PaperVerdict { value, best_screened, kept: value <= best_screened })
+            Some(PaperVerdict::judge(value, stages[order[0]].1.value, conditioning(a)))
         }
         _ => None,
     };
@@ -492,6 +491,15 @@ fn paper_value(data: &Transitions, n: usize, params: &FitParams, a: &Mat<f64>) -
     }
     let best = fc.min(fe);
     Ok(if best.is_finite() { best } else { f64::INFINITY })
+}
+
+/// The ratio of the smallest to the largest singular value of `a` (0 where the SVD fails or
+/// `a` is zero).
+fn conditioning(a: &Mat<f64>) -> f64 {
+    match a.singular_values() {
+        Ok(sv) if sv.first().is_some_and(|&s| s > 0.0) => sv.last().copied().unwrap_or(0.0) / sv[0],
+        _ => 0.0,
+    }
 }
 
 /// The lead stage's budget in the reward-led start: a third of a start's, rounded up.

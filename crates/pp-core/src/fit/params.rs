@@ -43,6 +43,20 @@ pub const DEFAULT_WHITENING: Option<KeepComponents> = Some(KeepComponents::All);
 /// term weighs `10^6` there, the state term `10` to `50`).
 pub const REWARD_LEAD_FACTOR: f64 = 1e4;
 
+/// How far above the best screened start's value the paper's answer may score and still be
+/// kept by [`Search::paper_first`], when it has not collapsed ([`PAPER_CONDITIONING`]): its
+/// row space judged with one width can score up to about twice the best start's and still be
+/// the better state (the camera robot's, where LSPI earns more on it), while the
+/// uncollapsed answers that missed the state scored 3.35 and more (docs/results.md).
+pub const PAPER_TOLERANCE: f64 = 2.5;
+
+/// The smallest ratio of the smallest to the largest singular value of the paper's `A` (on
+/// the whitened coordinates) at which [`PAPER_TOLERANCE`] applies; a lower ratio counts as
+/// collapsed, and then the paper's answer is kept only if it scores no higher than the best
+/// screened start. The answers that held the state scored ratios of 0.017 and more (0.087
+/// and more where the tolerance was needed), the collapsed ones 0.0098 and less.
+pub const PAPER_CONDITIONING: f64 = 0.03;
+
 /// The initial projection.
 ///
 /// Serialised in snake case: `"identity"`, `"linear"`, `{"random": {"seed": 3}}`,
@@ -232,13 +246,16 @@ impl Search {
         self
     }
     /// Run the paper's fit (the same settings with [`Rows::Free`] and no search) first, and
-    /// keep its answer unless a screened start beats it (default `false`; needs
+    /// keep its answer unless a screened start beats it clearly (default `false`; needs
     /// [`Rows::Orthonormal`]). The judge is the orthonormal fit's objective on the screen's
     /// subsample: the paper's row space (Gram-Schmidt of its `A`) at its best single width,
-    /// against every screened start after its screen. Where the paper's fit finds the state
-    /// it stands, bit for bit, and the search costs one screen; where it collapses, its row
-    /// space scores worse than the best screened start, which is fitted as usual. The trace's
-    /// [`SearchTrace::paper`](super::SearchTrace::paper) records the verdict.
+    /// against every screened start after its screen; an `A` that has not collapsed (its
+    /// singular values within [`PAPER_CONDITIONING`] of each other) may score up to
+    /// [`PAPER_TOLERANCE`] times the best ([`PaperVerdict::judge`](super::PaperVerdict::judge)).
+    /// Where the paper's fit finds the state it stands, bit for bit, and the search costs one
+    /// screen; where it collapses, its row space scores worse than the best screened start,
+    /// which is fitted as usual. The trace's [`SearchTrace::paper`](super::SearchTrace::paper)
+    /// records the verdict.
     #[must_use]
     pub fn paper_first(mut self, paper_first: bool) -> Self {
         self.paper_first = paper_first;

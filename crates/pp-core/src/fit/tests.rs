@@ -477,7 +477,8 @@ fn the_paper_first_search_keeps_the_paper_fit_or_the_search_bit_for_bit() {
         let best = screen.screened.iter().map(|c| c.value).fold(f64::INFINITY, f64::min);
         assert_eq!(verdict.best_screened, best);
         assert!(verdict.value.is_finite() && verdict.value > 0.0, "{verdict:?}");
-        assert_eq!(verdict.kept, verdict.value <= best);
+        assert_eq!(verdict, PaperVerdict::judge(verdict.value, best, verdict.conditioning));
+        assert!(verdict.conditioning > 0.0 && verdict.conditioning <= 1.0, "{verdict:?}");
         assert_eq!(t.params.as_ref().unwrap().search, Some(s));
         let expected = if verdict.kept { &paper } else { &searched };
         if verdict.kept || candidates == 3 {
@@ -612,4 +613,19 @@ fn fit_rows_whitens_wide_frames_by_the_randomized_solver_and_reports_bad_input()
     let (fs, gs) = (RowMajor::new(&f, n, w).unwrap(), RowMajor::new(&g, n, w).unwrap());
     let err = fit_rows(&fs, &gs, &actions, &rewards, &params, &mut |_| Control::Continue).unwrap_err();
     assert!(matches!(err, CoreError::Linalg(LinalgError::NonFinite { row: 5, col: 3, .. })), "{err}");
+}
+
+/// The paper-first verdict's rule: no higher than the best screened start, or within
+/// `PAPER_TOLERANCE` of it where `A` is conditioned at least `PAPER_CONDITIONING`; an `A`
+/// that lost a direction (infinite value, conditioning 0) is never kept.
+#[test]
+fn the_paper_verdict_tolerates_an_uncollapsed_answer_within_its_factor() {
+    let (t, c) = (PAPER_TOLERANCE, PAPER_CONDITIONING);
+    assert!(PaperVerdict::judge(1.0, 1.0, 0.0).kept);
+    assert!(!PaperVerdict::judge(1.01, 1.0, c * 0.99).kept);
+    assert!(PaperVerdict::judge(t, 1.0, c).kept);
+    assert!(!PaperVerdict::judge(t * 1.01, 1.0, 1.0).kept);
+    assert!(!PaperVerdict::judge(f64::INFINITY, 1.0, 0.0).kept);
+    let v = PaperVerdict::judge(2.0, 1.0, 0.5);
+    assert_eq!((v.value, v.best_screened, v.conditioning, v.kept), (2.0, 1.0, 0.5, true));
 }

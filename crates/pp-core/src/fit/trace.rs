@@ -1,6 +1,6 @@
 //! What a fit did: [`FitTrace`] (with one [`FitStartSummary`] per start), why it stopped
 //! ([`FitStop`]) and the progress its observer sees ([`FitProgress`]).
-use super::params::FitParams;
+use super::params::{FitParams, PAPER_CONDITIONING, PAPER_TOLERANCE};
 use crate::minimize::StopReason;
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -180,8 +180,25 @@ pub struct PaperVerdict {
     pub value: f64,
     /// The lowest value of the screened starts.
     pub best_screened: f64,
-    /// Whether the paper's answer was kept (`value <= best_screened`).
+    /// The ratio of the smallest to the largest singular value of the paper's `A` (on the
+    /// whitened coordinates; 0 when it lost a direction).
+    #[serde(default)]
+    pub conditioning: f64,
+    /// Whether the paper's answer was kept: `value <= best_screened`, or, when
+    /// `conditioning >= PAPER_CONDITIONING`, `value <= PAPER_TOLERANCE * best_screened`
+    /// ([`judge`](Self::judge)).
     pub kept: bool,
+}
+
+impl PaperVerdict {
+    /// The verdict on the paper's answer scoring `value` against the best screened start's
+    /// `best_screened`, its `A` conditioned `conditioning`: kept if no higher, or, when
+    /// `conditioning` is at least [`PAPER_CONDITIONING`], no higher than [`PAPER_TOLERANCE`]
+    /// times it.
+    pub fn judge(value: f64, best_screened: f64, conditioning: f64) -> Self {
+        let tolerance = if conditioning >= PAPER_CONDITIONING { PAPER_TOLERANCE } else { 1.0 };
+        Self { value, best_screened, conditioning, kept: value <= tolerance * best_screened }
+    }
 }
 
 /// One screened start of the search.

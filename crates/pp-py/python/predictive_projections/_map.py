@@ -356,7 +356,7 @@ def fit(
     starts on a {search_samples}-sample subsample and fits the best on all the data; a dict of
     ``candidates``, ``samples``, ``evals``, ``keep``, ``seed`` changes those settings, and
     ``paper_first=True``, with ``rows="orthonormal"``, fits the paper's way first and keeps
-    that answer unless a screened start beats its row space).
+    that answer unless a screened start beats its row space clearly).
 
     ``rewards`` (``(n,)``) turns on the reward term (docs/extensions.md): the soft-neighbour
     prediction error of the rewards, normalised by their variance, weighted by
