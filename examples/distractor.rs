@@ -19,7 +19,7 @@ mod common;
 use clap::Parser;
 use common::seeds::sub_seed;
 use common::stats::{canonical_correlations, mean};
-use pp::core::{DEFAULT_REWARD_WEIGHT, FitParams, Rows, Search, StateMap, fit};
+use pp::core::{DEFAULT_REWARD_WEIGHT, FitParams, Rows, StateMap, fit};
 use pp::envs::{
     DEFAULT_DISTRACTOR_AMPLITUDE, DEFAULT_DISTRACTOR_RATE, Distractor, Env, NoisyMixed, Pendulum, collect_episodes,
     evaluate_policy, uniform_random,
@@ -155,7 +155,7 @@ fn run_seed(args: &Args, r: usize) -> Result<SeedRun, Error> {
     let s = |stream| sub_seed(args.seed, r, stream);
     let (mixing, collect, cover, eval) = (s(1), s(2), s(3), s(5));
     let plain = if args.paper_first {
-        FitParams::new(2).rows(Rows::Orthonormal).search(Search::default().paper_first(true))
+        common::args::OrthonormalStart::PaperFirst.apply(FitParams::new(2).rows(Rows::Orthonormal))
     } else {
         FitParams::new(2)
     };

@@ -13,6 +13,8 @@
 //!   (`FitParams::new(d).rows(Rows::Orthonormal).search(Search::default())`);
 //! * `pp_paper_first`: the paper's fit first, kept unless a screened start beats it clearly
 //!   (`Search::default().paper_first(true)`);
+//! * `pp_paper_first_echo`: the same with the directions the action alone sets left out
+//!   (`FitParams::action_echo(0.9)`);
 //! * `pp_linear_start`: the paper's fit from the linear predictive projection (`Init::Linear`);
 //! * `pp_orthonormal`, `pp_orthonormal_linear_start`: the orthonormal fit from `[I 0]` and from
 //!   the linear start;
@@ -30,7 +32,7 @@
 //! pendulum and robot examples; the Gymnasium tasks in `crates/pp-py/examples`. See
 //! docs/results.md.
 use clap::Parser;
-use pp::core::{FitParams, Init, PaperVerdict, Rows, Search, StateMap, fit};
+use pp::core::{ActionEchoTrace, FitParams, Init, PaperVerdict, Rows, Search, StateMap, fit};
 use pp::envs::tasks::{CartPole, ChaoticMap, VelocityCart};
 use pp::envs::{Env, NoisyMixed, Pendulum, collect_episodes, uniform_random};
 use pp::linalg::Transitions;
@@ -66,6 +68,32 @@ struct Args {
     /// Write `table.md`, `results.json` and `figure.svg` here.
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
+    /// The search methods' random starts (default: `Search::default()`'s).
+    #[arg(long, value_name = "N")]
+    search_candidates: Option<usize>,
+    /// The search methods' screening subsample (default: `Search::default()`'s).
+    #[arg(long, value_name = "N")]
+    search_samples: Option<usize>,
+    /// The search methods' evaluations per screened start (default: `Search::default()`'s).
+    #[arg(long, value_name = "N")]
+    search_evals: Option<usize>,
+}
+
+impl Args {
+    /// The search of the search methods, `Search::default()` with the flags given.
+    fn search(&self) -> Search {
+        let mut s = Search::default();
+        if let Some(n) = self.search_candidates {
+            s = s.candidates(n);
+        }
+        if let Some(n) = self.search_samples {
+            s = s.samples(n);
+        }
+        if let Some(n) = self.search_evals {
+            s = s.evals(n);
+        }
+        s
+    }
 }
 
 /// A task: how to collect its data (noisy-mixed observations and the true states of the
@@ -142,6 +170,8 @@ struct Record {
     seconds: f64,
     /// `pp_paper_first`: how the search judged the paper's fit.
     paper_verdict: Option<PaperVerdict>,
+    /// `pp_paper_first_echo`: the shares of the directions left out and of the largest kept.
+    action_echo: Option<ActionEchoTrace>,
 }
 
 impl Record {
@@ -151,10 +181,11 @@ impl Record {
 }
 
 /// The methods, in the table's order.
-const METHODS: [&str; 10] = [
+const METHODS: [&str; 11] = [
     "pp",
     "pp_search_orthonormal",
     "pp_paper_first",
+    "pp_paper_first_echo",
     "pp_linear_start",
     "pp_orthonormal",
     "pp_orthonormal_linear_start",
@@ -164,12 +195,13 @@ const METHODS: [&str; 10] = [
     "random",
 ];
 
-fn state_map(method: &str, data: &Transitions, d: usize, seed: usize) -> Result<StateMap, Error> {
+fn state_map(method: &str, data: &Transitions, d: usize, seed: usize, search: Search) -> Result<StateMap, Error> {
     let orthonormal = FitParams::new(d).rows(Rows::Orthonormal);
     Ok(match method {
         "pp" => fit(data, &FitParams::paper(d))?,
-        "pp_search_orthonormal" => fit(data, &orthonormal.search(Search::default()))?,
-        "pp_paper_first" => fit(data, &orthonormal.search(Search::default().paper_first(true)))?,
+        "pp_search_orthonormal" => fit(data, &orthonormal.search(search))?,
+        "pp_paper_first" => fit(data, &orthonormal.search(search.paper_first(true)))?,
+        "pp_paper_first_echo" => fit(data, &orthonormal.search(search.paper_first(true)).action_echo(0.9))?,
         "pp_linear_start" => fit(data, &FitParams::paper(d).init(Init::Linear))?,
         "pp_orthonormal" => fit(data, &orthonormal)?,
         "pp_orthonormal_linear_start" => fit(data, &orthonormal.init(Init::Linear))?,
@@ -196,7 +228,7 @@ fn run_one(task: &Task, seed: usize, args: &Args) -> Result<Vec<Record>, Error> 
             continue;
         }
         let started = Instant::now();
-        let map = state_map(method, &data, task.n_components, seed)?;
+        let map = state_map(method, &data, task.n_components, seed, args.search())?;
         let seconds = started.elapsed().as_secs_f64();
         let z = map.transform(data.states())?;
         let canonical_correlations = common::stats::canonical_correlations(z.as_ref(), truth.states());
@@ -212,6 +244,7 @@ fn run_one(task: &Task, seed: usize, args: &Args) -> Result<Vec<Record>, Error> 
             final_value: map.trace().map_or(f64::NAN, |t| t.final_value),
             seconds,
             paper_verdict: map.trace().and_then(|t| t.search.as_ref()).and_then(|s| s.paper),
+            action_echo: map.trace().and_then(|t| t.action_echo.clone()),
         });
     }
     Ok(out)

@@ -307,15 +307,7 @@ fn main() -> Result<(), Box<dyn Error>> {
         ortho_trace.stop
     );
     if let Some(v) = ortho_trace.search.as_ref().and_then(|s| s.paper) {
-        println!(
-            "  the paper's fit first: its row space scores {:.4} against the best screened {:.4} ({:.2}x; \
-             singular value ratio {:.3}): {}",
-            v.value,
-            v.best_screened,
-            v.value / v.best_screened,
-            v.conditioning,
-            if v.kept { "kept" } else { "the search's answer fitted" }
-        );
+        println!("  the paper's fit first: {v}");
     }
     // The baseline: the first two (whitened) principal components, scaled the same way.
     let pca_map = StateMap::principal_components(raw, 2)?;

@@ -114,6 +114,11 @@ pub struct FitArgs {
     /// paper's fit first").
     #[arg(long)]
     pub search_paper_first: bool,
+    /// Leave out the directions of the next states whose variance lies at least this share
+    /// (in (0, 1]) between the actions' means: what the action alone sets, such as a drawn
+    /// last action (docs/algorithm.md, "Directions the action alone sets"); default: keep all.
+    #[arg(long, value_name = "SHARE")]
+    pub action_echo: Option<f64>,
     /// Reward of each sample (n values: a 1-D array or one column). Given, the fit adds the
     /// reward term (the soft-neighbour reward prediction error, docs/extensions.md) at
     /// --reward-weight.
@@ -213,6 +218,9 @@ fn core_error(e: CoreError, data: &DataArgs, matrix: Option<&Path>) -> CliError 
         CoreError::ConstantRewards { .. } => "--rewards".to_string(),
         CoreError::InvalidParameter { name: "reward_weight", .. } => "--reward-weight".to_string(),
         CoreError::InvalidParameter { name: "method", .. } => "--method".to_string(),
+        CoreError::InvalidParameter { name: "action_echo", .. } | CoreError::ActionEchoTooWide { .. } => {
+            "--action-echo".to_string()
+        }
         CoreError::InvalidComponents { .. } => "--n-components".to_string(),
         CoreError::MatrixShape { .. } | CoreError::DegenerateMatrix { .. } => {
             matrix.map_or_else(|| "--init".to_string(), shown)
@@ -534,6 +542,7 @@ pub fn fit(args: &FitArgs) -> Result<()> {
         .init(init)
         .rows(rows(args)?)
         .search(search(args)?)
+        .action_echo(args.action_echo)
         .whitening(if data.no_whiten { None } else { args.whitening.or(pp_core::DEFAULT_WHITENING) })
         .whitening_solver(args.whitening_solver);
     let bar = progress_bar(args.max_evals);
@@ -592,16 +601,16 @@ pub fn fit(args: &FitArgs) -> Result<()> {
                 s.seconds
             );
             if let Some(v) = s.paper {
-                eprintln!(
-                    "paper's fit first: its row space scores {:.6} against the best screened {:.6} ({:.2}x; \
-                     its A's smallest/largest singular value {:.4}): {}",
-                    v.value,
-                    v.best_screened,
-                    v.value / v.best_screened,
-                    v.conditioning,
-                    if v.kept { "its answer is kept" } else { "the search's answer is fitted" }
-                );
+                eprintln!("paper's fit first: {v}");
             }
+        }
+        if let Some(e) = &t.action_echo {
+            eprintln!(
+                "action echo: {} direction(s) left out as set by the action alone (shares {:?}; largest kept {:.4})",
+                e.dropped.len(),
+                e.dropped.iter().map(|v| format!("{v:.4}")).collect::<Vec<_>>(),
+                e.largest_kept
+            );
         }
         if t.starts.len() > 1 {
             let values: Vec<String> = t.starts.iter().map(|s| format!("{:.6}", s.final_value)).collect();

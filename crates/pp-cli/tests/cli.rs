@@ -219,6 +219,7 @@ fn fit_then_transform() {
         &["--orthonormal", "--search", "--search-candidates", "2", "--search-paper-first"][..],
         &["--whitening", "3"][..],
         &["--whitening", "0.999"][..],
+        &["--action-echo", "0.5"][..],
     ] {
         let mut args = vec![
             "fit",
@@ -245,6 +246,12 @@ fn fit_then_transform() {
                 serde_json::json!({"variance_fraction": 0.999})
             };
             assert_eq!(json["trace"]["params"]["whitening"], expected, "{json}");
+        }
+        if extra.contains(&"--action-echo") {
+            let json: serde_json::Value = serde_json::from_str(&fs::read_to_string(&map).unwrap()).unwrap();
+            assert_eq!(json["trace"]["params"]["action_echo"], 0.5, "{json}");
+            assert!(json["trace"]["action_echo"]["dropped"].is_array(), "{json}");
+            assert!(out.stderr.contains("action echo: "), "{}", out.stderr);
         }
         if extra.contains(&"--search") {
             assert!(out.stderr.contains("starts screened on"), "{}", out.stderr);
@@ -355,6 +362,7 @@ fn bad_inputs_exit_2_with_one_line() {
     fit(&["--n-components", "2", "--search-candidates", "3"], "--search-candidates: only applies with --search");
     fit(&["--n-components", "2", "--search-paper-first"], "--search-paper-first: only applies with --search");
     fit(&["--n-components", "2", "--search", "--search-paper-first"], "search.paper_first");
+    fit(&["--n-components", "2", "--action-echo", "1.5"], "--action-echo: action_echo = 1.5 is invalid");
     fit(&["--n-components", "2", "--whitening", "1.5"], "a variance fraction must be in (0, 1]");
     fit(&["--n-components", "2", "--whitening", "most"], "expected a number of components");
     fit(&["--n-components", "2", "--whitening", "3", "--no-whiten"], "cannot be used with");

@@ -84,6 +84,23 @@ pub enum CoreError {
         /// The one reward value.
         value: f64,
     },
+    /// [`FitParams::action_echo`](crate::FitParams::action_echo) left out so many directions
+    /// that fewer than `d` remain.
+    #[error(
+        "action_echo = {share} left out {dropped} of the {width} (whitened) directions as set by the action alone, leaving {remaining}, fewer than n_components d = {n_components}; lower d, whiten to more components, or raise action_echo"
+    )]
+    ActionEchoTooWide {
+        /// The setting.
+        share: f64,
+        /// The directions left out.
+        dropped: usize,
+        /// The width before.
+        width: usize,
+        /// The width after.
+        remaining: usize,
+        /// The requested `d`.
+        n_components: usize,
+    },
     /// The serialised state map is not JSON (or ends early).
     #[error("state map: {0}")]
     Serde(String),

@@ -81,7 +81,7 @@ TASKS: Dict[str, dict] = {
 }
 METHODS = [
     "pp", "pp_search", "pp_orthonormal", "pp_orthonormal_linear_start", "pp_search_orthonormal",
-    "pp_paper_first", "linear", "tica", "pca", "random",
+    "pp_paper_first", "pp_paper_first_echo", "linear", "tica", "pca", "random",
 ]
 FIT_KW = {
     "pp": {},
@@ -90,6 +90,8 @@ FIT_KW = {
     "pp_orthonormal_linear_start": {"rows": "orthonormal", "init": "linear"},
     "pp_search_orthonormal": {"rows": "orthonormal", "search": True},
     "pp_paper_first": {"rows": "orthonormal", "search": {"paper_first": True}},
+    # The same, the directions the action alone sets (Pendulum-v1's torque arrow) left out.
+    "pp_paper_first_echo": {"rows": "orthonormal", "search": {"paper_first": True}, "action_echo": 0.9},
 }
 WHITENING, REFERENCE, K = 30, "pca30", 10
 
@@ -192,6 +194,11 @@ def fit_maps(s, s2, a, d: int, seed: int, methods: List[str], max_evals: Optiona
             ratio = verdict["value"] / verdict["best_screened"]
             print(f"    {name}: the paper's answer scores {ratio:.2f}x the best screened start, conditioning "
                   f"{verdict['conditioning']:.3g}: {'kept' if verdict['kept'] else 'the search fitted'}", flush=True)
+        echo = (m.trace or {}).get("action_echo")
+        if echo:
+            print(f"    {name}: {len(echo['dropped'])} direction(s) set by the action alone left out (shares "
+                  f"{', '.join(f'{v:.3f}' for v in echo['dropped']) or '-'}; largest kept {echo['largest_kept']:.3f})",
+                  flush=True)
     return maps
 
 
@@ -446,7 +453,7 @@ def main() -> int:
         args.episodes = args.episodes or 20
         args.max_evals = args.max_evals or 10
         args.eval_episodes, args.figure_points = 2, 100
-        args.methods = [m for m in args.methods if m not in ("pp_search", "pp_search_orthonormal", "pp_paper_first")]
+        args.methods = [m for m in args.methods if not m.startswith(("pp_search", "pp_paper_first"))]
         # Smaller frames (28 x 42 for CartPole): the exact PCA's cost grows with the cube of
         # the width; 2 x 28 x 42 = 2352 values stay on the fit's randomized whitening.
         for t in TASKS.values():

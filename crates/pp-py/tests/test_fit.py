@@ -182,6 +182,30 @@ def test_the_paper_first_search_keeps_the_paper_fit_where_it_finds_the_state(pen
         pp.fit(s, s2, a, 2, reward_start="yes", max_evals=3)
 
 
+def test_the_action_echo_is_left_out_and_traced(pendulum):
+    s, s2, a, x = pendulum
+    # Append a drawn last action: s shows the previous action's value, s' this one's.
+    rng = np.random.default_rng(5)
+    prev = np.r_[rng.integers(0, 3), a[:-1]] % 3
+    echo = np.array([-2.0, 0.0, 2.0])
+    se, s2e = np.c_[s, echo[prev]], np.c_[s2, echo[a % 3]]
+    m = pp.fit(se, s2e, a, 2, rows="orthonormal", max_evals=30, action_echo=0.5)
+    e = m.trace["action_echo"]
+    assert set(e) == {"share", "dropped", "largest_kept"} and e["share"] == 0.5
+    # One direction left out (the echo; the force's effect on the velocity stays, below 0.5).
+    assert len(e["dropped"]) == 1 and e["dropped"][0] > 0.99 and 0.0 < e["largest_kept"] < 0.5
+    assert m.trace["params"]["action_echo"] == 0.5
+    np.testing.assert_allclose(m.projection @ m.projection.T / m.trace["width"] ** 2, np.eye(2), atol=1e-9)
+    # Off by default and with False; the share must lie in (0, 1].
+    assert pp.fit(se, s2e, a, 2, max_evals=3).trace.get("action_echo") is None
+    assert pp.fit(se, s2e, a, 2, max_evals=3, action_echo=False).trace["params"]["action_echo"] is None
+    for bad in (0.0, 1.5):
+        with pytest.raises(pp.PredictiveProjectionError, match="action_echo"):
+            pp.fit(se, s2e, a, 2, max_evals=3, action_echo=bad)
+    est = pp.PredictiveProjection(n_components=2, max_evals=5, action_echo=0.5).fit(se, s2e, a)
+    assert est.state_map_.trace["action_echo"]["share"] == 0.5
+
+
 def test_estimator_conventions(pendulum):
     s, s2, a, x = pendulum
     est = pp.PredictiveProjection(n_components=2, max_evals=40)
@@ -284,7 +308,7 @@ assert "sklearn" not in sys.modules or sys.modules["sklearn"] is None
 est = pp.PredictiveProjection(n_components=3, mass=0.99)
 assert repr(est) == "PredictiveProjection(mass=0.99, n_components=3)", repr(est)
 assert repr(pp.PredictiveProjection(2, progress=False)) == "PredictiveProjection()"
-assert est.get_params()["mass"] == 0.99 and len(est.get_params()) == 18
+assert est.get_params()["mass"] == 0.99 and len(est.get_params()) == 19
 assert est.set_params(n_components=2, max_evals=5) is est and est.max_evals == 5
 try:
     est.set_params(nonsense=1)

@@ -155,7 +155,30 @@ fn fit_whitened(
     observer: &mut dyn FnMut(&FitProgress) -> Control,
 ) -> Result<StateMap> {
     let dropped = whitening.as_ref().map_or(0, |w| w.pca().dropped());
-    let (a, trace) = fit_projection(white, dropped, params, observer)?;
+    let Some(share) = params.action_echo else {
+        let (a, trace) = fit_projection(white, dropped, params, observer)?;
+        return StateMap::assemble_whitened(whitening, a, white.states(), Some(trace));
+    };
+    params.check_width(white.n_features())?;
+    let echo = super::echo::action_echo(white, share, params.n_components)?;
+    let (a, mut trace) = match &echo.basis {
+        None => fit_projection(white, dropped, params, observer)?,
+        Some(p) => {
+            // The fit on the coordinates `s P` (the rows `A` may have); `A = A_P P^T`.
+            let reduced = white.map_states(|m| {
+                let mut out = Mat::zeros(m.nrows(), p.ncols());
+                pp_linalg::matmul(out.as_mut(), pp_linalg::Accum::Replace, m, p.as_ref(), 1.0);
+                out
+            })?;
+            let (a_p, mut trace) =
+                fit_projection(&reduced, dropped, &super::echo::reduced_params(params, p), observer)?;
+            let mut a = Mat::zeros(a_p.nrows(), p.nrows());
+            pp_linalg::matmul(a.as_mut(), pp_linalg::Accum::Replace, a_p.as_ref(), p.transpose(), 1.0);
+            trace.params = Some(params.clone());
+            (a, trace)
+        }
+    };
+    trace.action_echo = Some(echo.trace);
     StateMap::assemble_whitened(whitening, a, white.states(), Some(trace))
 }
 
@@ -333,6 +356,7 @@ fn fit_from(
         best_start: best,
         reward_error: params.objective.rewards_on().then_some(last.reward_error),
         search,
+        action_echo: None,
         params: Some(params.clone()),
     };
     Ok((a, trace))

@@ -23,6 +23,7 @@
 //! assert_eq!(trace.params.as_ref(), Some(&params)); // how the map was made
 //! ```
 mod driver;
+mod echo;
 pub mod params;
 #[cfg(test)]
 pub(crate) mod tests;
@@ -35,5 +36,6 @@ pub use params::{
     WarmStart,
 };
 pub use trace::{
-    FitProgress, FitStart, FitStartSummary, FitStop, FitTrace, PaperVerdict, ScreenedStart, SearchTrace, WarmStartTrace,
+    ActionEchoTrace, FitProgress, FitStart, FitStartSummary, FitStop, FitTrace, PaperVerdict, ScreenedStart,
+    SearchTrace, WarmStartTrace,
 };

@@ -374,6 +374,8 @@ pub struct FitParams {
     #[serde(default = "defaults::search")]
     pub(super) search: Option<Search>,
     #[serde(default)]
+    pub(super) action_echo: Option<f64>,
+    #[serde(default)]
     pub(super) seed: u64,
 }
 crate::checked_serde!(FitParams);
@@ -395,6 +397,7 @@ impl FitParams {
             restarts: DEFAULT_RESTARTS,
             reward_start: DEFAULT_REWARD_START,
             search: DEFAULT_SEARCH,
+            action_echo: None,
             seed: 0,
         }
     }
@@ -409,7 +412,13 @@ impl FitParams {
     /// assert_eq!(p, FitParams::new(2).init(Init::Identity).rows(Rows::Free).restarts(0).search(None));
     /// ```
     pub fn paper(n_components: usize) -> Self {
-        Self::new(n_components).init(Init::Identity).rows(Rows::Free).restarts(0).search(None).reward_weight(0.0)
+        Self::new(n_components)
+            .init(Init::Identity)
+            .rows(Rows::Free)
+            .restarts(0)
+            .search(None)
+            .reward_weight(0.0)
+            .action_echo(None)
     }
     /// Two-stage fitting for large data (default: `Some(WarmStart::default())`): with more
     /// than `2 * samples` transitions, minimise first on a seeded subsample of `samples`
@@ -548,6 +557,23 @@ impl FitParams {
         self.search = search.into();
         self
     }
+    /// Leave out the directions of the (whitened) states that the action alone sets (default
+    /// `None`: keep every direction). With `Some(share)`, each direction of the next states
+    /// whose variance lies at least `share` between the actions' means (the generalised
+    /// eigenvectors of the between-action covariance against the next states' covariance;
+    /// at most one fewer than the actions) is left out before the fit, and `A`'s rows are
+    /// confined to the rest. The multi-action objective predicts such a direction perfectly
+    /// without looking at the state (its value is the same for every sample of an action),
+    /// so a fit with orthonormal rows spends rows on it: Gymnasium's Pendulum-v1 frames draw
+    /// the last torque as an arrow. It is also how `pp_envs::tasks::VelocityCart`'s velocity is made,
+    /// so there it leaves the velocity out (docs/algorithm.md, "Directions the action alone
+    /// sets"). `share` must be in `(0, 1]`; [`FitTrace::action_echo`](super::FitTrace::action_echo)
+    /// records every share.
+    #[must_use]
+    pub fn action_echo(mut self, share: impl Into<Option<f64>>) -> Self {
+        self.action_echo = share.into();
+        self
+    }
     /// Seed of the random restarts (default 0). [`Init::Random`] has a seed of its own.
     #[must_use]
     pub fn seed(mut self, seed: u64) -> Self {
@@ -617,6 +643,16 @@ impl FitParams {
                     expected: "rows = orthonormal (the paper's fit is judged by the orthonormal objective)",
                 });
             }
+        }
+        if let Some(share) = self.action_echo
+            && !(share > 0.0 && share <= 1.0)
+        {
+            return Err(CoreError::InvalidParameter {
+                name: "action_echo",
+                value: share.to_string(),
+                expected: "in (0, 1] (the share of a direction's variance between the actions' means at which it is \
+                           left out; 0.9 leaves out Pendulum-v1's torque arrow), or None to keep every direction",
+            });
         }
         if let PcaSolver::Randomized { .. } = self.whitening_solver
             && !matches!(self.whitening, Some(KeepComponents::Count(_)))

@@ -629,3 +629,111 @@ fn the_paper_verdict_tolerates_an_uncollapsed_answer_within_its_factor() {
     let v = PaperVerdict::judge(2.0, 1.0, 0.5);
     assert_eq!((v.value, v.best_screened, v.conditioning, v.kept), (2.0, 1.0, 0.5, true));
 }
+
+/// A slow rotation (two coordinates), an echo of the last action (`s` shows the previous
+/// action's value, `s'` this one's: the action alone sets it), and two distractors, mixed.
+fn echo_data(n: usize) -> Transitions {
+    let echo = [-1.5, 0.0, 1.5];
+    let action = |i: usize| (i * 7 + i / 3) % 3;
+    let raw = |i: usize, last: usize| -> Vec<f64> {
+        let t = i as f64 * 0.21;
+        vec![
+            t.cos(),
+            t.sin(),
+            echo[last],
+            (((i * 7919) % 1000) as f64 / 1000.0 - 0.5) * 2.0,
+            (((i * 104_729 + 13) % 997) as f64 / 997.0 - 0.5) * 2.0,
+        ]
+    };
+    let mix = |v: Vec<f64>| -> Vec<f64> {
+        (0..5)
+            .map(|r| {
+                (0..5)
+                    .map(|c| {
+                        v[c] * (1.0 + ((r * 3 + c * 5) % 7) as f64 / 7.0) * if (r + c) % 2 == 0 { 1.0 } else { -0.5 }
+                    })
+                    .sum()
+            })
+            .collect()
+    };
+    let mut b = Transitions::builder(5, 3);
+    for i in 0..n {
+        let a = action(i);
+        b.push(&mix(raw(i, action(i + 2))), a, 0.0, &mix(raw(i + 1, a)), false).unwrap();
+    }
+    b.build().unwrap()
+}
+
+/// The share of each projected coordinate's variance between the actions' means.
+fn between_action_shares(z: MatRef<'_, f64>, actions: &[usize]) -> Vec<f64> {
+    let n = z.nrows();
+    (0..z.ncols())
+        .map(|c| {
+            let mean = (0..n).map(|i| z[(i, c)]).sum::<f64>() / n as f64;
+            let total = (0..n).map(|i| (z[(i, c)] - mean).powi(2)).sum::<f64>() / n as f64;
+            let between: f64 = (0..3)
+                .map(|a| {
+                    let part: Vec<f64> = (0..n).filter(|&i| actions[i] == a).map(|i| z[(i, c)]).collect();
+                    let m = part.iter().sum::<f64>() / part.len() as f64;
+                    part.len() as f64 / n as f64 * (m - mean).powi(2)
+                })
+                .sum();
+            between / total
+        })
+        .collect()
+}
+
+#[test]
+fn the_action_echo_is_left_out_and_the_rows_avoid_it() {
+    let data = echo_data(300);
+    let params = FitParams::new(2).rows(Rows::Orthonormal).max_evals(60);
+    // The echo is the one direction the action alone sets.
+    let map = fit(&data, &params.clone().action_echo(0.5)).unwrap();
+    let t = map.trace().unwrap();
+    let e = t.action_echo.as_ref().expect("recorded");
+    assert_eq!(e.dropped.len(), 1, "{e:?}");
+    assert!(e.dropped[0] > 0.99 && e.largest_kept < 0.2, "{e:?}");
+    assert_eq!(t.params.as_ref(), Some(&params.clone().action_echo(0.5)));
+    // The rows still orthonormal (on the whitened coordinates), and none reads the echo.
+    let a = map.projection();
+    let q = pp_linalg::gram_schmidt_rows(a).unwrap();
+    for r in 0..2 {
+        let scale: f64 = (0..a.ncols()).map(|c| a[(r, c)] * q[(r, c)]).sum();
+        for c in 0..a.ncols() {
+            assert!((a[(r, c)] - scale * q[(r, c)]).abs() < 1e-9 * scale.abs());
+        }
+    }
+    let z2 = map.transform(data.next_states()).unwrap();
+    for s in between_action_shares(z2.as_ref(), data.actions()) {
+        assert!(s < 0.2, "a row reads the echo: share {s}");
+    }
+    // Without the setting the orthonormal fit spends a row on the echo.
+    let plain = fit(&data, &params).unwrap();
+    assert!(plain.trace().unwrap().action_echo.is_none());
+    let z2 = plain.transform(data.next_states()).unwrap();
+    assert!(between_action_shares(z2.as_ref(), data.actions()).iter().any(|&s| s > 0.9));
+}
+
+#[test]
+fn the_action_echo_changes_nothing_where_no_direction_reaches_the_share_and_is_checked() {
+    let data = echo_data(200);
+    let params = FitParams::new(2).max_evals(30);
+    let with = fit(&data, &params.clone().action_echo(1.0)).unwrap();
+    assert_eq!(a_bits(&with), a_bits(&fit(&data, &params).unwrap()));
+    assert!(with.trace().unwrap().action_echo.as_ref().unwrap().dropped.is_empty());
+    for bad in [0.0, -0.1, 1.5, f64::NAN] {
+        assert!(matches!(
+            fit(&data, &params.clone().action_echo(bad)),
+            Err(CoreError::InvalidParameter { name: "action_echo", .. })
+        ));
+    }
+    let e = fit(&data, &FitParams::new(5).action_echo(0.5)).unwrap_err();
+    assert!(
+        matches!(e, CoreError::ActionEchoTooWide { dropped: 1, width: 5, remaining: 4, n_components: 5, .. }),
+        "{e}"
+    );
+    // A given start of the whitened width is carried to the reduced coordinates.
+    let a0 = Mat::from_fn(2, 5, |r, c| if r == c { 1.0 } else { 0.1 });
+    let map = fit(&data, &params.clone().init(Init::Given(a0)).action_echo(0.5)).unwrap();
+    assert_eq!(map.projection().ncols(), 5);
+}

@@ -151,10 +151,27 @@ pub struct FitTrace {
     /// are the first of [`starts`](Self::starts).
     #[serde(default)]
     pub search: Option<SearchTrace>,
+    /// With [`FitParams::action_echo`]: the directions of the next states the action alone
+    /// set, and which of them the fit left out.
+    #[serde(default)]
+    pub action_echo: Option<ActionEchoTrace>,
     /// The settings the map was fitted with (`None` in maps saved before the trace recorded
     /// them).
     #[serde(default)]
     pub params: Option<FitParams>,
+}
+
+/// What [`FitParams::action_echo`] found: for each direction of the (whitened) next states,
+/// the share of its variance that lies between the actions' means (1: the action alone sets
+/// it; 0: the action does not move its mean).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ActionEchoTrace {
+    /// The share at or above which a direction was left out (the setting).
+    pub share: f64,
+    /// The shares of the directions left out, largest first (empty: none reached `share`).
+    pub dropped: Vec<f64>,
+    /// The largest share among the directions kept.
+    pub largest_kept: f64,
 }
 
 /// What the search's screen did ([`FitParams::search`]).
@@ -188,6 +205,31 @@ pub struct PaperVerdict {
     /// `conditioning >= PAPER_CONDITIONING`, `value <= PAPER_TOLERANCE * best_screened`
     /// ([`judge`](Self::judge)).
     pub kept: bool,
+}
+
+/// One line: the two values, their ratio, the conditioning and the outcome.
+///
+/// ```
+/// let v = pp_core::PaperVerdict::judge(3.0, 2.0, 0.1);
+/// assert_eq!(
+///     v.to_string(),
+///     "its row space scores 3.000000 against the best screened 2.000000 (1.50x; its A's smallest/largest \
+///      singular value 0.1000): its answer is kept"
+/// );
+/// ```
+impl std::fmt::Display for PaperVerdict {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "its row space scores {:.6} against the best screened {:.6} ({:.2}x; its A's smallest/largest singular \
+             value {:.4}): {}",
+            self.value,
+            self.best_screened,
+            self.value / self.best_screened,
+            self.conditioning,
+            if self.kept { "its answer is kept" } else { "the search's answer is fitted" }
+        )
+    }
 }
 
 impl PaperVerdict {

@@ -117,6 +117,7 @@ class PredictiveProjection(*_BASES):  # type: ignore[misc]
         search: Any = None,
         reward_weight: Optional[float] = None,
         reward_start: Optional[bool] = None,
+        action_echo: Any = None,
         progress: bool = False,
         callback: Any = None,
     ) -> None:
@@ -136,6 +137,7 @@ class PredictiveProjection(*_BASES):  # type: ignore[misc]
         self.search = search
         self.reward_weight = reward_weight
         self.reward_start = reward_start
+        self.action_echo = action_echo
         self.progress = progress
         self.callback = callback
 

@@ -268,6 +268,9 @@ def _fit_params(n_components: int, kw: dict) -> tuple:
             p[name] = _arrays.count(kw[name], name)
     if kw["reward_start"] is not None:
         p["reward_start"] = _arrays.flag(kw["reward_start"], "reward_start")
+    if kw.get("action_echo") is not None:
+        echo = kw["action_echo"]
+        p["action_echo"] = None if echo is False else _arrays.real(echo, "action_echo")
     matrix = None
     if kw["init"] is not None:
         p["init"], matrix = _init(kw["init"])
@@ -325,6 +328,7 @@ def fit(
     rewards: Any = None,
     reward_weight: Optional[float] = None,
     reward_start: Optional[bool] = None,
+    action_echo: Union[None, float, bool] = None,
     progress: bool = False,
     callback: Optional[Callable[[int, float], Optional[bool]]] = None,
 ) -> StateMap:
@@ -356,7 +360,11 @@ def fit(
     starts on a {search_samples}-sample subsample and fits the best on all the data; a dict of
     ``candidates``, ``samples``, ``evals``, ``keep``, ``seed`` changes those settings, and
     ``paper_first=True``, with ``rows="orthonormal"``, fits the paper's way first and keeps
-    that answer unless a screened start beats its row space clearly).
+    that answer unless a screened start beats its row space clearly). ``action_echo`` (off)
+    takes a share in (0, 1]: the directions of the next states whose variance lies at least
+    that much between the actions' means (what the action alone sets, such as the torque
+    arrow Gymnasium's Pendulum-v1 draws; 0.9 leaves it out) are left out before the fit; ``trace["action_echo"]``
+    records the shares (docs/algorithm.md, "Directions the action alone sets").
 
     ``rewards`` (``(n,)``) turns on the reward term (docs/extensions.md): the soft-neighbour
     prediction error of the rewards, normalised by their variance, weighted by
@@ -404,6 +412,7 @@ def fit(
         max_evals=max_evals,
         direction_tol=direction_tol, rows=rows, restarts=restarts, seed=seed, init=init,
         warm_start=warm_start, search=search, reward_weight=reward_weight, reward_start=reward_start,
+        action_echo=action_echo,
     ))
     if callback is not None and not callable(callback):
         raise PredictiveProjectionError(f"callback: expected a callable (evaluation, value) -> bool, got {callback!r}")
