@@ -23,20 +23,26 @@
 //! * `random`: a seeded random projection of the whitened states.
 //!
 //! ```text
-//! cargo run --release --example suite -- --seeds 20 --out results/suite
+//! cargo run --release --example suite -- --seeds 20 --control --out results/suite
 //! cargo run --release --example suite -- --tasks pendulum --seeds 100 --pendulum-protocol-seed 7
 //! ```
 //!
+//! `--control` adds LSPI on each projected space (a seeded random cover, Gaussian RBFs) and
+//! its greedy policy's mean steps on the noisy task, on the pendulum (the pendulum example's
+//! protocol: radius 0.05, width 0.1, ridge 1e-2, at most 3000 steps) and CartPole
+//! (docs/gymnasium.md's: radius and width 0.3, ridge 1e-6, at most 500 steps).
+//!
 //! `--out DIR` writes `table.md`, `results.json` and `figure.svg` (the share of seeds that
-//! recover the state, per method and task). Control (LSPI) from the learned states is in the
-//! pendulum and robot examples; the Gymnasium tasks in `crates/pp-py/examples`. See
-//! docs/results.md.
+//! recover the state, per method and task). The full control protocols (100 runs, confidence
+//! intervals) are the pendulum and robot examples'; the Gymnasium tasks are in
+//! `crates/pp-py/examples`. See docs/results.md.
 use clap::Parser;
 use pp::core::{ActionEchoTrace, FitParams, Init, PaperVerdict, Rows, Search, StateMap, fit};
 use pp::envs::tasks::{CartPole, ChaoticMap, VelocityCart};
-use pp::envs::{Env, NoisyMixed, Pendulum, collect_episodes, uniform_random};
+use pp::envs::{Env, NoisyMixed, Pendulum, collect_episodes, evaluate_policy, uniform_random};
 use pp::linalg::Transitions;
 use pp::linalg::{KeepComponents, Mat, Whitening};
+use pp::lspi::{LspiParams, RbfBasis, lspi, random_cover};
 use rand::{RngExt, SeedableRng, rngs::Xoshiro256PlusPlus};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -77,6 +83,13 @@ struct Args {
     /// The search methods' evaluations per screened start (default: `Search::default()`'s).
     #[arg(long, value_name = "N")]
     search_evals: Option<usize>,
+    /// Also LSPI on every projected space and its greedy policy's evaluation, on the tasks
+    /// with a control protocol (the pendulum and CartPole: mean steps balanced).
+    #[arg(long)]
+    control: bool,
+    /// Evaluation episodes per policy (with --control).
+    #[arg(long, value_name = "N", default_value_t = 20)]
+    control_episodes: usize,
 }
 
 impl Args {
@@ -102,22 +115,86 @@ struct Task {
     name: &'static str,
     n_components: usize,
     what: &'static str,
+    /// The LSPI protocol of `--control`, where the task has one.
+    control: Option<Control>,
+}
+
+/// LSPI in a projected space (unit box): a seeded random cover of the training states with
+/// `radius`, Gaussian RBFs of width `sigma` per action, discount `gamma`, the LSTDQ `ridge`;
+/// its greedy policy evaluated for at most `cap` steps per episode.
+#[derive(Debug, Clone, Copy)]
+struct Control {
+    radius: f64,
+    sigma: f64,
+    gamma: f64,
+    ridge: f64,
+    cap: usize,
 }
 
 const TASKS: [Task; 4] = [
-    Task { name: "pendulum", n_components: 2, what: "the paper's noisy pendulum, 500 trials of at most 100 steps" },
-    Task { name: "cartpole", n_components: 4, what: "CartPole-v1, 300 episodes (random policy)" },
+    Task {
+        name: "pendulum",
+        n_components: 2,
+        what: "the paper's noisy pendulum, 500 trials of at most 100 steps",
+        // The pendulum example's protocol (docs/reproducing.md).
+        control: Some(Control { radius: 0.05, sigma: 0.1, gamma: 0.95, ridge: 1e-2, cap: 3000 }),
+    },
+    Task {
+        name: "cartpole",
+        n_components: 4,
+        what: "CartPole-v1, 300 episodes (random policy)",
+        // docs/gymnasium.md's settings for CartPole.
+        control: Some(Control { radius: 0.3, sigma: 0.3, gamma: 0.95, ridge: 1e-6, cap: 500 }),
+    },
     Task {
         name: "velocity_cart",
         n_components: 2,
         what: "velocity set by the action, 100 episodes of at most 50 steps",
+        control: None,
     },
     Task {
         name: "chaotic",
         n_components: 2,
         what: "x' = 1 - 2x^2 beside an action-steered y, 50 episodes of 100 steps",
+        control: None,
     },
 ];
+
+/// `--control` for one map: LSPI on the projected training data, and the mean steps of its
+/// greedy policy on the noisy task (the data set's mixing; the evaluation seed is the data
+/// set's, the same for every method).
+fn control(
+    task: &Task,
+    c: Control,
+    map: &StateMap,
+    data: &Transitions,
+    seed: usize,
+    args: &Args,
+) -> Result<f64, Error> {
+    let projected = map.transform_transitions(data)?;
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(sub_seed(7, seed, 11));
+    let centres = random_cover(projected.states(), c.radius, &mut rng)?;
+    let basis = RbfBasis::new(centres, c.sigma, data.n_actions())?;
+    let result = lspi(&projected, basis, &LspiParams::new(c.gamma).ridge(c.ridge))?;
+    let affine = map.affine();
+    let (mut z, mut psi) = (vec![0.0; map.n_components()], Vec::new());
+    let mut act = |obs: &[f64], _: &mut _| {
+        affine.apply(obs, &mut z).expect("the map takes the task's observations");
+        result.policy.act_with(&z, &mut psi).expect("the basis takes the projected state")
+    };
+    let (mixing, _) = data_seeds(task, seed, args);
+    let (episodes, eval_seed) = (args.control_episodes, sub_seed(7, seed, 12));
+    let stats = match task.name {
+        "pendulum" => {
+            evaluate_policy(&mut NoisyMixed::task(Pendulum::new(), mixing), episodes, c.cap, eval_seed, &mut act)?
+        }
+        "cartpole" => {
+            evaluate_policy(&mut NoisyMixed::task(CartPole::new(), mixing), episodes, c.cap, eval_seed, &mut act)?
+        }
+        other => return Err(format!("no control protocol for {other:?}").into()),
+    };
+    Ok(stats.mean_steps())
+}
 
 /// Collects `episodes` of at most `steps` from `inner` behind the noise, and the same episodes
 /// on `inner` alone (the noisy mix hands its reset seed to the inner environment and the
@@ -140,11 +217,16 @@ fn collect<E: Env + Clone>(
     Ok((data, truth))
 }
 
-fn task_data(task: &Task, seed: usize, args: &Args) -> Result<(Transitions, Transitions), Error> {
-    let (mixing, collect_seed) = match (task.name, args.pendulum_protocol_seed) {
+/// The mixing matrix's seed and the collection's seed of data set `seed`.
+fn data_seeds(task: &Task, seed: usize, args: &Args) -> (u64, u64) {
+    match (task.name, args.pendulum_protocol_seed) {
         ("pendulum", Some(k)) => (sub_seed(k, seed, 1), sub_seed(k, seed, 2)),
         _ => (seed as u64, 1000 + seed as u64),
-    };
+    }
+}
+
+fn task_data(task: &Task, seed: usize, args: &Args) -> Result<(Transitions, Transitions), Error> {
+    let (mixing, collect_seed) = data_seeds(task, seed, args);
     match task.name {
         "pendulum" => collect(Pendulum::new(), mixing, collect_seed, 500, 100),
         "cartpole" => collect(CartPole::new(), mixing, collect_seed, 300, 500),
@@ -172,6 +254,8 @@ struct Record {
     paper_verdict: Option<PaperVerdict>,
     /// `pp_paper_first_echo`: the shares of the directions left out and of the largest kept.
     action_echo: Option<ActionEchoTrace>,
+    /// `--control`: the mean steps of LSPI's greedy policy on the projected space.
+    control_steps: Option<f64>,
 }
 
 impl Record {
@@ -230,6 +314,10 @@ fn run_one(task: &Task, seed: usize, args: &Args) -> Result<Vec<Record>, Error> 
         let started = Instant::now();
         let map = state_map(method, &data, task.n_components, seed, args.search())?;
         let seconds = started.elapsed().as_secs_f64();
+        let control_steps = match task.control {
+            Some(c) if args.control => Some(control(task, c, &map, &data, seed, args)?),
+            _ => None,
+        };
         let z = map.transform(data.states())?;
         let canonical_correlations = common::stats::canonical_correlations(z.as_ref(), truth.states());
         let singular_values = map.projection().singular_values().map_err(|e| format!("SVD of A: {e:?}"))?;
@@ -245,6 +333,7 @@ fn run_one(task: &Task, seed: usize, args: &Args) -> Result<Vec<Record>, Error> 
             seconds,
             paper_verdict: map.trace().and_then(|t| t.search.as_ref()).and_then(|s| s.paper),
             action_echo: map.trace().and_then(|t| t.action_echo.clone()),
+            control_steps,
         });
     }
     Ok(out)
@@ -257,13 +346,15 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 fn table(records: &[Record], tasks: &[&Task], seeds: usize) -> String {
+    let with_control = records.iter().any(|r| r.control_steps.is_some());
     let mut s = String::new();
     let _ = writeln!(s, "Smallest canonical correlation with the true state, {seeds} seeds per task:\n");
     let _ = writeln!(
         s,
-        "| task | d | n (median) | method | median | min | >= 0.99 | evaluations (median) | seconds (median) |"
+        "| task | d | n (median) | method | median | min | >= 0.99 | evaluations (median) | seconds (median) |{}",
+        if with_control { " LSPI steps (mean over seeds) |" } else { "" }
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|{}", if with_control { "---|" } else { "" });
     for task in tasks {
         for method in METHODS {
             let rs: Vec<&Record> = records.iter().filter(|r| r.task == task.name && r.method == method).collect();
@@ -275,7 +366,7 @@ fn table(records: &[Record], tasks: &[&Task], seeds: usize) -> String {
             let good = cc.iter().filter(|&&c| c >= 0.99).count();
             let _ = writeln!(
                 s,
-                "| {} | {} | {:.0} | {method} | {:.4} | {:.4} | {good}/{} | {:.0} | {:.3} |",
+                "| {} | {} | {:.0} | {method} | {:.4} | {:.4} | {good}/{} | {:.0} | {:.3} |{}",
                 task.name,
                 task.n_components,
                 median(rs.iter().map(|r| r.samples as f64).collect()),
@@ -284,6 +375,11 @@ fn table(records: &[Record], tasks: &[&Task], seeds: usize) -> String {
                 rs.len(),
                 median(rs.iter().map(|r| r.evaluations as f64).collect()),
                 median(rs.iter().map(|r| r.seconds).collect()),
+                match (with_control, rs.iter().map(|r| r.control_steps).collect::<Option<Vec<f64>>>()) {
+                    (false, _) => String::new(),
+                    (true, None) => " - |".to_string(),
+                    (true, Some(v)) => format!(" {:.1} |", v.iter().sum::<f64>() / v.len() as f64),
+                },
             );
         }
     }
