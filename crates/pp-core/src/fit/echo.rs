@@ -3,6 +3,7 @@
 use super::params::{FitParams, Init};
 use super::trace::ActionEchoTrace;
 use crate::error::{CoreError, Result};
+use crate::minimize::{dot, norm};
 use faer::Mat;
 use pp_linalg::{Accum, Transitions, generalized_symmetric_eigen, matmul};
 
@@ -92,8 +93,8 @@ pub(super) fn action_echo(data: &Transitions, share: f64, n_components: usize) -
 fn project_out(u: &mut [f64], against: &[Vec<f64>]) {
     for _ in 0..2 {
         for q in against {
-            let dot: f64 = u.iter().zip(q).map(|(a, b)| a * b).sum();
-            u.iter_mut().zip(q).for_each(|(a, b)| *a -= dot * b);
+            let along = dot(u, q);
+            u.iter_mut().zip(q).for_each(|(a, b)| *a -= along * b);
         }
     }
 }
@@ -103,10 +104,6 @@ fn normalise(u: &mut [f64]) {
     if len > 0.0 {
         u.iter_mut().for_each(|a| *a /= len);
     }
-}
-
-fn norm(u: &[f64]) -> f64 {
-    u.iter().map(|a| a * a).sum::<f64>().sqrt()
 }
 
 /// The settings on the reduced coordinates: a given start `A_0` (`d x k`) becomes `A_0 P`.
