@@ -252,6 +252,8 @@ struct Record {
     seconds: f64,
     /// `pp_paper_first`: how the search judged the paper's fit.
     paper_verdict: Option<PaperVerdict>,
+    /// `pp_paper_first`: the second verdict, without the action's echo, where one was given.
+    paper_without_echo: Option<PaperVerdict>,
     /// `pp_paper_first_echo`: the shares of the directions left out and of the largest kept.
     action_echo: Option<ActionEchoTrace>,
     /// `--control`: the mean steps of LSPI's greedy policy on the projected space.
@@ -332,6 +334,11 @@ fn run_one(task: &Task, seed: usize, args: &Args) -> Result<Vec<Record>, Error> 
             final_value: map.trace().map_or(f64::NAN, |t| t.final_value),
             seconds,
             paper_verdict: map.trace().and_then(|t| t.search.as_ref()).and_then(|s| s.paper),
+            paper_without_echo: map
+                .trace()
+                .and_then(|t| t.search.as_ref())
+                .and_then(|s| s.without_echo.as_ref())
+                .and_then(|s| s.paper),
             action_echo: map.trace().and_then(|t| t.action_echo.clone()),
             control_steps,
         });

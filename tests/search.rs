@@ -7,8 +7,8 @@
 #[path = "../examples/common/stats.rs"]
 mod stats;
 
-use pp::core::{FitParams, FitStart, PAPER_CONDITIONING, Rows, Search, StateMap, fit};
-use pp::envs::tasks::{CartPole, ChaoticMap};
+use pp::core::{FitParams, FitStart, PAPER_CONDITIONING, PAPER_ECHO_SHARE, Rows, Search, StateMap, fit};
+use pp::envs::tasks::{CartPole, ChaoticMap, VelocityCart};
 use pp::envs::{NoisyMixed, collect_episodes, uniform_random};
 use stats::canonical_correlations;
 
@@ -82,5 +82,30 @@ fn the_paper_first_search_tolerates_an_uncollapsed_paper_fit() {
     let verdict = judged.trace().unwrap().search.as_ref().unwrap().paper.unwrap();
     assert!(verdict.kept && verdict.value > verdict.best_screened, "{verdict:?}");
     assert!(verdict.conditioning >= PAPER_CONDITIONING, "{verdict:?}");
+    assert_eq!(judged.projection(), paper.projection());
+}
+
+/// `Search::paper_first` on the velocity cart behind the noisy mix (the suite's seed 8): the
+/// paper's answer has not collapsed but scores 3.35x the best screened start, so the first
+/// verdict rejects it; the cart's velocity is set by the action alone (`v' = VELOCITIES[a]`
+/// plus noise), so the search runs again without that direction, where the paper's answer
+/// scores within `PAPER_TOLERANCE` of the best, and its `A` is returned whole, bit for bit.
+/// (Here that answer holds `x` but only part of `v`: the smallest canonical correlation is
+/// 0.979, where the search's answer with the velocity held 0.9999; docs/results.md.)
+#[test]
+fn the_paper_first_search_keeps_the_paper_fit_judged_without_the_action_echo() {
+    let mut noisy = NoisyMixed::task(VelocityCart::new(), 8);
+    let data = collect_episodes(&mut noisy, 100, 50, 1008, uniform_random(3).unwrap()).unwrap();
+    let paper = fit(&data, &FitParams::paper(2)).unwrap();
+    let params = FitParams::new(2).rows(Rows::Orthonormal).search(Search::default().paper_first(true));
+    let judged = fit(&data, &params).unwrap();
+    let search = judged.trace().unwrap().search.as_ref().unwrap();
+    let first = search.paper.unwrap();
+    assert!(!first.kept && first.conditioning >= PAPER_CONDITIONING, "{first:?}");
+    let echo = search.echo.as_ref().unwrap();
+    assert!(echo.share == PAPER_ECHO_SHARE && echo.dropped.len() == 1 && echo.dropped[0] > 0.98, "{echo:?}");
+    let second = search.without_echo.as_ref().unwrap().paper.unwrap();
+    assert!(second.kept && second.value > second.best_screened, "{second:?}");
+    assert!(judged.trace().unwrap().action_echo.is_none());
     assert_eq!(judged.projection(), paper.projection());
 }

@@ -506,6 +506,11 @@ fn parse_keep(s: &str) -> std::result::Result<KeepComponents, String> {
     }
 }
 
+/// Shares of the variance between the actions' means, for the summary: `0.9973, 0.9951`.
+fn shares(values: &[f64]) -> String {
+    values.iter().map(|v| format!("{v:.4}")).collect::<Vec<_>>().join(", ")
+}
+
 /// The search setting of `--search`, `--search-candidates` and `--search-paper-first`.
 fn search(args: &FitArgs) -> Result<Option<Search>> {
     if !args.search {
@@ -603,12 +608,19 @@ pub fn fit(args: &FitArgs) -> Result<()> {
             if let Some(v) = s.paper {
                 eprintln!("paper's fit first: {v}");
             }
+            if let (Some(e), Some(v)) = (&s.echo, s.without_echo.as_ref().and_then(|w| w.paper)) {
+                eprintln!(
+                    "judged again without the {} direction(s) the action alone sets (shares {}): {v}",
+                    e.dropped.len(),
+                    shares(&e.dropped)
+                );
+            }
         }
         if let Some(e) = &t.action_echo {
             eprintln!(
-                "action echo: {} direction(s) left out as set by the action alone (shares {:?}; largest kept {:.4})",
+                "action echo: {} direction(s) left out as set by the action alone (shares {}; largest kept {:.4})",
                 e.dropped.len(),
-                e.dropped.iter().map(|v| format!("{v:.4}")).collect::<Vec<_>>(),
+                shares(&e.dropped),
                 e.largest_kept
             );
         }

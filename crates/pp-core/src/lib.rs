@@ -55,8 +55,8 @@ pub use error::{CoreError, Result};
 pub use fit::{
     ActionEchoTrace, DEFAULT_DIRECTION_TOL, DEFAULT_MAX_EVALS, DEFAULT_RESTARTS, DEFAULT_REWARD_START, DEFAULT_ROWS,
     DEFAULT_SEARCH, DEFAULT_WHITENING, FitParams, FitProgress, FitStart, FitStartSummary, FitStop, FitTrace, Init,
-    PAPER_CONDITIONING, PAPER_TOLERANCE, PaperVerdict, REWARD_LEAD_FACTOR, Rows, ScreenedStart, Search, SearchTrace,
-    WarmStart, WarmStartTrace, fit, fit_rows, fit_view, fit_with_observer, fit_with_progress,
+    PAPER_CONDITIONING, PAPER_ECHO_SHARE, PAPER_TOLERANCE, PaperVerdict, REWARD_LEAD_FACTOR, Rows, ScreenedStart,
+    Search, SearchTrace, WarmStart, WarmStartTrace, fit, fit_rows, fit_view, fit_with_observer, fit_with_progress,
 };
 pub use minimize::{
     CgParams, Control, DEFAULT_CG_EVALS, DEFAULT_TOL, Length, Minimum, Objective, Progress, StopReason, minimize,

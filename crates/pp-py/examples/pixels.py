@@ -194,6 +194,13 @@ def fit_maps(s, s2, a, d: int, seed: int, methods: List[str], max_evals: Optiona
             ratio = verdict["value"] / verdict["best_screened"]
             print(f"    {name}: the paper's answer scores {ratio:.2f}x the best screened start, conditioning "
                   f"{verdict['conditioning']:.3g}: {'kept' if verdict['kept'] else 'the search fitted'}", flush=True)
+        search = (m.trace or {}).get("search") or {}
+        second = (search.get("without_echo") or {}).get("paper")
+        if second:
+            shares = ", ".join(f"{v:.3f}" for v in search["echo"]["dropped"])
+            print(f"    {name}: judged again without the {len(search['echo']['dropped'])} direction(s) the action "
+                  f"alone sets (shares {shares}): {second['value'] / second['best_screened']:.2f}x: "
+                  f"{'kept' if second['kept'] else 'the search fitted there'}", flush=True)
         echo = (m.trace or {}).get("action_echo")
         if echo:
             print(f"    {name}: {len(echo['dropped'])} direction(s) set by the action alone left out (shares "

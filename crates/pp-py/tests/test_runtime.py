@@ -110,6 +110,11 @@ def test_progress_bar_on_stderr(capsys):
 
 
 @pytest.mark.skipif(os.name != "posix", reason="SIGINT delivery")
+@pytest.mark.skipif(
+    signal.getsignal(signal.SIGINT) is signal.SIG_IGN,
+    reason="SIGINT is ignored in this process (started in the background by a non-interactive shell), "
+    "so Python raises no KeyboardInterrupt",
+)
 def test_ctrl_c_stops_a_long_fit():
     # Deterministic rather than timed: the signal goes out once the fit is running (the
     # callback has seen three evaluations), and the fit must stop at the end of the

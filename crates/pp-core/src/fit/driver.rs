@@ -1,9 +1,10 @@
 //! The fit's driver: whiten, plan the starts, run each (a warm start's subsample stage, then
 //! all the data; the reward-led start's lead stage first), keep the lowest objective, and
 //! assemble the state map.
-use super::params::{FitParams, Init, Rows, WarmStart};
+use super::params::{FitParams, Init, PAPER_CONDITIONING, PAPER_ECHO_SHARE, Rows, WarmStart};
 use super::trace::{
-    FitProgress, FitStart, FitStartSummary, FitStop, FitTrace, PaperVerdict, ScreenedStart, SearchTrace, WarmStartTrace,
+    ActionEchoTrace, FitProgress, FitStart, FitStartSummary, FitStop, FitTrace, PaperVerdict, ScreenedStart,
+    SearchTrace, WarmStartTrace,
 };
 use crate::error::{CoreError, Result};
 use crate::minimize::{CgParams, Control, Length, Objective, Progress, StopReason, minimize_with_observer, norm};
@@ -165,11 +166,7 @@ fn fit_whitened(
         None => fit_projection(white, dropped, params, observer)?,
         Some(p) => {
             // The fit on the coordinates `s P` (the rows `A` may have); `A = A_P P^T`.
-            let reduced = white.map_states(|m| {
-                let mut out = Mat::zeros(m.nrows(), p.ncols());
-                pp_linalg::matmul(out.as_mut(), pp_linalg::Accum::Replace, m, p.as_ref(), 1.0);
-                out
-            })?;
+            let reduced = super::echo::reduce(white, p)?;
             let (a_p, mut trace) =
                 fit_projection(&reduced, dropped, &super::echo::reduced_params(params, p), observer)?;
             let mut a = Mat::zeros(a_p.nrows(), p.nrows());
@@ -188,8 +185,10 @@ fn fit_whitened(
 fn total_budget(params: &FitParams) -> usize {
     let lead_budget = lead_budget(params);
     let finishes = params.search.map_or(0, |s| s.keep.min(s.screened()).saturating_sub(1));
+    // With the paper's fit first: its fit, and the second screen that may judge it without
+    // the action's echo.
     let paper = match params.search {
-        Some(s) if s.paper_first => total_budget(&paper_params(params)),
+        Some(s) if s.paper_first => total_budget(&paper_params(params)) + s.screened() * s.evals,
         _ => 0,
     };
     paper
@@ -228,13 +227,10 @@ fn fit_from(
     a0: Mat<f64>,
     observer: &mut dyn FnMut(&FitProgress) -> Control,
 ) -> Result<(Mat<f64>, FitTrace)> {
-    let k = white.n_features();
-    let sub = params.warm_start.and_then(|w| warm_start_sample(white, w));
-    let plan = plan(params);
     let total = total_budget(params);
-    let mut used = 0;
     // Search::paper_first: the paper's fit runs first, reporting progress on this fit's scale.
     let mut paper = None;
+    let mut used = 0;
     if params.search.is_some_and(|s| s.paper_first) {
         // The paper's settings keep `init`, so its first start is `a0` too.
         let (a, mut trace) = fit_from(white, dropped, &paper_params(params), a0.clone(), &mut |p: &FitProgress| {
@@ -247,6 +243,28 @@ fn fit_from(
         }
         paper = Some((a, trace));
     }
+    fit_after_paper(white, dropped, params, a0, paper, (used, total), true, observer)
+}
+
+/// The rest of [`fit_from`] once the paper's fit (with
+/// [`Search::paper_first`](super::Search::paper_first)) has run: the search's screen and its
+/// verdict, then the plan's starts. `progress`: the evaluations used and the whole budget.
+/// With `echo_judge`, an uncollapsed paper's answer that the screen rejected is judged again
+/// without the directions the action alone sets ([`judge_without_echo`]).
+#[allow(clippy::too_many_arguments)]
+fn fit_after_paper(
+    white: &Transitions,
+    dropped: usize,
+    params: &FitParams,
+    a0: Mat<f64>,
+    paper: Option<(Mat<f64>, FitTrace)>,
+    (mut used, total): (usize, usize),
+    echo_judge: bool,
+    observer: &mut dyn FnMut(&FitProgress) -> Control,
+) -> Result<(Mat<f64>, FitTrace)> {
+    let k = white.n_features();
+    let sub = params.warm_start.and_then(|w| warm_start_sample(white, w));
+    let plan = plan(params);
     let mut runs: Vec<(FitStart, StartRun)> = Vec::with_capacity(plan.len());
     // The search's kept starts replace the first start of the plan.
     let mut given: Vec<(FitStart, Vec<f64>)> = Vec::new();
@@ -256,10 +274,28 @@ fn fit_from(
         let judged = paper.as_ref().map(|(a, _)| a);
         let screen = screen(white, sub.as_ref(), &a0, params, (used, total), observer, judged)?;
         used += screen.evaluations;
-        if let (Some((a, mut trace)), Some(true)) = (paper, screen.trace.paper.map(|v| v.kept)) {
-            trace.seconds += screen.trace.seconds;
-            trace.search = Some(screen.trace);
-            return Ok((a, trace));
+        match (paper, screen.trace.paper) {
+            (Some((a, mut trace)), Some(verdict)) if verdict.kept => {
+                trace.seconds += screen.trace.seconds;
+                trace.search = Some(screen.trace);
+                return Ok((a, trace));
+            }
+            (Some(paper), Some(verdict)) if echo_judge && verdict.conditioning >= PAPER_CONDITIONING => {
+                if let Some(echo) = echo_basis(white, params.n_components)? {
+                    return judge_without_echo(
+                        white,
+                        dropped,
+                        params,
+                        &a0,
+                        paper,
+                        echo,
+                        screen.trace,
+                        (used, total),
+                        observer,
+                    );
+                }
+            }
+            _ => {}
         }
         search = Some(screen.trace);
         if let Some(run) = screen.stopped {
@@ -460,7 +496,14 @@ fn screen(
         }
         _ => None,
     };
-    let trace = SearchTrace { samples: data.len(), screened, seconds: started.elapsed().as_secs_f64(), paper };
+    let trace = SearchTrace {
+        samples: data.len(),
+        screened,
+        seconds: started.elapsed().as_secs_f64(),
+        paper,
+        echo: None,
+        without_echo: None,
+    };
     if stopped {
         let (kind, mut stage) = stages.swap_remove(order[0]);
         stage.stop = FitStop::Stopped;
@@ -475,6 +518,62 @@ fn screen(
         .map(|i| (stages[i].0.clone(), stages[i].1.x.iter().map(|v| v * grow).collect()))
         .collect();
     Ok(Screen { kept, trace, evaluations: used, stopped: None })
+}
+
+/// The directions of `white`'s next states that the action alone sets, at
+/// [`PAPER_ECHO_SHARE`]: the trace and the basis `P` of the rows without them; `None` where no
+/// direction reaches the share or fewer than `d` would remain.
+fn echo_basis(white: &Transitions, d: usize) -> Result<Option<(ActionEchoTrace, Mat<f64>)>> {
+    match super::echo::action_echo(white, PAPER_ECHO_SHARE, d) {
+        Ok(echo) => Ok(echo.basis.map(|p| (echo.trace, p))),
+        Err(CoreError::ActionEchoTooWide { .. }) => Ok(None),
+        Err(e) => Err(e),
+    }
+}
+
+/// The second judgement of [`Search::paper_first`](super::Search::paper_first): the paper's
+/// answer has not collapsed, the screen rejected it, and some directions of the next states
+/// are set by the action alone ([`echo_basis`]). A row on such a direction is predicted
+/// exactly within each action, so the multi-action objective charges it nothing, and a search
+/// free to take it can score lower for that alone (a drawn torque arrow in rendered frames).
+/// So the search runs again on the coordinates without them (`s P`, as
+/// [`FitParams::action_echo`] does) and judges the paper's `A P` there: if that verdict keeps
+/// the paper's answer, its `A` is returned whole; otherwise the search's answer there,
+/// `A_P P^T`. The trace's search is the first screen's, with the second search nested in it.
+#[allow(clippy::too_many_arguments)]
+fn judge_without_echo(
+    white: &Transitions,
+    dropped: usize,
+    params: &FitParams,
+    a0: &Mat<f64>,
+    (paper_a, paper_trace): (Mat<f64>, FitTrace),
+    (echo, p): (ActionEchoTrace, Mat<f64>),
+    first: SearchTrace,
+    progress: (usize, usize),
+    observer: &mut dyn FnMut(&FitProgress) -> Control,
+) -> Result<(Mat<f64>, FitTrace)> {
+    let reduced = super::echo::reduce(white, &p)?;
+    let times_p = |a: &Mat<f64>| {
+        let mut out = Mat::zeros(a.nrows(), p.ncols());
+        pp_linalg::matmul(out.as_mut(), pp_linalg::Accum::Replace, a.as_ref(), p.as_ref(), 1.0);
+        out
+    };
+    let reduced_params = super::echo::reduced_params(params, &p);
+    let paper = Some((times_p(&paper_a), paper_trace));
+    let (a_p, mut trace) =
+        fit_after_paper(&reduced, dropped, &reduced_params, times_p(a0), paper, progress, false, observer)?;
+    let second = trace.search.take();
+    let kept = second.as_ref().and_then(|s| s.paper).is_some_and(|v| v.kept);
+    trace.seconds += first.seconds;
+    trace.search = Some(SearchTrace { echo: Some(echo.clone()), without_echo: second.map(Box::new), ..first });
+    trace.params = Some(params.clone());
+    if kept {
+        return Ok((paper_a, trace));
+    }
+    trace.action_echo = Some(echo);
+    let mut a = Mat::zeros(a_p.nrows(), p.nrows());
+    pp_linalg::matmul(a.as_mut(), pp_linalg::Accum::Replace, a_p.as_ref(), p.transpose(), 1.0);
+    Ok((a, trace))
 }
 
 /// The orthonormal objective on `data` at the row space of `a` (Gram-Schmidt of its rows,

@@ -106,6 +106,15 @@ fn normalise(u: &mut [f64]) {
     }
 }
 
+/// The data on the coordinates `s P` (states and next states; `basis`: `P`, `k x k'`).
+pub(super) fn reduce(data: &Transitions, basis: &Mat<f64>) -> Result<Transitions> {
+    Ok(data.map_states(|m| {
+        let mut out = Mat::zeros(m.nrows(), basis.ncols());
+        matmul(out.as_mut(), Accum::Replace, m, basis.as_ref(), 1.0);
+        out
+    })?)
+}
+
 /// The settings on the reduced coordinates: a given start `A_0` (`d x k`) becomes `A_0 P`.
 /// A start of the wrong width is left for the fit to report.
 pub(super) fn reduced_params(params: &FitParams, basis: &Mat<f64>) -> FitParams {

@@ -32,8 +32,8 @@ pub mod trace;
 pub use driver::{fit, fit_rows, fit_view, fit_with_observer, fit_with_progress};
 pub use params::{
     DEFAULT_DIRECTION_TOL, DEFAULT_MAX_EVALS, DEFAULT_RESTARTS, DEFAULT_REWARD_START, DEFAULT_ROWS, DEFAULT_SEARCH,
-    DEFAULT_WHITENING, FitParams, Init, PAPER_CONDITIONING, PAPER_TOLERANCE, REWARD_LEAD_FACTOR, Rows, Search,
-    WarmStart,
+    DEFAULT_WHITENING, FitParams, Init, PAPER_CONDITIONING, PAPER_ECHO_SHARE, PAPER_TOLERANCE, REWARD_LEAD_FACTOR,
+    Rows, Search, WarmStart,
 };
 pub use trace::{
     ActionEchoTrace, FitProgress, FitStart, FitStartSummary, FitStop, FitTrace, PaperVerdict, ScreenedStart,

@@ -57,6 +57,11 @@ pub const PAPER_TOLERANCE: f64 = 2.5;
 /// and more where the tolerance was needed), the collapsed ones 0.0098 and less.
 pub const PAPER_CONDITIONING: f64 = 0.03;
 
+/// The share of a direction's variance between the actions' means at or above which
+/// [`Search::paper_first`] judges the paper's answer a second time without it (the
+/// documented value of [`FitParams::action_echo`]; docs/algorithm.md).
+pub const PAPER_ECHO_SHARE: f64 = 0.9;
+
 /// The initial projection.
 ///
 /// Serialised in snake case: `"identity"`, `"linear"`, `{"random": {"seed": 3}}`,

@@ -737,3 +737,39 @@ fn the_action_echo_changes_nothing_where_no_direction_reaches_the_share_and_is_c
     let map = fit(&data, &params.clone().init(Init::Given(a0)).action_echo(0.5)).unwrap();
     assert_eq!(map.projection().ncols(), 5);
 }
+
+/// `Search::paper_first` where the screen rejects an uncollapsed paper's answer and one
+/// direction of the next states is the action's echo: the search runs again without it, and
+/// (rejected there too) its answer there is fitted, with no row on the echo.
+#[test]
+fn the_paper_first_search_judges_again_without_the_action_echo() {
+    let data = echo_data(300);
+    // A short budget leaves the paper's answer near `[I 0]`, uncollapsed and beaten.
+    let search = Search::default().paper_first(true);
+    let params = FitParams::new(2).rows(Rows::Orthonormal).max_evals(10).search(search);
+    let map = fit(&data, &params).unwrap();
+    let t = map.trace().unwrap();
+    let s = t.search.as_ref().unwrap();
+    let first = s.paper.unwrap();
+    assert!(!first.kept && first.conditioning >= PAPER_CONDITIONING, "{first:?}");
+    let echo = s.echo.as_ref().expect("the echo found");
+    assert_eq!((echo.share, echo.dropped.len()), (PAPER_ECHO_SHARE, 1), "{echo:?}");
+    let second = s.without_echo.as_ref().expect("judged again");
+    assert!(!second.paper.unwrap().kept, "{second:?}");
+    assert!(second.screened.len() >= 4 && second.samples == data.len());
+    assert_eq!(t.action_echo.as_ref(), Some(echo));
+    assert_eq!(t.params.as_ref(), Some(&params));
+    let z2 = map.transform(data.next_states()).unwrap();
+    for share in between_action_shares(z2.as_ref(), data.actions()) {
+        assert!(share < 0.2, "a row reads the echo: share {share}");
+    }
+    // The trace reads back, and one without the new fields too.
+    let json = serde_json::to_string(t).unwrap();
+    assert_eq!(&serde_json::from_str::<FitTrace>(&json).unwrap(), t);
+    let mut old: serde_json::Value = serde_json::from_str(&json).unwrap();
+    let search = old["search"].as_object_mut().unwrap();
+    search.remove("echo");
+    search.remove("without_echo");
+    let old: FitTrace = serde_json::from_value(old).unwrap();
+    assert!(old.search.unwrap().without_echo.is_none());
+}

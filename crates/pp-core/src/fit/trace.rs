@@ -187,6 +187,17 @@ pub struct SearchTrace {
     /// against the screened starts.
     #[serde(default)]
     pub paper: Option<PaperVerdict>,
+    /// Where `paper` rejected an uncollapsed paper's answer and some directions of the next
+    /// states are set by the action alone (a share of at least
+    /// [`PAPER_ECHO_SHARE`](super::PAPER_ECHO_SHARE)): those directions.
+    #[serde(default)]
+    pub echo: Option<ActionEchoTrace>,
+    /// Then the search run again on the coordinates without [`echo`](Self::echo)'s
+    /// directions, its `paper` the second verdict: if it keeps the paper's answer, that
+    /// answer is returned whole; otherwise this search's answer (and
+    /// [`FitTrace::action_echo`] names the directions its `A` leaves out).
+    #[serde(default)]
+    pub without_echo: Option<Box<SearchTrace>>,
 }
 
 /// The paper's fit judged by the search ([`Search::paper_first`](super::Search::paper_first)).
