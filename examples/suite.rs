@@ -1,8 +1,10 @@
 //! The suite: every state-learning method on every task of the repository's generators, over
-//! many seeds, in one table. The tasks are the paper's noisy-mixed pendulum (paper §3.1) and
-//! three that isolate one effect each (`pp_envs::tasks`), all behind the paper's noise (six
-//! mixed dimensions of variance 10); data come from the uniformly random policy and seed `s`
-//! draws the mixing matrix and the episodes. For each method and data set: the smallest
+//! many seeds, in one table. The tasks are the paper's noisy-mixed pendulum (paper §3.1),
+//! three that isolate one effect each (`pp_envs::tasks`) and the pendulum with a distractor
+//! (`pp_envs::Distractor`: an uncontrolled oscillator mixed in, which the plain objective
+//! prefers; its true state is the pendulum's two coordinates), all behind the paper's noise
+//! (six mixed dimensions of variance 10); data come from the uniformly random policy and seed
+//! `s` draws the mixing matrix and the episodes. For each method and data set: the smallest
 //! canonical correlation between the projected training states and their true state (1: the
 //! projection holds all of the true state, linearly), the seconds, and for the PP fits the
 //! singular values of `A` (a collapsed fit has some near zero), the evaluations and the final
@@ -15,6 +17,9 @@
 //!   (`Search::default().paper_first(true)`);
 //! * `pp_paper_first_echo`: the same with the directions the action alone sets left out
 //!   (`FitParams::action_echo(0.9)`);
+//! * `pp_reward`, `pp_paper_first_reward`: `pp` and `pp_paper_first` with the reward term
+//!   (`FitParams::reward_weight(DEFAULT_REWARD_WEIGHT)`, with its reward-led start), on the
+//!   tasks whose reward depends on the state (the pendulum and the distractor);
 //! * `pp_linear_start`: the paper's fit from the linear predictive projection (`Init::Linear`);
 //! * `pp_orthonormal`, `pp_orthonormal_linear_start`: the orthonormal fit from `[I 0]` and from
 //!   the linear start;
@@ -28,8 +33,8 @@
 //! ```
 //!
 //! `--control` adds LSPI on each projected space (a seeded random cover, Gaussian RBFs) and
-//! its greedy policy's mean steps on the noisy task, on the pendulum (the pendulum example's
-//! protocol: radius 0.05, width 0.1, ridge 1e-2, at most 3000 steps) and CartPole
+//! its greedy policy's mean steps on the noisy task, on the pendulum and the distractor (the
+//! pendulum example's protocol: radius 0.05, width 0.1, ridge 1e-2, at most 3000 steps) and CartPole
 //! (docs/gymnasium.md's: radius and width 0.3, ridge 1e-6, at most 500 steps).
 //!
 //! `--out DIR` writes `table.md`, `results.json` and `figure.svg` (the share of seeds that
@@ -37,9 +42,12 @@
 //! intervals) are the pendulum and robot examples'; the Gymnasium tasks are in
 //! `crates/pp-py/examples`. See docs/results.md.
 use clap::Parser;
-use pp::core::{ActionEchoTrace, FitParams, Init, PaperVerdict, Rows, Search, StateMap, fit};
+use pp::core::{ActionEchoTrace, DEFAULT_REWARD_WEIGHT, FitParams, Init, PaperVerdict, Rows, Search, StateMap, fit};
 use pp::envs::tasks::{CartPole, ChaoticMap, VelocityCart};
-use pp::envs::{Env, NoisyMixed, Pendulum, collect_episodes, evaluate_policy, uniform_random};
+use pp::envs::{
+    DEFAULT_DISTRACTOR_AMPLITUDE, DEFAULT_DISTRACTOR_RATE, Distractor, Env, NoisyMixed, Pendulum, collect_episodes,
+    evaluate_policy, uniform_random,
+};
 use pp::linalg::Transitions;
 use pp::linalg::{KeepComponents, Mat, Whitening};
 use pp::lspi::{LspiParams, RbfBasis, lspi, random_cover};
@@ -61,8 +69,8 @@ struct Args {
     /// Seeds per task (0, 1, ...).
     #[arg(long, default_value_t = 20)]
     seeds: usize,
-    /// Tasks to run, comma-separated: pendulum, cartpole, velocity_cart, chaotic.
-    #[arg(long, value_delimiter = ',', default_value = "pendulum,cartpole,velocity_cart,chaotic")]
+    /// Tasks to run, comma-separated: pendulum, cartpole, velocity_cart, chaotic, distractor.
+    #[arg(long, value_delimiter = ',', default_value = "pendulum,cartpole,velocity_cart,chaotic,distractor")]
     tasks: Vec<String>,
     /// Use the pendulum example's data for the pendulum task: run `r` takes that example's
     /// mixing and collection seeds for run `r` of its `--seed K`.
@@ -117,6 +125,10 @@ struct Task {
     what: &'static str,
     /// The LSPI protocol of `--control`, where the task has one.
     control: Option<Control>,
+    /// Whether its reward depends on the state (the reward term's methods run only there).
+    reward: bool,
+    /// How many leading coordinates of the replayed states are the true state (`None`: all).
+    state_width: Option<usize>,
 }
 
 /// LSPI in a projected space (unit box): a seeded random cover of the training states with
@@ -131,13 +143,15 @@ struct Control {
     cap: usize,
 }
 
-const TASKS: [Task; 4] = [
+const TASKS: [Task; 5] = [
     Task {
         name: "pendulum",
         n_components: 2,
         what: "the paper's noisy pendulum, 500 trials of at most 100 steps",
         // The pendulum example's protocol (docs/reproducing.md).
         control: Some(Control { radius: 0.05, sigma: 0.1, gamma: 0.95, ridge: 1e-2, cap: 3000 }),
+        reward: true,
+        state_width: None,
     },
     Task {
         name: "cartpole",
@@ -145,18 +159,33 @@ const TASKS: [Task; 4] = [
         what: "CartPole-v1, 300 episodes (random policy)",
         // docs/gymnasium.md's settings for CartPole.
         control: Some(Control { radius: 0.3, sigma: 0.3, gamma: 0.95, ridge: 1e-6, cap: 500 }),
+        reward: false,
+        state_width: None,
     },
     Task {
         name: "velocity_cart",
         n_components: 2,
         what: "velocity set by the action, 100 episodes of at most 50 steps",
         control: None,
+        reward: false,
+        state_width: None,
     },
     Task {
         name: "chaotic",
         n_components: 2,
         what: "x' = 1 - 2x^2 beside an action-steered y, 50 episodes of 100 steps",
         control: None,
+        reward: false,
+        state_width: None,
+    },
+    Task {
+        name: "distractor",
+        n_components: 2,
+        what: "the paper's noisy pendulum with an oscillator mixed in, 500 trials of at most 100 steps; the state: \
+               the pendulum's (theta, theta')",
+        control: Some(Control { radius: 0.05, sigma: 0.1, gamma: 0.95, ridge: 1e-2, cap: 3000 }),
+        reward: true,
+        state_width: Some(2),
     },
 ];
 
@@ -191,6 +220,7 @@ fn control(
         "cartpole" => {
             evaluate_policy(&mut NoisyMixed::task(CartPole::new(), mixing), episodes, c.cap, eval_seed, &mut act)?
         }
+        "distractor" => evaluate_policy(&mut distractor(mixing)?, episodes, c.cap, eval_seed, &mut act)?,
         other => return Err(format!("no control protocol for {other:?}").into()),
     };
     Ok(stats.mean_steps())
@@ -232,8 +262,23 @@ fn task_data(task: &Task, seed: usize, args: &Args) -> Result<(Transitions, Tran
         "cartpole" => collect(CartPole::new(), mixing, collect_seed, 300, 500),
         "velocity_cart" => collect(VelocityCart::new(), mixing, collect_seed, 100, 50),
         "chaotic" => collect(ChaoticMap::new(), mixing, collect_seed, 50, 100),
+        "distractor" => {
+            // The truth: the same trials replayed without the mix (pendulum, then oscillator).
+            let data = collect_episodes(&mut distractor(mixing)?, 500, 100, collect_seed, uniform_random(3)?)?;
+            let mut hidden = Distractor::new(Pendulum::new(), DEFAULT_DISTRACTOR_AMPLITUDE, DEFAULT_DISTRACTOR_RATE)?;
+            let truth = collect_episodes(&mut hidden, 500, 100, collect_seed, uniform_random(3)?)?;
+            if data.actions() != truth.actions() || data.terminal() != truth.terminal() {
+                return Err("the replay without the mix does not match the noisy episodes".into());
+            }
+            Ok((data, truth))
+        }
         other => Err(format!("unknown task {other:?}").into()),
     }
+}
+
+/// The pendulum with the default distractor behind the noisy mix of seed `mixing`.
+fn distractor(mixing: u64) -> Result<NoisyMixed<Distractor<Pendulum>>, Error> {
+    Ok(Distractor::noisy_pendulum(DEFAULT_DISTRACTOR_AMPLITUDE, DEFAULT_DISTRACTOR_RATE, mixing)?)
 }
 
 /// One method on one data set.
@@ -267,11 +312,13 @@ impl Record {
 }
 
 /// The methods, in the table's order.
-const METHODS: [&str; 11] = [
+const METHODS: [&str; 13] = [
     "pp",
     "pp_search_orthonormal",
     "pp_paper_first",
     "pp_paper_first_echo",
+    "pp_reward",
+    "pp_paper_first_reward",
     "pp_linear_start",
     "pp_orthonormal",
     "pp_orthonormal_linear_start",
@@ -288,6 +335,10 @@ fn state_map(method: &str, data: &Transitions, d: usize, seed: usize, search: Se
         "pp_search_orthonormal" => fit(data, &orthonormal.search(search))?,
         "pp_paper_first" => fit(data, &orthonormal.search(search.paper_first(true)))?,
         "pp_paper_first_echo" => fit(data, &orthonormal.search(search.paper_first(true)).action_echo(0.9))?,
+        "pp_reward" => fit(data, &FitParams::paper(d).reward_weight(DEFAULT_REWARD_WEIGHT))?,
+        "pp_paper_first_reward" => {
+            fit(data, &orthonormal.search(search.paper_first(true)).reward_weight(DEFAULT_REWARD_WEIGHT))?
+        }
         "pp_linear_start" => fit(data, &FitParams::paper(d).init(Init::Linear))?,
         "pp_orthonormal" => fit(data, &orthonormal)?,
         "pp_orthonormal_linear_start" => fit(data, &orthonormal.init(Init::Linear))?,
@@ -310,7 +361,9 @@ fn run_one(task: &Task, seed: usize, args: &Args) -> Result<Vec<Record>, Error> 
     let (data, truth) = task_data(task, seed, args)?;
     let mut out = Vec::new();
     for method in METHODS {
-        if args.methods.as_ref().is_some_and(|m| !m.iter().any(|x| x == method)) {
+        if args.methods.as_ref().is_some_and(|m| !m.iter().any(|x| x == method))
+            || (method.ends_with("_reward") && !task.reward)
+        {
             continue;
         }
         let started = Instant::now();
@@ -321,7 +374,8 @@ fn run_one(task: &Task, seed: usize, args: &Args) -> Result<Vec<Record>, Error> 
             _ => None,
         };
         let z = map.transform(data.states())?;
-        let canonical_correlations = common::stats::canonical_correlations(z.as_ref(), truth.states());
+        let state = truth.states().subcols(0, task.state_width.unwrap_or(truth.n_features()));
+        let canonical_correlations = common::stats::canonical_correlations(z.as_ref(), state);
         let singular_values = map.projection().singular_values().map_err(|e| format!("SVD of A: {e:?}"))?;
         out.push(Record {
             task: task.name,
