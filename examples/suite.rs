@@ -143,13 +143,15 @@ struct Control {
     cap: usize,
 }
 
+/// The pendulum example's protocol (docs/reproducing.md), for the pendulum and the distractor.
+const PENDULUM_CONTROL: Control = Control { radius: 0.05, sigma: 0.1, gamma: 0.95, ridge: 1e-2, cap: 3000 };
+
 const TASKS: [Task; 5] = [
     Task {
         name: "pendulum",
         n_components: 2,
         what: "the paper's noisy pendulum, 500 trials of at most 100 steps",
-        // The pendulum example's protocol (docs/reproducing.md).
-        control: Some(Control { radius: 0.05, sigma: 0.1, gamma: 0.95, ridge: 1e-2, cap: 3000 }),
+        control: Some(PENDULUM_CONTROL),
         reward: true,
         state_width: None,
     },
@@ -183,7 +185,7 @@ const TASKS: [Task; 5] = [
         n_components: 2,
         what: "the paper's noisy pendulum with an oscillator mixed in, 500 trials of at most 100 steps; the state: \
                the pendulum's (theta, theta')",
-        control: Some(Control { radius: 0.05, sigma: 0.1, gamma: 0.95, ridge: 1e-2, cap: 3000 }),
+        control: Some(PENDULUM_CONTROL),
         reward: true,
         state_width: Some(2),
     },
@@ -220,7 +222,13 @@ fn control(
         "cartpole" => {
             evaluate_policy(&mut NoisyMixed::task(CartPole::new(), mixing), episodes, c.cap, eval_seed, &mut act)?
         }
-        "distractor" => evaluate_policy(&mut distractor(mixing)?, episodes, c.cap, eval_seed, &mut act)?,
+        "distractor" => evaluate_policy(
+            &mut NoisyMixed::task(distracted_pendulum()?, mixing),
+            episodes,
+            c.cap,
+            eval_seed,
+            &mut act,
+        )?,
         other => return Err(format!("no control protocol for {other:?}").into()),
     };
     Ok(stats.mean_steps())
@@ -262,23 +270,15 @@ fn task_data(task: &Task, seed: usize, args: &Args) -> Result<(Transitions, Tran
         "cartpole" => collect(CartPole::new(), mixing, collect_seed, 300, 500),
         "velocity_cart" => collect(VelocityCart::new(), mixing, collect_seed, 100, 50),
         "chaotic" => collect(ChaoticMap::new(), mixing, collect_seed, 50, 100),
-        "distractor" => {
-            // The truth: the same trials replayed without the mix (pendulum, then oscillator).
-            let data = collect_episodes(&mut distractor(mixing)?, 500, 100, collect_seed, uniform_random(3)?)?;
-            let mut hidden = Distractor::new(Pendulum::new(), DEFAULT_DISTRACTOR_AMPLITUDE, DEFAULT_DISTRACTOR_RATE)?;
-            let truth = collect_episodes(&mut hidden, 500, 100, collect_seed, uniform_random(3)?)?;
-            if data.actions() != truth.actions() || data.terminal() != truth.terminal() {
-                return Err("the replay without the mix does not match the noisy episodes".into());
-            }
-            Ok((data, truth))
-        }
+        // Its truth holds the pendulum, then the oscillator (`Task::state_width`).
+        "distractor" => collect(distracted_pendulum()?, mixing, collect_seed, 500, 100),
         other => Err(format!("unknown task {other:?}").into()),
     }
 }
 
-/// The pendulum with the default distractor behind the noisy mix of seed `mixing`.
-fn distractor(mixing: u64) -> Result<NoisyMixed<Distractor<Pendulum>>, Error> {
-    Ok(Distractor::noisy_pendulum(DEFAULT_DISTRACTOR_AMPLITUDE, DEFAULT_DISTRACTOR_RATE, mixing)?)
+/// The pendulum with the default distractor (`Distractor::noisy_pendulum` without the mix).
+fn distracted_pendulum() -> Result<Distractor<Pendulum>, Error> {
+    Ok(Distractor::new(Pendulum::new(), DEFAULT_DISTRACTOR_AMPLITUDE, DEFAULT_DISTRACTOR_RATE)?)
 }
 
 /// One method on one data set.
@@ -377,6 +377,7 @@ fn run_one(task: &Task, seed: usize, args: &Args) -> Result<Vec<Record>, Error> 
         let state = truth.states().subcols(0, task.state_width.unwrap_or(truth.n_features()));
         let canonical_correlations = common::stats::canonical_correlations(z.as_ref(), state);
         let singular_values = map.projection().singular_values().map_err(|e| format!("SVD of A: {e:?}"))?;
+        let search = map.trace().and_then(|t| t.search.as_ref());
         out.push(Record {
             task: task.name,
             seed,
@@ -387,12 +388,8 @@ fn run_one(task: &Task, seed: usize, args: &Args) -> Result<Vec<Record>, Error> 
             evaluations: map.trace().map_or(0, |t| t.evaluations),
             final_value: map.trace().map_or(f64::NAN, |t| t.final_value),
             seconds,
-            paper_verdict: map.trace().and_then(|t| t.search.as_ref()).and_then(|s| s.paper),
-            paper_without_echo: map
-                .trace()
-                .and_then(|t| t.search.as_ref())
-                .and_then(|s| s.without_echo.as_ref())
-                .and_then(|s| s.paper),
+            paper_verdict: search.and_then(|s| s.paper),
+            paper_without_echo: search.and_then(|s| s.without_echo.as_ref()).and_then(|s| s.paper),
             action_echo: map.trace().and_then(|t| t.action_echo.clone()),
             control_steps,
         });

@@ -189,12 +189,12 @@ def fit_maps(s, s2, a, d: int, seed: int, methods: List[str], max_evals: Optiona
             maps[name] = (project, None, time.perf_counter() - t)
             continue
         maps[name] = (m.transform, m, time.perf_counter() - t)
-        verdict = ((m.trace or {}).get("search") or {}).get("paper")
+        search = (m.trace or {}).get("search") or {}
+        verdict = search.get("paper")
         if verdict:
             ratio = verdict["value"] / verdict["best_screened"]
             print(f"    {name}: the paper's answer scores {ratio:.2f}x the best screened start, conditioning "
                   f"{verdict['conditioning']:.3g}: {'kept' if verdict['kept'] else 'the search fitted'}", flush=True)
-        search = (m.trace or {}).get("search") or {}
         second = (search.get("without_echo") or {}).get("paper")
         if second:
             shares = ", ".join(f"{v:.3f}" for v in search["echo"]["dropped"])

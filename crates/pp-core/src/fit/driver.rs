@@ -169,10 +169,8 @@ fn fit_whitened(
             let reduced = super::echo::reduce(white, p)?;
             let (a_p, mut trace) =
                 fit_projection(&reduced, dropped, &super::echo::reduced_params(params, p), observer)?;
-            let mut a = Mat::zeros(a_p.nrows(), p.nrows());
-            pp_linalg::matmul(a.as_mut(), pp_linalg::Accum::Replace, a_p.as_ref(), p.transpose(), 1.0);
             trace.params = Some(params.clone());
-            (a, trace)
+            (super::echo::lift(&a_p, p), trace)
         }
     };
     trace.action_echo = Some(echo.trace);
@@ -552,16 +550,18 @@ fn judge_without_echo(
     progress: (usize, usize),
     observer: &mut dyn FnMut(&FitProgress) -> Control,
 ) -> Result<(Mat<f64>, FitTrace)> {
-    let reduced = super::echo::reduce(white, &p)?;
-    let times_p = |a: &Mat<f64>| {
-        let mut out = Mat::zeros(a.nrows(), p.ncols());
-        pp_linalg::matmul(out.as_mut(), pp_linalg::Accum::Replace, a.as_ref(), p.as_ref(), 1.0);
-        out
-    };
-    let reduced_params = super::echo::reduced_params(params, &p);
-    let paper = Some((times_p(&paper_a), paper_trace));
-    let (a_p, mut trace) =
-        fit_after_paper(&reduced, dropped, &reduced_params, times_p(a0), paper, progress, false, observer)?;
+    use super::echo::{onto, reduce, reduced_params};
+    let paper = Some((onto(paper_a.as_ref(), &p), paper_trace));
+    let (a_p, mut trace) = fit_after_paper(
+        &reduce(white, &p)?,
+        dropped,
+        &reduced_params(params, &p),
+        onto(a0.as_ref(), &p),
+        paper,
+        progress,
+        false,
+        observer,
+    )?;
     let second = trace.search.take();
     let kept = second.as_ref().and_then(|s| s.paper).is_some_and(|v| v.kept);
     trace.seconds += first.seconds;
@@ -571,9 +571,7 @@ fn judge_without_echo(
         return Ok((paper_a, trace));
     }
     trace.action_echo = Some(echo);
-    let mut a = Mat::zeros(a_p.nrows(), p.nrows());
-    pp_linalg::matmul(a.as_mut(), pp_linalg::Accum::Replace, a_p.as_ref(), p.transpose(), 1.0);
-    Ok((a, trace))
+    Ok((super::echo::lift(&a_p, &p), trace))
 }
 
 /// The orthonormal objective on `data` at the row space of `a` (Gram-Schmidt of its rows,

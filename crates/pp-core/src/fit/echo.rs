@@ -4,7 +4,7 @@ use super::params::{FitParams, Init};
 use super::trace::ActionEchoTrace;
 use crate::error::{CoreError, Result};
 use crate::minimize::{dot, norm};
-use faer::Mat;
+use faer::{Mat, MatRef};
 use pp_linalg::{Accum, Transitions, generalized_symmetric_eigen, matmul};
 
 /// What [`action_echo`] found: the trace, and (when a direction was left out) the `k x k'`
@@ -108,22 +108,28 @@ fn normalise(u: &mut [f64]) {
 
 /// The data on the coordinates `s P` (states and next states; `basis`: `P`, `k x k'`).
 pub(super) fn reduce(data: &Transitions, basis: &Mat<f64>) -> Result<Transitions> {
-    Ok(data.map_states(|m| {
-        let mut out = Mat::zeros(m.nrows(), basis.ncols());
-        matmul(out.as_mut(), Accum::Replace, m, basis.as_ref(), 1.0);
-        out
-    })?)
+    Ok(data.map_states(|m| onto(m, basis))?)
+}
+
+/// `a P`: rows (or states) of the whole coordinates on the reduced ones.
+pub(super) fn onto(a: MatRef<'_, f64>, basis: &Mat<f64>) -> Mat<f64> {
+    let mut out = Mat::zeros(a.nrows(), basis.ncols());
+    matmul(out.as_mut(), Accum::Replace, a, basis.as_ref(), 1.0);
+    out
+}
+
+/// `A_P P^T`: rows fitted on the reduced coordinates, on the whole ones.
+pub(super) fn lift(a_p: &Mat<f64>, basis: &Mat<f64>) -> Mat<f64> {
+    let mut a = Mat::zeros(a_p.nrows(), basis.nrows());
+    matmul(a.as_mut(), Accum::Replace, a_p.as_ref(), basis.transpose(), 1.0);
+    a
 }
 
 /// The settings on the reduced coordinates: a given start `A_0` (`d x k`) becomes `A_0 P`.
 /// A start of the wrong width is left for the fit to report.
 pub(super) fn reduced_params(params: &FitParams, basis: &Mat<f64>) -> FitParams {
     match &params.init {
-        Init::Given(a0) if a0.ncols() == basis.nrows() => {
-            let mut a = Mat::zeros(a0.nrows(), basis.ncols());
-            matmul(a.as_mut(), Accum::Replace, a0.as_ref(), basis.as_ref(), 1.0);
-            params.clone().init(Init::Given(a))
-        }
+        Init::Given(a0) if a0.ncols() == basis.nrows() => params.clone().init(Init::Given(onto(a0.as_ref(), basis))),
         _ => params.clone(),
     }
 }
