@@ -84,7 +84,7 @@ impl Env for Hilltop {
 /// A 2-D predictive projection with orthonormal rows: the fit from `[I 0]` and `restarts`
 /// random restarts (seeded by `seed`), keeping the lowest objective (it has local minima).
 pub fn fit_best(data: &Transitions, restarts: usize, seed: u64) -> Result<StateMap, Box<dyn Error>> {
-    let map = fit(data, &FitParams::new(2).rows(Rows::GramSchmidt).restarts(restarts).seed(seed))?;
+    let map = fit(data, &FitParams::paper(2).rows(Rows::GramSchmidt).restarts(restarts).seed(seed))?;
     let trace = map.trace().ok_or("a fitted map has a trace")?;
     let values: Vec<f64> = trace.starts.iter().map(|s| s.final_value).collect();
     println!("{} random transitions; objective after each start: {values:.2?}", data.len());

@@ -19,7 +19,7 @@ mod common;
 use clap::Parser;
 use common::seeds::sub_seed;
 use common::stats::{canonical_correlations, mean};
-use pp::core::{DEFAULT_REWARD_WEIGHT, FitParams, Rows, StateMap, fit};
+use pp::core::{DEFAULT_REWARD_WEIGHT, FitParams, StateMap, fit};
 use pp::envs::{
     DEFAULT_DISTRACTOR_AMPLITUDE, DEFAULT_DISTRACTOR_RATE, Distractor, Env, NoisyMixed, Pendulum, collect_episodes,
     evaluate_policy, uniform_random,
@@ -64,8 +64,9 @@ struct Args {
     /// Skip the plain §3.1 task (no distractor).
     #[arg(long)]
     skip_plain: bool,
-    /// Fit both rows with the paper's fit first (`Search::paper_first`, orthonormal rows)
-    /// instead of the paper's fit.
+    /// Fit both rows with the library's default, the paper's fit first (`FitParams::new`:
+    /// `Search::paper_first`, orthonormal rows), instead of the paper's fit
+    /// (`FitParams::paper`).
     #[arg(long)]
     paper_first: bool,
     /// Folder for results.json.
@@ -154,11 +155,7 @@ fn method<E: Env>(
 fn run_seed(args: &Args, r: usize) -> Result<SeedRun, Error> {
     let s = |stream| sub_seed(args.seed, r, stream);
     let (mixing, collect, cover, eval) = (s(1), s(2), s(3), s(5));
-    let plain = if args.paper_first {
-        common::args::OrthonormalStart::PaperFirst.apply(FitParams::new(2).rows(Rows::Orthonormal))
-    } else {
-        FitParams::new(2)
-    };
+    let plain = if args.paper_first { FitParams::new(2) } else { FitParams::paper(2) };
     let reward = plain.clone().reward_weight(args.reward_weight);
 
     // The pendulum with the distractor inside the mix; the truth is the same trials replayed

@@ -1,8 +1,8 @@
-//! A default fit on a million noisy-mixed pendulum transitions (D = 8 to d = 2), timed, with
+//! The paper's fit on a million noisy-mixed pendulum transitions (D = 8 to d = 2), timed, with
 //! its peak memory and how well it recovers the true state, beside a fit on the first 5000.
 //!
 //! `cargo run --release --example large_fit` (`--n` for another size). The fit is
-//! `FitParams::new(2)`: whitening, `A = [I 0]`, the automatic kernel, and (above 10,000
+//! `FitParams::paper(2)`: whitening, `A = [I 0]`, the automatic kernel, and (above 10,000
 //! samples) a seeded 5000-sample warm start refined by at most 5 evaluations on all the data.
 //! Peak memory is the process's high-water mark (`VmHWM`), data included.
 use clap::Parser;
@@ -50,7 +50,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     let small: Vec<usize> = (0..5000.min(data.len())).collect();
     let (small_data, small_truth) = (data.select(&small)?, truth.select(&small)?);
-    let small_map = pp::core::fit(&small_data, &FitParams::new(2))?;
+    let small_map = pp::core::fit(&small_data, &FitParams::paper(2))?;
     let small_cc = recovery(&small_map, &small_data, &small_truth);
     eprintln!(
         "fit on 5000: {:.2} s, smaller canonical correlation {small_cc:.5}",
@@ -59,7 +59,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     let before = peak_memory_gib();
     let started = Instant::now();
-    let map = fit_with_progress(&data, &FitParams::new(2), &mut |p| {
+    let map = fit_with_progress(&data, &FitParams::paper(2), &mut |p| {
         eprint!("\revaluation {:>3}/{}  objective {:.4}   ", p.evaluations, p.max_evals, p.value);
     })?;
     let seconds = started.elapsed().as_secs_f64();

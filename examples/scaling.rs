@@ -150,7 +150,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let whitening = Whitening::fit(data.states(), KeepComponents::All)?;
     let white = data.try_map_states(|m| whitening.apply(m))?;
     let first = |n: usize| white.select(&(0..n.min(white.len())).collect::<Vec<_>>());
-    let a5k = fit(&first(5000)?, &FitParams::new(2).whitening(None))?.projection().to_owned();
+    let a5k = fit(&first(5000)?, &FitParams::paper(2).whitening(None))?.projection().to_owned();
     let sizes: Vec<usize> = [1_000, 3_000, 10_000, 30_000, 60_000, 100_000, 300_000, 1_000_000]
         .into_iter()
         .filter(|&n| n <= args.max_n)

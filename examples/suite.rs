@@ -12,9 +12,10 @@
 //!
 //! * `pp`: the paper's fit (`FitParams::paper(d)`: whitening, `A = [I 0]`, free rows);
 //! * `pp_search_orthonormal`: the orthonormal fit after the search over starts
-//!   (`FitParams::new(d).rows(Rows::Orthonormal).search(Search::default())`);
-//! * `pp_paper_first`: the paper's fit first, kept unless a screened start beats it clearly
-//!   (`Search::default().paper_first(true)`);
+//!   (`FitParams::paper(d).rows(Rows::Orthonormal).search(Search::default())`);
+//! * `pp_paper_first`: the library's default fit (`FitParams::new(d)`: orthonormal rows, the
+//!   paper's fit first, kept unless a screened start beats it clearly,
+//!   `Search::default().paper_first(true)`);
 //! * `pp_paper_first_echo`: the same with the directions the action alone sets left out
 //!   (`FitParams::action_echo(0.9)`);
 //! * `pp_reward`, `pp_paper_first_reward`: `pp` and `pp_paper_first` with the reward term
@@ -329,7 +330,7 @@ const METHODS: [&str; 13] = [
 ];
 
 fn state_map(method: &str, data: &Transitions, d: usize, seed: usize, search: Search) -> Result<StateMap, Error> {
-    let orthonormal = FitParams::new(d).rows(Rows::Orthonormal);
+    let orthonormal = FitParams::paper(d).rows(Rows::Orthonormal);
     Ok(match method {
         "pp" => fit(data, &FitParams::paper(d))?,
         "pp_search_orthonormal" => fit(data, &orthonormal.search(search))?,

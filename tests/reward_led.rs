@@ -23,10 +23,10 @@ fn the_reward_aware_fit_finds_the_pendulum_where_the_plain_fit_takes_the_distrac
         canonical_correlations(z.states(), truth.states().subcols(cols, 2))[1]
     };
 
-    let plain = fit(&data, &FitParams::new(2)).unwrap();
+    let plain = fit(&data, &FitParams::paper(2)).unwrap();
     assert!(smaller_cc(&plain, 2) > 0.99 && smaller_cc(&plain, 0) < 0.1, "{:?}", plain.trace());
 
-    let reward = fit(&data, &FitParams::new(2).reward_weight(DEFAULT_REWARD_WEIGHT)).unwrap();
+    let reward = fit(&data, &FitParams::paper(2).reward_weight(DEFAULT_REWARD_WEIGHT)).unwrap();
     let trace = reward.trace().unwrap();
     assert_eq!(trace.starts[trace.best_start].init, FitStart::RewardLed, "{trace:?}");
     assert!(smaller_cc(&reward, 0) > 0.99 && smaller_cc(&reward, 2) < 0.1, "{trace:?}");

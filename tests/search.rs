@@ -27,7 +27,7 @@ fn the_search_recovers_the_chaotic_map_where_one_start_does_not() {
     let plain = fit(&data, &FitParams::paper(2)).unwrap();
     assert!(smallest(&plain) < 0.9, "{}", smallest(&plain));
 
-    let params = FitParams::new(2).rows(Rows::Orthonormal).search(Search::default().samples(1000));
+    let params = FitParams::paper(2).rows(Rows::Orthonormal).search(Search::default().samples(1000));
     let searched = fit(&data, &params).unwrap();
     let trace = searched.trace().unwrap();
     assert!(smallest(&searched) > 0.99, "{} {trace:?}", smallest(&searched));
@@ -46,7 +46,7 @@ fn the_paper_first_search_drops_a_collapsed_paper_fit() {
     let mut noisy = NoisyMixed::task(ChaoticMap::new(), mixing);
     let data = collect_episodes(&mut noisy, 30, 100, collect, uniform_random(2).unwrap()).unwrap();
     let search = Search::default().samples(1000);
-    let orthonormal = FitParams::new(2).rows(Rows::Orthonormal);
+    let orthonormal = FitParams::paper(2).rows(Rows::Orthonormal);
     let searched = fit(&data, &orthonormal.clone().search(search)).unwrap();
     let judged = fit(&data, &orthonormal.search(search.paper_first(true))).unwrap();
     let verdict = judged.trace().unwrap().search.as_ref().unwrap().paper.unwrap();
@@ -77,7 +77,7 @@ fn the_paper_first_search_tolerates_an_uncollapsed_paper_fit() {
     let mut noisy = NoisyMixed::task(CartPole::new(), 15);
     let data = collect_episodes(&mut noisy, 300, 500, 1015, uniform_random(2).unwrap()).unwrap();
     let paper = fit(&data, &FitParams::paper(4)).unwrap();
-    let params = FitParams::new(4).rows(Rows::Orthonormal).search(Search::default().paper_first(true));
+    let params = FitParams::paper(4).rows(Rows::Orthonormal).search(Search::default().paper_first(true));
     let judged = fit(&data, &params).unwrap();
     let verdict = judged.trace().unwrap().search.as_ref().unwrap().paper.unwrap();
     assert!(verdict.kept && verdict.value > verdict.best_screened, "{verdict:?}");
@@ -97,7 +97,7 @@ fn the_paper_first_search_keeps_the_paper_fit_judged_without_the_action_echo() {
     let mut noisy = NoisyMixed::task(VelocityCart::new(), 8);
     let data = collect_episodes(&mut noisy, 100, 50, 1008, uniform_random(3).unwrap()).unwrap();
     let paper = fit(&data, &FitParams::paper(2)).unwrap();
-    let params = FitParams::new(2).rows(Rows::Orthonormal).search(Search::default().paper_first(true));
+    let params = FitParams::paper(2).rows(Rows::Orthonormal).search(Search::default().paper_first(true));
     let judged = fit(&data, &params).unwrap();
     let search = judged.trace().unwrap().search.as_ref().unwrap();
     let first = search.paper.unwrap();

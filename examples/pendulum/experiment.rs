@@ -330,10 +330,10 @@ fn true_state(settings: &Settings, seeds: RunSeeds, truth: &Transitions) -> Resu
     Ok(method_run(&result, &stats, cap, centres, lspi_seconds, started))
 }
 
-/// The fit's parameters: `FitParams::new(2)` (whitening, `A = [I 0]`) with the overrides the
+/// The fit's parameters: `FitParams::paper(2)` (whitening, `A = [I 0]`, free rows) with the overrides the
 /// flags ask for.
 fn fit_params(settings: &Settings, seeds: RunSeeds) -> FitParams {
-    let mut params = FitParams::new(2).rows(Rows::Free).seed(seeds.restarts);
+    let mut params = FitParams::paper(2).seed(seeds.restarts);
     if let Some(n) = settings.fit_restarts {
         params = params.restarts(n);
     }

@@ -280,7 +280,7 @@ fn main() -> Result<(), Box<dyn Error>> {
     // orthonormalised, unit square. 150 evaluations, or until the direction of A moves by
     // less than the default 1e-3 over three line searches (1e-2 stops too early here).
     let t = Instant::now();
-    let params = FitParams::new(2).whitening(KeepComponents::Count(25)).rows(Rows::GramSchmidt).max_evals(150);
+    let params = FitParams::paper(2).whitening(KeepComponents::Count(25)).rows(Rows::GramSchmidt).max_evals(150);
     let fit_bar = bar(150, "PP fit");
     let pp_map = fit_with_progress(raw, &params, &mut |p| fit_bar.set_position(p.evaluations as u64))?;
     fit_bar.finish();

@@ -82,20 +82,21 @@ pub struct FitArgs {
     /// Seed of `--init random` and of the restarts (default 0).
     #[arg(long, value_name = "K")]
     pub seed: Option<u64>,
-    /// Orthonormalise the rows of A after the fit (Gram-Schmidt; not the constrained fit).
+    /// Orthonormalise the rows of A after an unconstrained fit (Gram-Schmidt; with the paper's
+    /// fit, no search unless --search is given).
     #[arg(long)]
     pub gram_schmidt: bool,
-    /// Fit with orthonormal rows and one learned width, A = w Q (cannot lose a dimension);
-    /// `--orthonormal false` is the paper's unconstrained fit.
-    #[arg(long, value_name = "BOOL", num_args = 0..=1, default_missing_value = "true",
-          default_value_t = pp_core::DEFAULT_ROWS == Rows::Orthonormal)]
-    pub orthonormal: bool,
-    /// Search over many starts first: screen the [I 0], linear, TICA and
+    /// Fit with orthonormal rows and one learned width, A = w Q (cannot lose a dimension)
+    /// [default: true, without --gram-schmidt]; `--orthonormal false` is the paper's
+    /// unconstrained fit (no search unless --search is given).
+    #[arg(long, value_name = "BOOL", num_args = 0..=1, default_missing_value = "true")]
+    pub orthonormal: Option<bool>,
+    /// Search over many starts: screen --init, the linear and TICA projections and
     /// --search-candidates random starts on a 1000-sample subsample and fit the best on all
-    /// the data (docs/algorithm.md, "The search"); `--search false` fits from --init alone.
-    #[arg(long, value_name = "BOOL", num_args = 0..=1, default_missing_value = "true",
-          default_value_t = pp_core::DEFAULT_SEARCH.is_some())]
-    pub search: bool,
+    /// the data (docs/algorithm.md, "The search") [default: true with orthonormal rows];
+    /// `--search false` fits from --init alone.
+    #[arg(long, value_name = "BOOL", num_args = 0..=1, default_missing_value = "true")]
+    pub search: Option<bool>,
     /// Whitening before the fit: keep K principal components (an integer, `--whitening 30`) or
     /// those explaining a fraction F of the variance (a decimal in (0, 1], `--whitening 0.99`);
     /// default: every non-null direction, as the paper. `--no-whiten` fits on the raw states.
@@ -109,11 +110,12 @@ pub struct FitArgs {
     /// Random starts the search screens (with --search).
     #[arg(long, value_name = "N")]
     pub search_candidates: Option<usize>,
-    /// With --search and --orthonormal: fit the paper's way first (free rows) and keep that
+    /// With --search and orthonormal rows: fit the paper's way first (free rows) and keep that
     /// answer unless a screened start beats its row space clearly (docs/algorithm.md, "The
-    /// paper's fit first").
-    #[arg(long)]
-    pub search_paper_first: bool,
+    /// paper's fit first") [default: true with orthonormal rows]; `--search-paper-first false`
+    /// fits the search's best start alone.
+    #[arg(long, value_name = "BOOL", num_args = 0..=1, default_missing_value = "true")]
+    pub search_paper_first: Option<bool>,
     /// Leave out the directions of the next states whose variance lies at least this share
     /// (in (0, 1]) between the actions' means: what the action alone sets, such as a drawn
     /// last action (docs/algorithm.md, "Directions the action alone sets"); default: keep all.
@@ -466,15 +468,16 @@ fn progress_bar(max_evals: usize) -> ProgressBar {
 /// The one rows setting of `--orthonormal` and `--gram-schmidt`.
 fn rows(args: &FitArgs) -> Result<Rows> {
     match (args.orthonormal, args.gram_schmidt) {
-        (true, true) => Err(CliError::Flag {
+        (Some(true), true) => Err(CliError::Flag {
             flag: "--gram-schmidt",
             message: "choose one of --orthonormal (orthonormal rows during the fit) and --gram-schmidt \
                       (orthonormalised after an unconstrained fit)"
                 .to_string(),
         }),
-        (true, false) => Ok(Rows::Orthonormal),
-        (false, true) => Ok(Rows::GramSchmidt),
-        (false, false) => Ok(Rows::Free),
+        (_, true) => Ok(Rows::GramSchmidt),
+        (Some(false), false) => Ok(Rows::Free),
+        (Some(true), false) => Ok(Rows::Orthonormal),
+        (None, false) => Ok(pp_core::DEFAULT_ROWS),
     }
 }
 
@@ -511,17 +514,26 @@ fn shares(values: &[f64]) -> String {
     values.iter().map(|v| format!("{v:.4}")).collect::<Vec<_>>().join(", ")
 }
 
-/// The search setting of `--search`, `--search-candidates` and `--search-paper-first`.
-fn search(args: &FitArgs) -> Result<Option<Search>> {
-    if !args.search {
+/// The search setting of `--search`, `--search-candidates` and `--search-paper-first` for
+/// `rows`: the default search ([`pp_core::DEFAULT_SEARCH`]) with orthonormal rows, none with
+/// other rows unless `--search` asks for one (as `FitParams::rows` does).
+fn search(args: &FitArgs, rows: Rows) -> Result<Option<Search>> {
+    let default = pp_core::DEFAULT_SEARCH.filter(|_| rows == Rows::Orthonormal);
+    if !args.search.unwrap_or(default.is_some()) {
         let flag = match (args.search_candidates, args.search_paper_first) {
             (Some(_), _) => "--search-candidates",
-            (None, true) => "--search-paper-first",
-            (None, false) => return Ok(None),
+            (None, Some(_)) => "--search-paper-first",
+            (None, None) => return Ok(None),
         };
-        return Err(CliError::Flag { flag, message: "only applies with --search".to_string() });
+        let message = if args.search.is_none() {
+            "only applies with --search (the default search needs orthonormal rows; add --search)"
+        } else {
+            "only applies with --search"
+        };
+        return Err(CliError::Flag { flag, message: message.to_string() });
     }
-    let s = pp_core::DEFAULT_SEARCH.unwrap_or_default().paper_first(args.search_paper_first);
+    let s = default.unwrap_or_default();
+    let s = args.search_paper_first.map_or(s, |p| s.paper_first(p));
     Ok(Some(args.search_candidates.map_or(s, |n| s.candidates(n))))
 }
 
@@ -538,6 +550,7 @@ pub fn fit(args: &FitArgs) -> Result<()> {
     let dim = input.n_features();
     let reward_weight =
         if args.rewards.is_some() { args.reward_weight.unwrap_or(pp_core::DEFAULT_REWARD_WEIGHT) } else { 0.0 };
+    let rows = rows(args)?;
     let params = FitParams::new(args.n_components)
         .objective(data.objective())
         .reward_weight(reward_weight)
@@ -545,8 +558,8 @@ pub fn fit(args: &FitArgs) -> Result<()> {
         .restarts(args.restarts)
         .seed(args.seed.unwrap_or(0))
         .init(init)
-        .rows(rows(args)?)
-        .search(search(args)?)
+        .rows(rows)
+        .search(search(args, rows)?)
         .action_echo(args.action_echo)
         .whitening(if data.no_whiten { None } else { args.whitening.or(pp_core::DEFAULT_WHITENING) })
         .whitening_solver(args.whitening_solver);

@@ -189,7 +189,10 @@ fn fit_then_transform() {
     assert!(out.stdout.is_empty());
     assert!(out.stderr.contains("evaluations") && out.stderr.contains("->"), "{}", out.stderr);
     let json: serde_json::Value = serde_json::from_str(&fs::read_to_string(&map).unwrap()).unwrap();
-    assert!(json.is_object());
+    // The default fit: orthonormal rows, the paper's fit first judged by the search.
+    assert_eq!(json["trace"]["params"]["rows"], "orthonormal", "{json}");
+    assert_eq!(json["trace"]["params"]["search"]["paper_first"], true, "{json}");
+    assert!(out.stderr.contains("paper's fit first: its row space scores"), "{}", out.stderr);
 
     for name in ["z.csv", "z.npy"] {
         let z = dir.arg(name);
@@ -215,8 +218,10 @@ fn fit_then_transform() {
     for extra in [
         &["--init", "random", "--seed", "7"][..],
         &["--init", &m, "--gram-schmidt"][..],
-        &["--orthonormal", "--search", "--search-candidates", "2"][..],
-        &["--orthonormal", "--search", "--search-candidates", "2", "--search-paper-first"][..],
+        &["--search-candidates", "2"][..],
+        &["--orthonormal", "--search", "--search-candidates", "2", "--search-paper-first", "false"][..],
+        &["--orthonormal", "false", "--restarts", "0", "--init", "identity"][..],
+        &["--orthonormal", "false", "--search", "--search-candidates", "2"][..],
         &["--whitening", "3"][..],
         &["--whitening", "0.999"][..],
         &["--action-echo", "0.5"][..],
@@ -253,11 +258,18 @@ fn fit_then_transform() {
             assert!(json["trace"]["action_echo"]["dropped"].is_array(), "{json}");
             assert!(out.stderr.contains("action echo: "), "{}", out.stderr);
         }
-        if extra.contains(&"--search") {
+        if extra == ["--orthonormal", "false", "--restarts", "0", "--init", "identity"] {
+            // The paper's fit, exactly: free rows and no search.
+            let json: serde_json::Value = serde_json::from_str(&fs::read_to_string(&map).unwrap()).unwrap();
+            assert_eq!(json["trace"]["params"]["rows"], "free", "{json}");
+            assert!(json["trace"]["params"]["search"].is_null(), "{json}");
+            assert!(!out.stderr.contains("starts screened on"), "{}", out.stderr);
+        }
+        if extra.contains(&"--search-candidates") {
             assert!(out.stderr.contains("starts screened on"), "{}", out.stderr);
             let json: serde_json::Value = serde_json::from_str(&fs::read_to_string(&map).unwrap()).unwrap();
             assert_eq!(json["trace"]["params"]["search"]["candidates"], 2, "{json}");
-            let first = extra.contains(&"--search-paper-first");
+            let first = !extra.contains(&"false");
             assert_eq!(json["trace"]["params"]["search"]["paper_first"], first, "{json}");
             assert_eq!(out.stderr.contains("paper's fit first: its row space scores"), first, "{}", out.stderr);
             assert_eq!(json["trace"]["search"]["paper"].is_object(), first, "{json}");
@@ -359,9 +371,15 @@ fn bad_inputs_exit_2_with_one_line() {
     fit(&["--n-components", "2", "--init", &arg("m3.csv")], "m3.csv: projection matrix is 1 x 3, expected 2 x 4");
     fit(&["--n-components", "2", "--init", &arg("missing.npy")], "missing.npy: cannot read the file");
     fit(&["--n-components", "2", "--orthonormal", "--gram-schmidt"], "--gram-schmidt: choose one of --orthonormal");
-    fit(&["--n-components", "2", "--search-candidates", "3"], "--search-candidates: only applies with --search");
-    fit(&["--n-components", "2", "--search-paper-first"], "--search-paper-first: only applies with --search");
-    fit(&["--n-components", "2", "--search", "--search-paper-first"], "search.paper_first");
+    fit(
+        &["--n-components", "2", "--orthonormal", "false", "--search-candidates", "3"],
+        "--search-candidates: only applies with --search (the default search needs orthonormal rows; add --search)",
+    );
+    fit(
+        &["--n-components", "2", "--search", "false", "--search-paper-first"],
+        "--search-paper-first: only applies with --search",
+    );
+    fit(&["--n-components", "2", "--gram-schmidt", "--search", "--search-paper-first"], "search.paper_first");
     fit(&["--n-components", "2", "--action-echo", "1.5"], "--action-echo: action_echo = 1.5 is invalid");
     fit(&["--n-components", "2", "--whitening", "1.5"], "a variance fraction must be in (0, 1]");
     fit(&["--n-components", "2", "--whitening", "most"], "expected a number of components");

@@ -484,7 +484,7 @@ mod tests {
     #[test]
     fn transform_transitions_maps_both_state_matrices() {
         let data = rotation_data(80, 2);
-        let map = fit(&data, &FitParams::new(2).max_evals(5)).unwrap();
+        let map = fit(&data, &FitParams::paper(2).max_evals(5)).unwrap();
         let mapped = map.transform_transitions(&data).unwrap();
         assert_eq!(mapped.states(), map.transform(data.states()).unwrap());
         assert_eq!(mapped.next_states(), map.transform(data.next_states()).unwrap());
@@ -503,7 +503,7 @@ mod tests {
     #[test]
     fn loading_checks_that_the_parts_agree() {
         let data = rotation_data(80, 2);
-        let map = fit(&data, &FitParams::new(2).max_evals(5)).unwrap();
+        let map = fit(&data, &FitParams::paper(2).max_evals(5)).unwrap();
         assert!(StateMap::from_json(&map.to_json()).is_ok());
         let pca = StateMap::principal_components(&data, 2).unwrap();
         assert!(StateMap::from_json(&pca.to_json()).unwrap().trace().is_none());
@@ -545,7 +545,7 @@ mod tests {
         for whiten in [true, false] {
             let data = rotation_data(300, 3);
             let map =
-                fit(&data, &FitParams::new(2).whitening(if whiten { DEFAULT_WHITENING } else { None }).max_evals(15))
+                fit(&data, &FitParams::paper(2).whitening(if whiten { DEFAULT_WHITENING } else { None }).max_evals(15))
                     .unwrap();
             let affine = map.affine();
             assert_eq!((affine.n_features(), affine.n_components()), (5, 2));
@@ -564,7 +564,7 @@ mod tests {
     #[test]
     fn json_round_trip() {
         let data = rotation_data(80, 2);
-        let map = fit(&data, &FitParams::new(2).max_evals(10).rows(Rows::GramSchmidt)).unwrap();
+        let map = fit(&data, &FitParams::paper(2).max_evals(10).rows(Rows::GramSchmidt)).unwrap();
         let back = StateMap::from_json(&map.to_json()).unwrap();
         let (a, b) = (map.transform(data.states()).unwrap(), back.transform(data.states()).unwrap());
         assert!((0..a.nrows()).all(|i| (0..2).all(|j| a[(i, j)] == b[(i, j)])));

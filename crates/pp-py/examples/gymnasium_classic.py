@@ -3,15 +3,18 @@
 the pendulum), then, on the same random-action samples and seeds, LSPI with the same RBF
 settings on five state spaces:
 
-* ``pp``: the paper's fit (``pp.fit``, the defaults);
+* ``pp``: the paper's fit (``pp.fit(..., rows="free")``);
 * ``pp_orthonormal``: the fit with orthonormal rows from the linear start
-  (``rows="orthonormal", init="linear"``; the plain fit can lose rank, docs/results.md);
+  (``rows="orthonormal", init="linear", search=False``; the plain fit can lose rank,
+  docs/results.md);
 * ``pca``: the first principal components of the mixed observations;
-* ``pp_search``: the fit with the search over starts (``search=True``, seeded by the seed);
-* ``pp_search_orthonormal``: the search with orthonormal rows (``rows="orthonormal",
-  search=True``);
-* ``pp_paper_first``: the paper's fit first, kept unless a screened start of the search beats
-  its row space clearly (``rows="orthonormal", search={"paper_first": True}``);
+* ``pp_search``: the fit with the search over starts and free rows (``rows="free",
+  search={"seed": seed}``);
+* ``pp_search_orthonormal``: the search with orthonormal rows (``search={"seed": seed,
+  "paper_first": False}``);
+* ``pp_paper_first``: the library's default, the paper's fit first, kept unless a screened
+  start of the search beats its row space clearly (``search={"seed": seed}``, the default's
+  ``paper_first=True``);
 * ``linear``, ``tica``: the closed-form linear predictive projection and TICA
   (``pp.baseline``);
 * ``random``: a random orthonormal projection of the whitened observations;
@@ -117,15 +120,17 @@ def one_seed(task: str, cfg: dict, seed: int, args) -> Dict[str, dict]:
     for name in args.methods:
         t = time.perf_counter()
         if name == "pp":
-            m = pp.fit(s, s2, a, d, seed=seed, max_evals=args.max_evals)
+            m = pp.fit(s, s2, a, d, seed=seed, rows="free", max_evals=args.max_evals)
             maps[name] = m.transform
         elif name == "pp_orthonormal":
-            m = pp.fit(s, s2, a, d, seed=seed, rows="orthonormal", init="linear", max_evals=args.max_evals)
+            m = pp.fit(s, s2, a, d, seed=seed, rows="orthonormal", init="linear", search=False, max_evals=args.max_evals)
             maps[name] = m.transform
         elif name == "pp_search":
-            maps[name] = pp.fit(s, s2, a, d, seed=seed, search={"seed": seed}, max_evals=args.max_evals).transform
+            m = pp.fit(s, s2, a, d, seed=seed, rows="free", search={"seed": seed}, max_evals=args.max_evals)
+            maps[name] = m.transform
         elif name == "pp_search_orthonormal":
-            m = pp.fit(s, s2, a, d, seed=seed, rows="orthonormal", search={"seed": seed}, max_evals=args.max_evals)
+            search = {"seed": seed, "paper_first": False}
+            m = pp.fit(s, s2, a, d, seed=seed, rows="orthonormal", search=search, max_evals=args.max_evals)
             maps[name] = m.transform
         elif name == "pp_paper_first":
             search = {"seed": seed, "paper_first": True}

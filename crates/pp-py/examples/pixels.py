@@ -84,11 +84,12 @@ METHODS = [
     "pp_paper_first", "pp_paper_first_echo", "linear", "tica", "pca", "random",
 ]
 FIT_KW = {
-    "pp": {},
-    "pp_search": {"search": True},
-    "pp_orthonormal": {"rows": "orthonormal"},
-    "pp_orthonormal_linear_start": {"rows": "orthonormal", "init": "linear"},
-    "pp_search_orthonormal": {"rows": "orthonormal", "search": True},
+    "pp": {"rows": "free"},  # the paper's fit
+    "pp_search": {"rows": "free", "search": True},
+    "pp_orthonormal": {"rows": "orthonormal", "search": False},
+    "pp_orthonormal_linear_start": {"rows": "orthonormal", "init": "linear", "search": False},
+    "pp_search_orthonormal": {"rows": "orthonormal", "search": {"paper_first": False}},
+    # The library's default (FitParams::new, pp.fit without keywords).
     "pp_paper_first": {"rows": "orthonormal", "search": {"paper_first": True}},
     # The same, the directions the action alone sets (Pendulum-v1's torque arrow) left out.
     "pp_paper_first_echo": {"rows": "orthonormal", "search": {"paper_first": True}, "action_echo": 0.9},

@@ -14,8 +14,9 @@ def test_fit_matches_the_command(tmp_path, pp_binary):
     s, s2, a, _ = noisy_pendulum(1200, seed=7)
     for name, arr in (("s", s), ("s2", s2), ("a", a)):
         np.save(tmp_path / f"{name}.npy", arr)
-    for flags, kw in (([], {}), (["--orthonormal", "--init", "linear"], {"rows": "orthonormal", "init": "linear"}),
-                      (["--restarts", "1", "--seed", "3"], {"restarts": 1, "seed": 3})):
+    for flags, kw in (([], {}), (["--orthonormal", "false"], {"rows": "free"}),
+                      (["--init", "linear", "--search", "false"], {"init": "linear", "search": False}),
+                      (["--orthonormal", "false", "--restarts", "1", "--seed", "3"], {"rows": "free", "restarts": 1, "seed": 3})):
         out = tmp_path / "map.json"
         subprocess.run(
             [pp_binary, "fit", "--states", str(tmp_path / "s.npy"), "--next-states", str(tmp_path / "s2.npy"),

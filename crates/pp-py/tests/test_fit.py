@@ -65,7 +65,7 @@ def test_trace_stop_is_the_json_identifier(pendulum):
 
 def test_orthonormal_fit_and_the_linear_baseline_recover_it(pendulum):
     s, s2, a, x = pendulum
-    m = pp.fit(s, s2, a, 2, rows="orthonormal", init="linear")
+    m = pp.fit(s, s2, a, 2, rows="orthonormal", init="linear", search=False)
     assert canonical_correlations(m.transform(s), x).min() >= 0.99
     assert m.trace["width"] > 0
     q = m.projection / m.trace["width"]
@@ -137,7 +137,7 @@ def test_every_fit_keyword_is_accepted(pendulum):
         r0.projection, pp.fit(s, s2, a, 2, init={"random": {"seed": 0}}, max_evals=5).projection)
     raw = pp.fit(s, s2, a, 2, whitening=False, max_evals=5)
     assert raw.trace["params"]["whitening"] is None and raw.projection.shape == (2, 8)
-    g = pp.fit(s, s2, a, 2, init=np.eye(2, 8), max_evals=5, warm_start=False)
+    g = pp.fit(s, s2, a, 2, init=np.eye(2, 8), max_evals=5, warm_start=False, rows="free")
     assert g.trace["starts"][0]["init"] == "given"
     v = pp.fit(s, s2, a, 2, whitening=0.99, max_evals=5)
     assert v.projection.shape[1] <= 8
@@ -145,24 +145,29 @@ def test_every_fit_keyword_is_accepted(pendulum):
 
 def test_the_search_screens_starts_and_is_traced(pendulum):
     s, s2, a, x = pendulum
-    m = pp.fit(s, s2, a, 2, rows="orthonormal", search={"candidates": 3, "evals": 5}, max_evals=30)
+    m = pp.fit(s, s2, a, 2, search={"candidates": 3, "evals": 5, "paper_first": False}, max_evals=30)
     t = m.trace
-    assert t["params"]["search"] == {**json.loads(_native.default_search()), "candidates": 3, "evals": 5}
+    plain = json.loads(_native.default_search())
+    assert t["params"]["search"] == {**plain, "candidates": 3, "evals": 5}
     screened = t["search"]["screened"]
     assert [c["init"] for c in screened[:3]] == ["identity", "linear", "tica"]
     assert [c["init"] for c in screened[3:]] == [{"candidate": {"index": i}} for i in (1, 2, 3)]
     assert t["starts"][0]["init"] == min(screened, key=lambda c: c["value"])["init"]
     assert canonical_correlations(m.transform(s), x).min() >= 0.99
-    # True takes every default; False (and the library's default) fit without it.
-    assert pp.fit(s, s2, a, 2, search=True, max_evals=3).trace["params"]["search"] == json.loads(_native.default_search())
+    # The library's default searches with the paper's fit first; True keeps it, and with other
+    # rows (which drop the default search) takes the plain search's defaults; False fits
+    # without it.
+    assert pp.fit_defaults(2)["search"] == {**plain, "paper_first": True}
+    assert pp.fit(s, s2, a, 2, search=True, max_evals=3).trace["params"]["search"] == {**plain, "paper_first": True}
+    assert pp.fit(s, s2, a, 2, rows="free", max_evals=3).trace["params"]["search"] is None
+    assert pp.fit(s, s2, a, 2, rows="free", search=True, max_evals=3).trace["params"]["search"] == plain
     assert pp.fit(s, s2, a, 2, search=False, max_evals=3).trace["search"] is None
-    assert pp.fit_defaults(2)["search"] is None
 
 
 def test_the_paper_first_search_keeps_the_paper_fit_where_it_finds_the_state(pendulum):
     s, s2, a, x = pendulum
-    paper = pp.fit(s, s2, a, 2, max_evals=30)
-    m = pp.fit(s, s2, a, 2, rows="orthonormal", search={"paper_first": True, "candidates": 3}, max_evals=30)
+    paper = pp.fit(s, s2, a, 2, rows="free", max_evals=30)
+    m = pp.fit(s, s2, a, 2, search={"candidates": 3}, max_evals=30)
     verdict = m.trace["search"]["paper"]
     assert set(verdict) == {"value", "best_screened", "conditioning", "kept"}
     # Kept when no higher than the best screened start, or within 2.5 times it for an A whose
@@ -173,7 +178,7 @@ def test_the_paper_first_search_keeps_the_paper_fit_where_it_finds_the_state(pen
         np.testing.assert_array_equal(m.projection, paper.projection)
     assert m.trace["params"]["search"]["paper_first"] is True
     with pytest.raises(pp.PredictiveProjectionError, match="search.paper_first"):
-        pp.fit(s, s2, a, 2, search={"paper_first": True}, max_evals=3)
+        pp.fit(s, s2, a, 2, rows="free", search={"paper_first": True}, max_evals=3)
     # Only a bool says yes or no: 1, "no" and None are refused, not read as truthy.
     for bad in (1, "no", None):
         with pytest.raises(pp.PredictiveProjectionError, match="expected True or False"):
@@ -189,15 +194,18 @@ def test_the_action_echo_is_left_out_and_traced(pendulum):
     prev = np.r_[rng.integers(0, 3), a[:-1]] % 3
     echo = np.array([-2.0, 0.0, 2.0])
     se, s2e = np.c_[s, echo[prev]], np.c_[s2, echo[a % 3]]
-    m = pp.fit(se, s2e, a, 2, rows="orthonormal", max_evals=30, action_echo=0.5)
+    m = pp.fit(se, s2e, a, 2, search=False, max_evals=30, action_echo=0.5)
     e = m.trace["action_echo"]
     assert set(e) == {"share", "dropped", "largest_kept"} and e["share"] == 0.5
     # One direction left out (the echo; the force's effect on the velocity stays, below 0.5).
     assert len(e["dropped"]) == 1 and e["dropped"][0] > 0.99 and 0.0 < e["largest_kept"] < 0.5
     assert m.trace["params"]["action_echo"] == 0.5
     np.testing.assert_allclose(m.projection @ m.projection.T / m.trace["width"] ** 2, np.eye(2), atol=1e-9)
-    # Off by default and with False; the share must lie in (0, 1].
-    assert pp.fit(se, s2e, a, 2, max_evals=3).trace.get("action_echo") is None
+    # Off by default and with False (the paper's fit keeps every direction; the default's
+    # second judgement may leave the echo out, and its trace says so); the share must lie in
+    # (0, 1].
+    assert pp.fit(se, s2e, a, 2, max_evals=3).trace["params"]["action_echo"] is None
+    assert pp.fit(se, s2e, a, 2, max_evals=3, rows="free").trace.get("action_echo") is None
     assert pp.fit(se, s2e, a, 2, max_evals=3, action_echo=False).trace["params"]["action_echo"] is None
     for bad in (0.0, 1.5):
         with pytest.raises(pp.PredictiveProjectionError, match="action_echo"):

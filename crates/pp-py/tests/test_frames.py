@@ -62,14 +62,15 @@ def test_mixed_dtypes_are_widened_and_other_dtypes_become_float64(frames):
 def test_wide_frames_are_whitened_by_the_randomized_solver():
     px = bar_frames(300, 2100)
     a = np.zeros(300, dtype=np.int64)
-    m = pp.fit(px[:-1], px[1:], a, 2, whitening=8, max_evals=5)
+    m = pp.fit(px[:-1], px[1:], a, 2, whitening=8, max_evals=5, rows="free")
     assert m.trace["params"]["whitening_solver"] == "auto"
-    exact = pp.fit(px[:-1], px[1:], a, 2, whitening=8, max_evals=5, whitening_solver="exact")
+    exact = pp.fit(px[:-1], px[1:], a, 2, whitening=8, max_evals=5, whitening_solver="exact", rows="free")
     # The leading directions agree: the two maps' states from [I 0] (before any
-    # minimisation) are the same up to the randomized solver's precision (about 1e-6 here:
-    # the texture leaves no clear gap after the 8th variance).
-    first = pp.fit(px[:-1], px[1:], a, 2, whitening=8, max_evals=1)
-    first_exact = pp.fit(px[:-1], px[1:], a, 2, whitening=8, max_evals=1, whitening_solver="exact")
+    # minimisation; the paper's fit, which starts there) are the same up to the randomized
+    # solver's precision (about 1e-6 here: the texture leaves no clear gap after the 8th
+    # variance).
+    first = pp.fit(px[:-1], px[1:], a, 2, whitening=8, max_evals=1, rows="free")
+    first_exact = pp.fit(px[:-1], px[1:], a, 2, whitening=8, max_evals=1, whitening_solver="exact", rows="free")
     assert np.max(np.abs(first.transform(px[:-1]) - first_exact.transform(px[:-1]))) < 1e-4
     assert exact.trace["params"]["whitening_solver"] == "exact"
     seeded = pp.fit(px[:-1], px[1:], a, 2, whitening=8, max_evals=1, whitening_solver={"randomized": {"seed": 3}})

@@ -52,7 +52,7 @@ def test_the_gil_is_released_by_objective_and_fit():
     s, s2, a = big()
     n, _ = ticks_during(lambda: pp.objective(s, s2, a, np.eye(2, 4)))
     assert n > 100, f"another thread ran only {n} times during the objective"
-    n, _ = ticks_during(lambda: pp.fit(s, s2, a, 2, max_evals=4, warm_start=False, mass=1.0))
+    n, _ = ticks_during(lambda: pp.fit(s, s2, a, 2, max_evals=4, warm_start=False, mass=1.0, rows="free"))
     assert n > 100, f"another thread ran only {n} times during the fit"
 
 

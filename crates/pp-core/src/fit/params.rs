@@ -12,15 +12,34 @@ use serde::{Deserialize, Serialize};
 /// was chosen is measured in docs/performance.md, section "The fit's stopping rule".
 pub const DEFAULT_DIRECTION_TOL: f64 = 1e-3;
 
-/// How [`FitParams::new`] treats the rows of `A` ([`FitParams::rows`]): [`Rows::Free`], the
-/// paper's unconstrained fit. The orthonormal fit matches it on the pendulum but, started
-/// from `[I 0]`, stays on noise directions on the robot task and on tasks where the plain fit
-/// collapses; the numbers are in docs/reproducing.md, "Orthonormal fit".
-pub const DEFAULT_ROWS: Rows = Rows::Free;
+/// How [`FitParams::new`] treats the rows of `A` ([`FitParams::rows`]): [`Rows::Orthonormal`],
+/// which cannot lose a dimension, with [`DEFAULT_SEARCH`]. The paper's unconstrained fit is
+/// [`FitParams::paper`]; docs/results.md measures both on every task.
+pub const DEFAULT_ROWS: Rows = Rows::Orthonormal;
 
 /// Whether [`FitParams::new`] searches over many starts before the fit ([`FitParams::search`]):
-/// `None`, the paper's single start.
-pub const DEFAULT_SEARCH: Option<Search> = None;
+/// the paper's fit first, kept unless a screened start beats it clearly
+/// ([`Search::paper_first`]), with the search's other settings at their defaults
+/// ([`Search::default`]). Where the paper's fit finds the state it stands bit for bit; where it
+/// collapses (CartPole, the velocity cart, the chaotic map: docs/results.md) the search's best
+/// start is fitted instead.
+pub const DEFAULT_SEARCH: Option<Search> = Some(Search {
+    candidates: DEFAULT_SEARCH_CANDIDATES,
+    samples: DEFAULT_SEARCH_SAMPLES,
+    evals: DEFAULT_SEARCH_EVALS,
+    keep: DEFAULT_SEARCH_KEEP,
+    seed: 0,
+    paper_first: true,
+});
+
+/// Random starts [`Search`] screens besides the closed-form ones ([`Search::candidates`]).
+const DEFAULT_SEARCH_CANDIDATES: usize = 16;
+/// Size of [`Search`]'s screening subsample ([`Search::samples`]).
+const DEFAULT_SEARCH_SAMPLES: usize = 1000;
+/// Evaluations of each screened start ([`Search::evals`]).
+const DEFAULT_SEARCH_EVALS: usize = 20;
+/// Screened starts fitted on all the data ([`Search::keep`]).
+const DEFAULT_SEARCH_KEEP: usize = 1;
 
 /// Default evaluation budget of a fit ([`FitParams::max_evals`]), for the library and `pp fit`.
 pub const DEFAULT_MAX_EVALS: usize = 150;
@@ -88,11 +107,10 @@ pub enum Init {
 /// What the fit does with the rows of `A` ([`FitParams::rows`]).
 ///
 /// Serialised as `"free"`, `"gram_schmidt"` or `"orthonormal"`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Rows {
     /// Nothing: the paper's unconstrained fit (its rows may lose rank, paper §2).
-    #[default]
     Free,
     /// The unconstrained fit, its rows orthonormalised afterwards (Gram-Schmidt; the paper's
     /// robot task). The state map is the fitted `A`'s row space in another basis.
@@ -106,6 +124,13 @@ pub enum Rows {
     /// trace records the final width ([`FitTrace::width`](crate::FitTrace::width)). See
     /// docs/algorithm.md.
     Orthonormal,
+}
+
+impl Default for Rows {
+    /// [`DEFAULT_ROWS`].
+    fn default() -> Self {
+        DEFAULT_ROWS
+    }
 }
 
 /// Fit large data sets in two stages: first on a seeded random subsample, then on everything
@@ -251,7 +276,8 @@ impl Search {
         self
     }
     /// Run the paper's fit (the same settings with [`Rows::Free`] and no search) first, and
-    /// keep its answer unless a screened start beats it clearly (default `false`; needs
+    /// keep its answer unless a screened start beats it clearly (`false` in
+    /// [`Search::default`], `true` in the fit's default search, [`DEFAULT_SEARCH`]; needs
     /// [`Rows::Orthonormal`]). The judge is the orthonormal fit's objective on the screen's
     /// subsample: the paper's row space (Gram-Schmidt of its `A`) at its best single width,
     /// against every screened start after its screen; an `A` that has not collapsed (its
@@ -324,16 +350,16 @@ mod defaults {
         DEFAULT_SEARCH
     }
     pub(super) fn search_candidates() -> usize {
-        16
+        DEFAULT_SEARCH_CANDIDATES
     }
     pub(super) fn search_samples() -> usize {
-        1000
+        DEFAULT_SEARCH_SAMPLES
     }
     pub(super) fn search_evals() -> usize {
-        20
+        DEFAULT_SEARCH_EVALS
     }
     pub(super) fn search_keep() -> usize {
-        1
+        DEFAULT_SEARCH_KEEP
     }
 }
 
@@ -383,11 +409,35 @@ pub struct FitParams {
     #[serde(default)]
     pub(super) seed: u64,
 }
-crate::checked_serde!(FitParams);
+
+impl Serialize for FitParams {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> std::result::Result<S::Ok, S::Error> {
+        FitParams::serialize(self, serializer)
+    }
+}
+
+/// Read as [`FitParams::new`] and its setters would build it: without a `search` field, rows
+/// other than orthonormal have no search ([`FitParams::rows`]); then checked.
+impl<'de> Deserialize<'de> for FitParams {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> std::result::Result<Self, D::Error> {
+        use serde::de::Error;
+        let value = serde_json::Value::deserialize(deserializer)?;
+        let search_given = value.get("search").is_some();
+        let mut params = FitParams::deserialize(value).map_err(D::Error::custom)?;
+        if !search_given && params.rows != Rows::Orthonormal {
+            params.search = None;
+        }
+        params.check().map_err(D::Error::custom)?;
+        Ok(params)
+    }
+}
 
 impl FitParams {
     /// A fit to `n_components` dimensions (`d`) with every other setting at its default
-    /// (stated on each setter).
+    /// (stated on each setter): whitening, orthonormal rows ([`DEFAULT_ROWS`]) and the paper's
+    /// fit first, kept unless a search over starts beats it clearly ([`DEFAULT_SEARCH`]). It
+    /// finds the state where the paper's fit collapses and returns the paper's answer, bit for
+    /// bit, where that holds (docs/results.md); [`paper`](Self::paper) is the paper's fit alone.
     pub fn new(n_components: usize) -> Self {
         Self {
             n_components,
@@ -480,12 +530,27 @@ impl FitParams {
         self.direction_tol = direction_tol;
         self
     }
-    /// What the fit does with the rows of `A` (default [`DEFAULT_ROWS`], [`Rows::Free`]: the
-    /// paper's unconstrained fit): orthonormalise them after the fit
-    /// ([`Rows::GramSchmidt`]) or keep them orthonormal during it ([`Rows::Orthonormal`]).
+    /// What the fit does with the rows of `A` (default [`DEFAULT_ROWS`], [`Rows::Orthonormal`]:
+    /// orthonormal during the fit): leave them free, the paper's unconstrained fit
+    /// ([`Rows::Free`]), or orthonormalise them after it ([`Rows::GramSchmidt`]).
+    ///
+    /// The default search ([`DEFAULT_SEARCH`]) judges by the orthonormal objective, so rows
+    /// other than orthonormal turn it off when it is still the default (a search set before
+    /// or after this call stays):
+    ///
+    /// ```
+    /// use pp_core::{FitParams, Rows, Search};
+    /// assert_eq!(FitParams::new(2).rows(Rows::Free), FitParams::paper(2));
+    /// assert_eq!(FitParams::new(2).rows(Rows::GramSchmidt), FitParams::paper(2).rows(Rows::GramSchmidt));
+    /// let searched = FitParams::new(2).rows(Rows::Free).search(Search::default());
+    /// assert_eq!(searched, FitParams::paper(2).search(Search::default()));
+    /// ```
     #[must_use]
     pub fn rows(mut self, rows: Rows) -> Self {
         self.rows = rows;
+        if rows != Rows::Orthonormal && self.search == DEFAULT_SEARCH {
+            self.search = None;
+        }
         self
     }
     /// The PCA whitening of the states before the fit (default [`DEFAULT_WHITENING`], every

@@ -39,7 +39,7 @@ pub(crate) fn rotation_data(n: usize, noise_dims: usize) -> Transitions {
 #[test]
 fn fit_lowers_the_objective_and_maps_to_the_unit_box() {
     let data = rotation_data(200, 3);
-    let map = fit(&data, &FitParams::new(2).max_evals(60)).unwrap();
+    let map = fit(&data, &FitParams::paper(2).max_evals(60)).unwrap();
     let t = map.trace().unwrap();
     assert!(t.final_value < t.initial_value, "{t:?}");
     assert!(t.evaluations <= 61);
@@ -55,27 +55,27 @@ fn fit_lowers_the_objective_and_maps_to_the_unit_box() {
 fn params_are_validated_before_work() {
     let data = rotation_data(30, 1);
     assert!(matches!(
-        fit(&data, &FitParams::new(0)),
+        fit(&data, &FitParams::paper(0)),
         Err(CoreError::InvalidComponents { n_components: 0, n_features: 3 })
     ));
     assert!(matches!(
-        fit(&data, &FitParams::new(4)),
+        fit(&data, &FitParams::paper(4)),
         Err(CoreError::InvalidComponents { n_components: 4, n_features: 3 })
     ));
-    let no_mass = FitParams::new(2).objective(ObjectiveParams::default().mass(0.0));
+    let no_mass = FitParams::paper(2).objective(ObjectiveParams::default().mass(0.0));
     assert!(matches!(fit(&data, &no_mass), Err(CoreError::InvalidMass(_))));
     assert!(matches!(no_mass.check(), Err(CoreError::InvalidMass(_))));
     assert!(matches!(
-        fit(&data, &FitParams::new(2).direction_tol(Some(f64::NAN))),
+        fit(&data, &FitParams::paper(2).direction_tol(Some(f64::NAN))),
         Err(CoreError::InvalidParameter { name: "direction_tol", .. })
     ));
     assert!(matches!(
-        fit(&data, &FitParams::new(2).warm_start(Some(WarmStart::default().samples(1)))),
+        fit(&data, &FitParams::paper(2).warm_start(Some(WarmStart::default().samples(1)))),
         Err(CoreError::InvalidParameter { name: "warm_start.samples", .. })
     ));
-    assert!(matches!(fit(&data, &FitParams::new(2).max_evals(0)), Err(CoreError::InvalidBudget(0))));
+    assert!(matches!(fit(&data, &FitParams::paper(2).max_evals(0)), Err(CoreError::InvalidBudget(0))));
     let bad = Init::Given(Mat::zeros(2, 2));
-    assert!(matches!(fit(&data, &FitParams::new(2).init(bad)), Err(CoreError::MatrixShape { .. })));
+    assert!(matches!(fit(&data, &FitParams::paper(2).init(bad)), Err(CoreError::MatrixShape { .. })));
     assert!(StateMap::from_json("{").is_err());
 }
 
@@ -83,7 +83,7 @@ fn params_are_validated_before_work() {
 fn warm_start_fits_a_subsample_then_refines() {
     let data = rotation_data(400, 2);
     let w = WarmStart::default().samples(100).refine_evals(5).seed(3);
-    let map = fit(&data, &FitParams::new(2).max_evals(40).warm_start(Some(w))).unwrap();
+    let map = fit(&data, &FitParams::paper(2).max_evals(40).warm_start(Some(w))).unwrap();
     let t = map.trace().unwrap();
     let ws = t.warm_start.as_ref().expect("400 > 2 * 100 samples");
     assert_eq!(ws.samples, 100);
@@ -93,9 +93,9 @@ fn warm_start_fits_a_subsample_then_refines() {
     // The refinement ran on all 400 samples: at most 400 * 399 ordered pairs.
     assert!(t.pairs > 0 && t.pairs <= 400 * 399, "{t:?}");
     // Without a warm start (or with too little data for one) the trace says so.
-    let plain = fit(&data, &FitParams::new(2).max_evals(10).warm_start(None)).unwrap();
+    let plain = fit(&data, &FitParams::paper(2).max_evals(10).warm_start(None)).unwrap();
     assert!(plain.trace().unwrap().warm_start.is_none());
-    let small = fit(&data, &FitParams::new(2).max_evals(10).warm_start(Some(w.samples(300)))).unwrap();
+    let small = fit(&data, &FitParams::paper(2).max_evals(10).warm_start(Some(w.samples(300)))).unwrap();
     assert!(small.trace().unwrap().warm_start.is_none());
 }
 
@@ -103,7 +103,7 @@ fn warm_start_fits_a_subsample_then_refines() {
 fn orthonormal_fit_keeps_orthonormal_rows_and_learns_a_width() {
     let data = rotation_data(300, 3);
     for method in [crate::Method::Exact, crate::Method::Truncated, crate::Method::Fast, crate::Method::Auto] {
-        let params = FitParams::new(2)
+        let params = FitParams::paper(2)
             .rows(Rows::Orthonormal)
             .objective(ObjectiveParams::default().method(method))
             .max_evals(40);
@@ -123,7 +123,7 @@ fn orthonormal_fit_keeps_orthonormal_rows_and_learns_a_width() {
             }
         }
         // The plain fit has no width.
-        assert!(fit(&data, &FitParams::new(2).max_evals(5)).unwrap().trace().unwrap().width.is_none());
+        assert!(fit(&data, &FitParams::paper(2).max_evals(5)).unwrap().trace().unwrap().width.is_none());
     }
 }
 
@@ -131,25 +131,25 @@ fn orthonormal_fit_keeps_orthonormal_rows_and_learns_a_width() {
 fn orthonormal_fit_with_a_warm_start_and_a_given_start() {
     let data = rotation_data(400, 2);
     let w = WarmStart { samples: 100, refine_evals: 4, seed: 3 };
-    let map = fit(&data, &FitParams::new(2).rows(Rows::Orthonormal).max_evals(30).warm_start(Some(w))).unwrap();
+    let map = fit(&data, &FitParams::paper(2).rows(Rows::Orthonormal).max_evals(30).warm_start(Some(w))).unwrap();
     let t = map.trace().expect("a fitted map has a trace");
     assert!(t.warm_start.is_some() && t.width.is_some(), "{t:?}");
     // The start's row space and width: a rank-deficient start cannot be orthonormalised.
     let rank_one = Init::Given(Mat::from_fn(2, 4, |i, _| (i + 1) as f64));
-    let err = fit(&data, &FitParams::new(2).rows(Rows::Orthonormal).init(rank_one.clone())).unwrap_err();
+    let err = fit(&data, &FitParams::paper(2).rows(Rows::Orthonormal).init(rank_one.clone())).unwrap_err();
     assert!(matches!(err, CoreError::DegenerateMatrix { .. }), "{err}");
     // The plain fit starts from it (its rank is free to change).
-    assert!(fit(&data, &FitParams::new(2).init(rank_one).max_evals(5)).is_ok());
+    assert!(fit(&data, &FitParams::paper(2).init(rank_one).max_evals(5)).is_ok());
     // A scaled start keeps its scale as the width: [2I 0] starts at w = 2, the plain start's ||A||.
     let scaled = Init::Given(Mat::from_fn(2, 4, |i, j| if i == j { 2.0 } else { 0.0 }));
-    let one = fit(&data, &FitParams::new(2).rows(Rows::Orthonormal).init(scaled).max_evals(1)).unwrap();
+    let one = fit(&data, &FitParams::paper(2).rows(Rows::Orthonormal).init(scaled).max_evals(1)).unwrap();
     assert_eq!(one.trace().unwrap().width, Some(2.0));
 }
 
 #[test]
 fn random_init_is_seeded() {
     let data = rotation_data(60, 2);
-    let p = FitParams::new(2).init(Init::Random { seed: 4 }).max_evals(5);
+    let p = FitParams::paper(2).init(Init::Random { seed: 4 }).max_evals(5);
     let (a, b) = (fit(&data, &p).unwrap(), fit(&data, &p).unwrap());
     assert_eq!(a.projection(), b.projection());
 }
@@ -157,8 +157,8 @@ fn random_init_is_seeded() {
 #[test]
 fn restarts_keep_the_lowest_objective_and_list_every_start() {
     let data = rotation_data(150, 3);
-    let single = fit(&data, &FitParams::new(2).max_evals(20)).unwrap();
-    let params = FitParams::new(2).max_evals(20).restarts(3).seed(11);
+    let single = fit(&data, &FitParams::paper(2).max_evals(20)).unwrap();
+    let params = FitParams::paper(2).max_evals(20).restarts(3).seed(11);
     let map = fit(&data, &params).unwrap();
     let t = map.trace().unwrap();
     assert_eq!(t.starts.len(), 4);
@@ -185,7 +185,7 @@ fn restarts_keep_the_lowest_objective_and_list_every_start() {
 fn an_observer_stop_ends_the_fit_and_skips_the_restarts() {
     let data = rotation_data(150, 3);
     for rows in [Rows::Free, Rows::Orthonormal] {
-        let params = FitParams::new(2).max_evals(50).restarts(2).rows(rows);
+        let params = FitParams::paper(2).max_evals(50).restarts(2).rows(rows);
         let full = fit(&data, &params.clone().restarts(0)).unwrap();
         let mut seen = Vec::new();
         let map = fit_with_observer(&data, &params, &mut |p| {
@@ -224,7 +224,7 @@ fn a_row_major_view_fits_the_same_bits_as_the_owned_batch() {
         data.n_actions(),
     )
     .unwrap();
-    for params in [FitParams::new(2).max_evals(30), FitParams::new(2).max_evals(30).whitening(None)] {
+    for params in [FitParams::paper(2).max_evals(30), FitParams::paper(2).max_evals(30).whitening(None)] {
         let owned = fit(&data, &params).unwrap();
         let viewed = fit_view(view, &params, &mut |_| Control::Continue).unwrap();
         assert_eq!(owned.projection(), viewed.projection());
@@ -247,10 +247,10 @@ fn fit_stop_reads_as_before_and_round_trips() {
 #[test]
 fn a_fitted_whitening_keeps_the_components_asked_for() {
     let data = rotation_data(200, 3);
-    let map = fit(&data, &FitParams::new(2).whitening(KeepComponents::Count(3)).max_evals(10)).unwrap();
+    let map = fit(&data, &FitParams::paper(2).whitening(KeepComponents::Count(3)).max_evals(10)).unwrap();
     assert_eq!(map.whitening().unwrap().n_components(), 3);
     assert_eq!(map.projection().ncols(), 3);
-    assert!(fit(&data, &FitParams::new(4).whitening(KeepComponents::Count(3))).is_err());
+    assert!(fit(&data, &FitParams::paper(4).whitening(KeepComponents::Count(3))).is_err());
 }
 
 /// A large, predictable rotation that says nothing about the reward (whitened components
@@ -279,8 +279,8 @@ fn a_bits(m: &StateMap) -> Vec<u64> {
 #[test]
 fn reward_weight_zero_is_the_plain_fit() {
     let data = distractor_data(300);
-    let plain = fit(&data, &FitParams::new(2).max_evals(25)).unwrap();
-    let zero = fit(&data, &FitParams::new(2).max_evals(25).reward_weight(0.0)).unwrap();
+    let plain = fit(&data, &FitParams::paper(2).max_evals(25)).unwrap();
+    let zero = fit(&data, &FitParams::paper(2).max_evals(25).reward_weight(0.0)).unwrap();
     assert_eq!(a_bits(&plain), a_bits(&zero));
     let (p, z) = (plain.trace().unwrap(), zero.trace().unwrap());
     assert_eq!((&p.values, p.evaluations, p.starts.len()), (&z.values, z.evaluations, 1));
@@ -290,7 +290,7 @@ fn reward_weight_zero_is_the_plain_fit() {
 #[test]
 fn the_reward_led_start_runs_second_counts_its_lead_and_the_lower_objective_is_kept() {
     let data = distractor_data(300);
-    let params = FitParams::new(1).max_evals(25).reward_weight(crate::DEFAULT_REWARD_WEIGHT);
+    let params = FitParams::paper(1).max_evals(25).reward_weight(crate::DEFAULT_REWARD_WEIGHT);
     let map = fit(&data, &params).unwrap();
     let trace = map.trace().unwrap();
     assert_eq!(trace.starts.len(), 2);
@@ -316,7 +316,7 @@ fn the_reward_led_start_runs_second_counts_its_lead_and_the_lower_objective_is_k
 #[test]
 fn reward_aware_fits_are_thread_independent_and_work_orthonormal() {
     let data = distractor_data(400);
-    let params = FitParams::new(2).max_evals(20).reward_weight(crate::DEFAULT_REWARD_WEIGHT);
+    let params = FitParams::paper(2).max_evals(20).reward_weight(crate::DEFAULT_REWARD_WEIGHT);
     let run = |threads: usize, p: &FitParams| {
         rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(|| fit(&data, p).unwrap())
     };
@@ -341,7 +341,8 @@ fn settings_round_trip_through_json_and_are_checked_when_read() {
     let given = Init::Given(Mat::from_fn(2, 3, |i, j| (i * 3 + j) as f64 - 1.5));
     let all = [
         FitParams::new(2),
-        FitParams::new(3)
+        FitParams::paper(2),
+        FitParams::paper(3)
             .rows(Rows::Orthonormal)
             .init(Init::Random { seed: 7 })
             .whitening(KeepComponents::Count(5))
@@ -351,8 +352,8 @@ fn settings_round_trip_through_json_and_are_checked_when_read() {
             .warm_start(None)
             .reward_weight(crate::DEFAULT_REWARD_WEIGHT)
             .reward_start(false),
-        FitParams::new(2).rows(Rows::GramSchmidt).init(given).whitening(None).max_evals(17),
-        FitParams::new(1).init(Init::Linear).whitening(KeepComponents::VarianceFraction(0.9)),
+        FitParams::paper(2).rows(Rows::GramSchmidt).init(given).whitening(None).max_evals(17),
+        FitParams::paper(1).init(Init::Linear).whitening(KeepComponents::VarianceFraction(0.9)),
     ];
     for p in all {
         let json = p.to_json();
@@ -380,7 +381,7 @@ fn settings_round_trip_through_json_and_are_checked_when_read() {
 #[test]
 fn a_fitted_map_records_its_settings_and_keeps_them_through_json() {
     let data = rotation_data(80, 2);
-    let params = FitParams::new(2).max_evals(8).rows(Rows::GramSchmidt).whitening(KeepComponents::Count(3));
+    let params = FitParams::paper(2).max_evals(8).rows(Rows::GramSchmidt).whitening(KeepComponents::Count(3));
     let map = fit(&data, &params).unwrap();
     assert_eq!(map.trace().unwrap().params.as_ref(), Some(&params));
     let back = StateMap::from_json(&map.to_json()).unwrap();
@@ -396,7 +397,7 @@ fn the_search_screens_every_start_and_fits_the_lowest_on_all_the_data() {
     let data = rotation_data(400, 3);
     let search = Search::default().candidates(4).samples(100).evals(6).keep(2).seed(3);
     for rows in [Rows::Free, Rows::Orthonormal] {
-        let params = FitParams::new(2).rows(rows).max_evals(20).search(search);
+        let params = FitParams::paper(2).rows(rows).max_evals(20).search(search);
         let map = fit(&data, &params).unwrap();
         let t = map.trace().unwrap();
         let s = t.search.as_ref().expect("the search is traced");
@@ -427,7 +428,7 @@ fn the_search_screens_every_start_and_fits_the_lowest_on_all_the_data() {
 fn the_search_keeps_the_restarts_and_small_data_are_screened_whole() {
     let data = rotation_data(150, 3);
     let params =
-        FitParams::new(2).max_evals(10).restarts(1).search(Search::default().candidates(2).samples(100).evals(3));
+        FitParams::paper(2).max_evals(10).restarts(1).search(Search::default().candidates(2).samples(100).evals(3));
     let t = fit(&data, &params).unwrap().trace().unwrap().clone();
     assert_eq!(t.search.as_ref().unwrap().samples, 150, "150 <= 2 x 100: screened on everything");
     assert_eq!(t.starts.len(), 2);
@@ -444,7 +445,7 @@ fn the_search_keeps_the_restarts_and_small_data_are_screened_whole() {
 fn an_observer_stop_during_the_search_returns_the_best_screened_start() {
     let data = rotation_data(400, 3);
     let params =
-        FitParams::new(2).rows(Rows::Orthonormal).search(Search::default().candidates(3).samples(100).evals(4));
+        FitParams::paper(2).rows(Rows::Orthonormal).search(Search::default().candidates(3).samples(100).evals(4));
     let mut calls = 0;
     let map = fit_with_observer(&data, &params, &mut |_| {
         calls += 1;
@@ -465,7 +466,7 @@ fn an_observer_stop_during_the_search_returns_the_best_screened_start() {
 fn the_paper_first_search_keeps_the_paper_fit_or_the_search_bit_for_bit() {
     let data = rotation_data(400, 3);
     let search = Search::default().candidates(3).samples(100).evals(6);
-    let orthonormal = FitParams::new(2).rows(Rows::Orthonormal).max_evals(20);
+    let orthonormal = FitParams::paper(2).rows(Rows::Orthonormal).max_evals(20);
     let paper = fit(&data, &orthonormal.clone().rows(Rows::Free)).unwrap();
     let searched = fit(&data, &orthonormal.clone().search(search)).unwrap();
     for candidates in [0, 3] {
@@ -495,10 +496,10 @@ fn the_paper_first_search_keeps_the_paper_fit_or_the_search_bit_for_bit() {
 
 #[test]
 fn the_paper_first_search_needs_orthonormal_rows_and_reports_progress_on_one_scale() {
-    let free = FitParams::new(2).search(Search::default().paper_first(true));
+    let free = FitParams::paper(2).search(Search::default().paper_first(true));
     let e = free.check().unwrap_err().to_string();
     assert!(e.contains("search.paper_first") && e.contains("orthonormal"), "{e}");
-    let p = FitParams::new(2)
+    let p = FitParams::paper(2)
         .rows(Rows::Orthonormal)
         .max_evals(10)
         .search(Search::default().candidates(2).samples(100).evals(3).paper_first(true));
@@ -520,11 +521,41 @@ fn search_settings_are_checked() {
     for bad in [r#"{"keep": 0}"#, r#"{"evals": 0}"#, r#"{"samples": 1}"#, r#"{"screen": 3}"#] {
         assert!(serde_json::from_str::<Search>(bad).is_err(), "{bad}");
     }
-    let p = FitParams::new(2).search(Search::default().keep(2));
+    let p = FitParams::paper(2).search(Search::default().keep(2));
     assert_eq!(FitParams::from_json(&p.to_json()).unwrap(), p);
     assert_eq!(FitParams::from_json(r#"{"n_components": 2}"#).unwrap().search, DEFAULT_SEARCH);
     let e = FitParams::from_json(r#"{"n_components": 2, "search": {"keep": 0}}"#).unwrap_err().to_string();
     assert!(e.contains("search.keep"), "{e}");
+}
+
+#[test]
+fn the_default_fit_is_the_paper_first_search_with_orthonormal_rows() {
+    let paper_first = Search::default().paper_first(true);
+    assert_eq!(DEFAULT_ROWS, Rows::Orthonormal);
+    assert_eq!(DEFAULT_SEARCH, Some(paper_first));
+    assert_eq!(FitParams::new(2), FitParams::paper(2).rows(Rows::Orthonormal).search(paper_first));
+    FitParams::new(2).check().unwrap();
+    // Read back as the setters build it: other rows drop the default search unless one is given.
+    let read = |json: &str| FitParams::from_json(json);
+    assert_eq!(read(r#"{"n_components": 2}"#).unwrap(), FitParams::new(2));
+    assert_eq!(read(r#"{"n_components": 2, "rows": "free"}"#).unwrap(), FitParams::paper(2));
+    assert_eq!(
+        read(r#"{"n_components": 2, "rows": "gram_schmidt"}"#).unwrap(),
+        FitParams::new(2).rows(Rows::GramSchmidt)
+    );
+    assert_eq!(
+        read(r#"{"n_components": 2, "rows": "free", "search": {}}"#).unwrap(),
+        FitParams::paper(2).search(Search::default())
+    );
+    assert_eq!(read(r#"{"n_components": 2, "search": null}"#).unwrap(), FitParams::new(2).search(None));
+    let e = read(r#"{"n_components": 2, "rows": "free", "search": {"paper_first": true}}"#).unwrap_err().to_string();
+    assert!(e.contains("search.paper_first"), "{e}");
+    // A search set before other rows stays (only the default one goes).
+    let kept = FitParams::new(2).search(Search::default().candidates(3)).rows(Rows::Free);
+    assert_eq!(kept, FitParams::paper(2).search(Search::default().candidates(3)));
+    for p in [FitParams::new(2), FitParams::paper(2), kept] {
+        assert_eq!(read(&p.to_json()).unwrap(), p);
+    }
 }
 
 /// Frames of `w` "pixels" (u8): a bright bar drifting over a fixed background, the bar's
@@ -548,7 +579,7 @@ fn fit_rows_reads_u8_f32_and_f64_to_the_same_bits_and_agrees_with_the_f64_fit() 
     let px = bar_frames(n, w);
     let actions: Vec<usize> = (0..n).map(|i| i % 2).collect();
     let rewards = vec![0.0; n];
-    let params = FitParams::new(2).max_evals(8).whitening(KeepComponents::Count(6));
+    let params = FitParams::paper(2).max_evals(8).whitening(KeepComponents::Count(6));
     let u8_map = {
         let (s, s2) = (RowMajor::new(&px[..n * w], n, w).unwrap(), RowMajor::new(&px[w..], n, w).unwrap());
         fit_rows(&s, &s2, &actions, &rewards, &params, &mut |_| Control::Continue).unwrap()
@@ -585,12 +616,12 @@ fn fit_rows_whitens_wide_frames_by_the_randomized_solver_and_reports_bad_input()
     let (s, s2) = (RowMajor::new(&px[..n * w], n, w).unwrap(), RowMajor::new(&px[w..], n, w).unwrap());
     let actions = vec![0; n];
     let rewards = vec![0.0; n];
-    let params = FitParams::new(2).max_evals(5).whitening(KeepComponents::Count(8));
+    let params = FitParams::paper(2).max_evals(5).whitening(KeepComponents::Count(8));
     assert_eq!(params.whitening_solver_for(w), PcaSolver::randomized(0));
     let map = fit_rows(&s, &s2, &actions, &rewards, &params, &mut |_| Control::Continue).unwrap();
     assert_eq!((map.n_features(), map.whitening().unwrap().n_components()), (w, 8));
     // Every direction of wide frames by the randomized solver is a settings error.
-    let every = FitParams::new(2).whitening_solver(PcaSolver::randomized(1));
+    let every = FitParams::paper(2).whitening_solver(PcaSolver::randomized(1));
     assert!(matches!(
         fit_rows(&s, &s2, &actions, &rewards, &every, &mut |_| Control::Continue),
         Err(CoreError::InvalidParameter { name: "whitening_solver", .. })
@@ -686,7 +717,7 @@ fn between_action_shares(z: MatRef<'_, f64>, actions: &[usize]) -> Vec<f64> {
 #[test]
 fn the_action_echo_is_left_out_and_the_rows_avoid_it() {
     let data = echo_data(300);
-    let params = FitParams::new(2).rows(Rows::Orthonormal).max_evals(60);
+    let params = FitParams::paper(2).rows(Rows::Orthonormal).max_evals(60);
     // The echo is the one direction the action alone sets.
     let map = fit(&data, &params.clone().action_echo(0.5)).unwrap();
     let t = map.trace().unwrap();
@@ -717,7 +748,7 @@ fn the_action_echo_is_left_out_and_the_rows_avoid_it() {
 #[test]
 fn the_action_echo_changes_nothing_where_no_direction_reaches_the_share_and_is_checked() {
     let data = echo_data(200);
-    let params = FitParams::new(2).max_evals(30);
+    let params = FitParams::paper(2).max_evals(30);
     let with = fit(&data, &params.clone().action_echo(1.0)).unwrap();
     assert_eq!(a_bits(&with), a_bits(&fit(&data, &params).unwrap()));
     assert!(with.trace().unwrap().action_echo.as_ref().unwrap().dropped.is_empty());
@@ -727,7 +758,7 @@ fn the_action_echo_changes_nothing_where_no_direction_reaches_the_share_and_is_c
             Err(CoreError::InvalidParameter { name: "action_echo", .. })
         ));
     }
-    let e = fit(&data, &FitParams::new(5).action_echo(0.5)).unwrap_err();
+    let e = fit(&data, &FitParams::paper(5).action_echo(0.5)).unwrap_err();
     assert!(
         matches!(e, CoreError::ActionEchoTooWide { dropped: 1, width: 5, remaining: 4, n_components: 5, .. }),
         "{e}"
@@ -746,7 +777,7 @@ fn the_paper_first_search_judges_again_without_the_action_echo() {
     let data = echo_data(300);
     // A short budget leaves the paper's answer near `[I 0]`, uncollapsed and beaten.
     let search = Search::default().paper_first(true);
-    let params = FitParams::new(2).rows(Rows::Orthonormal).max_evals(10).search(search);
+    let params = FitParams::paper(2).rows(Rows::Orthonormal).max_evals(10).search(search);
     let map = fit(&data, &params).unwrap();
     let t = map.trace().unwrap();
     let s = t.search.as_ref().unwrap();

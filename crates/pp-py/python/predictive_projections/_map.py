@@ -168,8 +168,8 @@ def fit_defaults(n_components: int = 2) -> dict:
 
     >>> import predictive_projections as pp
     >>> d = pp.fit_defaults(2)
-    >>> d["max_evals"], d["rows"], d["whitening"], d["objective"]["mass"]
-    (150, 'free', 'all', 0.999)
+    >>> d["max_evals"], d["rows"], d["whitening"], d["objective"]["mass"], d["search"]["paper_first"]
+    (150, 'orthonormal', 'all', 0.999, True)
     """
     return json.loads(_native.default_fit_params(_arrays.count(n_components, "n_components", minimum=1)))
 
@@ -263,6 +263,10 @@ def _fit_params(n_components: int, kw: dict) -> tuple:
                 f"or \"orthonormal\" (orthonormal during the fit); got {kw['rows']!r}"
             )
         p["rows"] = kw["rows"]
+        if kw["rows"] != "orthonormal":
+            # The default search judges by the orthonormal objective: other rows drop it
+            # (FitParams::rows); a search given below still applies.
+            p["search"] = None
     for name in ("restarts", "seed"):
         if kw[name] is not None:
             p[name] = _arrays.count(kw[name], name)
@@ -349,18 +353,21 @@ def fit(
     (the exact eigendecomposition, or for an int ``whitening`` on frames at least 2048 wide
     the seeded randomized range finder; ``"exact"``, ``"randomized"`` or ``{{"randomized":
     {{"seed": k}}}}`` choose), ``max_evals`` {max_evals},
-    ``direction_tol`` {direction_tol} (False: off), ``rows`` ``"{rows}"`` (the paper's fit;
-    ``"gram_schmidt"`` orthonormalises the rows after the fit, ``"orthonormal"`` keeps them
-    orthonormal during it, with one learned width), ``restarts`` {restarts} (random
+    ``direction_tol`` {direction_tol} (False: off), ``rows`` ``"{rows}"`` (orthonormal during
+    the fit, with one learned width: ``A`` cannot lose a dimension; ``"free"`` is the paper's
+    unconstrained fit, ``"gram_schmidt"`` orthonormalises its rows after it; either turns the
+    default search off unless ``search`` is given), ``restarts`` {restarts} (random
     orthonormal restarts, the lowest objective kept), ``seed`` 0 (the restarts'),
     ``init`` ``"identity"`` (or ``"linear"``, ``{{"random": {{"seed": k}}}}`` with ``"random"``
     short for seed 0, or a ``(d, D')`` array), ``warm_start`` a {warm_samples}-sample first
     stage on large data (False: off; a dict of ``samples``, ``refine_evals``, ``seed``),
-    ``search`` {search} (True screens the ``init``, linear, TICA and {search_candidates} random
-    starts on a {search_samples}-sample subsample and fits the best on all the data; a dict of
-    ``candidates``, ``samples``, ``evals``, ``keep``, ``seed`` changes those settings, and
-    ``paper_first=True``, with ``rows="orthonormal"``, fits the paper's way first and keeps
-    that answer unless a screened start beats its row space clearly). ``action_echo`` (off)
+    ``search`` the paper's fit first (the default: fit the paper's way, then screen the
+    ``init``, linear, TICA and {search_candidates} random starts on a {search_samples}-sample
+    subsample, and keep the paper's answer unless a screened start beats its row space
+    clearly, in which case that start is fitted on all the data; False fits from ``init``
+    alone; True with other rows screens without the paper's fit; a dict of ``candidates``,
+    ``samples``, ``evals``, ``keep``, ``seed``, ``paper_first`` changes those settings).
+    ``pp.fit(..., rows="free")`` is the paper's fit exactly. ``action_echo`` (off)
     takes a share in (0, 1]: the directions of the next states whose variance lies at least
     that much between the actions' means (what the action alone sets, such as the torque
     arrow Gymnasium's Pendulum-v1 draws; 0.9 leaves it out) are left out before the fit; ``trace["action_echo"]``
@@ -386,7 +393,7 @@ def fit(
     >>> x2 = 0.95 * x + 0.1 * np.c_[2 * a - 1, 1 - 2 * a]  # their effect
     >>> states = np.c_[x, rng.normal(size=(600, 3))]       # plus noise dimensions
     >>> next_states = np.c_[x2, rng.normal(size=(600, 3))]
-    >>> m = pp.fit(states, next_states, a, n_components=2, rows="orthonormal")
+    >>> m = pp.fit(states, next_states, a, n_components=2)
     >>> m.transform(states).shape, m.transform(states[0]).shape
     ((600, 2), (2,))
     >>> z = np.c_[m.transform(states), np.ones(600)]          # the learned state predicts x:
@@ -394,9 +401,10 @@ def fit(
     >>> bool(np.all(residual / (600 * x.var(axis=0)) < 0.01))
     True
 
-    On this task the plain fit (the default) keeps only one of the two directions (``A``
-    loses rank, as the paper's §2 warns); the orthonormal fit cannot. See
-    docs/results.md for when each wins.
+    On this task the paper's fit (``rows="free"``) keeps only one of the two directions
+    (``A`` loses rank, as the paper's §2 warns); the default's screen rejects that answer and
+    fits a screened start with orthonormal rows, which cannot lose one. docs/results.md
+    measures both on every task.
     """
     if rewards is None:
         if reward_weight is not None:
@@ -525,8 +533,7 @@ def _fit_doc_defaults() -> dict:
         direction_tol=p["direction_tol"], rows=p["rows"], restarts=p["restarts"],
         warm_samples=p["warm_start"]["samples"], reward_weight=_native.DEFAULT_REWARD_WEIGHT,
         reward_start=p["reward_start"], lead_factor=_native.REWARD_LEAD_FACTOR,
-        search=bool(p["search"]), search_candidates=_search_defaults()["candidates"],
-        search_samples=_search_defaults()["samples"],
+        search_candidates=_search_defaults()["candidates"], search_samples=_search_defaults()["samples"],
     )
 
 
