@@ -23,6 +23,9 @@ pub enum Method {
     Pp,
     /// Predictive projections with the paper's literal width, sigma = .02.
     PpPaperSigma,
+    /// The library's default fit (`FitParams::new(2)`: the paper's fit first, kept unless a
+    /// screened start beats it clearly), the working RBF width.
+    PpDefault,
     /// Predictive projections with proto-value functions instead of RBFs (docs/extensions.md).
     PpPvf,
     /// Predictive projections fitted with orthonormal rows and a learned width
@@ -41,9 +44,10 @@ pub enum Method {
 }
 
 impl Method {
-    pub const ALL: [Method; 9] = [
+    pub const ALL: [Method; 10] = [
         Method::Pp,
         Method::PpPaperSigma,
+        Method::PpDefault,
         Method::PpPvf,
         Method::PpOrthonormal,
         Method::TrueState,
@@ -58,6 +62,7 @@ impl Method {
         match self {
             Method::Pp => "pp",
             Method::PpPaperSigma => "pp_paper_sigma",
+            Method::PpDefault => "pp_default",
             Method::PpPvf => "pp_pvf",
             Method::PpOrthonormal => "pp_orthonormal",
             Method::TrueState => "true_state",
@@ -107,7 +112,8 @@ pub struct Settings {
     pub fit_restarts: Option<usize>,
     /// Where the orthonormal fit starts.
     pub orthonormal_start: OrthonormalStart,
-    /// Run every method, not only the paper's five (PP at both widths, the true state, PCA,
+    /// Run every method, not only the paper's five and the default fit (PP at both widths, the
+    /// default fit, the true state, PCA,
     /// the random projection).
     pub all_methods: bool,
     pub true_state_sigma: f64,
@@ -184,6 +190,8 @@ pub struct RunResult {
     /// Both canonical correlations between the PP projection of the training states and
     /// their true (theta, theta'), largest first.
     pub pp_canonical_correlations: Vec<f64>,
+    /// The library's default fit.
+    pub default_fit: DefaultFit,
     /// The orthonormal fit (with `--all-methods`).
     pub orthonormal_fit: Option<OrthonormalFit>,
     /// The same for the first two principal components.
@@ -212,6 +220,16 @@ pub struct OrthonormalFit {
     pub seconds: f64,
     pub stop: String,
     pub width: f64,
+}
+
+/// The library's default fit of one run: its seconds (the paper's fit and the screen that
+/// judges it) and whether it kept the paper's answer, bit for bit (then the `pp_default` row
+/// is the `pp` row's, learned and evaluated once).
+#[derive(Debug, Clone, Serialize)]
+pub struct DefaultFit {
+    pub seconds: f64,
+    pub kept_paper: bool,
+    pub canonical_correlations: Vec<f64>,
 }
 
 /// The first run's samples for Figure 1: the true states and the two projections (scaled).
@@ -330,10 +348,10 @@ fn true_state(settings: &Settings, seeds: RunSeeds, truth: &Transitions) -> Resu
     Ok(method_run(&result, &stats, cap, centres, lspi_seconds, started))
 }
 
-/// The fit's parameters: `FitParams::paper(2)` (whitening, `A = [I 0]`, free rows) with the overrides the
-/// flags ask for.
-fn fit_params(settings: &Settings, seeds: RunSeeds) -> FitParams {
-    let mut params = FitParams::paper(2).seed(seeds.restarts);
+/// `base` (`FitParams::paper(2)`: whitening, `A = [I 0]`, free rows; or the default) with the
+/// overrides the flags ask for.
+fn fit_params(settings: &Settings, seeds: RunSeeds, base: FitParams) -> FitParams {
+    let mut params = base.seed(seeds.restarts);
     if let Some(n) = settings.fit_restarts {
         params = params.restarts(n);
     }
@@ -371,17 +389,30 @@ pub fn run(settings: &Settings, r: usize, keep_figure: bool) -> Result<RunResult
     }
     let collect_seconds = started.elapsed().as_secs_f64();
 
-    // 3. Predictive projections: whitening, A = [I 0], d = 2.
+    // 3. Predictive projections: whitening, A = [I 0], d = 2; and the library's default fit,
+    // which runs that fit first and keeps its answer, bit for bit, unless a screened start
+    // beats it clearly. Where it keeps it, that answer is the paper's fit (and its trace the
+    // paper's, with the screen's seconds added), so the paper's fit runs once.
     let started = Instant::now();
-    let map = fit(&data, &fit_params(settings, seeds))?;
+    let default = fit(&data, &fit_params(settings, seeds, FitParams::new(2)))?;
+    let default_seconds = started.elapsed().as_secs_f64();
+    let screen = default.trace().and_then(|t| t.search.as_ref()).expect("the default fit searches");
+    let kept_paper = screen.paper.is_some_and(|v| v.kept);
+    let (map, fit_seconds) = if kept_paper {
+        (default.clone(), default_seconds - screen.seconds)
+    } else {
+        let started = Instant::now();
+        let map = fit(&data, &fit_params(settings, seeds, FitParams::paper(2)))?;
+        (map, started.elapsed().as_secs_f64())
+    };
     let trace = map.trace().expect("a fitted map has a trace");
-    let fit_seconds = started.elapsed().as_secs_f64();
     let a = map.projection();
     let fit_norm = (0..a.nrows()).flat_map(|i| (0..a.ncols()).map(move |j| a[(i, j)] * a[(i, j)])).sum::<f64>().sqrt();
     let extended = settings.all_methods;
     let ortho = if extended {
         let started = Instant::now();
-        let params = settings.orthonormal_start.apply(fit_params(settings, seeds).rows(Rows::Orthonormal));
+        let params =
+            settings.orthonormal_start.apply(fit_params(settings, seeds, FitParams::paper(2)).rows(Rows::Orthonormal));
         let map = fit(&data, &params)?;
         Some((map, started.elapsed().as_secs_f64()))
     } else {
@@ -421,6 +452,9 @@ pub fn run(settings: &Settings, r: usize, keep_figure: bool) -> Result<RunResult
             .chain(extended.then_some((Method::PpPvf, None)))
             .collect(),
     )];
+    if !kept_paper {
+        maps.push((&default, vec![(Method::PpDefault, Some(settings.sigma))]));
+    }
     if let Some((ortho, _)) = &ortho {
         maps.push((ortho, vec![(Method::PpOrthonormal, Some(settings.sigma))]));
     }
@@ -469,6 +503,15 @@ pub fn run(settings: &Settings, r: usize, keep_figure: bool) -> Result<RunResult
     let mut true_run = true_state(settings, seeds, &truth)?;
     true_run.method = Method::TrueState.key();
     methods.push((Method::TrueState, true_run));
+    if kept_paper {
+        // The same map, cover and seeds as `pp`: the same run, learned and evaluated once (no
+        // seconds of its own).
+        let (_, pp_run) = methods.iter().find(|(m, _)| *m == Method::Pp).expect("pp runs on every run");
+        let run = MethodRun { method: Method::PpDefault.key(), lspi_seconds: 0.0, eval_seconds: 0.0, ..pp_run.clone() };
+        methods.push((Method::PpDefault, run));
+        let pp_cc = correlations.iter().find(|(m, _)| *m == Method::Pp).map(|(_, c)| c.clone());
+        correlations.push((Method::PpDefault, pp_cc.expect("pp's map is measured")));
+    }
     // The table's order.
     methods.sort_by_key(|(m, _)| Method::ALL.iter().position(|x| x == m));
     let methods: Vec<MethodRun> = methods.into_iter().map(|(_, run)| run).collect();
@@ -497,6 +540,11 @@ pub fn run(settings: &Settings, r: usize, keep_figure: bool) -> Result<RunResult
         fit_starts: trace.starts.iter().map(|s| s.final_value).collect(),
         fit_norm,
         pp_canonical_correlations: cc(Method::Pp).unwrap_or_default(),
+        default_fit: DefaultFit {
+            seconds: default_seconds,
+            kept_paper,
+            canonical_correlations: cc(Method::PpDefault).unwrap_or_default(),
+        },
         orthonormal_fit,
         pca_canonical_correlations: cc(Method::Pca).unwrap_or_default(),
         random_canonical_correlations: cc(Method::RandomProjection).unwrap_or_default(),

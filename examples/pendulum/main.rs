@@ -92,7 +92,7 @@ struct Args {
     #[arg(long, value_enum, default_value_t = OrthonormalStart::Linear)]
     orthonormal_start: OrthonormalStart,
     /// Also run the methods beyond the paper's (PP with proto-value functions, the orthonormal
-    /// fit, the linear predictive projection and TICA); the paper's five rows run always. The
+    /// fit, the linear predictive projection and TICA); the paper's five rows and the default fit's run always. The
     /// suite example compares every method across tasks (docs/results.md).
     #[arg(long)]
     all_methods: bool,
@@ -226,6 +226,7 @@ fn label(m: Method, s: &Settings) -> String {
     match m {
         Method::Pp => format!("PP (sigma {})", s.sigma),
         Method::PpPaperSigma => format!("PP (sigma {})", s.paper_sigma),
+        Method::PpDefault => format!("PP, default fit (sigma {})", s.sigma),
         Method::PpPvf => "PP, proto-value functions".into(),
         Method::PpOrthonormal => format!("PP orthonormal (sigma {})", s.sigma),
         Method::TrueState => "true state (L&P)".into(),

@@ -80,6 +80,7 @@ impl Report {
             fit_stops: tally(results.iter().map(|r| r.fit_stop.as_str())),
             cc: [
                 ("pp", smallest(results, |r| Some(&r.pp_canonical_correlations))),
+                ("pp_default", smallest(results, |r| Some(&r.default_fit.canonical_correlations))),
                 (
                     "pp_orthonormal",
                     smallest(results, |r| r.orthonormal_fit.as_ref().map(|o| &o.canonical_correlations)),
@@ -139,6 +140,12 @@ impl Report {
             "fit: {:.3} s per run (min {:.3}, max {:.3}), {:.1} evaluations (min {}, max {}); stops: {}",
             f.mean, f.min, f.max, e.mean, e.min, e.max, self.fit_stops
         );
+        let d = Summary::of(&results.iter().map(|r| r.default_fit.seconds).collect::<Vec<_>>());
+        let kept = results.iter().filter(|r| r.default_fit.kept_paper).count();
+        println!(
+            "default fit: {:.3} s per run (min {:.3}, max {:.3}), the paper's fit and the screen that judges it; the paper's answer kept in {kept}/{runs} runs (there pp_default is the pp row's run)",
+            d.mean, d.min, d.max
+        );
         if let Some((of, oe, stops, w)) = &self.ortho_fit {
             println!(
                 "orthonormal fit: {:.3} s per run (min {:.3}, max {:.3}), {:.1} evaluations (min {}, max {}), width {:.1} (min {:.1}, max {:.1}); stops: {}",
@@ -162,11 +169,16 @@ impl Report {
             );
         }
         println!(
-            "time: {:.1} s in all on {} threads; per run (one thread): collect {:.3} s, fit {:.3} s, LSPI {:.3} s, evaluation {:.3} s",
+            "time: {:.1} s in all on {} threads; per run (one thread): collect {:.3} s, fits {:.3} s, LSPI {:.3} s, evaluation {:.3} s",
             self.total_seconds,
             self.threads,
             mean(results.iter().map(|r| r.collect_seconds)),
-            f.mean,
+            // The default fit, and the paper's where the default did not keep its answer.
+            mean(
+                results
+                    .iter()
+                    .map(|r| r.default_fit.seconds + if r.default_fit.kept_paper { 0.0 } else { r.fit_seconds })
+            ),
             self.methods.iter().map(|m| m.mean_lspi_seconds).sum::<f64>(),
             self.methods.iter().map(|m| m.mean_eval_seconds).sum::<f64>(),
         );
@@ -180,6 +192,7 @@ impl Report {
             let s = &m.summary;
             let sigma = match m.method {
                 Method::Pp
+                | Method::PpDefault
                 | Method::PpOrthonormal
                 | Method::Pca
                 | Method::RandomProjection
