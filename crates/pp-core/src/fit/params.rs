@@ -534,7 +534,9 @@ impl FitParams {
     /// orthonormal during the fit): leave them free, the paper's unconstrained fit
     /// ([`Rows::Free`]), or orthonormalise them after it ([`Rows::GramSchmidt`]).
     ///
-    /// The default search ([`DEFAULT_SEARCH`]) judges by the orthonormal objective, so rows
+    /// With the default search ([`DEFAULT_SEARCH`], the paper's fit first) the fitted `A` is
+    /// the paper's, with free rows, wherever the judge keeps it; `.search(None)` fits with
+    /// orthonormal rows always. That search judges by the orthonormal objective, so rows
     /// other than orthonormal turn it off when it is still the default (a search set before
     /// or after this call stays):
     ///
