@@ -23,23 +23,11 @@ pub const DEFAULT_ROWS: Rows = Rows::Orthonormal;
 /// ([`Search::default`]). Where the paper's fit finds the state it stands bit for bit; where it
 /// collapses (CartPole, the velocity cart, the chaotic map: docs/results.md) the search's best
 /// start is fitted instead.
-pub const DEFAULT_SEARCH: Option<Search> = Some(Search {
-    candidates: DEFAULT_SEARCH_CANDIDATES,
-    samples: DEFAULT_SEARCH_SAMPLES,
-    evals: DEFAULT_SEARCH_EVALS,
-    keep: DEFAULT_SEARCH_KEEP,
-    seed: 0,
-    paper_first: true,
-});
+pub const DEFAULT_SEARCH: Option<Search> = Some(Search { paper_first: true, ..PLAIN_SEARCH });
 
-/// Random starts [`Search`] screens besides the closed-form ones ([`Search::candidates`]).
-const DEFAULT_SEARCH_CANDIDATES: usize = 16;
-/// Size of [`Search`]'s screening subsample ([`Search::samples`]).
-const DEFAULT_SEARCH_SAMPLES: usize = 1000;
-/// Evaluations of each screened start ([`Search::evals`]).
-const DEFAULT_SEARCH_EVALS: usize = 20;
-/// Screened starts fitted on all the data ([`Search::keep`]).
-const DEFAULT_SEARCH_KEEP: usize = 1;
+/// [`Search::default`]: 16 random starts screened for 20 evaluations on a 1000-sample
+/// subsample, the best one fitted, without the paper's fit first.
+const PLAIN_SEARCH: Search = Search { candidates: 16, samples: 1000, evals: 20, keep: 1, seed: 0, paper_first: false };
 
 /// Default evaluation budget of a fit ([`FitParams::max_evals`]), for the library and `pp fit`.
 pub const DEFAULT_MAX_EVALS: usize = 150;
@@ -231,14 +219,7 @@ crate::checked_serde!(Search);
 
 impl Default for Search {
     fn default() -> Self {
-        Self {
-            candidates: defaults::search_candidates(),
-            samples: defaults::search_samples(),
-            evals: defaults::search_evals(),
-            keep: defaults::search_keep(),
-            seed: 0,
-            paper_first: false,
-        }
+        PLAIN_SEARCH
     }
 }
 
@@ -350,16 +331,16 @@ mod defaults {
         DEFAULT_SEARCH
     }
     pub(super) fn search_candidates() -> usize {
-        DEFAULT_SEARCH_CANDIDATES
+        PLAIN_SEARCH.candidates
     }
     pub(super) fn search_samples() -> usize {
-        DEFAULT_SEARCH_SAMPLES
+        PLAIN_SEARCH.samples
     }
     pub(super) fn search_evals() -> usize {
-        DEFAULT_SEARCH_EVALS
+        PLAIN_SEARCH.evals
     }
     pub(super) fn search_keep() -> usize {
-        DEFAULT_SEARCH_KEEP
+        PLAIN_SEARCH.keep
     }
 }
 

@@ -356,8 +356,9 @@ def fit(
     ``direction_tol`` {direction_tol} (False: off), ``rows`` ``"{rows}"`` (orthonormal during
     the fit, with one learned width: ``A`` cannot lose a dimension; where the default search
     keeps the paper's answer, ``A`` is that fit's, with free rows, and ``search=False`` fits
-    with orthonormal rows always; ``"free"`` is the paper's unconstrained fit, ``"gram_schmidt"`` orthonormalises its rows after it; either turns the
-    default search off unless ``search`` is given), ``restarts`` {restarts} (random
+    with orthonormal rows always; ``"free"`` is the paper's unconstrained fit,
+    ``"gram_schmidt"`` orthonormalises its rows after it; either turns the default search off
+    unless ``search`` is given), ``restarts`` {restarts} (random
     orthonormal restarts, the lowest objective kept), ``seed`` 0 (the restarts'),
     ``init`` ``"identity"`` (or ``"linear"``, ``{{"random": {{"seed": k}}}}`` with ``"random"``
     short for seed 0, or a ``(d, D')`` array), ``warm_start`` a {warm_samples}-sample first
