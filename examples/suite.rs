@@ -3,12 +3,18 @@
 //! three that isolate one effect each (`pp_envs::tasks`) and the pendulum with a distractor
 //! (`pp_envs::Distractor`: an uncontrolled oscillator mixed in, which the plain objective
 //! prefers; its true state is the pendulum's two coordinates), all behind the paper's noise
-//! (six mixed dimensions of variance 10); data come from the uniformly random policy and seed
-//! `s` draws the mixing matrix and the episodes. For each method and data set: the smallest
+//! (six mixed dimensions of variance 10), and the camera robot (paper §3.2, the robot
+//! example's protocol: 6000 frames of 1200 pixels whitened to 25 components); data come from
+//! the uniformly random policy and seed `s` draws the mixing matrix and the episodes (the
+//! robot: seed `s` is the robot example's `--seed s`). For each method and data set: the smallest
 //! canonical correlation between the projected training states and their true state (1: the
 //! projection holds all of the true state, linearly), the seconds, and for the PP fits the
 //! singular values of `A` (a collapsed fit has some near zero), the evaluations and the final
-//! objective. The methods (`--methods` picks some):
+//! objective. The robot's pose is no linear function of its frames, so its rows say instead how
+//! much of the pose the 2-D projection keeps: the cross-validated 10-NN `R^2` of the distance
+//! and the angle of the wall ahead (the robot example's structure check). The methods
+//! (`--methods` picks some; on the robot each starts from the example's fit,
+//! `camera::paper_params`, and the baselines whiten to its 25 components):
 //!
 //! * `pp`: the paper's fit (`FitParams::paper(d)`: whitening, `A = [I 0]`, free rows);
 //! * `pp_search_orthonormal`: the orthonormal fit after the search over starts
@@ -36,7 +42,9 @@
 //! `--control` adds LSPI on each projected space (a seeded random cover, Gaussian RBFs) and
 //! its greedy policy's mean steps on the noisy task, on the pendulum and the distractor (the
 //! pendulum example's protocol: radius 0.05, width 0.1, ridge 1e-2, at most 3000 steps) and CartPole
-//! (docs/gymnasium.md's: radius and width 0.3, ridge 1e-6, at most 500 steps).
+//! (docs/gymnasium.md's: radius and width 0.3, ridge 1e-6, at most 500 steps), and on the robot
+//! LSPI with the example's 16-RBF grid and its greedy policy's mean reward over the example's
+//! 80 trials of at most 50 steps (so `pp` on seeds 0-3 is the robot example's `pp` row).
 //!
 //! `--out DIR` writes `table.md`, `results.json` and `figure.svg` (the share of seeds that
 //! recover the state, per method and task). The full control protocols (100 runs, confidence
@@ -44,6 +52,7 @@
 //! `crates/pp-py/examples`. See docs/results.md.
 use clap::Parser;
 use pp::core::{ActionEchoTrace, DEFAULT_REWARD_WEIGHT, FitParams, Init, PaperVerdict, Rows, Search, StateMap, fit};
+use pp::envs::create::{SimCreate, collect_with_recovery, wall_ahead};
 use pp::envs::tasks::{CartPole, ChaoticMap, VelocityCart};
 use pp::envs::{
     DEFAULT_DISTRACTOR_AMPLITUDE, DEFAULT_DISTRACTOR_RATE, Distractor, Env, NoisyMixed, Pendulum, collect_episodes,
@@ -61,6 +70,7 @@ use std::time::Instant;
 
 mod common;
 
+use common::camera;
 use common::seeds::sub_seed;
 
 type Error = Box<dyn std::error::Error + Send + Sync>;
@@ -70,8 +80,9 @@ struct Args {
     /// Seeds per task (0, 1, ...).
     #[arg(long, default_value_t = 20)]
     seeds: usize,
-    /// Tasks to run, comma-separated: pendulum, cartpole, velocity_cart, chaotic, distractor.
-    #[arg(long, value_delimiter = ',', default_value = "pendulum,cartpole,velocity_cart,chaotic,distractor")]
+    /// Tasks to run, comma-separated: pendulum, cartpole, velocity_cart, chaotic, distractor,
+    /// robot.
+    #[arg(long, value_delimiter = ',', default_value = "pendulum,cartpole,velocity_cart,chaotic,distractor,robot")]
     tasks: Vec<String>,
     /// Use the pendulum example's data for the pendulum task: run `r` takes that example's
     /// mixing and collection seeds for run `r` of its `--seed K`.
@@ -93,7 +104,8 @@ struct Args {
     #[arg(long, value_name = "N")]
     search_evals: Option<usize>,
     /// Also LSPI on every projected space and its greedy policy's evaluation, on the tasks
-    /// with a control protocol (the pendulum and CartPole: mean steps balanced).
+    /// with a control protocol (the pendulum, CartPole and the distractor: mean steps
+    /// balanced; the robot: mean reward per trial).
     #[arg(long)]
     control: bool,
     /// Evaluation episodes per policy (with --control).
@@ -119,11 +131,15 @@ impl Args {
 }
 
 /// A task: how to collect its data (noisy-mixed observations and the true states of the
-/// same episodes) and the projected width.
+/// same episodes, or the camera's frames and the robot's poses) and the projected width.
 struct Task {
     name: &'static str,
     n_components: usize,
     what: &'static str,
+    /// The camera robot (`camera::paper_params`: whitened to 25 components, Gram-Schmidt rows
+    /// after the paper's fit; the pose is no linear function of the frames, so the table
+    /// reports how much of it the projection keeps instead of canonical correlations).
+    camera: bool,
     /// The LSPI protocol of `--control`, where the task has one.
     control: Option<Control>,
     /// Whether its reward depends on the state (the reward term's methods run only there).
@@ -147,7 +163,7 @@ struct Control {
 /// The pendulum example's protocol (docs/reproducing.md), for the pendulum and the distractor.
 const PENDULUM_CONTROL: Control = Control { radius: 0.05, sigma: 0.1, gamma: 0.95, ridge: 1e-2, cap: 3000 };
 
-const TASKS: [Task; 5] = [
+const TASKS: [Task; 6] = [
     Task {
         name: "pendulum",
         n_components: 2,
@@ -155,6 +171,7 @@ const TASKS: [Task; 5] = [
         control: Some(PENDULUM_CONTROL),
         reward: true,
         state_width: None,
+        camera: false,
     },
     Task {
         name: "cartpole",
@@ -164,6 +181,7 @@ const TASKS: [Task; 5] = [
         control: Some(Control { radius: 0.3, sigma: 0.3, gamma: 0.95, ridge: 1e-6, cap: 500 }),
         reward: false,
         state_width: None,
+        camera: false,
     },
     Task {
         name: "velocity_cart",
@@ -172,6 +190,7 @@ const TASKS: [Task; 5] = [
         control: None,
         reward: false,
         state_width: None,
+        camera: false,
     },
     Task {
         name: "chaotic",
@@ -180,6 +199,7 @@ const TASKS: [Task; 5] = [
         control: None,
         reward: false,
         state_width: None,
+        camera: false,
     },
     Task {
         name: "distractor",
@@ -189,6 +209,18 @@ const TASKS: [Task; 5] = [
         control: Some(PENDULUM_CONTROL),
         reward: true,
         state_width: Some(2),
+        camera: false,
+    },
+    Task {
+        name: "robot",
+        n_components: 2,
+        what: "the simulated Create's camera (paper §3.2), 6000 random-policy steps turning about after each collision; \
+               the state: the pose, scored by 10-NN R^2 of the wall's distance and angle ahead",
+        // The robot example's protocol (`camera`): the 16-RBF grid, 80 trials of 50 steps.
+        control: None,
+        reward: false,
+        state_width: None,
+        camera: true,
     },
 ];
 
@@ -235,6 +267,28 @@ fn control(
     Ok(stats.mean_steps())
 }
 
+/// `--control` on the camera robot: LSPI on the projected training data with the robot
+/// example's basis and discount, and its greedy policy's mean reward over the example's 80
+/// trials of at most 50 steps (data set `seed` is the example's `--seed`).
+fn robot_control(map: &StateMap, data: &Transitions, seed: usize) -> Result<f64, Error> {
+    let projected = map.transform_transitions(data)?;
+    let result = lspi(&projected, camera::basis()?, &LspiParams::new(camera::GAMMA))?;
+    let affine = map.affine();
+    let mut z = vec![0.0; map.n_components()];
+    let trials = camera::run_trials(
+        &mut SimCreate::new(),
+        camera::TRIALS,
+        camera::MAX_STEPS,
+        seed as u64,
+        || {},
+        |obs, _, _, _| {
+            affine.apply(obs, &mut z).expect("the map takes the camera's frames");
+            result.policy.act(&z).expect("the basis takes the projected state")
+        },
+    )?;
+    Ok(common::stats::mean(trials.iter().map(|t| t.reward)))
+}
+
 /// Collects `episodes` of at most `steps` from `inner` behind the noise, and the same episodes
 /// on `inner` alone (the noisy mix hands its reset seed to the inner environment and the
 /// random policy ignores observations, so the hidden trajectories agree; checked).
@@ -264,15 +318,38 @@ fn data_seeds(task: &Task, seed: usize, args: &Args) -> (u64, u64) {
     }
 }
 
-fn task_data(task: &Task, seed: usize, args: &Args) -> Result<(Transitions, Transitions), Error> {
+/// What a task's projections are scored against.
+enum Truth {
+    /// The true states of the same episodes (canonical correlations).
+    States(Transitions),
+    /// The distance and the angle of the wall ahead of the robot at each sample (the camera).
+    Wall { distance: Vec<f64>, angle: Vec<f64> },
+}
+
+fn task_data(task: &Task, seed: usize, args: &Args) -> Result<(Transitions, Truth), Error> {
     let (mixing, collect_seed) = data_seeds(task, seed, args);
+    let states = |(data, truth)| Ok((data, Truth::States(truth)));
     match task.name {
-        "pendulum" => collect(Pendulum::new(), mixing, collect_seed, 500, 100),
-        "cartpole" => collect(CartPole::new(), mixing, collect_seed, 300, 500),
-        "velocity_cart" => collect(VelocityCart::new(), mixing, collect_seed, 100, 50),
-        "chaotic" => collect(ChaoticMap::new(), mixing, collect_seed, 50, 100),
+        "pendulum" => states(collect(Pendulum::new(), mixing, collect_seed, 500, 100)?),
+        "cartpole" => states(collect(CartPole::new(), mixing, collect_seed, 300, 500)?),
+        "velocity_cart" => states(collect(VelocityCart::new(), mixing, collect_seed, 100, 50)?),
+        "chaotic" => states(collect(ChaoticMap::new(), mixing, collect_seed, 50, 100)?),
         // Its truth holds the pendulum, then the oscillator (`Task::state_width`).
-        "distractor" => collect(distracted_pendulum()?, mixing, collect_seed, 500, 100),
+        "distractor" => states(collect(distracted_pendulum()?, mixing, collect_seed, 500, 100)?),
+        // Seed `s` is the robot example's `--seed s` (its data, and its trials under --control).
+        "robot" => {
+            let mut robot = SimCreate::new();
+            let size = robot.size();
+            let recorded = collect_with_recovery(&mut robot, camera::STEPS, seed as u64, uniform_random(3)?, |r| {
+                r.pose().expect("a simulated robot has a pose after its reset")
+            })?;
+            let walls: Vec<_> = recorded.states.iter().map(|&pose| wall_ahead(pose, size)).collect();
+            let truth = Truth::Wall {
+                distance: walls.iter().map(|w| w.distance).collect(),
+                angle: walls.iter().map(|w| w.angle).collect(),
+            };
+            Ok((recorded.transitions, truth))
+        }
         other => Err(format!("unknown task {other:?}").into()),
     }
 }
@@ -304,6 +381,11 @@ struct Record {
     action_echo: Option<ActionEchoTrace>,
     /// `--control`: the mean steps of LSPI's greedy policy on the projected space.
     control_steps: Option<f64>,
+    /// The camera robot: cross-validated 10-NN `R^2` of the wall's distance and angle ahead
+    /// from the 2-D projection (5 contiguous folds), as the robot example's structure check.
+    wall_r2: Option<[f64; 2]>,
+    /// The camera robot, `--control`: the mean reward per trial of LSPI's greedy policy.
+    control_reward: Option<f64>,
 }
 
 impl Record {
@@ -329,26 +411,38 @@ const METHODS: [&str; 13] = [
     "random",
 ];
 
-fn state_map(method: &str, data: &Transitions, d: usize, seed: usize, search: Search) -> Result<StateMap, Error> {
-    let orthonormal = FitParams::paper(d).rows(Rows::Orthonormal);
+/// The paper's fit on `task` (its whitening and rows; the other PP methods start from it).
+fn paper_params(task: &Task) -> FitParams {
+    if task.camera { camera::paper_params() } else { FitParams::paper(task.n_components) }
+}
+
+/// The components the whitening of the closed-form baselines and `random` keeps: the
+/// fit's.
+fn whitening_of(task: &Task) -> KeepComponents {
+    if task.camera { KeepComponents::Count(camera::COMPONENTS) } else { KeepComponents::All }
+}
+
+fn state_map(method: &str, data: &Transitions, task: &Task, seed: usize, search: Search) -> Result<StateMap, Error> {
+    let (d, paper) = (task.n_components, paper_params(task));
+    let orthonormal = paper.clone().rows(Rows::Orthonormal);
     Ok(match method {
-        "pp" => fit(data, &FitParams::paper(d))?,
+        "pp" => fit(data, &paper)?,
         "pp_search_orthonormal" => fit(data, &orthonormal.search(search))?,
         "pp_paper_first" => fit(data, &orthonormal.search(search.paper_first(true)))?,
         "pp_paper_first_echo" => fit(data, &orthonormal.search(search.paper_first(true)).action_echo(0.9))?,
-        "pp_reward" => fit(data, &FitParams::paper(d).reward_weight(DEFAULT_REWARD_WEIGHT))?,
+        "pp_reward" => fit(data, &paper.reward_weight(DEFAULT_REWARD_WEIGHT))?,
         "pp_paper_first_reward" => {
             fit(data, &orthonormal.search(search.paper_first(true)).reward_weight(DEFAULT_REWARD_WEIGHT))?
         }
-        "pp_linear_start" => fit(data, &FitParams::paper(d).init(Init::Linear))?,
+        "pp_linear_start" => fit(data, &paper.init(Init::Linear))?,
         "pp_orthonormal" => fit(data, &orthonormal)?,
         "pp_orthonormal_linear_start" => fit(data, &orthonormal.init(Init::Linear))?,
-        "linear" => StateMap::linear_predictive(data, d)?,
-        "tica" => StateMap::tica(data, d)?,
+        "linear" => StateMap::linear_predictive_with(data, d, whitening_of(task))?,
+        "tica" => StateMap::tica_with(data, d, whitening_of(task))?,
         "pca" => StateMap::principal_components(data, d)?,
         "random" => {
             // Uniform entries on the whitened coordinates, seeded by the data set's seed.
-            let whitening = Whitening::fit(data.states(), KeepComponents::All)?;
+            let whitening = Whitening::fit(data.states(), whitening_of(task))?;
             let k = whitening.n_components();
             let mut rng = Xoshiro256PlusPlus::seed_from_u64(sub_seed(7, seed, 3));
             let a = Mat::from_fn(d, k, |_, _| rng.random_range(-1.0..=1.0));
@@ -368,15 +462,24 @@ fn run_one(task: &Task, seed: usize, args: &Args) -> Result<Vec<Record>, Error> 
             continue;
         }
         let started = Instant::now();
-        let map = state_map(method, &data, task.n_components, seed, args.search())?;
+        let map = state_map(method, &data, task, seed, args.search())?;
         let seconds = started.elapsed().as_secs_f64();
         let control_steps = match task.control {
             Some(c) if args.control => Some(control(task, c, &map, &data, seed, args)?),
             _ => None,
         };
+        let control_reward = if task.camera && args.control { Some(robot_control(&map, &data, seed)?) } else { None };
         let z = map.transform(data.states())?;
-        let state = truth.states().subcols(0, task.state_width.unwrap_or(truth.n_features()));
-        let canonical_correlations = common::stats::canonical_correlations(z.as_ref(), state);
+        let (canonical_correlations, wall_r2) = match &truth {
+            Truth::States(truth) => {
+                let state = truth.states().subcols(0, task.state_width.unwrap_or(truth.n_features()));
+                (common::stats::canonical_correlations(z.as_ref(), state), None)
+            }
+            Truth::Wall { distance, angle } => {
+                let points: Vec<[f64; 2]> = (0..z.nrows()).map(|i| [z[(i, 0)], z[(i, 1)]]).collect();
+                (Vec::new(), Some([distance, angle].map(|y| camera::knn_r2(&points, y, 10, 5))))
+            }
+        };
         let singular_values = map.projection().singular_values().map_err(|e| format!("SVD of A: {e:?}"))?;
         let search = map.trace().and_then(|t| t.search.as_ref());
         out.push(Record {
@@ -393,6 +496,8 @@ fn run_one(task: &Task, seed: usize, args: &Args) -> Result<Vec<Record>, Error> 
             paper_without_echo: search.and_then(|s| s.without_echo.as_ref()).and_then(|s| s.paper),
             action_echo: map.trace().and_then(|t| t.action_echo.clone()),
             control_steps,
+            wall_r2,
+            control_reward,
         });
     }
     Ok(out)
@@ -405,8 +510,21 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 fn table(records: &[Record], tasks: &[&Task], seeds: usize) -> String {
-    let with_control = records.iter().any(|r| r.control_steps.is_some());
     let mut s = String::new();
+    let states: Vec<&Task> = tasks.iter().copied().filter(|t| !t.camera).collect();
+    if !states.is_empty() {
+        state_table(&mut s, records, &states, seeds);
+    }
+    for task in tasks.iter().filter(|t| t.camera) {
+        camera_table(&mut s, records, task, seeds);
+    }
+    s
+}
+
+/// The rows of the tasks with a linear truth: canonical correlations, and the PP fits'
+/// collapse.
+fn state_table(s: &mut String, records: &[Record], tasks: &[&Task], seeds: usize) {
+    let with_control = records.iter().any(|r| r.control_steps.is_some());
     let _ = writeln!(s, "Smallest canonical correlation with the true state, {seeds} seeds per task:\n");
     let _ = writeln!(
         s,
@@ -414,7 +532,7 @@ fn table(records: &[Record], tasks: &[&Task], seeds: usize) -> String {
         if with_control { " LSPI steps (mean over seeds) |" } else { "" }
     );
     let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|{}", if with_control { "---|" } else { "" });
-    for task in tasks {
+    for task in tasks.iter() {
         for method in METHODS {
             let rs: Vec<&Record> = records.iter().filter(|r| r.task == task.name && r.method == method).collect();
             if rs.is_empty() {
@@ -446,7 +564,7 @@ fn table(records: &[Record], tasks: &[&Task], seeds: usize) -> String {
         writeln!(s, "\nPP fits: collapse (smallest over largest singular value of A below 1e-2) and the worst runs:\n");
     let _ = writeln!(s, "| task | method | collapsed | median sv ratio | worst seed: cc, singular values, objective |");
     let _ = writeln!(s, "|---|---|---|---|---|");
-    for task in tasks {
+    for task in tasks.iter() {
         for method in ["pp", "pp_linear_start"] {
             let rs: Vec<&Record> = records.iter().filter(|r| r.task == task.name && r.method == method).collect();
             if rs.is_empty() {
@@ -469,13 +587,63 @@ fn table(records: &[Record], tasks: &[&Task], seeds: usize) -> String {
             );
         }
     }
-    s
+}
+
+/// The camera robot's rows: how much of the pose each 2-D projection keeps (no linear
+/// function of the frames is the pose, so no canonical correlations), and with `--control`
+/// LSPI's reward per trial, per seed.
+fn camera_table(s: &mut String, records: &[Record], task: &Task, seeds: usize) {
+    let rs = |method: &str| -> Vec<&Record> {
+        records.iter().filter(|r| r.task == task.name && r.method == method).collect()
+    };
+    let with_control = records.iter().any(|r| r.task == task.name && r.control_reward.is_some());
+    let _ = writeln!(
+        s,
+        "\n{}: cross-validated 10-NN R^2 of the wall's distance and angle ahead from the 2-D projection, {seeds} \
+         seeds:\n",
+        task.name
+    );
+    let _ = writeln!(
+        s,
+        "| task | d | n (median) | method | distance R^2 (median) | angle R^2 (median) | angle R^2 (min) | evaluations \
+         (median) | seconds (median) |{}",
+        if with_control { " LSPI reward per trial (mean over seeds) | per seed |" } else { "" }
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|{}", if with_control { "---|---|" } else { "" });
+    for method in METHODS {
+        let rs = rs(method);
+        if rs.is_empty() {
+            continue;
+        }
+        let r2 = |k: usize| rs.iter().map(|r| r.wall_r2.map_or(f64::NAN, |w| w[k])).collect::<Vec<f64>>();
+        let control = match rs.iter().map(|r| r.control_reward).collect::<Option<Vec<f64>>>() {
+            Some(v) if with_control => {
+                let each: Vec<String> = v.iter().map(|x| format!("{x:.2}")).collect();
+                format!(" {:.2} | {} |", v.iter().sum::<f64>() / v.len() as f64, each.join(", "))
+            }
+            _ if with_control => " - | - |".to_string(),
+            _ => String::new(),
+        };
+        let _ = writeln!(
+            s,
+            "| {} | {} | {:.0} | {method} | {:.3} | {:.3} | {:.3} | {:.0} | {:.3} |{control}",
+            task.name,
+            task.n_components,
+            median(rs.iter().map(|r| r.samples as f64).collect()),
+            median(r2(0)),
+            median(r2(1)),
+            r2(1).into_iter().fold(f64::INFINITY, f64::min),
+            median(rs.iter().map(|r| r.evaluations as f64).collect()),
+            median(rs.iter().map(|r| r.seconds).collect()),
+        );
+    }
 }
 
 /// `figure.svg`: one cell per method and task, shaded by the share of seeds whose smallest
 /// canonical correlation is at least 0.99, labelled with the count.
 fn figure(path: &std::path::Path, records: &[Record], tasks: &[&Task], seeds: usize) -> Result<(), Error> {
     use plotters::prelude::*;
+    let tasks: Vec<&Task> = tasks.iter().copied().filter(|t| !t.camera).collect();
     let methods: Vec<&str> = METHODS.iter().copied().filter(|m| records.iter().any(|r| r.method == *m)).collect();
     let (cell_w, cell_h, left, top) = (130i32, 30i32, 220i32, 60i32);
     let size = ((left + cell_w * tasks.len() as i32 + 20) as u32, (top + cell_h * methods.len() as i32 + 20) as u32);

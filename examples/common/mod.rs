@@ -1,5 +1,6 @@
 //! Code shared by the examples, one copy of each: seed derivation ([`seeds`]), statistics
-//! ([`stats`]) and the command-line settings of the pendulum and robot examples ([`args`]).
+//! ([`stats`]), the command-line settings of the pendulum and robot examples ([`args`]) and
+//! the camera robot's protocol, which the robot example and the suite both run ([`camera`]).
 //!
 //! An example at the top of `examples/` includes it with `mod common;`, one in a subdirectory
 //! with `#[path = "../common/mod.rs"] mod common;`.
@@ -9,5 +10,6 @@
 #![allow(dead_code)]
 
 pub mod args;
+pub mod camera;
 pub mod seeds;
 pub mod stats;

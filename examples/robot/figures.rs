@@ -19,7 +19,7 @@ fn thumbnail(frame: &Frame, w: usize, h: usize) -> Vec<u8> {
 }
 
 /// Writes `frame` as a PNG.
-fn save_png(frame: &Frame, path: &Path) -> Result<(), Box<dyn Error>> {
+fn save_png(frame: &Frame, path: &Path) -> Result<(), Box<dyn Error + Send + Sync>> {
     let (w, h) = (frame.width() as u32, frame.height() as u32);
     let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
     let bitmap = BitMapElement::with_owned_buffer((0, 0), (w, h), frame.data().to_vec()).ok_or("frame size")?;
@@ -30,7 +30,7 @@ fn save_png(frame: &Frame, path: &Path) -> Result<(), Box<dyn Error>> {
 
 /// A few camera frames as the robot sees them (`frame_*.png`, 160 x 120) and a contact sheet
 /// of them with their processed 20 x 20 versions (`frames.png`).
-pub fn frames(robot: &mut SimCreate, out: &Path) -> Result<(), Box<dyn Error>> {
+pub fn frames(robot: &mut SimCreate, out: &Path) -> Result<(), Box<dyn Error + Send + Sync>> {
     let s = robot.size();
     let views = [
         ("far", Pose::new(0.25, s / 2.0, 0.0)),
@@ -92,7 +92,7 @@ pub fn figure4(
     out: &Path,
     poses: &[Pose],
     panels: [(&Vec<[f64; 2]>, &Vec<usize>); 2],
-) -> Result<(), Box<dyn Error>> {
+) -> Result<(), Box<dyn Error + Send + Sync>> {
     let path = out.join("fig4_projections.png");
     let root = BitMapBackend::new(&path, (1100, 560)).into_drawing_area();
     root.fill(&WHITE)?;
@@ -141,7 +141,7 @@ pub fn figure4(
 
 /// Figure 5: mean reward per method with its 95% confidence interval (thick) and the range of
 /// the trials (thin), the oracle's mean as a dotted line.
-pub fn figure5(out: &Path, methods: &BTreeMap<&'static str, MethodResult>) -> Result<(), Box<dyn Error>> {
+pub fn figure5(out: &Path, methods: &BTreeMap<&'static str, MethodResult>) -> Result<(), Box<dyn Error + Send + Sync>> {
     let path = out.join("fig5_rewards.png");
     let root = BitMapBackend::new(&path, (800, 500)).into_drawing_area();
     root.fill(&WHITE)?;

@@ -22,20 +22,20 @@
 mod common;
 mod figures;
 mod oracle;
-mod structure;
 
 use clap::Parser;
 use common::args::{OrthonormalStart, PvfArgs};
+use common::camera::{self, Trial, knn_r2};
 use indicatif::{ProgressBar, ProgressStyle};
-use pp::core::{AffineMap, FitParams, FitTrace, Rows, StateMap, baseline, fit_with_progress};
+use pp::core::{AffineMap, FitTrace, Rows, StateMap, baseline, fit_with_progress};
 use pp::envs::create::{
     Action, FrameRecord, Pose, RealismReport, Recorded, SimCreate, collect_with_recovery, wall_ahead,
 };
-use pp::envs::{Env, PolicyRng, uniform_random};
-use pp::linalg::{KeepComponents, Transitions};
+use pp::envs::{PolicyRng, uniform_random};
+use pp::linalg::Transitions;
 use pp::lspi::{GreedyPolicy, LspiParams, ProtoValueBasis, ProtoValueParams, RbfBasis, lspi};
 use pp::report::Summary;
-use rand::{RngExt, SeedableRng};
+use rand::RngExt;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::error::Error;
@@ -55,10 +55,10 @@ struct Args {
     #[arg(long, default_value = "results/robot")]
     out: PathBuf,
     /// Random-policy steps of training data.
-    #[arg(long, default_value_t = 6000)]
+    #[arg(long, default_value_t = camera::STEPS)]
     steps: usize,
     /// Test trials per method.
-    #[arg(long, default_value_t = 80)]
+    #[arg(long, default_value_t = camera::TRIALS)]
     trials: usize,
     /// Start of the orthonormal fit (the `pp_orthonormal` row): `linear` (the linear
     /// predictive projection, `Init::Linear`), `identity` (`[I 0]`, as the plain fit),
@@ -67,10 +67,10 @@ struct Args {
     #[arg(long, value_enum, default_value_t = OrthonormalStart::Linear)]
     orthonormal_start: OrthonormalStart,
     /// Steps per trial at most.
-    #[arg(long, default_value_t = 50)]
+    #[arg(long, default_value_t = camera::MAX_STEPS)]
     max_steps: usize,
     /// Discount of LSPI and of kernel-based RL.
-    #[arg(long, default_value_t = 0.9)]
+    #[arg(long, default_value_t = camera::GAMMA)]
     gamma: f64,
     #[command(flatten)]
     pvf: PvfArgs,
@@ -144,44 +144,17 @@ fn bar(len: u64, what: &str) -> ProgressBar {
     bar
 }
 
-/// One test trial's outcome.
-struct Trial {
-    reward: f64,
-    crashed: bool,
-    actions: Vec<usize>,
-}
-
-/// Runs `trials` trials of at most `max_steps` steps; trial `t` starts from the pose that
-/// `reset(Some(seed + t))` draws, the same for every method.
+/// [`camera::run_trials`] with a progress bar named `what`.
 fn run_trials(
     robot: &mut SimCreate,
     trials: usize,
     max_steps: usize,
     seed: u64,
     what: &str,
-    mut policy: impl FnMut(&[f64], Pose, usize, &mut PolicyRng) -> usize,
-) -> Result<Vec<Trial>, Box<dyn Error>> {
+    policy: impl FnMut(&[f64], Pose, usize, &mut PolicyRng) -> usize,
+) -> Result<Vec<Trial>, Box<dyn Error + Send + Sync>> {
     let bar = bar(trials as u64, what);
-    let mut rng = PolicyRng::seed_from_u64(seed ^ 0x5eed);
-    let mut out = Vec::with_capacity(trials);
-    for t in 0..trials {
-        let mut obs = robot.reset(Some(seed.wrapping_add(1_000_003 * (t as u64 + 1))))?;
-        let mut trial = Trial { reward: 0.0, crashed: false, actions: Vec::new() };
-        for k in 0..max_steps {
-            let pose = robot.pose().ok_or("no pose after reset")?;
-            let action = policy(&obs, pose, k, &mut rng);
-            trial.actions.push(action);
-            let step = robot.step(action)?;
-            trial.reward += step.reward;
-            if step.terminated {
-                trial.crashed = true;
-                break;
-            }
-            obs = step.obs;
-        }
-        out.push(trial);
-        bar.inc(1);
-    }
+    let out = camera::run_trials(robot, trials, max_steps, seed, || bar.inc(1), policy)?;
     bar.finish();
     Ok(out)
 }
@@ -250,7 +223,7 @@ fn row2(m: pp::linalg::MatRef<'_, f64>, i: usize) -> [f64; 2] {
     [m[(i, 0)], m[(i, 1)]]
 }
 
-fn main() -> Result<(), Box<dyn Error>> {
+fn main() -> Result<(), Box<dyn Error + Send + Sync>> {
     let args = Args::parse();
     std::fs::create_dir_all(&args.out)?;
     let started = Instant::now();
@@ -277,10 +250,9 @@ fn main() -> Result<(), Box<dyn Error>> {
     seconds.insert("realism", t.elapsed().as_secs_f64());
 
     // 3-4. PCA to 25 dimensions, whitened; predictive projection: 2 x 25 from [I 0],
-    // orthonormalised, unit square. 150 evaluations, or until the direction of A moves by
-    // less than the default 1e-3 over three line searches (1e-2 stops too early here).
+    // orthonormalised, unit square (`camera::paper_params`).
     let t = Instant::now();
-    let params = FitParams::paper(2).whitening(KeepComponents::Count(25)).rows(Rows::GramSchmidt).max_evals(150);
+    let params = camera::paper_params();
     let fit_bar = bar(150, "PP fit");
     let pp_map = fit_with_progress(raw, &params, &mut |p| fit_bar.set_position(p.evaluations as u64))?;
     fit_bar.finish();
@@ -338,20 +310,16 @@ fn main() -> Result<(), Box<dyn Error>> {
         ("linear", &linear_points),
         ("tica", &tica_points),
     ] {
-        let s = StructureResult {
-            r2_distance: structure::knn_r2(pts, &distance, 10, 5),
-            r2_angle: structure::knn_r2(pts, &angle, 10, 5),
-        };
+        let s = StructureResult { r2_distance: knn_r2(pts, &distance, 10, 5), r2_angle: knn_r2(pts, &angle, 10, 5) };
         structure_out.insert(name, s);
     }
     seconds.insert("structure", t.elapsed().as_secs_f64());
 
     // 6. Policies.
     let t = Instant::now();
-    let levels = vec![0.2, 0.4, 0.6, 0.8];
-    let basis = RbfBasis::grid(&[levels.clone(), levels], 0.03f64.sqrt(), 3)?;
+    let basis = camera::basis()?;
     let lspi_params = LspiParams::new(args.gamma);
-    let learn = |d: &Transitions, name: &str| -> Result<GreedyPolicy<RbfBasis>, Box<dyn Error>> {
+    let learn = |d: &Transitions, name: &str| -> Result<GreedyPolicy<RbfBasis>, Box<dyn Error + Send + Sync>> {
         let result = lspi(d, basis.clone(), &lspi_params)?;
         println!("LSPI on {name}: {:?} after {} iterations", result.termination, result.iterations.len());
         Ok(result.policy)
