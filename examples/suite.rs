@@ -51,6 +51,7 @@
 //! intervals) are the pendulum and robot examples'; the Gymnasium tasks are in
 //! `crates/pp-py/examples`. See docs/results.md.
 use clap::Parser;
+use indicatif::{ProgressBar, ProgressStyle};
 use pp::core::{ActionEchoTrace, DEFAULT_REWARD_WEIGHT, FitParams, Init, PaperVerdict, Rows, Search, StateMap, fit};
 use pp::envs::create::{SimCreate, collect_with_recovery, wall_ahead};
 use pp::envs::tasks::{CartPole, ChaoticMap, VelocityCart};
@@ -698,13 +699,27 @@ fn main() -> Result<(), Error> {
     }
     let started = Instant::now();
     let jobs: Vec<(&Task, usize)> = tasks.iter().flat_map(|&t| (0..args.seeds).map(move |s| (t, s))).collect();
+    // One step per data set (a task and a seed, every method on it); drawn on a terminal only.
+    let bar = ProgressBar::new(jobs.len() as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{prefix} [{bar:40}] {pos}/{len} data sets, {elapsed} (eta {eta}) {msg}")
+            .expect("a valid template")
+            .progress_chars("=> "),
+    );
+    bar.set_prefix("suite");
     let records: Vec<Record> = jobs
         .par_iter()
-        .map(|&(t, s)| run_one(t, s, &args))
+        .map(|&(t, s)| {
+            let out = run_one(t, s, &args);
+            bar.set_message(format!("{} seed {s} done", t.name));
+            bar.inc(1);
+            out
+        })
         .collect::<Result<Vec<_>, _>>()?
         .into_iter()
         .flatten()
         .collect();
+    bar.finish_and_clear();
     let text = table(&records, &tasks, args.seeds);
     println!("{text}");
     eprintln!("{:.1} s", started.elapsed().as_secs_f64());
