@@ -51,7 +51,6 @@
 //! intervals) are the pendulum and robot examples'; the Gymnasium tasks are in
 //! `crates/pp-py/examples`. See docs/results.md.
 use clap::Parser;
-use indicatif::{ProgressBar, ProgressStyle};
 use pp::core::{ActionEchoTrace, DEFAULT_REWARD_WEIGHT, FitParams, Init, PaperVerdict, Rows, Search, StateMap, fit};
 use pp::envs::create::{SimCreate, collect_with_recovery, wall_ahead};
 use pp::envs::tasks::{CartPole, ChaoticMap, VelocityCart};
@@ -533,7 +532,7 @@ fn state_table(s: &mut String, records: &[Record], tasks: &[&Task], seeds: usize
         if with_control { " LSPI steps (mean over seeds) |" } else { "" }
     );
     let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|{}", if with_control { "---|" } else { "" });
-    for task in tasks.iter() {
+    for task in tasks {
         for method in METHODS {
             let rs: Vec<&Record> = records.iter().filter(|r| r.task == task.name && r.method == method).collect();
             if rs.is_empty() {
@@ -556,7 +555,7 @@ fn state_table(s: &mut String, records: &[Record], tasks: &[&Task], seeds: usize
                 match (with_control, rs.iter().map(|r| r.control_steps).collect::<Option<Vec<f64>>>()) {
                     (false, _) => String::new(),
                     (true, None) => " - |".to_string(),
-                    (true, Some(v)) => format!(" {:.1} |", v.iter().sum::<f64>() / v.len() as f64),
+                    (true, Some(v)) => format!(" {:.1} |", common::stats::mean(v.iter().copied())),
                 },
             );
         }
@@ -565,7 +564,7 @@ fn state_table(s: &mut String, records: &[Record], tasks: &[&Task], seeds: usize
         writeln!(s, "\nPP fits: collapse (smallest over largest singular value of A below 1e-2) and the worst runs:\n");
     let _ = writeln!(s, "| task | method | collapsed | median sv ratio | worst seed: cc, singular values, objective |");
     let _ = writeln!(s, "|---|---|---|---|---|");
-    for task in tasks.iter() {
+    for task in tasks {
         for method in ["pp", "pp_linear_start"] {
             let rs: Vec<&Record> = records.iter().filter(|r| r.task == task.name && r.method == method).collect();
             if rs.is_empty() {
@@ -620,7 +619,7 @@ fn camera_table(s: &mut String, records: &[Record], task: &Task, seeds: usize) {
         let control = match rs.iter().map(|r| r.control_reward).collect::<Option<Vec<f64>>>() {
             Some(v) if with_control => {
                 let each: Vec<String> = v.iter().map(|x| format!("{x:.2}")).collect();
-                format!(" {:.2} | {} |", v.iter().sum::<f64>() / v.len() as f64, each.join(", "))
+                format!(" {:.2} | {} |", common::stats::mean(v.iter().copied()), each.join(", "))
             }
             _ if with_control => " - | - |".to_string(),
             _ => String::new(),
@@ -700,13 +699,7 @@ fn main() -> Result<(), Error> {
     let started = Instant::now();
     let jobs: Vec<(&Task, usize)> = tasks.iter().flat_map(|&t| (0..args.seeds).map(move |s| (t, s))).collect();
     // One step per data set (a task and a seed, every method on it); drawn on a terminal only.
-    let bar = ProgressBar::new(jobs.len() as u64);
-    bar.set_style(
-        ProgressStyle::with_template("{prefix} [{bar:40}] {pos}/{len} data sets, {elapsed} (eta {eta}) {msg}")
-            .expect("a valid template")
-            .progress_chars("=> "),
-    );
-    bar.set_prefix("suite");
+    let bar = common::progress::counter(jobs.len(), "suite", "data sets");
     let records: Vec<Record> = jobs
         .par_iter()
         .map(|&(t, s)| {

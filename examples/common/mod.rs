@@ -1,6 +1,7 @@
 //! Code shared by the examples, one copy of each: seed derivation ([`seeds`]), statistics
-//! ([`stats`]), the command-line settings of the pendulum and robot examples ([`args`]) and
-//! the camera robot's protocol, which the robot example and the suite both run ([`camera`]).
+//! ([`stats`]), the command-line settings of the pendulum and robot examples ([`args`]), the
+//! camera robot's protocol, which the robot example and the suite both run ([`camera`]), and
+//! the progress bar of their parallel loops ([`progress`]).
 //!
 //! An example at the top of `examples/` includes it with `mod common;`, one in a subdirectory
 //! with `#[path = "../common/mod.rs"] mod common;`.
@@ -11,5 +12,6 @@
 
 pub mod args;
 pub mod camera;
+pub mod progress;
 pub mod seeds;
 pub mod stats;

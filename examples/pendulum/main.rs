@@ -30,7 +30,6 @@ mod report;
 use clap::Parser;
 use common::args::{OrthonormalStart, PvfArgs};
 use experiment::{LspiStart, Method, RunResult, Settings};
-use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use report::Report;
 use std::path::PathBuf;
@@ -161,13 +160,7 @@ fn run(args: Args) -> Result<(), experiment::Error> {
         settings.lspi_init
     );
 
-    let bar = ProgressBar::new(args.runs as u64);
-    bar.set_style(
-        ProgressStyle::with_template("{prefix} [{bar:40}] {pos}/{len} runs, {elapsed} (eta {eta}) {msg}")
-            .expect("a valid template")
-            .progress_chars("=> "),
-    );
-    bar.set_prefix("runs");
+    let bar = common::progress::counter(args.runs, "runs", "runs");
     let started = Instant::now();
     let results: Vec<RunResult> = pool.install(|| {
         (0..args.runs)
