@@ -17,9 +17,10 @@ some of the velocities. This script asks two questions of the same data:
    default ``pp_paper_first``, ``pp_orthonormal_linear_start``, ``pp_search_orthonormal``),
    the orthonormal fit started from the readout (``from_readout``), that fit stopped after
    5-150 evaluations (how the objective falls from the readout and what the state does
-   meanwhile), and the paper's fit and the default with the previous action folded into the
-   partition (the two frames show the velocity of the step before; the unseen last action
-   moves the current one).
+   meanwhile), the paper's objective itself (free rows) run for 150 and 600 evaluations from
+   ``[I 0]`` and from the readout, and the paper's fit and the default with the previous
+   action folded into the partition (the two frames show the velocity of the step before;
+   the unseen last action moves the current one).
 
 Every map is fitted on the same 30 whitened components (``pp.fit(W, W2, a, 4,
 whitening=False, ...)``), so the fits here start from the same ``[I 0]`` as ``pp.fit`` on the
@@ -59,6 +60,8 @@ FITS = {
     "pp_search_orthonormal": {"search": {"paper_first": False}},
 }
 PATH_EVALS = [5, 10, 20, 40, 80, 150]
+#: Budgets of the fits with free rows run without the stopping rule.
+PLAIN_EVALS = [150, 600]
 #: The truncation of the default fit, for the row-space values.
 MASS = pp.fit_defaults()["objective"]["mass"]
 
@@ -131,6 +134,21 @@ def one_seed(seed: int, args) -> dict:
         a_map, _, evals = fit(from_readout, groups, max_evals=budget)
         path.append({"budget": budget, "evaluations": evals, **score(f"from_readout, {budget} evaluations", a_map, groups)})
 
+    # The paper's objective itself (free rows), run for a fixed budget from [I 0] (the paper's
+    # fit, longer) and from the readout: its value per sample (A's own, not a row space's).
+    plain = []
+    for start, init in (("identity", "identity"), ("readout", readout)):
+        for budget in ([5] if args.quick else PLAIN_EVALS):
+            m = pp.fit(w_tr, w2_tr, groups, D, whitening=False, rows="free", init=init, max_evals=budget,
+                       direction_tol=False)
+            a_map = np.asarray(m.projection)
+            r2 = np.array(knn_r2(w_tr @ a_map.T, x[tr], w_te @ a_map.T, x[te]))
+            value = pp.objective(w_tr, w2_tr, groups, a_map, mass=MASS, method="truncated")[0] / len(w_tr)
+            plain.append({"start": start, "budget": budget, "value": float(value),
+                          "min_ratio": float(np.nanmin(r2 / np.where(ref_r2 > 0, ref_r2, np.nan)))})
+            print(f"  seed {seed} free rows from {start}, {budget} evaluations: objective per sample {value:.5f}, "
+                  f"min ratio {plain[-1]['min_ratio']:.2f}", file=sys.stderr, flush=True)
+
     # The previous action folded into the partition: group = action + n_actions * previous
     # (previous = n_actions at an episode's first step).
     n_actions = int(a.max()) + 1
@@ -145,7 +163,7 @@ def one_seed(seed: int, args) -> dict:
         previous_rows[name] = score(f"{name}, previous action in the partition", a_map, with_previous, secs,
                                     evaluations=evals)
     return {"n": n, "collect_s": collect_s, "reference_r2": ref_r2.tolist(), "maps": maps, "path": path,
-            "previous_action": previous_rows}
+            "plain": plain, "previous_action": previous_rows}
 
 
 # ---- the tables ------------------------------------------------------------------------------
@@ -174,6 +192,12 @@ def summarise(results: List[dict], seeds: List[int]) -> str:
     for k, step in enumerate(results[0]["path"]):
         out.append(f"| {step['budget']} | " + " | ".join(
             f"{fmt(r['path'][k]['value'], 4)}, {fmt(r['path'][k]['min_ratio'])}" for r in results) + " |")
+    out += ["", "The paper's objective (free rows, no stopping rule) from `[I 0]` and from the readout "
+            "(per seed: the objective per sample at A, min ratio):", "",
+            "| start, evaluations | " + " | ".join(f"seed {s}" for s in seeds) + " |", "|---|" + "---:|" * len(seeds)]
+    for k, step in enumerate(results[0]["plain"]):
+        out.append(f"| {step['start']}, {step['budget']} | " + " | ".join(
+            f"{fmt(r['plain'][k]['value'], 5)}, {fmt(r['plain'][k]['min_ratio'])}" for r in results) + " |")
     out += ["", "The previous action in the partition (per seed: objective per sample under those groups, "
             "min ratio):", "",
             "| map | " + " | ".join(f"seed {s}" for s in seeds) + " |", "|---|" + "---:|" * len(seeds)]
