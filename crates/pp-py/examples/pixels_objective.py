@@ -172,6 +172,17 @@ def fmt(v: float, digits: int = 2) -> str:
     return "-" if v is None or not np.isfinite(v) else f"{v:.{digits}f}"
 
 
+def per_seed(out: List[str], caption: str, head: str, rows, results: List[dict], seeds: List[int],
+             digits: int) -> None:
+    """A table with a column per seed, each cell ``objective per sample, min ratio`` of the
+    entry ``pick(result)`` for each ``(label, pick)`` of ``rows``."""
+    out += ["", caption, "", f"| {head} | " + " | ".join(f"seed {s}" for s in seeds) + " |",
+            "|---|" + "---:|" * len(seeds)]
+    for label, pick in rows:
+        out.append(f"| {label} | " + " | ".join(
+            f"{fmt(pick(r)['value'], digits)}, {fmt(pick(r).get('min_ratio'))}" for r in results) + " |")
+
+
 def summarise(results: List[dict], seeds: List[int]) -> str:
     coords = TASKS[TASK]["coords"]
     out = [f"### {TASK}, seeds {', '.join(map(str, seeds))}: {np.mean([r['n'] for r in results]):.0f} transitions "
@@ -185,26 +196,19 @@ def summarise(results: List[dict], seeds: List[int]) -> str:
                    + ", ".join(fmt(m["min_ratio"]) for m in rows) + " | "
                    + ", ".join(fmt(m["value"], 4) for m in rows) + " |")
     out += ["", "Ratio: the 10-NN R^2 of each true coordinate on the held-out half over the 30 components' own "
-            "(mean over seeds); `readout` is supervised (not a method).", "",
-            "The orthonormal fit from the readout, stopped after a budget of evaluations (per seed: objective per "
-            "sample, min ratio):", "",
-            "| evaluations | " + " | ".join(f"seed {s}" for s in seeds) + " |", "|---|" + "---:|" * len(seeds)]
-    for k, step in enumerate(results[0]["path"]):
-        out.append(f"| {step['budget']} | " + " | ".join(
-            f"{fmt(r['path'][k]['value'], 4)}, {fmt(r['path'][k]['min_ratio'])}" for r in results) + " |")
-    out += ["", "The paper's objective (free rows, no stopping rule) from `[I 0]` and from the readout "
-            "(per seed: the objective per sample at A, min ratio):", "",
-            "| start, evaluations | " + " | ".join(f"seed {s}" for s in seeds) + " |", "|---|" + "---:|" * len(seeds)]
-    for k, step in enumerate(results[0]["plain"]):
-        out.append(f"| {step['start']}, {step['budget']} | " + " | ".join(
-            f"{fmt(r['plain'][k]['value'], 5)}, {fmt(r['plain'][k]['min_ratio'])}" for r in results) + " |")
-    out += ["", "The previous action in the partition (per seed: objective per sample under those groups, "
-            "min ratio):", "",
-            "| map | " + " | ".join(f"seed {s}" for s in seeds) + " |", "|---|" + "---:|" * len(seeds)]
-    for name in results[0]["previous_action"]:
-        out.append(f"| {name} | " + " | ".join(
-            f"{fmt(r['previous_action'][name]['value'], 4)}, {fmt(r['previous_action'][name].get('min_ratio'))}"
-            for r in results) + " |")
+            "(mean over seeds); `readout` is supervised (not a method)."]
+    per_seed(out, "The orthonormal fit from the readout, stopped after a budget of evaluations (per seed: "
+             "objective per sample, min ratio):", "evaluations",
+             [(str(step["budget"]), lambda r, k=k: r["path"][k]) for k, step in enumerate(results[0]["path"])],
+             results, seeds, 4)
+    per_seed(out, "The paper's objective (free rows, no stopping rule) from `[I 0]` and from the readout (per "
+             "seed: the objective per sample at A, min ratio):", "start, evaluations",
+             [(f"{step['start']}, {step['budget']}", lambda r, k=k: r["plain"][k])
+              for k, step in enumerate(results[0]["plain"])], results, seeds, 5)
+    per_seed(out, "The previous action in the partition (per seed: objective per sample under those groups, "
+             "min ratio):", "map",
+             [(name, lambda r, name=name: r["previous_action"][name]) for name in results[0]["previous_action"]],
+             results, seeds, 4)
     out += ["", f"Seconds: render and collect {np.mean([r['collect_s'] for r in results]):.1f} per seed.", ""]
     return "\n".join(out)
 
