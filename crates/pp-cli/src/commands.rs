@@ -92,8 +92,9 @@ pub struct FitArgs {
     #[arg(long, value_name = "BOOL", num_args = 0..=1, default_missing_value = "true")]
     pub orthonormal: Option<bool>,
     /// Search over many starts: screen --init, the linear and TICA projections and
-    /// --search-candidates random starts on a 1000-sample subsample and fit the best on all
-    /// the data (docs/algorithm.md, "The search") [default: true with orthonormal rows];
+    /// --search-candidates random starts for --search-evals evaluations each on a subsample of
+    /// --search-samples and fit the best on all the data (docs/algorithm.md, "The search")
+    /// [default: true with orthonormal rows];
     /// `--search false` fits from --init alone.
     #[arg(long, value_name = "BOOL", num_args = 0..=1, default_missing_value = "true")]
     pub search: Option<bool>,
@@ -107,9 +108,16 @@ pub struct FitArgs {
     /// `exact`, or `randomized` / `randomized:SEED` (needs --whitening K).
     #[arg(long, value_name = "auto|exact|randomized[:SEED]", value_parser = parse_solver, default_value = "auto")]
     pub whitening_solver: PcaSolver,
-    /// Random starts the search screens (with --search).
+    /// Random starts the search screens (with --search; default 16).
     #[arg(long, value_name = "N")]
     pub search_candidates: Option<usize>,
+    /// Size of the subsample the search screens its starts on, at least 2 (with --search;
+    /// default 1000).
+    #[arg(long, value_name = "N")]
+    pub search_samples: Option<usize>,
+    /// Evaluations of each screened start, at least 1 (with --search; default 20).
+    #[arg(long, value_name = "N")]
+    pub search_evals: Option<usize>,
     /// With --search and orthonormal rows: fit the paper's way first (free rows) and keep that
     /// answer unless a screened start beats its row space clearly (docs/algorithm.md, "The
     /// paper's fit first") [default: true with orthonormal rows]; `--search-paper-first false`
@@ -220,6 +228,8 @@ fn core_error(e: CoreError, data: &DataArgs, matrix: Option<&Path>) -> CliError 
         CoreError::ConstantRewards { .. } => "--rewards".to_string(),
         CoreError::InvalidParameter { name: "reward_weight", .. } => "--reward-weight".to_string(),
         CoreError::InvalidParameter { name: "method", .. } => "--method".to_string(),
+        CoreError::InvalidParameter { name: "search.samples", .. } => "--search-samples".to_string(),
+        CoreError::InvalidParameter { name: "search.evals", .. } => "--search-evals".to_string(),
         CoreError::InvalidParameter { name: "action_echo", .. } | CoreError::ActionEchoTooWide { .. } => {
             "--action-echo".to_string()
         }
@@ -514,16 +524,20 @@ fn shares(values: &[f64]) -> String {
     values.iter().map(|v| format!("{v:.4}")).collect::<Vec<_>>().join(", ")
 }
 
-/// The search setting of `--search`, `--search-candidates` and `--search-paper-first` for
-/// `rows`: the default search ([`pp_core::DEFAULT_SEARCH`]) with orthonormal rows, none with
-/// other rows unless `--search` asks for one (as `FitParams::rows` does).
+/// The search setting of `--search` and the `--search-*` flags for `rows`: the default search
+/// ([`pp_core::DEFAULT_SEARCH`]) with orthonormal rows, none with other rows unless `--search`
+/// asks for one (as `FitParams::rows` does).
 fn search(args: &FitArgs, rows: Rows) -> Result<Option<Search>> {
     let default = pp_core::DEFAULT_SEARCH.filter(|_| rows == Rows::Orthonormal);
     if !args.search.unwrap_or(default.is_some()) {
-        let flag = match (args.search_candidates, args.search_paper_first) {
-            (Some(_), _) => "--search-candidates",
-            (None, Some(_)) => "--search-paper-first",
-            (None, None) => return Ok(None),
+        let given = [
+            ("--search-candidates", args.search_candidates.is_some()),
+            ("--search-samples", args.search_samples.is_some()),
+            ("--search-evals", args.search_evals.is_some()),
+            ("--search-paper-first", args.search_paper_first.is_some()),
+        ];
+        let Some(&(flag, _)) = given.iter().find(|(_, set)| *set) else {
+            return Ok(None);
         };
         let message = if args.search.is_none() {
             "only applies with --search (the default search needs orthonormal rows; add --search)"
@@ -534,6 +548,8 @@ fn search(args: &FitArgs, rows: Rows) -> Result<Option<Search>> {
     }
     let s = default.unwrap_or_default();
     let s = args.search_paper_first.map_or(s, |p| s.paper_first(p));
+    let s = args.search_samples.map_or(s, |n| s.samples(n));
+    let s = args.search_evals.map_or(s, |n| s.evals(n));
     Ok(Some(args.search_candidates.map_or(s, |n| s.candidates(n))))
 }
 

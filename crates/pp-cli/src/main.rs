@@ -33,7 +33,7 @@ enum Command {
     /// Evaluate the objective and its gradient at a given matrix; prints one JSON object.
     Objective(commands::ObjectiveArgs),
     /// Fit a projection and write the state map (whitening, A, scaling) as JSON.
-    Fit(commands::FitArgs),
+    Fit(Box<commands::FitArgs>),
     /// Compute a closed-form linear projection (PCA, TICA or the linear predictive
     /// projection) and write its state map as JSON, for `pp transform`.
     Baseline(commands::BaselineArgs),

@@ -219,6 +219,7 @@ fn fit_then_transform() {
         &["--init", "random", "--seed", "7"][..],
         &["--init", &m, "--gram-schmidt"][..],
         &["--search-candidates", "2"][..],
+        &["--search-candidates", "2", "--search-samples", "50", "--search-evals", "3"][..],
         &["--orthonormal", "--search", "--search-candidates", "2", "--search-paper-first", "false"][..],
         &["--orthonormal", "false", "--restarts", "0", "--init", "identity"][..],
         &["--orthonormal", "false", "--search", "--search-candidates", "2"][..],
@@ -269,6 +270,11 @@ fn fit_then_transform() {
             assert!(out.stderr.contains("starts screened on"), "{}", out.stderr);
             let json: serde_json::Value = serde_json::from_str(&fs::read_to_string(&map).unwrap()).unwrap();
             assert_eq!(json["trace"]["params"]["search"]["candidates"], 2, "{json}");
+            if extra.contains(&"--search-samples") {
+                let search = &json["trace"]["params"]["search"];
+                assert_eq!((&search["samples"], &search["evals"]), (&50.into(), &3.into()), "{json}");
+                assert!(json["trace"]["search"]["screened"].as_array().unwrap().iter().all(|s| s["evaluations"] == 3));
+            }
             let first = !extra.contains(&"false");
             assert_eq!(json["trace"]["params"]["search"]["paper_first"], first, "{json}");
             assert_eq!(out.stderr.contains("paper's fit first: its row space scores"), first, "{}", out.stderr);
@@ -379,6 +385,12 @@ fn bad_inputs_exit_2_with_one_line() {
         &["--n-components", "2", "--search", "false", "--search-paper-first"],
         "--search-paper-first: only applies with --search",
     );
+    fit(
+        &["--n-components", "2", "--search", "false", "--search-evals", "5"],
+        "--search-evals: only applies with --search",
+    );
+    fit(&["--n-components", "2", "--search-samples", "1"], "--search-samples: search.samples = 1");
+    fit(&["--n-components", "2", "--search-evals", "0"], "--search-evals: search.evals = 0");
     fit(&["--n-components", "2", "--gram-schmidt", "--search", "--search-paper-first"], "search.paper_first");
     fit(&["--n-components", "2", "--action-echo", "1.5"], "--action-echo: action_echo = 1.5 is invalid");
     fit(&["--n-components", "2", "--whitening", "1.5"], "a variance fraction must be in (0, 1]");

@@ -16,6 +16,7 @@ def test_fit_matches_the_command(tmp_path, pp_binary):
         np.save(tmp_path / f"{name}.npy", arr)
     for flags, kw in (([], {}), (["--orthonormal", "false"], {"rows": "free"}),
                       (["--init", "linear", "--search", "false"], {"init": "linear", "search": False}),
+                      (["--search-samples", "300", "--search-evals", "5"], {"search": {"samples": 300, "evals": 5}}),
                       (["--orthonormal", "false", "--restarts", "1", "--seed", "3"], {"rows": "free", "restarts": 1, "seed": 3})):
         out = tmp_path / "map.json"
         subprocess.run(
@@ -27,6 +28,7 @@ def test_fit_matches_the_command(tmp_path, pp_binary):
         ours = json.loads(pp.fit(s, s2, a, 2, **kw).to_json())
         for part in ("projection", "whitening", "scaling"):
             assert ours[part] == cli[part], (flags, part)
+        assert ours["trace"]["params"] == cli["trace"]["params"], flags
         for key in ("values", "evaluations", "final_value", "stop"):
             assert ours["trace"][key] == cli["trace"][key], (flags, key)
         m = pp.StateMap.from_json(out.read_text())
