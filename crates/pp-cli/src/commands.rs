@@ -118,6 +118,13 @@ pub struct FitArgs {
     /// Evaluations of each screened start, at least 1 (with --search; default 20).
     #[arg(long, value_name = "N")]
     pub search_evals: Option<usize>,
+    /// Screened starts fitted on all the data, the lowest screened objectives first, at least
+    /// 1 (with --search; default 1).
+    #[arg(long, value_name = "N")]
+    pub search_keep: Option<usize>,
+    /// Seed of the search's subsample and random starts (with --search; default 0).
+    #[arg(long, value_name = "SEED")]
+    pub search_seed: Option<u64>,
     /// With --search and orthonormal rows: fit the paper's way first (free rows) and keep that
     /// answer unless a screened start beats its row space clearly (docs/algorithm.md, "The
     /// paper's fit first") [default: true with orthonormal rows]; `--search-paper-first false`
@@ -230,6 +237,7 @@ fn core_error(e: CoreError, data: &DataArgs, matrix: Option<&Path>) -> CliError 
         CoreError::InvalidParameter { name: "method", .. } => "--method".to_string(),
         CoreError::InvalidParameter { name: "search.samples", .. } => "--search-samples".to_string(),
         CoreError::InvalidParameter { name: "search.evals", .. } => "--search-evals".to_string(),
+        CoreError::InvalidParameter { name: "search.keep", .. } => "--search-keep".to_string(),
         CoreError::InvalidParameter { name: "action_echo", .. } | CoreError::ActionEchoTooWide { .. } => {
             "--action-echo".to_string()
         }
@@ -534,6 +542,8 @@ fn search(args: &FitArgs, rows: Rows) -> Result<Option<Search>> {
             ("--search-candidates", args.search_candidates.is_some()),
             ("--search-samples", args.search_samples.is_some()),
             ("--search-evals", args.search_evals.is_some()),
+            ("--search-keep", args.search_keep.is_some()),
+            ("--search-seed", args.search_seed.is_some()),
             ("--search-paper-first", args.search_paper_first.is_some()),
         ];
         let Some(&(flag, _)) = given.iter().find(|(_, set)| *set) else {
@@ -550,6 +560,8 @@ fn search(args: &FitArgs, rows: Rows) -> Result<Option<Search>> {
     let s = args.search_paper_first.map_or(s, |p| s.paper_first(p));
     let s = args.search_samples.map_or(s, |n| s.samples(n));
     let s = args.search_evals.map_or(s, |n| s.evals(n));
+    let s = args.search_keep.map_or(s, |n| s.keep(n));
+    let s = args.search_seed.map_or(s, |n| s.seed(n));
     Ok(Some(args.search_candidates.map_or(s, |n| s.candidates(n))))
 }
 

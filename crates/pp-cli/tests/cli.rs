@@ -219,7 +219,18 @@ fn fit_then_transform() {
         &["--init", "random", "--seed", "7"][..],
         &["--init", &m, "--gram-schmidt"][..],
         &["--search-candidates", "2"][..],
-        &["--search-candidates", "2", "--search-samples", "50", "--search-evals", "3"][..],
+        &[
+            "--search-candidates",
+            "2",
+            "--search-samples",
+            "50",
+            "--search-evals",
+            "3",
+            "--search-keep",
+            "2",
+            "--search-seed",
+            "5",
+        ][..],
         &["--orthonormal", "--search", "--search-candidates", "2", "--search-paper-first", "false"][..],
         &["--orthonormal", "false", "--restarts", "0", "--init", "identity"][..],
         &["--orthonormal", "false", "--search", "--search-candidates", "2"][..],
@@ -273,6 +284,7 @@ fn fit_then_transform() {
             if extra.contains(&"--search-samples") {
                 let search = &json["trace"]["params"]["search"];
                 assert_eq!((&search["samples"], &search["evals"]), (&50.into(), &3.into()), "{json}");
+                assert_eq!((&search["keep"], &search["seed"]), (&2.into(), &5.into()), "{json}");
                 assert!(json["trace"]["search"]["screened"].as_array().unwrap().iter().all(|s| s["evaluations"] == 3));
             }
             let first = !extra.contains(&"false");
@@ -391,6 +403,11 @@ fn bad_inputs_exit_2_with_one_line() {
     );
     fit(&["--n-components", "2", "--search-samples", "1"], "--search-samples: search.samples = 1");
     fit(&["--n-components", "2", "--search-evals", "0"], "--search-evals: search.evals = 0");
+    fit(&["--n-components", "2", "--search-keep", "0"], "--search-keep: search.keep = 0");
+    fit(
+        &["--n-components", "2", "--orthonormal", "false", "--search-seed", "1"],
+        "--search-seed: only applies with --search",
+    );
     fit(&["--n-components", "2", "--gram-schmidt", "--search", "--search-paper-first"], "search.paper_first");
     fit(&["--n-components", "2", "--action-echo", "1.5"], "--action-echo: action_echo = 1.5 is invalid");
     fit(&["--n-components", "2", "--whitening", "1.5"], "a variance fraction must be in (0, 1]");

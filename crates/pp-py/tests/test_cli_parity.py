@@ -16,7 +16,8 @@ def test_fit_matches_the_command(tmp_path, pp_binary):
         np.save(tmp_path / f"{name}.npy", arr)
     for flags, kw in (([], {}), (["--orthonormal", "false"], {"rows": "free"}),
                       (["--init", "linear", "--search", "false"], {"init": "linear", "search": False}),
-                      (["--search-samples", "300", "--search-evals", "5"], {"search": {"samples": 300, "evals": 5}}),
+                      (["--search-samples", "300", "--search-evals", "5", "--search-keep", "2", "--search-seed", "4"],
+                       {"search": {"samples": 300, "evals": 5, "keep": 2, "seed": 4}}),
                       (["--orthonormal", "false", "--restarts", "1", "--seed", "3"], {"rows": "free", "restarts": 1, "seed": 3})):
         out = tmp_path / "map.json"
         subprocess.run(
