@@ -105,9 +105,13 @@ def one_seed(seed: int, args) -> dict:
     readout = np.linalg.lstsq(w_tr, y, rcond=None)[0].T  # d x 30
     groups = a[tr]
 
-    def score(name: str, a_map: np.ndarray, part: np.ndarray, secs: Optional[float] = None, **extra) -> dict:
+    def ratios(a_map: np.ndarray):
+        """The map's held-out 10-NN R^2 of each true coordinate, and its ratio to the reference's."""
         r2 = np.array(knn_r2(w_tr @ a_map.T, x[tr], w_te @ a_map.T, x[te]))
-        ratio = r2 / np.where(ref_r2 > 0, ref_r2, np.nan)
+        return r2, r2 / np.where(ref_r2 > 0, ref_r2, np.nan)
+
+    def score(name: str, a_map: np.ndarray, part: np.ndarray, secs: Optional[float] = None, **extra) -> dict:
+        r2, ratio = ratios(a_map)
         row = {"r2": r2.tolist(), "ratio": ratio.tolist(), "min_ratio": float(np.nanmin(ratio)),
                **row_space_value(w_tr, w2_tr, part, a_map), "fit_s": secs, **extra}
         print(f"  seed {seed} {name}: ratio {' '.join(f'{v:.2f}' for v in ratio)}  objective per sample "
@@ -139,13 +143,10 @@ def one_seed(seed: int, args) -> dict:
     plain = []
     for start, init in (("identity", "identity"), ("readout", readout)):
         for budget in ([5] if args.quick else PLAIN_EVALS):
-            m = pp.fit(w_tr, w2_tr, groups, D, whitening=False, rows="free", init=init, max_evals=budget,
-                       direction_tol=False)
-            a_map = np.asarray(m.projection)
-            r2 = np.array(knn_r2(w_tr @ a_map.T, x[tr], w_te @ a_map.T, x[te]))
+            a_map, _, _ = fit({"rows": "free", "init": init, "direction_tol": False}, groups, max_evals=budget)
             value = pp.objective(w_tr, w2_tr, groups, a_map, mass=MASS, method="truncated")[0] / len(w_tr)
             plain.append({"start": start, "budget": budget, "value": float(value),
-                          "min_ratio": float(np.nanmin(r2 / np.where(ref_r2 > 0, ref_r2, np.nan)))})
+                          "min_ratio": float(np.nanmin(ratios(a_map)[1]))})
             print(f"  seed {seed} free rows from {start}, {budget} evaluations: objective per sample {value:.5f}, "
                   f"min ratio {plain[-1]['min_ratio']:.2f}", file=sys.stderr, flush=True)
 
@@ -153,7 +154,7 @@ def one_seed(seed: int, args) -> dict:
     # (previous = n_actions at an episode's first step).
     n_actions = int(a.max()) + 1
     ends = np.asarray(data.terminal, bool)[tr] | np.asarray(data.truncated, bool)[tr]
-    previous = np.r_[n_actions, np.where(ends[:-1], n_actions, a[tr][:-1])]
+    previous = np.r_[n_actions, np.where(ends[:-1], n_actions, groups[:-1])]
     with_previous = groups + n_actions * previous
     previous_rows: Dict[str, dict] = {
         "readout": row_space_value(w_tr, w2_tr, with_previous, readout),
@@ -219,6 +220,13 @@ COLOURS = {"readout": "#d62728", "from_readout": "#ff7f0e", "pp": "#1f77b4", "pp
            "pp_orthonormal_linear_start": "#9467bd", "pp_search_orthonormal": "#8c564b"}
 
 
+def marker(name: str, ring: float = 6.5) -> str:
+    """The circle's attributes: the paper's fit as a ring (where the default keeps its answer
+    the two coincide), every other map as a dot."""
+    c = COLOURS.get(name, "#000")
+    return f'r="{ring:g}" fill="none" stroke="{c}" stroke-width="2"' if name == "pp" else f'r="4" fill="{c}"'
+
+
 def figure(results: List[dict]) -> str:
     """Min ratio against the row space's objective per sample (log scale), every map and seed;
     the fit from the readout drawn as a path."""
@@ -251,14 +259,10 @@ def figure(results: List[dict]) -> str:
         for name, m in r["maps"].items():
             if np.isfinite(m["value"]):
                 cx, cy = xy(m["value"], m["min_ratio"])
-                c = COLOURS.get(name, "#000")
-                # The paper's fit as a ring: where the default keeps its answer the two coincide.
-                style = f'r="6.5" fill="none" stroke="{c}" stroke-width="2"' if name == "pp" else f'r="4" fill="{c}"'
-                out.append(f'<circle cx="{cx:.1f}" cy="{cy:.1f}" {style}/>')
-    for k, (name, c) in enumerate(COLOURS.items()):
+                out.append(f'<circle cx="{cx:.1f}" cy="{cy:.1f}" {marker(name)}/>')
+    for k, name in enumerate(COLOURS):
         y = top + 12 + 16 * k
-        style = f'r="5" fill="none" stroke="{c}" stroke-width="2"' if name == "pp" else f'r="4" fill="{c}"'
-        out.append(f'<circle cx="{left + pw + 16}" cy="{y - 4}" {style}/>')
+        out.append(f'<circle cx="{left + pw + 16}" cy="{y - 4}" {marker(name, ring=5)}/>')
         out.append(f'<text x="{left + pw + 26}" y="{y}">{name}</text>')
     out.append(f'<text x="{left + pw + 10}" y="{top + 12 + 16 * len(COLOURS) + 6}" fill="#666">line: from_readout '
                'after</text>')
