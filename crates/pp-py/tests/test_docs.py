@@ -54,7 +54,23 @@ def test_python_md_frames_fit_from_a_memory_mapped_log(capsys, tmp_path, monkeyp
     assert abs(np.corrcoef(ns["z"][:, 0], offset)[0, 1]) > 0.95
 
 
-def test_readme_example_balances_the_pendulum(capsys):
+def test_readme_quick_start_balances_the_pendulum(capsys):
+    """README.md, "Quick start in Python": gym.make -> pp.collect -> pp.fit -> LSPI ->
+    pp.evaluate prints 3000.0, every one of the 10 episodes balanced to the 3000-step limit."""
+    pytest.importorskip("gymnasium")
+    (code,) = blocks("README.md")
+    ns = run(code, "README.md")
+    out = capsys.readouterr().out
+    # 8 mixed values in, the default fit's 2-D map out.
+    assert ns["data"].states.shape[1] == 8 and ns["m"].n_components == 2
+    assert ns["m"].trace["stop"] in STOPS
+    assert ns["lspi"].termination.startswith("converged")
+    lengths = ns["result"].lengths
+    assert lengths.shape == (10,) and (lengths == 3000).all(), lengths
+    assert out.strip().splitlines()[-1] == "3000.0"
+
+
+def test_pp_py_readme_example_balances_the_pendulum(capsys):
     """crates/pp-py/README.md: the Gymnasium version prints 3000.0, every one of the 10
     episodes balanced to the environment's 3000-step limit."""
     pytest.importorskip("gymnasium")
