@@ -64,15 +64,17 @@ fn trace_line(t: &FitTrace) -> String {
 }
 
 fn report(name: &str, data: &Transitions, params: &FitParams) -> Result<(), Error> {
-    let mut budget = 0;
+    let (mut budget, mut seen) = (0, 0);
     let map = fit_with_observer(data, params, &mut |p| {
         budget = p.max_evals;
+        seen += 1;
         Control::Continue
     })?;
     let t = map.trace().unwrap();
     println!("{name}: A {:016x} {}", a_hash(&map), trace_line(t));
     let used: usize = t.starts.iter().map(|s| s.evaluations).sum();
-    println!("{name}: budget-reported {budget} ; used-in-starts {used}");
+    let screened: usize = t.search.as_ref().map_or(0, |s| s.screened.iter().map(|c| c.evaluations).sum());
+    println!("{name}: budget-reported {budget} ; evaluations-seen {seen} ; in-starts {used} ; in-screen {screened}");
     Ok(())
 }
 
@@ -107,6 +109,8 @@ fn main() -> Result<(), Error> {
         ("small new(2)", &small, FitParams::new(2)),
         ("small new(3)", &small, FitParams::new(3)),
         ("small new(2).restarts(2)", &small, FitParams::new(2).restarts(2)),
+        ("small new(2).restarts(4)", &small, FitParams::new(2).restarts(4)),
+        ("chaotic new(2).restarts(4)", &chaotic, FitParams::new(2).restarts(4)),
         ("small paper(2).restarts(2)", &small, FitParams::paper(2).restarts(2).seed(5)),
         ("small new(2).rows(Free)", &small, FitParams::new(2).rows(Rows::Free)),
         ("small new(2).rows(GramSchmidt)", &small, FitParams::new(2).rows(Rows::GramSchmidt)),
