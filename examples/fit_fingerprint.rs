@@ -3,7 +3,7 @@
 //! return the same `A`s, bit for bit.
 //!
 //! `cargo run --example fit_fingerprint`
-use pp::core::{Control, FitParams, FitTrace, Init, Rows, Search, StateMap, fit, fit_rows, fit_with_observer};
+use pp::core::{Control, FitParams, FitTrace, Init, Rows, Search, StateMap, WarmStart, fit, fit_rows, fit_with_observer};
 use pp::envs::tasks::{CartPole, ChaoticMap, VelocityCart};
 use pp::envs::{NoisyMixed, collect_episodes, uniform_random};
 use pp::linalg::{KeepComponents, Transitions};
@@ -91,8 +91,8 @@ fn stopped(name: &str, data: &Transitions, params: &FitParams, after: usize) -> 
 fn main() -> Result<(), Error> {
     let started = std::time::Instant::now();
     let pendulum = |episodes| collect_episodes(&mut NoisyMixed::pendulum(11), episodes, 100, 12, uniform_random(3).unwrap());
-    let big = pendulum(200)?; // above the warm start's 10,000
-    let small = pendulum(40)?;
+    let big = pendulum(1300)?; // above the warm start's 10,000
+    let small = pendulum(500)?;
     let chaotic = collect_episodes(&mut NoisyMixed::task(ChaoticMap::new(), 3), 30, 100, 1003, uniform_random(2)?)?;
     let velocity = collect_episodes(&mut NoisyMixed::task(VelocityCart::new(), 8), 100, 50, 1008, uniform_random(3)?)?;
     let cartpole = collect_episodes(&mut NoisyMixed::task(CartPole::new(), 15), 300, 500, 1015, uniform_random(2)?)?;
@@ -105,12 +105,18 @@ fn main() -> Result<(), Error> {
         ("big new(2).restarts(2)", &big, FitParams::new(2).restarts(2)),
         ("big new(2).reward", &big, FitParams::new(2).reward_weight(100.0)),
         ("small paper(2)", &small, FitParams::paper(2)),
+        ("small new(2).warm1000", &small, FitParams::new(2).warm_start(Some(WarmStart::default().samples(1000)))),
+        ("small new(2).warm1000.reward.restarts1", &small, FitParams::new(2).warm_start(Some(WarmStart::default().samples(1000).refine_evals(3))).reward_weight(100.0).restarts(1)),
+        ("small ortho.search.warm1000", &small, FitParams::paper(2).rows(Rows::Orthonormal).search(Search::default().keep(2)).warm_start(Some(WarmStart::default().samples(1500)))),
+        ("velocity new(2).warm1000", &velocity, FitParams::new(2).warm_start(Some(WarmStart::default().samples(1000)))),
         ("small new(1)", &small, FitParams::new(1)),
         ("small new(2)", &small, FitParams::new(2)),
         ("small new(3)", &small, FitParams::new(3)),
         ("small new(2).restarts(2)", &small, FitParams::new(2).restarts(2)),
         ("small new(2).restarts(4)", &small, FitParams::new(2).restarts(4)),
         ("chaotic new(2).restarts(4)", &chaotic, FitParams::new(2).restarts(4)),
+        ("small new(3).restarts(2)", &small, FitParams::new(3).restarts(2)),
+        ("velocity new(2).restarts(1)", &velocity, FitParams::new(2).restarts(1)),
         ("small paper(2).restarts(2)", &small, FitParams::paper(2).restarts(2).seed(5)),
         ("small new(2).rows(Free)", &small, FitParams::new(2).rows(Rows::Free)),
         ("small new(2).rows(GramSchmidt)", &small, FitParams::new(2).rows(Rows::GramSchmidt)),
