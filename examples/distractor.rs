@@ -19,7 +19,7 @@ mod common;
 use clap::Parser;
 use common::seeds::sub_seed;
 use common::stats::{canonical_correlations, mean};
-use pp::core::{DEFAULT_REWARD_WEIGHT, FitParams, StateMap, fit};
+use pp::core::{FitParams, ObjectiveParams, StateMap, fit};
 use pp::envs::{
     DEFAULT_DISTRACTOR_AMPLITUDE, DEFAULT_DISTRACTOR_RATE, Distractor, Env, NoisyMixed, Pendulum, collect_episodes,
     evaluate_policy, uniform_random,
@@ -47,7 +47,7 @@ struct Args {
     #[arg(long, default_value_t = 2009)]
     seed: u64,
     /// Weight of the reward term.
-    #[arg(long, default_value_t = DEFAULT_REWARD_WEIGHT)]
+    #[arg(long, default_value_t = ObjectiveParams::DEFAULT_REWARD_WEIGHT)]
     reward_weight: f64,
     /// The distractor's amplitude in each coordinate.
     #[arg(long, default_value_t = DEFAULT_DISTRACTOR_AMPLITUDE)]

@@ -3,7 +3,7 @@
 //! return the same `A`s, bit for bit.
 //!
 //! `cargo run --example fit_fingerprint`
-use pp::core::{Control, FitParams, FitTrace, Init, Rows, Search, StateMap, WarmStart, fit, fit_rows, fit_with_observer};
+use pp::core::{Control, FitParams, FitTrace, Init, Rows, Search, StateMap, WarmStart, fit, fit_rows, fit_view};
 use pp::envs::tasks::{CartPole, ChaoticMap, VelocityCart};
 use pp::envs::{NoisyMixed, collect_episodes, uniform_random};
 use pp::linalg::{KeepComponents, Transitions};
@@ -33,7 +33,9 @@ fn trace_line(t: &FitTrace) -> String {
         .map(|s| format!("{:?}/{}/{:016x}/{:?}", s.init, s.evaluations, s.final_value.to_bits(), s.stop))
         .collect();
     let verdict = |s: &pp::core::SearchTrace| {
-        s.paper.map_or("-".to_string(), |v| format!("{:016x}:{:016x}:{}", v.value.to_bits(), v.best_screened.to_bits(), v.kept))
+        s.paper.map_or("-".to_string(), |v| {
+            format!("{:016x}:{:016x}:{}", v.value.to_bits(), v.best_screened.to_bits(), v.kept)
+        })
     };
     let search = t.search.as_ref().map_or("none".to_string(), |s| {
         format!(
@@ -65,7 +67,7 @@ fn trace_line(t: &FitTrace) -> String {
 
 fn report(name: &str, data: &Transitions, params: &FitParams) -> Result<(), Error> {
     let (mut budget, mut seen) = (0, 0);
-    let map = fit_with_observer(data, params, &mut |p| {
+    let map = fit_view(data.view(), params, &mut |p| {
         budget = p.max_evals;
         seen += 1;
         Control::Continue
@@ -80,7 +82,7 @@ fn report(name: &str, data: &Transitions, params: &FitParams) -> Result<(), Erro
 
 fn stopped(name: &str, data: &Transitions, params: &FitParams, after: usize) -> Result<(), Error> {
     let mut seen = 0;
-    let map = fit_with_observer(data, params, &mut |_| {
+    let map = fit_view(data.view(), params, &mut |_| {
         seen += 1;
         if seen >= after { Control::Stop } else { Control::Continue }
     })?;
@@ -90,15 +92,23 @@ fn stopped(name: &str, data: &Transitions, params: &FitParams, after: usize) -> 
 
 fn main() -> Result<(), Error> {
     let started = std::time::Instant::now();
-    let pendulum = |episodes| collect_episodes(&mut NoisyMixed::pendulum(11), episodes, 100, 12, uniform_random(3).unwrap());
+    let pendulum =
+        |episodes| collect_episodes(&mut NoisyMixed::pendulum(11), episodes, 100, 12, uniform_random(3).unwrap());
     let big = pendulum(1300)?; // above the warm start's 10,000
     let small = pendulum(500)?;
     let chaotic = collect_episodes(&mut NoisyMixed::task(ChaoticMap::new(), 3), 30, 100, 1003, uniform_random(2)?)?;
     let velocity = collect_episodes(&mut NoisyMixed::task(VelocityCart::new(), 8), 100, 50, 1008, uniform_random(3)?)?;
     let cartpole = collect_episodes(&mut NoisyMixed::task(CartPole::new(), 15), 300, 500, 1015, uniform_random(2)?)?;
-    println!("data: big {} small {} chaotic {} velocity {} cartpole {}", big.len(), small.len(), chaotic.len(), velocity.len(), cartpole.len());
+    println!(
+        "data: big {} small {} chaotic {} velocity {} cartpole {}",
+        big.len(),
+        small.len(),
+        chaotic.len(),
+        velocity.len(),
+        cartpole.len()
+    );
 
-    let plain_search = Search::default();
+    let plain_search = Search::default().judge(None);
     let configs: Vec<(&str, &Transitions, FitParams)> = vec![
         ("big paper(2)", &big, FitParams::paper(2)),
         ("big new(2)", &big, FitParams::new(2)),
@@ -106,8 +116,22 @@ fn main() -> Result<(), Error> {
         ("big new(2).reward", &big, FitParams::new(2).reward_weight(100.0)),
         ("small paper(2)", &small, FitParams::paper(2)),
         ("small new(2).warm1000", &small, FitParams::new(2).warm_start(Some(WarmStart::default().samples(1000)))),
-        ("small new(2).warm1000.reward.restarts1", &small, FitParams::new(2).warm_start(Some(WarmStart::default().samples(1000).refine_evals(3))).reward_weight(100.0).restarts(1)),
-        ("small ortho.search.warm1000", &small, FitParams::paper(2).rows(Rows::Orthonormal).search(Search::default().keep(2)).warm_start(Some(WarmStart::default().samples(1500)))),
+        (
+            "small new(2).warm1000.reward.restarts1",
+            &small,
+            FitParams::new(2)
+                .warm_start(Some(WarmStart::default().samples(1000).refine_evals(3)))
+                .reward_weight(100.0)
+                .restarts(1),
+        ),
+        (
+            "small ortho.search.warm1000",
+            &small,
+            FitParams::paper(2)
+                .rows(Rows::Orthonormal)
+                .search(plain_search.keep(2))
+                .warm_start(Some(WarmStart::default().samples(1500))),
+        ),
         ("velocity new(2).warm1000", &velocity, FitParams::new(2).warm_start(Some(WarmStart::default().samples(1000)))),
         ("small new(1)", &small, FitParams::new(1)),
         ("small new(2)", &small, FitParams::new(2)),
@@ -169,7 +193,10 @@ fn main() -> Result<(), Error> {
     )?;
     println!("small fit_rows new(2): A {:016x} {}", a_hash(&rows), trace_line(rows.trace().unwrap()));
     let plain = fit(&small, &p)?;
-    println!("small fit new(2) params recorded: {}", plain.trace().unwrap().params.as_ref() == Some(&p));
+    println!(
+        "small fit new(2) params recorded: {}",
+        plain.trace().unwrap().params.as_ref() == Some(p.check()?.params())
+    );
     eprintln!("{:.1} s", started.elapsed().as_secs_f64());
     Ok(())
 }

@@ -6,7 +6,7 @@
 //! samples) a seeded 5000-sample warm start refined by at most 5 evaluations on all the data.
 //! Peak memory is the process's high-water mark (`VmHWM`), data included.
 use clap::Parser;
-use pp::core::{FitParams, fit_with_progress};
+use pp::core::{Control, FitParams, fit_view};
 use pp::envs::{NoisyMixed, Pendulum, collect_episodes, uniform_random};
 use std::time::Instant;
 
@@ -59,8 +59,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     let before = peak_memory_gib();
     let started = Instant::now();
-    let map = fit_with_progress(&data, &FitParams::paper(2), &mut |p| {
+    let map = fit_view(data.view(), &FitParams::paper(2), &mut |p| {
         eprint!("\revaluation {:>3}/{}  objective {:.4}   ", p.evaluations, p.max_evals, p.value);
+        Control::Continue
     })?;
     let seconds = started.elapsed().as_secs_f64();
     eprintln!();

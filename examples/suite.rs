@@ -51,7 +51,7 @@
 //! intervals) are the pendulum and robot examples'; the Gymnasium tasks are in
 //! `crates/pp-py/examples`. See docs/results.md.
 use clap::Parser;
-use pp::core::{ActionEchoTrace, DEFAULT_REWARD_WEIGHT, FitParams, Init, PaperVerdict, Rows, Search, StateMap, fit};
+use pp::core::{ActionEchoTrace, FitParams, Init, Judge, ObjectiveParams, Rows, Search, StateMap, Verdict, fit};
 use pp::envs::create::{SimCreate, collect_with_recovery, wall_ahead};
 use pp::envs::tasks::{CartPole, ChaoticMap, VelocityCart};
 use pp::envs::{
@@ -114,9 +114,10 @@ struct Args {
 }
 
 impl Args {
-    /// The search of the search methods, `Search::default()` with the flags given.
+    /// The search of the search methods, `Search::default()` without a judge, with the flags
+    /// given.
     fn search(&self) -> Search {
-        let mut s = Search::default();
+        let mut s = Search::default().judge(None);
         if let Some(n) = self.search_candidates {
             s = s.candidates(n);
         }
@@ -374,9 +375,9 @@ struct Record {
     final_value: f64,
     seconds: f64,
     /// `pp_paper_first`: how the search judged the paper's fit.
-    paper_verdict: Option<PaperVerdict>,
+    paper_verdict: Option<Verdict>,
     /// `pp_paper_first`: the second verdict, without the action's echo, where one was given.
-    paper_without_echo: Option<PaperVerdict>,
+    paper_without_echo: Option<Verdict>,
     /// `pp_paper_first_echo`: the shares of the directions left out and of the largest kept.
     action_echo: Option<ActionEchoTrace>,
     /// `--control`: the mean steps of LSPI's greedy policy on the projected space.
@@ -428,12 +429,13 @@ fn state_map(method: &str, data: &Transitions, task: &Task, seed: usize, search:
     Ok(match method {
         "pp" => fit(data, &paper)?,
         "pp_search_orthonormal" => fit(data, &orthonormal.search(search))?,
-        "pp_paper_first" => fit(data, &orthonormal.search(search.paper_first(true)))?,
-        "pp_paper_first_echo" => fit(data, &orthonormal.search(search.paper_first(true)).action_echo(0.9))?,
-        "pp_reward" => fit(data, &paper.reward_weight(DEFAULT_REWARD_WEIGHT))?,
-        "pp_paper_first_reward" => {
-            fit(data, &orthonormal.search(search.paper_first(true)).reward_weight(DEFAULT_REWARD_WEIGHT))?
-        }
+        "pp_paper_first" => fit(data, &orthonormal.search(search.judge(Judge::default())))?,
+        "pp_paper_first_echo" => fit(data, &orthonormal.search(search.judge(Judge::default())).action_echo(0.9))?,
+        "pp_reward" => fit(data, &paper.reward_weight(ObjectiveParams::DEFAULT_REWARD_WEIGHT))?,
+        "pp_paper_first_reward" => fit(
+            data,
+            &orthonormal.search(search.judge(Judge::default())).reward_weight(ObjectiveParams::DEFAULT_REWARD_WEIGHT),
+        )?,
         "pp_linear_start" => fit(data, &paper.init(Init::Linear))?,
         "pp_orthonormal" => fit(data, &orthonormal)?,
         "pp_orthonormal_linear_start" => fit(data, &orthonormal.init(Init::Linear))?,

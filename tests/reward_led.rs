@@ -6,7 +6,7 @@
 #[path = "../examples/common/stats.rs"]
 mod stats;
 
-use pp::core::{DEFAULT_REWARD_WEIGHT, FitParams, FitStart, StateMap, fit};
+use pp::core::{FitParams, FitStart, ObjectiveParams, StateMap, fit};
 use pp::envs::{Distractor, Pendulum, collect_episodes, uniform_random};
 use stats::canonical_correlations;
 
@@ -26,7 +26,7 @@ fn the_reward_aware_fit_finds_the_pendulum_where_the_plain_fit_takes_the_distrac
     let plain = fit(&data, &FitParams::paper(2)).unwrap();
     assert!(smaller_cc(&plain, 2) > 0.99 && smaller_cc(&plain, 0) < 0.1, "{:?}", plain.trace());
 
-    let reward = fit(&data, &FitParams::paper(2).reward_weight(DEFAULT_REWARD_WEIGHT)).unwrap();
+    let reward = fit(&data, &FitParams::paper(2).reward_weight(ObjectiveParams::DEFAULT_REWARD_WEIGHT)).unwrap();
     let trace = reward.trace().unwrap();
     assert_eq!(trace.starts[trace.best_start].init, FitStart::RewardLed, "{trace:?}");
     assert!(smaller_cc(&reward, 0) > 0.99 && smaller_cc(&reward, 2) < 0.1, "{trace:?}");

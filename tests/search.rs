@@ -7,7 +7,7 @@
 #[path = "../examples/common/stats.rs"]
 mod stats;
 
-use pp::core::{FitParams, FitStart, PAPER_CONDITIONING, PAPER_ECHO_SHARE, Rows, Search, StateMap, fit};
+use pp::core::{FitParams, FitStart, Judge, Rows, Search, StateMap, fit};
 use pp::envs::tasks::{CartPole, ChaoticMap, VelocityCart};
 use pp::envs::{NoisyMixed, collect_episodes, uniform_random};
 use stats::canonical_correlations;
@@ -27,7 +27,7 @@ fn the_search_recovers_the_chaotic_map_where_one_start_does_not() {
     let plain = fit(&data, &FitParams::paper(2)).unwrap();
     assert!(smallest(&plain) < 0.9, "{}", smallest(&plain));
 
-    let params = FitParams::paper(2).rows(Rows::Orthonormal).search(Search::default().samples(1000));
+    let params = FitParams::paper(2).rows(Rows::Orthonormal).search(Search::default().samples(1000).judge(None));
     let searched = fit(&data, &params).unwrap();
     let trace = searched.trace().unwrap();
     assert!(smallest(&searched) > 0.99, "{} {trace:?}", smallest(&searched));
@@ -45,12 +45,12 @@ fn the_paper_first_search_drops_a_collapsed_paper_fit() {
     let (mixing, collect) = (3, 1003);
     let mut noisy = NoisyMixed::task(ChaoticMap::new(), mixing);
     let data = collect_episodes(&mut noisy, 30, 100, collect, uniform_random(2).unwrap()).unwrap();
-    let search = Search::default().samples(1000);
+    let search = Search::default().samples(1000).judge(None);
     let orthonormal = FitParams::paper(2).rows(Rows::Orthonormal);
     let searched = fit(&data, &orthonormal.clone().search(search)).unwrap();
-    let judged = fit(&data, &orthonormal.search(search.paper_first(true))).unwrap();
+    let judged = fit(&data, &orthonormal.search(search.judge(Judge::default()))).unwrap();
     let verdict = judged.trace().unwrap().search.as_ref().unwrap().paper.unwrap();
-    assert!(!verdict.kept && verdict.conditioning < PAPER_CONDITIONING, "{verdict:?}");
+    assert!(!verdict.kept && verdict.conditioning < Judge::default().min_conditioning, "{verdict:?}");
     assert_eq!(judged.projection(), searched.projection());
 }
 
@@ -61,7 +61,7 @@ fn the_paper_first_search_keeps_the_paper_fit_on_the_pendulum() {
     let mut noisy = NoisyMixed::pendulum(11);
     let data = collect_episodes(&mut noisy, 200, 100, 12, uniform_random(3).unwrap()).unwrap();
     let paper = fit(&data, &FitParams::paper(2)).unwrap();
-    let params = FitParams::paper(2).rows(Rows::Orthonormal).search(Search::default().paper_first(true));
+    let params = FitParams::paper(2).rows(Rows::Orthonormal).search(Search::default().judge(Judge::default()));
     let judged = fit(&data, &params).unwrap();
     let verdict = judged.trace().unwrap().search.as_ref().unwrap().paper.unwrap();
     assert!(verdict.kept, "{verdict:?}");
@@ -77,11 +77,11 @@ fn the_paper_first_search_tolerates_an_uncollapsed_paper_fit() {
     let mut noisy = NoisyMixed::task(CartPole::new(), 15);
     let data = collect_episodes(&mut noisy, 300, 500, 1015, uniform_random(2).unwrap()).unwrap();
     let paper = fit(&data, &FitParams::paper(4)).unwrap();
-    let params = FitParams::paper(4).rows(Rows::Orthonormal).search(Search::default().paper_first(true));
+    let params = FitParams::paper(4).rows(Rows::Orthonormal).search(Search::default().judge(Judge::default()));
     let judged = fit(&data, &params).unwrap();
     let verdict = judged.trace().unwrap().search.as_ref().unwrap().paper.unwrap();
     assert!(verdict.kept && verdict.value > verdict.best_screened, "{verdict:?}");
-    assert!(verdict.conditioning >= PAPER_CONDITIONING, "{verdict:?}");
+    assert!(verdict.conditioning >= Judge::default().min_conditioning, "{verdict:?}");
     assert_eq!(judged.projection(), paper.projection());
 }
 
@@ -97,13 +97,16 @@ fn the_paper_first_search_keeps_the_paper_fit_judged_without_the_action_echo() {
     let mut noisy = NoisyMixed::task(VelocityCart::new(), 8);
     let data = collect_episodes(&mut noisy, 100, 50, 1008, uniform_random(3).unwrap()).unwrap();
     let paper = fit(&data, &FitParams::paper(2)).unwrap();
-    let params = FitParams::paper(2).rows(Rows::Orthonormal).search(Search::default().paper_first(true));
+    let params = FitParams::paper(2).rows(Rows::Orthonormal).search(Search::default().judge(Judge::default()));
     let judged = fit(&data, &params).unwrap();
     let search = judged.trace().unwrap().search.as_ref().unwrap();
     let first = search.paper.unwrap();
-    assert!(!first.kept && first.conditioning >= PAPER_CONDITIONING, "{first:?}");
+    assert!(!first.kept && first.conditioning >= Judge::default().min_conditioning, "{first:?}");
     let echo = search.echo.as_ref().unwrap();
-    assert!(echo.share == PAPER_ECHO_SHARE && echo.dropped.len() == 1 && echo.dropped[0] > 0.98, "{echo:?}");
+    assert!(
+        Some(echo.share) == Judge::default().echo_share && echo.dropped.len() == 1 && echo.dropped[0] > 0.98,
+        "{echo:?}"
+    );
     let second = search.without_echo.as_ref().unwrap().paper.unwrap();
     assert!(second.kept && second.value > second.best_screened, "{second:?}");
     assert!(judged.trace().unwrap().action_echo.is_none());

@@ -44,8 +44,8 @@ impl OrthonormalStart {
         match self {
             Self::Linear => params.init(pp::core::Init::Linear),
             Self::Identity => params,
-            Self::Search => params.search(pp::core::Search::default()),
-            Self::PaperFirst => params.search(pp::core::Search::default().paper_first(true)),
+            Self::Search => params.search(pp::core::Search::default().judge(None)),
+            Self::PaperFirst => params.search(pp::core::Search::default().judge(pp::core::Judge::default())),
         }
     }
 }

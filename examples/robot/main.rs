@@ -27,7 +27,7 @@ use clap::Parser;
 use common::args::{OrthonormalStart, PvfArgs};
 use common::camera::{self, Trial, knn_r2};
 use indicatif::{ProgressBar, ProgressStyle};
-use pp::core::{AffineMap, FitTrace, Rows, StateMap, baseline, fit_with_progress};
+use pp::core::{AffineMap, Control, FitTrace, Rows, StateMap, baseline, fit_view};
 use pp::envs::create::{
     Action, FrameRecord, Pose, RealismReport, Recorded, SimCreate, collect_with_recovery, wall_ahead,
 };
@@ -254,7 +254,10 @@ fn main() -> Result<(), Box<dyn Error + Send + Sync>> {
     let t = Instant::now();
     let params = camera::paper_params();
     let fit_bar = bar(150, "PP fit");
-    let pp_map = fit_with_progress(raw, &params, &mut |p| fit_bar.set_position(p.evaluations as u64))?;
+    let pp_map = fit_view(raw.view(), &params, &mut |p| {
+        fit_bar.set_position(p.evaluations as u64);
+        Control::Continue
+    })?;
     fit_bar.finish();
     seconds.insert("pp_fit", t.elapsed().as_secs_f64());
     let whitening = pp_map.whitening().ok_or("the fit whitens")?;
@@ -267,7 +270,7 @@ fn main() -> Result<(), Box<dyn Error + Send + Sync>> {
     );
     // The same fit with orthonormal rows and a learned width (`pp_orthonormal`).
     let ortho_params = args.orthonormal_start.apply(params.clone().rows(Rows::Orthonormal));
-    let ortho_map = fit_with_progress(raw, &ortho_params, &mut |_| {})?;
+    let ortho_map = fit_view(raw.view(), &ortho_params, &mut |_| Control::Continue)?;
     let ortho_trace = ortho_map.trace().ok_or("a fitted map has a trace")?;
     println!(
         "PP orthonormal fit: objective {:.4} -> {:.4} in {} evaluations, {:.1} s, width {:.2} ({})",

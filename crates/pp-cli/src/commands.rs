@@ -4,7 +4,8 @@ use crate::io::{self, Format};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use pp_core::{
-    Control, CoreError, FitParams, FitProgress, Init, Method, ObjectiveParams, PpObjective, Rows, Search, StateMap,
+    Control, CoreError, FitParams, FitProgress, Init, Judge, Method, ObjectiveParams, PpObjective, Rows, Search,
+    StateMap,
 };
 use pp_linalg::{KeepComponents, LinalgError, Mat, PcaSolver, Transitions, Whitening};
 use serde::Serialize;
@@ -24,14 +25,14 @@ pub struct DataArgs {
     #[arg(long, value_name = "FILE")]
     pub actions: PathBuf,
     /// Fraction of each row's probability mass the neighbour sums keep, in (0, 1]; 1 is exact.
-    #[arg(long, value_name = "X", default_value_t = pp_core::DEFAULT_MASS)]
+    #[arg(long, value_name = "X", default_value_t = ObjectiveParams::DEFAULT_MASS)]
     pub mass: f64,
     /// How the neighbour sums are evaluated: auto, exact, truncated or fast (grid-interpolated,
     /// d <= 3).
     #[arg(long, value_name = "METHOD", default_value = "auto")]
     pub method: Method,
     /// The fast kernel's tolerance: the relative gradient error it aims for, in (0, 0.1].
-    #[arg(long, value_name = "X", default_value_t = pp_core::DEFAULT_TOLERANCE)]
+    #[arg(long, value_name = "X", default_value_t = ObjectiveParams::DEFAULT_TOLERANCE)]
     pub tolerance: f64,
     /// Use the raw states instead of PCA-whitening them first.
     #[arg(long)]
@@ -69,11 +70,11 @@ pub struct FitArgs {
     #[arg(long, visible_alias = "dim", value_name = "D")]
     pub n_components: usize,
     /// Budget of objective evaluations (of each start).
-    #[arg(long, value_name = "N", default_value_t = pp_core::DEFAULT_MAX_EVALS)]
+    #[arg(long, value_name = "N", default_value_t = FitParams::DEFAULT_MAX_EVALS)]
     pub max_evals: usize,
     /// Random restarts with orthonormal rows after the first start (seeded by --seed); the
     /// fit with the lowest objective is kept.
-    #[arg(long, value_name = "N", default_value_t = pp_core::DEFAULT_RESTARTS)]
+    #[arg(long, value_name = "N", default_value_t = 0)]
     pub restarts: usize,
     /// Initial A: `identity` ([I_d 0]), `linear` (the linear predictive projection, as `pp
     /// baseline linear` computes it), `random` (seeded by --seed) or a d x D matrix file.
@@ -142,7 +143,7 @@ pub struct FitArgs {
     #[arg(long, value_name = "FILE")]
     pub rewards: Option<PathBuf>,
     /// Weight of the reward term (needs --rewards; 0 turns it off) [default:
-    /// pp_core::DEFAULT_REWARD_WEIGHT, 100].
+    /// 100, the library's `ObjectiveParams::DEFAULT_REWARD_WEIGHT`].
     #[arg(long, value_name = "W", requires = "rewards")]
     pub reward_weight: Option<f64>,
     /// Where to write the fitted state map (JSON).
@@ -382,7 +383,7 @@ impl FitInput {
 
     fn fit(&self, params: &FitParams, observer: &mut dyn FnMut(&FitProgress) -> Control) -> pp_core::Result<StateMap> {
         match self {
-            Self::InMemory(t) => pp_core::fit_with_observer(t, params, observer),
+            Self::InMemory(t) => pp_core::fit_view(t.view(), params, observer),
             Self::Frames { states, next_states, actions, rewards } => {
                 pp_core::fit_rows(&*states.source(), &*next_states.source(), actions, rewards, params, observer)
             }
@@ -495,7 +496,7 @@ fn rows(args: &FitArgs) -> Result<Rows> {
         (_, true) => Ok(Rows::GramSchmidt),
         (Some(false), false) => Ok(Rows::Free),
         (Some(true), false) => Ok(Rows::Orthonormal),
-        (None, false) => Ok(pp_core::DEFAULT_ROWS),
+        (None, false) => Ok(FitParams::DEFAULT_ROWS),
     }
 }
 
@@ -532,37 +533,38 @@ fn shares(values: &[f64]) -> String {
     values.iter().map(|v| format!("{v:.4}")).collect::<Vec<_>>().join(", ")
 }
 
-/// The search setting of `--search` and the `--search-*` flags for `rows`: the default search
-/// ([`pp_core::DEFAULT_SEARCH`]) with orthonormal rows, none with other rows unless `--search`
-/// asks for one (as `FitParams::rows` does).
-fn search(args: &FitArgs, rows: Rows) -> Result<Option<Search>> {
-    let default = pp_core::DEFAULT_SEARCH.filter(|_| rows == Rows::Orthonormal);
-    if !args.search.unwrap_or(default.is_some()) {
-        let given = [
-            ("--search-candidates", args.search_candidates.is_some()),
-            ("--search-samples", args.search_samples.is_some()),
-            ("--search-evals", args.search_evals.is_some()),
-            ("--search-keep", args.search_keep.is_some()),
-            ("--search-seed", args.search_seed.is_some()),
-            ("--search-paper-first", args.search_paper_first.is_some()),
-        ];
-        let Some(&(flag, _)) = given.iter().find(|(_, set)| *set) else {
-            return Ok(None);
-        };
-        let message = if args.search.is_none() {
-            "only applies with --search (the default search needs orthonormal rows; add --search)"
-        } else {
-            "only applies with --search"
-        };
-        return Err(CliError::Flag { flag, message: message.to_string() });
+/// The search setting of `--search` and the `--search-*` flags: `None` leaves it to the
+/// library, which resolves it by the rows ([`FitParams::check`]: the judged search with
+/// orthonormal rows, none with other rows); `Some(None)` turns it off.
+fn search(args: &FitArgs, rows: Rows) -> Result<Option<Option<Search>>> {
+    let given = [
+        ("--search-candidates", args.search_candidates.is_some()),
+        ("--search-samples", args.search_samples.is_some()),
+        ("--search-evals", args.search_evals.is_some()),
+        ("--search-keep", args.search_keep.is_some()),
+        ("--search-seed", args.search_seed.is_some()),
+        ("--search-paper-first", args.search_paper_first.is_some()),
+    ];
+    let flag = given.iter().find(|(_, set)| *set).map(|&(flag, _)| flag);
+    let by_default = || FitParams::new(1).rows(rows).check().is_ok_and(|v| v.search().is_some());
+    match (args.search, flag) {
+        (Some(false), Some(flag)) => Err(CliError::Flag { flag, message: "only applies with --search".to_string() }),
+        (Some(false), None) => Ok(Some(None)),
+        (None, None) => Ok(None),
+        (None, Some(flag)) if !by_default() => Err(CliError::Flag {
+            flag,
+            message: "only applies with --search (the default search needs orthonormal rows; add --search)".to_string(),
+        }),
+        _ => {
+            let s = Search::default();
+            let s = args.search_paper_first.map_or(s, |p| s.judge(p.then(Judge::default)));
+            let s = args.search_samples.map_or(s, |n| s.samples(n));
+            let s = args.search_evals.map_or(s, |n| s.evals(n));
+            let s = args.search_keep.map_or(s, |n| s.keep(n));
+            let s = args.search_seed.map_or(s, |n| s.seed(n));
+            Ok(Some(Some(args.search_candidates.map_or(s, |n| s.candidates(n)))))
+        }
     }
-    let s = default.unwrap_or_default();
-    let s = args.search_paper_first.map_or(s, |p| s.paper_first(p));
-    let s = args.search_samples.map_or(s, |n| s.samples(n));
-    let s = args.search_evals.map_or(s, |n| s.evals(n));
-    let s = args.search_keep.map_or(s, |n| s.keep(n));
-    let s = args.search_seed.map_or(s, |n| s.seed(n));
-    Ok(Some(args.search_candidates.map_or(s, |n| s.candidates(n))))
 }
 
 /// `pp fit`: fits a state map, writes it to `--out` and prints a summary on stderr.
@@ -577,7 +579,7 @@ pub fn fit(args: &FitArgs) -> Result<()> {
     let input = FitInput::read(data, args.rewards.as_deref())?;
     let dim = input.n_features();
     let reward_weight =
-        if args.rewards.is_some() { args.reward_weight.unwrap_or(pp_core::DEFAULT_REWARD_WEIGHT) } else { 0.0 };
+        if args.rewards.is_some() { args.reward_weight.unwrap_or(ObjectiveParams::DEFAULT_REWARD_WEIGHT) } else { 0.0 };
     let rows = rows(args)?;
     let params = FitParams::new(args.n_components)
         .objective(data.objective())
@@ -587,10 +589,13 @@ pub fn fit(args: &FitArgs) -> Result<()> {
         .seed(args.seed.unwrap_or(0))
         .init(init)
         .rows(rows)
-        .search(search(args, rows)?)
         .action_echo(args.action_echo)
-        .whitening(if data.no_whiten { None } else { args.whitening.or(pp_core::DEFAULT_WHITENING) })
+        .whitening(if data.no_whiten { None } else { args.whitening.or(FitParams::DEFAULT_WHITENING) })
         .whitening_solver(args.whitening_solver);
+    let params = match search(args, rows)? {
+        Some(search) => params.search(search),
+        None => params,
+    };
     let bar = progress_bar(args.max_evals);
     let mut show = |p: &FitProgress| {
         bar.set_length(p.max_evals as u64);

@@ -191,7 +191,7 @@ fn fit_then_transform() {
     let json: serde_json::Value = serde_json::from_str(&fs::read_to_string(&map).unwrap()).unwrap();
     // The default fit: orthonormal rows, the paper's fit first judged by the search.
     assert_eq!(json["trace"]["params"]["rows"], "orthonormal", "{json}");
-    assert_eq!(json["trace"]["params"]["search"]["paper_first"], true, "{json}");
+    assert!(json["trace"]["params"]["search"]["judge"]["tolerance"].is_number(), "{json}");
     assert!(out.stderr.contains("paper's fit first: its row space scores"), "{}", out.stderr);
 
     for name in ["z.csv", "z.npy"] {
@@ -288,7 +288,7 @@ fn fit_then_transform() {
                 assert!(json["trace"]["search"]["screened"].as_array().unwrap().iter().all(|s| s["evaluations"] == 3));
             }
             let first = !extra.contains(&"false");
-            assert_eq!(json["trace"]["params"]["search"]["paper_first"], first, "{json}");
+            assert_eq!(json["trace"]["params"]["search"]["judge"].is_object(), first, "{json}");
             assert_eq!(out.stderr.contains("paper's fit first: its row space scores"), first, "{}", out.stderr);
             assert_eq!(json["trace"]["search"]["paper"].is_object(), first, "{json}");
         }
@@ -408,7 +408,7 @@ fn bad_inputs_exit_2_with_one_line() {
         &["--n-components", "2", "--orthonormal", "false", "--search-seed", "1"],
         "--search-seed: only applies with --search",
     );
-    fit(&["--n-components", "2", "--gram-schmidt", "--search", "--search-paper-first"], "search.paper_first");
+    fit(&["--n-components", "2", "--gram-schmidt", "--search", "--search-paper-first"], "search.judge");
     fit(&["--n-components", "2", "--action-echo", "1.5"], "--action-echo: action_echo = 1.5 is invalid");
     fit(&["--n-components", "2", "--whitening", "1.5"], "a variance fraction must be in (0, 1]");
     fit(&["--n-components", "2", "--whitening", "most"], "expected a number of components");

@@ -29,19 +29,6 @@ use pp_linalg::{Transitions, matmul};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-/// The fraction of each row's probability mass the sums keep by default (the paper's 99.9%).
-pub const DEFAULT_MASS: f64 = 0.999;
-
-/// The fast kernel's default tolerance: the relative error of the gradient it aims for.
-pub const DEFAULT_TOLERANCE: f64 = 1e-4;
-
-/// The weight of the reward term that turning it on gives (`pp fit --rewards` without
-/// `--reward-weight`, [`FitParams::reward_weight`](crate::FitParams::reward_weight) is what
-/// sets it): the normalised reward error (about 1 where the neighbours say nothing about the
-/// reward, 0 where they predict it exactly) times 100 is added to the state term. How it was
-/// chosen, with the measurements: docs/extensions.md, "Reward-aware predictive projections".
-pub const DEFAULT_REWARD_WEIGHT: f64 = 100.0;
-
 /// How the neighbour sums are evaluated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -124,21 +111,37 @@ pub struct ObjectiveParams {
 crate::checked_serde!(ObjectiveParams);
 
 fn default_mass() -> f64 {
-    DEFAULT_MASS
+    ObjectiveParams::DEFAULT_MASS
 }
 fn default_tolerance() -> f64 {
-    DEFAULT_TOLERANCE
+    ObjectiveParams::DEFAULT_TOLERANCE
 }
 
 impl Default for ObjectiveParams {
     fn default() -> Self {
-        Self { mass: DEFAULT_MASS, method: Method::Auto, tolerance: DEFAULT_TOLERANCE, reward_weight: 0.0 }
+        Self {
+            mass: ObjectiveParams::DEFAULT_MASS,
+            method: Method::Auto,
+            tolerance: ObjectiveParams::DEFAULT_TOLERANCE,
+            reward_weight: 0.0,
+        }
     }
 }
 
 impl ObjectiveParams {
+    /// The fraction of each row's probability mass the sums keep by default (the paper's 99.9%).
+    pub const DEFAULT_MASS: f64 = 0.999;
+    /// The fast kernel's default tolerance: the relative error of the gradient it aims for.
+    pub const DEFAULT_TOLERANCE: f64 = 1e-4;
+    /// The weight of the reward term that turning it on gives (`pp fit --rewards` without
+    /// `--reward-weight`; [`FitParams::reward_weight`](crate::FitParams::reward_weight) is what
+    /// sets it): the normalised reward error (about 1 where the neighbours say nothing about
+    /// the reward, 0 where they predict it exactly) times 100 is added to the state term
+    /// (docs/extensions.md, "Reward-aware predictive projections", measures the choice).
+    pub const DEFAULT_REWARD_WEIGHT: f64 = 100.0;
+
     /// The fraction of each row's probability mass the sums keep, in (0, 1]; 1 is the exact
-    /// objective. Default [`DEFAULT_MASS`] (the paper's 99.9%).
+    /// objective. Default [`DEFAULT_MASS`](Self::DEFAULT_MASS) (the paper's 99.9%).
     #[must_use]
     pub fn mass(mut self, mass: f64) -> Self {
         self.mass = mass;
@@ -151,7 +154,7 @@ impl ObjectiveParams {
         self
     }
     /// The fast kernel's tolerance, in (0, 0.1]: the relative error of the gradient it aims
-    /// for; its grid spacing grows as `tol^(1/6)`. Default [`DEFAULT_TOLERANCE`].
+    /// for; its grid spacing grows as `tol^(1/6)`. Default [`DEFAULT_TOLERANCE`](Self::DEFAULT_TOLERANCE).
     #[must_use]
     pub fn tolerance(mut self, tolerance: f64) -> Self {
         self.tolerance = tolerance;
@@ -162,7 +165,7 @@ impl ObjectiveParams {
     /// is the expected squared error of predicting sample `i`'s reward (from
     /// [`Transitions::rewards`]) by its soft neighbours, with the same weights `p_ij` as the
     /// next state (docs/extensions.md). Default 0: the paper's objective, computed exactly as
-    /// without the term. [`DEFAULT_REWARD_WEIGHT`] is the documented weight to turn it on
+    /// without the term. [`DEFAULT_REWARD_WEIGHT`](Self::DEFAULT_REWARD_WEIGHT) is the documented weight to turn it on
     /// with. With a positive weight the fast kernel's grid is not used ([`Method::Auto`] sums
     /// those partitions with the truncated kernel; [`Method::Fast`] is an error).
     #[must_use]
@@ -360,7 +363,7 @@ impl<'a> PpObjective<'a> {
     }
 
     /// The objective as a function of the `d * D` entries of `A` (row-major), for
-    /// [`minimize`](crate::minimize()) or any other optimiser.
+    /// [`minimize`](crate::minimize::minimize) or any other optimiser.
     pub fn flat(&self, d: usize) -> FlatObjective<'_, 'a> {
         FlatObjective { objective: self, d, last: None }
     }
@@ -613,7 +616,10 @@ mod tests {
         let a = Mat::from_fn(2, 8, |i, j| if i == j { 3.0 } else { 0.1 * (i + j) as f64 });
         let run = |threads: usize, method: Method| {
             rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(|| {
-                let params = ObjectiveParams::default().mass(0.999).method(method).reward_weight(DEFAULT_REWARD_WEIGHT);
+                let params = ObjectiveParams::default()
+                    .mass(0.999)
+                    .method(method)
+                    .reward_weight(ObjectiveParams::DEFAULT_REWARD_WEIGHT);
                 bits(&PpObjective::new(&data, &params).unwrap().evaluate(a.as_ref()).unwrap())
             })
         };
@@ -738,7 +744,10 @@ mod tests {
         let e = obj.evaluate(a.as_ref()).unwrap();
         assert_eq!((e.fast_partitions, e.truncated_partitions), (2, 0));
         let err = (&e.gradient - &exact.gradient).norm_l2() / exact.gradient.norm_l2();
-        assert!(err <= DEFAULT_TOLERANCE && (e.value - exact.value).abs() <= 1e-4 * exact.value, "{err:e}");
+        assert!(
+            err <= ObjectiveParams::DEFAULT_TOLERANCE && (e.value - exact.value).abs() <= 1e-4 * exact.value,
+            "{err:e}"
+        );
         // Spread out, nothing is dense: the truncated kernel alone.
         let far = Mat::from_fn(2, 4, |i, j| if i == j { 500.0 } else { 0.0 });
         let e = obj.evaluate(far.as_ref()).unwrap();

@@ -3,8 +3,8 @@
 //! projection, a given `A`), and its affine form for control loops ([`AffineMap`]).
 use crate::baseline::{linear_predictive_projection, tica_projection};
 use crate::error::{CoreError, Result};
-use crate::fit::FitTrace;
-use crate::minimize::norm;
+use crate::trace::FitTrace;
+use crate::vector::norm;
 use faer::{Mat, MatRef};
 use pp_linalg::{KeepComponents, Transitions, UnitBox, Whitening};
 use serde::{Deserialize, Serialize};
@@ -426,7 +426,7 @@ impl AffineMap {
 mod tests {
     use super::*;
     use crate::fit::tests::rotation_data;
-    use crate::{DEFAULT_WHITENING, FitParams, Rows, fit};
+    use crate::{FitParams, Rows, fit};
 
     #[test]
     fn non_finite_observations_are_errors_not_nan_states() {
@@ -544,9 +544,11 @@ mod tests {
     fn the_affine_form_agrees_with_transform() {
         for whiten in [true, false] {
             let data = rotation_data(300, 3);
-            let map =
-                fit(&data, &FitParams::paper(2).whitening(if whiten { DEFAULT_WHITENING } else { None }).max_evals(15))
-                    .unwrap();
+            let map = fit(
+                &data,
+                &FitParams::paper(2).whitening(if whiten { FitParams::DEFAULT_WHITENING } else { None }).max_evals(15),
+            )
+            .unwrap();
             let affine = map.affine();
             assert_eq!((affine.n_features(), affine.n_components()), (5, 2));
             let slow = map.transform(data.states()).unwrap();

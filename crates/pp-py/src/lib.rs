@@ -82,14 +82,18 @@ pub(crate) fn vec_to_numpy<'py>(py: Python<'py>, v: Vec<f64>) -> Bound<'py, PyAr
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("PredictiveProjectionError", m.py().get_type::<PredictiveProjectionError>())?;
-    m.add("DEFAULT_MASS", pp_core::DEFAULT_MASS)?;
-    m.add("DEFAULT_TOLERANCE", pp_core::DEFAULT_TOLERANCE)?;
-    m.add("DEFAULT_MAX_EVALS", pp_core::DEFAULT_MAX_EVALS)?;
-    m.add("DEFAULT_RESTARTS", pp_core::DEFAULT_RESTARTS)?;
-    m.add("DEFAULT_DIRECTION_TOL", pp_core::DEFAULT_DIRECTION_TOL)?;
-    m.add("DEFAULT_REWARD_WEIGHT", pp_core::DEFAULT_REWARD_WEIGHT)?;
-    m.add("DEFAULT_REWARD_START", pp_core::DEFAULT_REWARD_START)?;
-    m.add("REWARD_LEAD_FACTOR", pp_core::REWARD_LEAD_FACTOR)?;
+    use pp_core::{FitParams, ObjectiveParams};
+    // The defaults the settings' JSON states (no value copied here).
+    let defaults: serde_json::Value =
+        serde_json::from_str(&FitParams::new(1).to_json()).expect("the fit's settings are JSON");
+    m.add("DEFAULT_MASS", ObjectiveParams::DEFAULT_MASS)?;
+    m.add("DEFAULT_TOLERANCE", ObjectiveParams::DEFAULT_TOLERANCE)?;
+    m.add("DEFAULT_MAX_EVALS", FitParams::DEFAULT_MAX_EVALS)?;
+    m.add("DEFAULT_RESTARTS", defaults["restarts"].as_u64().unwrap_or_default())?;
+    m.add("DEFAULT_DIRECTION_TOL", FitParams::DEFAULT_DIRECTION_TOL)?;
+    m.add("DEFAULT_REWARD_WEIGHT", ObjectiveParams::DEFAULT_REWARD_WEIGHT)?;
+    m.add("DEFAULT_REWARD_START", defaults["reward_start"].as_bool().unwrap_or(true))?;
+    m.add("REWARD_LEAD_FACTOR", FitParams::REWARD_LEAD_FACTOR)?;
     m.add("DEFAULT_OVERSAMPLING", pp_linalg::DEFAULT_OVERSAMPLING)?;
     m.add("DEFAULT_EPSILON", pp_lspi::DEFAULT_EPSILON)?;
     m.add("DEFAULT_MAX_ITERATIONS", pp_lspi::DEFAULT_MAX_ITERATIONS)?;

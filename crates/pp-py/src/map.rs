@@ -126,15 +126,16 @@ fn state_map_from_json(s: &str) -> PyResult<PyStateMap> {
     Ok(PyStateMap { inner: StateMap::from_json(s).map_err(error)? })
 }
 
-/// The settings of a fit to `n_components` dimensions with every default, as `FitParams`
-/// JSON: the Python layer starts from it, so no default is copied there.
+/// The settings of a fit to `n_components` dimensions with every default resolved
+/// (`FitParams::check`), as `FitParams` JSON: what a fitted map's trace records, so no default
+/// is copied into the Python layer.
 #[pyfunction]
-fn default_fit_params(n_components: usize) -> String {
-    FitParams::new(n_components).to_json()
+fn default_fit_params(n_components: usize) -> PyResult<String> {
+    Ok(FitParams::new(n_components).check().map_err(error)?.params().to_json())
 }
 
-/// The search's settings with every default (`Search::default()`) as JSON, for
-/// `search=True` whether or not the fit's default searches.
+/// The search's settings with every default (`Search::default()`, its judge left to the
+/// fit's rows) as JSON.
 #[pyfunction]
 fn default_search() -> String {
     serde_json::to_string(&Search::default()).expect("the search's settings always serialise")

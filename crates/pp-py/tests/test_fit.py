@@ -147,18 +147,21 @@ def test_the_search_screens_starts_and_is_traced(pendulum):
     s, s2, a, x = pendulum
     m = pp.fit(s, s2, a, 2, search={"candidates": 3, "evals": 5, "paper_first": False}, max_evals=30)
     t = m.trace
-    plain = json.loads(_native.default_search())
+    plain = {**json.loads(_native.default_search()), "judge": None}
     assert t["params"]["search"] == {**plain, "candidates": 3, "evals": 5}
     screened = t["search"]["screened"]
     assert [c["init"] for c in screened[:3]] == ["identity", "linear", "tica"]
     assert [c["init"] for c in screened[3:]] == [{"candidate": {"index": i}} for i in (1, 2, 3)]
     assert t["starts"][0]["init"] == min(screened, key=lambda c: c["value"])["init"]
     assert canonical_correlations(m.transform(s), x).min() >= 0.99
-    # The library's default searches with the paper's fit first; True keeps it, and with other
-    # rows (which drop the default search) takes the plain search's defaults; False fits
-    # without it.
-    assert pp.fit_defaults(2)["search"] == {**plain, "paper_first": True}
-    assert pp.fit(s, s2, a, 2, search=True, max_evals=3).trace["params"]["search"] == {**plain, "paper_first": True}
+    # The library's default searches with the paper's fit first, judged (the judge recorded
+    # in the settings); True keeps it, and with other rows (which have no default search)
+    # takes the plain search's defaults; False fits without it.
+    judged = {**plain, "judge": pp.fit_defaults(2)["search"]["judge"]}
+    assert judged["judge"] == {"tolerance": 2.5, "min_conditioning": 0.03, "echo_share": 0.9, "width_span": 4.0,
+                               "width_tol": 0.02}
+    assert pp.fit_defaults(2)["search"] == judged
+    assert pp.fit(s, s2, a, 2, search=True, max_evals=3).trace["params"]["search"] == judged
     assert pp.fit(s, s2, a, 2, rows="free", max_evals=3).trace["params"]["search"] is None
     assert pp.fit(s, s2, a, 2, rows="free", search=True, max_evals=3).trace["params"]["search"] == plain
     assert pp.fit(s, s2, a, 2, search=False, max_evals=3).trace["search"] is None
@@ -176,8 +179,8 @@ def test_the_paper_first_search_keeps_the_paper_fit_where_it_finds_the_state(pen
     assert verdict["kept"] == (verdict["value"] <= tolerance * verdict["best_screened"])
     if verdict["kept"]:
         np.testing.assert_array_equal(m.projection, paper.projection)
-    assert m.trace["params"]["search"]["paper_first"] is True
-    with pytest.raises(pp.PredictiveProjectionError, match="search.paper_first"):
+    assert m.trace["params"]["search"]["judge"]["tolerance"] == 2.5
+    with pytest.raises(pp.PredictiveProjectionError, match="search.judge"):
         pp.fit(s, s2, a, 2, rows="free", search={"paper_first": True}, max_evals=3)
     # Only a bool says yes or no: 1, "no" and None are refused, not read as truthy.
     for bad in (1, "no", None):

@@ -1,46 +1,52 @@
-//! The fit's driver: whiten, plan the starts, run each (a warm start's subsample stage, then
-//! all the data; the reward-led start's lead stage first), keep the lowest objective, and
-//! assemble the state map.
-use super::params::{FitParams, Init, PAPER_CONDITIONING, PAPER_ECHO_SHARE, Rows, WarmStart};
-use super::trace::{
-    ActionEchoTrace, FitProgress, FitStart, FitStartSummary, FitStop, FitTrace, PaperVerdict, ScreenedStart,
-    SearchTrace, WarmStartTrace,
-};
+//! The fit's driver: the settings checked ([`FitParams::check`]), the states whitened, one
+//! [`Plan`] made from the checked settings and the data, and one [`Executor`] running it (it
+//! owns the evaluation ledger, the caller's observer and the stages' minimiser), the trace
+//! written once at the end.
+//!
+//! The plan, in the order it runs:
+//! 1. with a judge ([`Search::judge`]): the paper's fit, its first and reward-led starts with
+//!    free rows;
+//! 2. with a search: the screen of the planned candidate starts on a subsample, and the
+//!    judge's verdict on the paper's answer against them; an uncollapsed answer rejected where
+//!    some directions of the next states are set by the action alone is judged once more on
+//!    the coordinates without them (the plan's second level);
+//! 3. the selection: the paper's answer with the restarts (free rows) where it is kept;
+//!    otherwise the search's kept starts (or the first start), the reward-led start and the
+//!    restarts with the fit's rows; the lowest objective wins.
+use super::echo;
+use super::stop::{DirectionRule, direction, direction_change, row_space_change};
+use crate::Control;
 use crate::error::{CoreError, Result};
-use crate::minimize::{CgParams, Control, Length, Objective, Progress, StopReason, minimize_with_observer, norm};
+use crate::minimize::stiefel::{StiefelParams, StiefelProgress, minimize_stiefel_with_observer};
+use crate::minimize::{CgParams, Length, Objective, Progress, StopReason, minimize_with_observer};
 use crate::objective::{FlatObjective, ObjectiveParams, PpObjective};
+use crate::params::{FitParams, Init, Judge, Rows, Search, ValidFitParams};
 use crate::state_map::StateMap;
-use crate::stiefel::{StiefelParams, StiefelProgress, minimize_stiefel_with_observer};
-use crate::stop::{DirectionRule, direction, direction_change, row_space_change};
+use crate::trace::{
+    ActionEchoTrace, FitProgress, FitStart, FitStartSummary, FitStop, FitTrace, ScreenedStart, SearchTrace,
+    WarmStartTrace,
+};
+use crate::vector::norm;
 use faer::Mat;
 use pp_linalg::{LinalgError, Rows as RowSource, Transitions, TransitionsView, Whitening, gram_schmidt_rows};
 use rand::{RngExt, SeedableRng, rngs::Xoshiro256PlusPlus};
+use std::borrow::Cow;
 use std::cell::Cell;
 use std::time::Instant;
 
-/// Fits a predictive projection; see [`fit_with_observer`].
+/// Fits a predictive projection to `data`; see [`fit_view`] for the steps and the errors.
 pub fn fit(data: &Transitions, params: &FitParams) -> Result<StateMap> {
-    fit_with_observer(data, params, &mut |_| Control::Continue)
+    fit_view(data.view(), params, &mut |_| Control::Continue)
 }
 
-/// Fits a predictive projection to `data`, calling `progress` after each evaluation of the
-/// objective; see [`fit_with_observer`] for the steps and the errors.
-pub fn fit_with_progress(
-    data: &Transitions,
-    params: &FitParams,
-    progress: &mut dyn FnMut(&FitProgress),
-) -> Result<StateMap> {
-    fit_with_observer(data, params, &mut |p| {
-        progress(p);
-        Control::Continue
-    })
-}
-
-/// Fits a predictive projection to `data`, calling `observer` after each evaluation of the
-/// objective; when it returns [`Control::Stop`] the fit ends there (no later stage or start
-/// runs) and returns the best map found so far, its trace's `stop` [`FitStop::Stopped`]. This
-/// is how an interactive caller cancels a long fit (the Python package's Ctrl-C and
-/// `callback`).
+/// Fits a predictive projection to `data` (borrowed: states in any layout, a caller's
+/// row-major arrays for example, are read in place, so the fit holds only the whitened copy it
+/// works on; without whitening, a copy of the states), calling `observer` after each
+/// evaluation of the objective; when it returns [`Control::Stop`] the fit ends there (no later
+/// stage or start runs) and returns the best map found so far, its trace's `stop`
+/// [`FitStop::Stopped`]. This is how an interactive caller shows progress or cancels a long
+/// fit (the Python package's Ctrl-C and `callback`). An owned batch fits through
+/// [`Transitions::view`], with the same bits.
 ///
 /// Steps (paper §2): whiten the states (fitted on `s`, applied to `s` and `s'`), start from
 /// the initial `A`, minimise (again from the reward-led start and from each random restart,
@@ -50,34 +56,23 @@ pub fn fit_with_progress(
 /// Errors: invalid parameters ([`FitParams::check`]), `d` above the (whitened) state width,
 /// data that cannot be whitened, an initial matrix of the wrong shape, or an action with a
 /// single sample.
-pub fn fit_with_observer(
-    data: &Transitions,
-    params: &FitParams,
-    observer: &mut dyn FnMut(&FitProgress) -> Control,
-) -> Result<StateMap> {
-    fit_view(data.view(), params, observer)
-}
-
-/// [`fit_with_observer`] on borrowed data: states in any layout (a caller's row-major arrays,
-/// for example) are read in place, so the fit holds only the whitened copy it works on
-/// (without whitening, a copy of the states). The same bits as the owned batch's fit.
 pub fn fit_view(
     data: TransitionsView<'_>,
     params: &FitParams,
     observer: &mut dyn FnMut(&FitProgress) -> Control,
 ) -> Result<StateMap> {
     params.check_width(data.n_features())?;
-    params.check()?;
+    let params = params.check()?;
     let solver = params.whitening_solver_for(data.n_features());
     let whitening = params.whitening.map(|keep| Whitening::fit_with(data.states(), keep, solver)).transpose()?;
     let white = match &whitening {
         Some(w) => data.try_map_states(|m| w.apply(m))?,
         None => data.to_owned(),
     };
-    fit_whitened(&white, whitening, params, observer)
+    fit_whitened(&white, whitening, &params, observer)
 }
 
-/// [`fit_with_observer`] on states read from [`pp_linalg::Rows`] sources in place: row-major `u8`,
+/// [`fit_view`] on states read from [`pp_linalg::Rows`] sources in place: row-major `u8`,
 /// `f32` or `f64` arrays wrapped in [`RowMajor`](pp_linalg::RowMajor) (a camera log, a
 /// caller's numpy array, a memory-mapped file), read a block of rows at a time, so that
 /// nothing is copied whole to `f64`: the whitening is fitted and applied block by block
@@ -106,7 +101,7 @@ pub fn fit_view(
 /// assert_eq!((map.n_features(), map.n_components()), (6, 2));
 /// ```
 ///
-/// Errors: those of [`fit_with_observer`], and rows, actions or rewards whose counts differ,
+/// Errors: those of [`fit_view`], and rows, actions or rewards whose counts differ,
 /// or next states of another width ([`pp_linalg::LinalgError::RowMismatch`],
 /// [`ColumnMismatch`](pp_linalg::LinalgError::ColumnMismatch)).
 pub fn fit_rows<R: RowSource + ?Sized>(
@@ -133,7 +128,7 @@ pub fn fit_rows<R: RowSource + ?Sized>(
         );
     }
     params.check_width(width)?;
-    params.check()?;
+    let params = params.check()?;
     let n_actions = actions.iter().max().map_or(0, |&m| m + 1);
     let (whitening, s, s2) = match params.whitening {
         Some(keep) => {
@@ -144,268 +139,243 @@ pub fn fit_rows<R: RowSource + ?Sized>(
         None => (None, states.to_mat(), next_states.to_mat()),
     };
     let white = Transitions::new(s, actions.to_vec(), rewards.to_vec(), s2, vec![false; n], n_actions)?;
-    fit_whitened(&white, whitening, params, observer)
+    fit_whitened(&white, whitening, &params, observer)
 }
 
-/// The fit on whitened states (the states themselves without whitening): the plan of starts,
-/// each start's run, the lowest objective kept, the map assembled.
+/// The fit on whitened states (the states themselves without whitening): with
+/// [`FitParams::action_echo`] on the coordinates without the directions the action alone
+/// sets; the plan made and run, the trace written, the map assembled.
 fn fit_whitened(
     white: &Transitions,
     whitening: Option<Whitening>,
-    params: &FitParams,
+    params: &ValidFitParams,
     observer: &mut dyn FnMut(&FitProgress) -> Control,
 ) -> Result<StateMap> {
-    let dropped = whitening.as_ref().map_or(0, |w| w.pca().dropped());
-    let Some(share) = params.action_echo else {
-        let (a, trace) = fit_projection(white, dropped, params, observer)?;
-        return StateMap::assemble_whitened(whitening, a, white.states(), Some(trace));
-    };
-    params.check_width(white.n_features())?;
-    let echo = super::echo::action_echo(white, share, params.n_components)?;
-    let (a, mut trace) = match &echo.basis {
-        None => fit_projection(white, dropped, params, observer)?,
-        Some(p) => {
-            // The fit on the coordinates `s P` (the rows `A` may have); `A = A_P P^T`.
-            let reduced = super::echo::reduce(white, p)?;
-            let (a_p, mut trace) =
-                fit_projection(&reduced, dropped, &super::echo::reduced_params(params, p), observer)?;
-            trace.params = Some(params.clone());
-            (super::echo::lift(&a_p, p), trace)
+    let started = Instant::now();
+    let d = params.n_components;
+    let (echo_trace, basis) = match params.action_echo {
+        Some(share) => {
+            let found = echo::action_echo(white, share, d)?;
+            (Some(found.trace), found.basis)
         }
+        None => (None, None),
     };
-    trace.action_echo = Some(echo.trace);
+    // The fit on the coordinates `s P` (the rows `A` may have); `A = A_P P^T`.
+    let reduced = basis.as_ref().map(|p| echo::reduce(white, p)).transpose()?;
+    let work = reduced.as_ref().unwrap_or(white);
+    params.check_width(work.n_features())?;
+    let a0 = match (&params.init, &basis) {
+        (Init::Given(a0), Some(p)) if a0.ncols() == p.nrows() => echo::onto(a0.as_ref(), p),
+        _ => initial(&params.init, d, work)?,
+    };
+    let plan = Plan::new(Cow::Borrowed(work), params, a0);
+    let mut executor = Executor::new(&plan, observer);
+    let fitted = executor.run(&plan)?;
+    let a = basis.as_ref().map_or(fitted.a.clone(), |p| echo::lift(&fitted.a, p));
+    let dropped = whitening.as_ref().map_or(0, |w| w.pca().dropped());
+    let trace = fitted.trace(params, dropped, echo_trace, started.elapsed().as_secs_f64());
     StateMap::assemble_whitened(whitening, a, white.states(), Some(trace))
 }
 
-/// The evaluation budget of a whole fit (every start, the screen and, with
-/// [`Search::paper_first`](super::Search::paper_first), the paper's fit), for the progress
-/// reports.
-fn total_budget(params: &FitParams) -> usize {
-    let lead_budget = lead_budget(params);
-    let finishes = params.search.map_or(0, |s| s.keep.min(s.screened()).saturating_sub(1));
-    // With the paper's fit first: its fit, and the second screen that may judge it without
-    // the action's echo.
-    let paper = match params.search {
-        Some(s) if s.paper_first => total_budget(&paper_params(params)) + s.screened() * s.evals,
-        _ => 0,
-    };
-    paper
-        + params.search.map_or(0, |s| s.screened() * s.evals)
-        + finishes * params.start_budget()
-        + plan(params)
-            .iter()
-            .map(|s| params.start_budget() + if *s == FitStart::RewardLed { lead_budget } else { 0 })
-            .sum::<usize>()
-}
-
-/// The paper's fit of [`Search::paper_first`](super::Search::paper_first): the same settings
-/// with free rows and no search.
-fn paper_params(params: &FitParams) -> FitParams {
-    params.clone().rows(Rows::Free).search(None)
-}
-
-/// The fit on whitened data: `A` (`d x k`) and its trace (`dropped`: the components the
-/// whitening dropped, for the trace).
-fn fit_projection(
-    white: &Transitions,
-    dropped: usize,
-    params: &FitParams,
-    observer: &mut dyn FnMut(&FitProgress) -> Control,
-) -> Result<(Mat<f64>, FitTrace)> {
-    params.check_width(white.n_features())?;
-    let a0 = initial(params, white)?;
-    fit_from(white, dropped, params, a0, observer)
-}
-
-/// [`fit_projection`] from the first start's `A`, `a0` ([`initial`]).
-fn fit_from(
-    white: &Transitions,
-    dropped: usize,
-    params: &FitParams,
+/// What a fit does, decided before any work from the checked settings and the data
+/// ([`Plan::new`]): its batches, its starts, its screen and its judge. The executor only
+/// follows it.
+struct Plan<'d> {
+    /// The (whitened) data the plan fits, and the warm start's subsample of them.
+    data: Cow<'d, Transitions>,
+    warm: Option<Transitions>,
+    d: usize,
+    rows: Rows,
+    objective: ObjectiveParams,
+    max_evals: usize,
+    refine_evals: usize,
+    seed: u64,
+    direction_tol: Option<f64>,
+    /// The first start and its `A`.
+    first: FitStart,
     a0: Mat<f64>,
-    observer: &mut dyn FnMut(&FitProgress) -> Control,
-) -> Result<(Mat<f64>, FitTrace)> {
-    let total = total_budget(params);
-    // Search::paper_first: the paper's fit runs first, reporting progress on this fit's scale.
-    let mut paper = None;
-    let mut used = 0;
-    if params.search.is_some_and(|s| s.paper_first) {
-        // The paper's settings keep `init`, so its first start is `a0` too.
-        let (a, mut trace) = fit_from(white, dropped, &paper_params(params), a0.clone(), &mut |p: &FitProgress| {
-            observer(&FitProgress { max_evals: total, ..*p })
-        })?;
-        used = trace.starts.iter().map(|s| s.evaluations).sum();
-        trace.params = Some(params.clone());
-        if trace.stop == FitStop::Stopped {
-            return Ok((a, trace));
-        }
-        paper = Some((a, trace));
-    }
-    fit_after_paper(white, dropped, params, a0, paper, (used, total), true, observer)
+    reward_led: bool,
+    restarts: usize,
+    screen: Option<ScreenPlan>,
+    judge: Option<Judge>,
+    /// The judge's second level, on the coordinates without the directions the action alone
+    /// sets (`Err(())`: finding them failed; the fit reports why only where it needs them).
+    without_echo: std::result::Result<Option<Box<Echoed<'d>>>, ()>,
 }
 
-/// The rest of [`fit_from`] once the paper's fit (with
-/// [`Search::paper_first`](super::Search::paper_first)) has run: the search's screen and its
-/// verdict, then the plan's starts. `progress`: the evaluations used and the whole budget.
-/// With `echo_judge`, an uncollapsed paper's answer that the screen rejected is judged again
-/// without the directions the action alone sets ([`judge_without_echo`]).
-#[allow(clippy::too_many_arguments)]
-fn fit_after_paper(
-    white: &Transitions,
-    dropped: usize,
-    params: &FitParams,
-    a0: Mat<f64>,
-    paper: Option<(Mat<f64>, FitTrace)>,
-    (mut used, total): (usize, usize),
-    echo_judge: bool,
-    observer: &mut dyn FnMut(&FitProgress) -> Control,
-) -> Result<(Mat<f64>, FitTrace)> {
-    let k = white.n_features();
-    let sub = params.warm_start.and_then(|w| warm_start_sample(white, w));
-    let plan = plan(params);
-    let mut runs: Vec<(FitStart, StartRun)> = Vec::with_capacity(plan.len());
-    // The search's kept starts replace the first start of the plan.
-    let mut given: Vec<(FitStart, Vec<f64>)> = Vec::new();
-    let mut search = None;
-    let paper_seconds = paper.as_ref().map_or(0.0, |(_, t): &(Mat<f64>, FitTrace)| t.seconds);
-    if params.search.is_some() {
-        let judged = paper.as_ref().map(|(a, _)| a);
-        let screen = screen(white, sub.as_ref(), &a0, params, (used, total), observer, judged)?;
-        used += screen.evaluations;
-        match (paper, screen.trace.paper) {
-            (Some((a, mut trace)), Some(verdict)) if verdict.kept => {
-                trace.seconds += screen.trace.seconds;
-                trace.search = Some(screen.trace);
-                return Ok((a, trace));
-            }
-            (Some(paper), Some(verdict)) if echo_judge && verdict.conditioning >= PAPER_CONDITIONING => {
-                if let Some(echo) = echo_basis(white, params.n_components)? {
-                    return judge_without_echo(
-                        white,
-                        dropped,
-                        params,
-                        &a0,
-                        paper,
-                        echo,
-                        screen.trace,
-                        (used, total),
-                        observer,
-                    );
-                }
-            }
-            _ => {}
-        }
-        search = Some(screen.trace);
-        if let Some(run) = screen.stopped {
-            runs.push(run);
-        }
-        given = screen.kept;
+/// The search's screen as planned: its subsample and its candidates in the order screened.
+struct ScreenPlan {
+    search: Search,
+    sample: Option<Transitions>,
+    candidates: Vec<(FitStart, Mat<f64>)>,
+}
+
+/// The judge's second level: the directions left out, the basis `P` of the rest, the plan
+/// on `s P`.
+struct Echoed<'d> {
+    trace: ActionEchoTrace,
+    basis: Mat<f64>,
+    plan: Plan<'d>,
+}
+
+impl<'d> Plan<'d> {
+    /// The plan of the checked `params` on `data` from the first start's `a0`.
+    fn new(data: Cow<'d, Transitions>, params: &ValidFitParams, a0: Mat<f64>) -> Self {
+        Self::level(data, params, a0, params.judge(), true)
     }
-    // A stop during the screen ends the fit with the screen's best start (and no kept ones).
-    let mut plan = if runs.is_empty() { plan } else { Vec::new() }.into_iter();
-    if !given.is_empty() {
-        plan.next();
-    }
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(params.seed);
-    let starts = given.into_iter().map(|(kind, x)| (kind, Some(x))).chain(plan.map(|kind| (kind, None)));
-    for (kind, x) in starts {
-        let started = Instant::now();
-        let (x0, lead_evaluations) = match (&kind, x) {
-            (_, Some(x)) => (x, 0),
-            (FitStart::Orthonormal { .. }, None) => {
-                (pp_linalg::to_row_major(orthonormal_matrix(&mut rng, params.n_components, k).as_ref()), 0)
-            }
-            (FitStart::RewardLed, None) => {
-                let x0 = pp_linalg::to_row_major(a0.as_ref());
-                let heavier = params.objective.reward_weight(params.objective.weight() * crate::REWARD_LEAD_FACTOR);
-                let lead_params = params.clone().objective(heavier);
-                let lead = sub.as_ref().unwrap_or(white);
-                let stage = run_stage(lead, &lead_params, &x0, lead_budget(params), (used, total), observer)?;
-                used += stage.evaluations;
-                if stage.stop == FitStop::Stopped {
-                    break;
-                }
-                // The heavier reward term grows A until the neighbourhoods are nearest
-                // neighbours, where the fit's own objective is flat: keep the lead's direction,
-                // not its scale.
-                let rescale = norm(&x0) / norm(&stage.x);
-                (stage.x.iter().map(|v| v * rescale).collect(), stage.evaluations)
-            }
-            (_, None) => (pp_linalg::to_row_major(a0.as_ref()), 0),
+
+    /// The plan at one level: `echo_level` plans the judge's second level.
+    fn level(
+        data: Cow<'d, Transitions>,
+        params: &ValidFitParams,
+        a0: Mat<f64>,
+        judge: Option<Judge>,
+        echo_level: bool,
+    ) -> Self {
+        let d = params.n_components;
+        let first = first_start(&params.init);
+        let warm = params.warm_start.and_then(|w| subsample(&data, w.samples, &mut seeded(w.seed)));
+        let screen = params.search().map(|search| ScreenPlan::new(search, &data, &first, &a0, d));
+        let without_echo = match judge.and_then(|j| j.echo_share) {
+            Some(share) if echo_level => Echoed::plan(&data, share, params, &a0, judge),
+            _ => Ok(None),
         };
-        let lead_seconds = started.elapsed().as_secs_f64();
-        let mut run = run_start(white, sub.as_ref(), params, x0, (used, total), observer)?;
-        used += run.evaluations();
-        if lead_evaluations > 0 {
-            run.lead_evaluations = lead_evaluations;
-            run.seconds += lead_seconds;
-        }
-        let stopped = run.last().stop == FitStop::Stopped;
-        runs.push((kind, run));
-        if stopped {
-            break;
+        Self {
+            warm,
+            d,
+            rows: params.rows,
+            objective: params.objective,
+            max_evals: params.max_evals,
+            refine_evals: params.warm_start.map_or(0, |w| w.refine_evals),
+            seed: params.seed,
+            direction_tol: params.direction_tol,
+            first,
+            a0,
+            reward_led: params.reward_start && params.objective.rewards_on(),
+            restarts: params.restarts,
+            screen,
+            judge,
+            without_echo,
+            data,
         }
     }
-    let best = (0..runs.len())
-        .min_by(|&i, &j| runs[i].1.last().value.total_cmp(&runs[j].1.last().value).then(i.cmp(&j)))
-        .expect("at least one start runs");
-    let starts: Vec<FitStartSummary> = runs
-        .iter()
-        .map(|(kind, run)| FitStartSummary {
-            init: kind.clone(),
-            evaluations: run.evaluations(),
-            final_value: run.last().value,
-            stop: run.last().stop,
-            seconds: run.seconds,
-        })
-        .collect();
-    let seconds =
-        paper_seconds + runs.iter().map(|(_, r)| r.seconds).sum::<f64>() + search.as_ref().map_or(0.0, |s| s.seconds);
-    let run = &runs[best].1;
-    let stages = &run.stages;
-    let last = run.last();
-    let mut a = pp_linalg::from_row_major(params.n_components, k, &last.x);
-    if params.rows == Rows::GramSchmidt {
-        a = gram_schmidt_rows(a.as_ref())?;
+
+    /// The width the plan fits on.
+    fn k(&self) -> usize {
+        self.data.n_features()
     }
-    let trace = FitTrace {
-        values: stages.iter().flat_map(|(s, _)| s.values.iter().copied()).collect(),
-        evaluations: run.evaluations(),
-        initial_value: stages[0].0.values[0],
-        final_value: last.value,
-        seconds,
-        stop: last.stop,
-        whitening_dropped: dropped,
-        truncated_partitions: last.truncated_partitions,
-        fast_partitions: last.fast_partitions,
-        pairs: last.pairs,
-        width: last.width,
-        warm_start: (stages.len() > 1).then(|| WarmStartTrace {
-            samples: stages[0].1,
-            evaluations: stages[0].0.evaluations,
-            final_value: stages[0].0.value,
-            stop: stages[0].0.stop,
-        }),
-        starts,
-        best_start: best,
-        reward_error: params.objective.rewards_on().then_some(last.reward_error),
-        search,
-        action_echo: None,
-        params: Some(params.clone()),
-    };
-    Ok((a, trace))
+
+    /// The evaluations of one start: the warm start's two stages where it applies.
+    fn start_budget(&self) -> usize {
+        self.max_evals + if self.warm.is_some() { self.refine_evals } else { 0 }
+    }
+
+    /// The lead stage's budget in the reward-led start: a third of a start's, rounded up.
+    fn lead_budget(&self) -> usize {
+        self.max_evals.div_ceil(3)
+    }
+
+    /// The evaluations of the reward-led start (0 without one).
+    fn reward_led_budget(&self) -> usize {
+        if self.reward_led { self.start_budget() + self.lead_budget() } else { 0 }
+    }
+
+    /// The evaluations of the screen (0 without one).
+    fn screen_budget(&self) -> usize {
+        self.screen.as_ref().map_or(0, |s| s.candidates.len() * s.search.evals)
+    }
+
+    /// The evaluations of the starts after the screen: the screen's kept starts (or the
+    /// first), the reward-led start and the restarts.
+    fn finish_budget(&self) -> usize {
+        let firsts = self.screen.as_ref().map_or(1, |s| s.search.keep.min(s.candidates.len()));
+        (firsts + self.restarts) * self.start_budget() + self.reward_led_budget()
+    }
+
+    /// The evaluation budget of the whole fit: the most evaluations any path through the plan
+    /// may use (the paper's fit, the screens and the starts that can run, each to its budget).
+    fn budget(&self) -> usize {
+        let Some(_) = self.judge else { return self.screen_budget() + self.finish_budget() };
+        let paper = self.start_budget() + self.reward_led_budget();
+        let second = match &self.without_echo {
+            Ok(Some(e)) => e.plan.screen_budget() + e.plan.finish_budget(),
+            _ => 0,
+        };
+        // A kept answer adds only the restarts, fewer than either finish.
+        paper + self.screen_budget() + self.finish_budget().max(second)
+    }
+
+    /// The starts after the first, in order: the reward-led one, then the restarts.
+    fn later_starts(&self) -> impl Iterator<Item = (FitStart, Option<Vec<f64>>)> + use<> {
+        self.reward_led.then_some((FitStart::RewardLed, None)).into_iter().chain(self.restarts())
+    }
+
+    /// The random restarts.
+    fn restarts(&self) -> impl Iterator<Item = (FitStart, Option<Vec<f64>>)> + use<> {
+        (1..=self.restarts).map(|index| (FitStart::Restart { index }, None))
+    }
 }
 
-/// The starts of a fit, in the order they run: the one [`FitParams::init`] asks for, the
-/// reward-led one ([`FitParams::reward_start`], with the reward term on), then the random
-/// restarts ([`FitParams::restarts`]).
-fn plan(params: &FitParams) -> Vec<FitStart> {
-    let first = first_start(&params.init);
-    let led = params.reward_start && params.objective.rewards_on();
-    std::iter::once(first)
-        .chain(led.then_some(FitStart::RewardLed))
-        .chain((1..=params.restarts).map(|restart| FitStart::Orthonormal { restart }))
-        .collect()
+impl ScreenPlan {
+    /// The screened starts: the first, `[I 0]`, the linear predictive projection and TICA
+    /// (each where it differs from the first and exists; an action whose whitened states are
+    /// rank-deficient has no linear one, for example) and the random candidates, drawn after
+    /// the subsample from the search's seed.
+    fn new(search: Search, data: &Transitions, first: &FitStart, a0: &Mat<f64>, d: usize) -> Self {
+        let k = data.n_features();
+        let mut rng = seeded(search.seed);
+        let sample = subsample(data, search.samples, &mut rng);
+        let mut candidates = vec![(first.clone(), a0.clone())];
+        if *first != FitStart::Identity {
+            candidates.push((FitStart::Identity, identity_start(d, k)));
+        }
+        if *first != FitStart::Linear
+            && let Ok(a) = crate::baseline::linear_predictive_projection(data, d)
+        {
+            candidates.push((FitStart::Linear, a));
+        }
+        if let Ok(a) = crate::baseline::tica_projection(data, d) {
+            candidates.push((FitStart::Tica, a));
+        }
+        for index in 1..=search.candidates {
+            candidates.push((FitStart::Candidate { index }, orthonormal_matrix(&mut rng, d, k)));
+        }
+        Self { search, sample, candidates }
+    }
+}
+
+impl<'d> Echoed<'d> {
+    /// The second level of `data`'s plan at `share`: `None` where no direction reaches the
+    /// share or fewer than `d` would remain.
+    fn plan(
+        data: &Transitions,
+        share: f64,
+        params: &ValidFitParams,
+        a0: &Mat<f64>,
+        judge: Option<Judge>,
+    ) -> std::result::Result<Option<Box<Self>>, ()> {
+        match echo_basis(data, share, params.n_components) {
+            Ok(Some((trace, basis))) => {
+                let reduced = echo::reduce(data, &basis).map_err(|_| ())?;
+                let a0 = echo::onto(a0.as_ref(), &basis);
+                let plan = Plan::level(Cow::Owned(reduced), params, a0, judge, false);
+                Ok(Some(Box::new(Self { trace, basis, plan })))
+            }
+            Ok(None) => Ok(None),
+            Err(_) => Err(()),
+        }
+    }
+}
+
+/// The directions of `data`'s next states that the action alone sets, at `share`: the trace
+/// and the basis `P` of the rows without them; `None` where no direction reaches the share or
+/// fewer than `d` would remain.
+fn echo_basis(data: &Transitions, share: f64, d: usize) -> Result<Option<(ActionEchoTrace, Mat<f64>)>> {
+    match echo::action_echo(data, share, d) {
+        Ok(found) => Ok(found.basis.map(|p| (found.trace, p))),
+        Err(CoreError::ActionEchoTooWide { .. }) => Ok(None),
+        Err(e) => Err(e),
+    }
 }
 
 /// How the trace names the start of [`FitParams::init`].
@@ -418,173 +388,493 @@ fn first_start(init: &Init) -> FitStart {
     }
 }
 
-/// What the search's screen hands to the fit.
+/// The first start's `A` (`d x k`, on the whitened coordinates of `data`).
+fn initial(init: &Init, d: usize, data: &Transitions) -> Result<Mat<f64>> {
+    let k = data.n_features();
+    Ok(match init {
+        Init::Linear => crate::baseline::linear_predictive_projection(data, d)?,
+        Init::Identity => identity_start(d, k),
+        Init::Random { seed } => uniform_matrix(&mut seeded(*seed), d, k),
+        Init::Given(a) => {
+            if a.nrows() != d || a.ncols() != k {
+                return Err(CoreError::MatrixShape { rows: d, cols: k, found_rows: a.nrows(), found_cols: a.ncols() });
+            }
+            a.clone()
+        }
+    })
+}
+
+fn seeded(seed: u64) -> Xoshiro256PlusPlus {
+    Xoshiro256PlusPlus::seed_from_u64(seed)
+}
+
+/// How much to scale `A` fitted on `from` samples to start on `to`: with `to / from` times
+/// more points, neighbourhoods of the same population are `(to / from)^(1/d)` times smaller,
+/// so the scaled `A` starts where each point has as many effective neighbours as before (the
+/// objective falls as `A` grows, and the state map uses only `A`'s direction).
+fn grow(to: usize, from: usize, d: usize) -> f64 {
+    (to as f64 / from as f64).powf(1.0 / d as f64)
+}
+
+/// One minimiser behind the fit's stages, chosen by [`FitParams::rows`]: conjugate gradients
+/// on `A`, or Riemannian conjugate gradients on `A = w Q` with orthonormal `Q`. The direction
+/// rule observes both, through the direction each reports.
+#[derive(Debug, Clone)]
+enum Minimiser {
+    Cg(CgParams),
+    Riemannian(StiefelParams),
+}
+
+/// What a minimiser found, in the fit's terms.
+struct Outcome {
+    x: Vec<f64>,
+    value: f64,
+    values: Vec<f64>,
+    reason: StopReason,
+    /// The learned width `w` of the Riemannian minimiser.
+    width: Option<f64>,
+}
+
+impl Minimiser {
+    /// The minimiser for `rows`, with its default settings.
+    fn of(rows: Rows) -> Self {
+        match rows {
+            Rows::Orthonormal => Self::Riemannian(StiefelParams::default()),
+            Rows::Free | Rows::GramSchmidt => Self::Cg(CgParams::default()),
+        }
+    }
+
+    /// Minimises `f` (over `d x k` matrices, row-major) from `x0` for at most `budget`
+    /// evaluations; after each accepted line search `stopped` (the caller's stop) or the
+    /// direction `rule` may end it. The Riemannian minimiser starts from `x0`'s row space
+    /// and the width `||x0||_F / sqrt(d)`, and its direction is the row space of `Q`.
+    fn minimise(
+        &self,
+        f: &mut dyn Objective,
+        d: usize,
+        x0: &[f64],
+        budget: usize,
+        rule: &mut DirectionRule,
+        stopped: &Cell<bool>,
+    ) -> Result<Outcome> {
+        let length = Length::Evaluations(budget);
+        match self {
+            Self::Cg(params) => {
+                let found = minimize_with_observer(f, x0, &params.clone().length(length), |p: &Progress<'_>| {
+                    if stopped.get() {
+                        return Control::Stop;
+                    }
+                    rule.observe(|| direction(p.x), direction_change)
+                })?;
+                Ok(Outcome { x: found.x, value: found.value, values: found.trace, reason: found.stop, width: None })
+            }
+            Self::Riemannian(params) => {
+                let k = x0.len() / d;
+                let log_width = (norm(x0) / (d as f64).sqrt()).ln();
+                let found = minimize_stiefel_with_observer(
+                    f,
+                    d,
+                    x0,
+                    log_width,
+                    &params.clone().length(length),
+                    |p: &StiefelProgress<'_>| {
+                        if stopped.get() {
+                            return Control::Stop;
+                        }
+                        rule.observe(|| p.q.to_vec(), |prev, q| row_space_change(prev, q, d, k))
+                    },
+                )?;
+                let w = found.log_width.exp();
+                let x = found.q.iter().map(|v| w * v).collect();
+                Ok(Outcome { x, value: found.value, values: found.trace, reason: found.stop, width: Some(w) })
+            }
+        }
+    }
+}
+
+/// Runs a [`Plan`]: every stage through one minimiser seam ([`Minimiser`]), the evaluations
+/// counted against the plan's budget in one ledger, the caller's observer told after each.
+struct Executor<'o> {
+    observer: &'o mut dyn FnMut(&FitProgress) -> Control,
+    /// Set once the observer asked to stop.
+    stopped: Cell<bool>,
+    used: usize,
+    total: usize,
+    direction_tol: Option<f64>,
+}
+
+/// One start's run, as the trace names it.
+type Run = (FitStart, StartRun);
+
+/// What the executor returns: the chosen `A` on the plan's coordinates, every start's run and
+/// the best one, the search's trace and, where the judge's second level fitted, the
+/// directions its `A` leaves out.
+struct Fitted {
+    a: Mat<f64>,
+    runs: Vec<Run>,
+    best: usize,
+    search: Option<SearchTrace>,
+    action_echo: Option<ActionEchoTrace>,
+}
+
+impl Fitted {
+    /// The lowest final objective of `runs` (the earliest of equals), orthonormalised with
+    /// [`Rows::GramSchmidt`].
+    fn select(plan: &Plan<'_>, runs: Vec<Run>, rows: Rows) -> Result<Self> {
+        let best = best(&runs);
+        let mut a = pp_linalg::from_row_major(plan.d, plan.k(), &runs[best].1.last().x);
+        if rows == Rows::GramSchmidt {
+            a = gram_schmidt_rows(a.as_ref())?;
+        }
+        Ok(Self { a, runs, best, search: None, action_echo: None })
+    }
+
+    /// The trace, written once.
+    fn trace(
+        self,
+        params: &ValidFitParams,
+        dropped: usize,
+        action_echo: Option<ActionEchoTrace>,
+        seconds: f64,
+    ) -> FitTrace {
+        let run = &self.runs[self.best].1;
+        let stages = &run.stages;
+        let last = run.last();
+        FitTrace {
+            values: stages.iter().flat_map(|(s, _)| s.values.iter().copied()).collect(),
+            evaluations: run.evaluations(),
+            initial_value: stages[0].0.values[0],
+            final_value: last.value,
+            seconds,
+            stop: last.stop,
+            whitening_dropped: dropped,
+            truncated_partitions: last.truncated_partitions,
+            fast_partitions: last.fast_partitions,
+            pairs: last.pairs,
+            width: last.width,
+            warm_start: (stages.len() > 1).then(|| WarmStartTrace {
+                samples: stages[0].1,
+                evaluations: stages[0].0.evaluations,
+                final_value: stages[0].0.value,
+                stop: stages[0].0.stop,
+            }),
+            starts: self
+                .runs
+                .iter()
+                .map(|(kind, run)| FitStartSummary {
+                    init: kind.clone(),
+                    evaluations: run.evaluations(),
+                    final_value: run.last().value,
+                    stop: run.last().stop,
+                    seconds: run.seconds,
+                })
+                .collect(),
+            best_start: self.best,
+            reward_error: params.objective.rewards_on().then_some(last.reward_error),
+            search: self.search,
+            action_echo: action_echo.or(self.action_echo),
+            params: Some(params.params().clone()),
+        }
+    }
+}
+
+/// The run with the lowest final objective (the earliest of equals).
+fn best(runs: &[Run]) -> usize {
+    (0..runs.len())
+        .min_by(|&i, &j| runs[i].1.last().value.total_cmp(&runs[j].1.last().value).then(i.cmp(&j)))
+        .expect("at least one start runs")
+}
+
+/// What the search's screen hands on.
 struct Screen {
     /// The kept starts, the lowest screened objective first, scaled for the data they are
     /// fitted on next.
     kept: Vec<(FitStart, Vec<f64>)>,
     trace: SearchTrace,
-    evaluations: usize,
     /// When the caller stopped the fit during the screen: the best screened start as the
     /// fit's result (its values on the subsample).
-    stopped: Option<(FitStart, StartRun)>,
+    stopped: Option<Run>,
 }
 
-/// The search ([`FitParams::search`]): every candidate start minimised for `s.evals`
-/// evaluations on a seeded subsample of `s.samples`, ranked by the objective there; the best
-/// `s.keep` are returned, scaled by `(n / m)^(1/d)` from the subsample's `m` samples to the
-/// `n` the next stage runs on (the warm start's subsample or all the data), as the warm start
-/// scales its result. With `judged` (the paper's `A`,
-/// [`Search::paper_first`](super::Search::paper_first)) the trace carries its verdict
-/// ([`paper_value`] against the best screened value).
-fn screen(
-    white: &Transitions,
-    warm: Option<&Transitions>,
-    a0: &Mat<f64>,
-    params: &FitParams,
-    (offset, total): (usize, usize),
-    observer: &mut dyn FnMut(&FitProgress) -> Control,
-    judged: Option<&Mat<f64>>,
-) -> Result<Screen> {
-    // Called only with a search set.
-    let s = params.search.unwrap_or_default();
-    let started = Instant::now();
-    let (d, k) = (params.n_components, white.n_features());
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(s.seed);
-    let sample = subsample(white, s.samples, &mut rng);
-    let data = sample.as_ref().unwrap_or(white);
-    let mut candidates = vec![(first_start(&params.init), a0.clone())];
-    if params.init != Init::Identity {
-        candidates.push((FitStart::Identity, identity_start(d, k)));
+impl<'o> Executor<'o> {
+    fn new(plan: &Plan<'_>, observer: &'o mut dyn FnMut(&FitProgress) -> Control) -> Self {
+        Self { observer, stopped: Cell::new(false), used: 0, total: plan.budget(), direction_tol: plan.direction_tol }
     }
-    // The closed-form starts are skipped where they do not exist (an action whose whitened
-    // states are rank-deficient, for example).
-    if params.init != Init::Linear
-        && let Ok(a) = crate::baseline::linear_predictive_projection(white, d)
-    {
-        candidates.push((FitStart::Linear, a));
+
+    /// Runs `plan` (see the module's steps).
+    fn run(&mut self, plan: &Plan<'_>) -> Result<Fitted> {
+        let Some(judge) = plan.judge else {
+            let screen = plan.screen.as_ref().map(|s| self.screen(plan, s, None)).transpose()?;
+            return self.fit_after(plan, screen);
+        };
+        let screen_plan = plan.screen.as_ref().expect("a judge comes with a search");
+        let mut paper = Vec::new();
+        let firsts =
+            std::iter::once((plan.first.clone(), None)).chain(plan.reward_led.then_some((FitStart::RewardLed, None)));
+        self.starts(plan, Rows::Free, firsts, &mut paper)?;
+        if self.stopped.get() {
+            return Fitted::select(plan, paper, Rows::Free);
+        }
+        let paper_a = pp_linalg::from_row_major(plan.d, plan.k(), &paper[best(&paper)].1.last().x);
+        let screen = self.screen(plan, screen_plan, Some((&judge, &paper_a)))?;
+        match screen.trace.paper {
+            Some(verdict) if verdict.kept => return self.keep_paper(plan, paper, screen.trace),
+            Some(verdict) if judge.uncollapsed(verdict.conditioning) => match &plan.without_echo {
+                Ok(Some(echoed)) => {
+                    return self.judge_without_echo(plan, echoed, &judge, paper, &paper_a, screen.trace);
+                }
+                Ok(None) => {}
+                Err(()) => {
+                    // Finding the directions failed when planned: the same call says why.
+                    let share = judge.echo_share.unwrap_or(1.0);
+                    echo_basis(&plan.data, share, plan.d)?;
+                }
+            },
+            _ => {}
+        }
+        self.fit_after(plan, Some(screen))
     }
-    if let Ok(a) = crate::baseline::tica_projection(white, d) {
-        candidates.push((FitStart::Tica, a));
+
+    /// The paper's answer kept: the restarts run beside its starts (free rows).
+    fn keep_paper(&mut self, plan: &Plan<'_>, mut paper: Vec<Run>, search: SearchTrace) -> Result<Fitted> {
+        self.starts(plan, Rows::Free, plan.restarts(), &mut paper)?;
+        Ok(Fitted { search: Some(search), ..Fitted::select(plan, paper, Rows::Free)? })
     }
-    for index in 1..=s.candidates {
-        candidates.push((FitStart::Candidate { index }, orthonormal_matrix(&mut rng, d, k)));
+
+    /// The judge's second level: the paper's answer has not collapsed, the screen rejected
+    /// it, and some directions of the next states are set by the action alone. A row on such a
+    /// direction is predicted exactly within each action, so the multi-action objective
+    /// charges it nothing, and a search free to take it can score lower for that alone (a
+    /// drawn torque arrow in rendered frames). So the search runs again on the coordinates
+    /// without them (`s P`, as [`FitParams::action_echo`] does) and judges the paper's `A P`
+    /// there: if that verdict keeps the paper's answer, its `A` is returned whole; otherwise
+    /// the search's answer there, `A_P P^T`. The trace's search is the first screen's, with
+    /// the second nested in it.
+    fn judge_without_echo(
+        &mut self,
+        plan: &Plan<'_>,
+        echoed: &Echoed<'_>,
+        judge: &Judge,
+        paper: Vec<Run>,
+        paper_a: &Mat<f64>,
+        first: SearchTrace,
+    ) -> Result<Fitted> {
+        let reduced = &echoed.plan;
+        let screen_plan = reduced.screen.as_ref().expect("a judge comes with a search");
+        let onto = echo::onto(paper_a.as_ref(), &echoed.basis);
+        let screen = self.screen(reduced, screen_plan, Some((judge, &onto)))?;
+        let nested = |second: Option<SearchTrace>| SearchTrace {
+            echo: Some(echoed.trace.clone()),
+            without_echo: second.map(Box::new),
+            ..first.clone()
+        };
+        if screen.trace.paper.is_some_and(|v| v.kept) {
+            return self.keep_paper(plan, paper, nested(Some(screen.trace)));
+        }
+        let fitted = self.fit_after(reduced, Some(screen))?;
+        Ok(Fitted {
+            a: echo::lift(&fitted.a, &echoed.basis),
+            search: Some(nested(fitted.search)),
+            action_echo: Some(echoed.trace.clone()),
+            runs: fitted.runs,
+            best: fitted.best,
+        })
     }
-    let mut screened = Vec::with_capacity(candidates.len());
-    let mut stages = Vec::with_capacity(candidates.len());
-    let mut used = 0;
-    for (kind, a) in candidates {
-        let x0 = pp_linalg::to_row_major(a.as_ref());
-        let stage = run_stage(data, params, &x0, s.evals, (offset + used, total), observer)?;
-        used += stage.evaluations;
-        screened.push(ScreenedStart { init: kind.clone(), evaluations: stage.evaluations, value: stage.value });
-        let stopped = stage.stop == FitStop::Stopped;
-        stages.push((kind, stage));
+
+    /// The fit after the screen (or without one): the screen's kept starts in place of the
+    /// first, the reward-led start and the restarts, with the plan's rows. A stop during the
+    /// screen ends the fit with the screen's best start.
+    fn fit_after(&mut self, plan: &Plan<'_>, screen: Option<Screen>) -> Result<Fitted> {
+        let mut runs = Vec::new();
+        let mut kept = Vec::new();
+        let mut search = None;
+        if let Some(screen) = screen {
+            search = Some(screen.trace);
+            match screen.stopped {
+                Some(run) => runs.push(run),
+                None => kept = screen.kept,
+            }
+        }
+        if runs.is_empty() {
+            let first = kept.is_empty().then(|| (plan.first.clone(), None));
+            let starts = kept.into_iter().map(|(kind, x)| (kind, Some(x))).chain(first).chain(plan.later_starts());
+            self.starts(plan, plan.rows, starts, &mut runs)?;
+        }
+        Ok(Fitted { search, ..Fitted::select(plan, runs, plan.rows)? })
+    }
+
+    /// Runs `starts` in order with `rows` (each from its given `x0`, or from the one its kind
+    /// names), pushing each onto `runs`, until they are done or the caller stops the fit.
+    fn starts(
+        &mut self,
+        plan: &Plan<'_>,
+        rows: Rows,
+        starts: impl Iterator<Item = (FitStart, Option<Vec<f64>>)>,
+        runs: &mut Vec<Run>,
+    ) -> Result<()> {
+        let (d, k) = (plan.d, plan.k());
+        let minimiser = Minimiser::of(rows);
+        let mut rng = seeded(plan.seed);
+        for (kind, x) in starts {
+            let started = Instant::now();
+            let (x0, lead_evaluations) = match (&kind, x) {
+                (_, Some(x)) => (x, 0),
+                (FitStart::Restart { .. }, None) => {
+                    (pp_linalg::to_row_major(orthonormal_matrix(&mut rng, d, k).as_ref()), 0)
+                }
+                (FitStart::RewardLed, None) => {
+                    let x0 = pp_linalg::to_row_major(plan.a0.as_ref());
+                    let heavier = plan.objective.reward_weight(plan.objective.weight() * FitParams::REWARD_LEAD_FACTOR);
+                    let lead = plan.warm.as_ref().unwrap_or(&plan.data);
+                    let stage = self.stage(lead, &heavier, &minimiser, d, &x0, plan.lead_budget())?;
+                    if self.stopped.get() {
+                        break;
+                    }
+                    // The heavier reward term grows A until the neighbourhoods are nearest
+                    // neighbours, where the fit's own objective is flat: keep the lead's
+                    // direction, not its scale.
+                    let rescale = norm(&x0) / norm(&stage.x);
+                    (stage.x.iter().map(|v| v * rescale).collect(), stage.evaluations)
+                }
+                (_, None) => (pp_linalg::to_row_major(plan.a0.as_ref()), 0),
+            };
+            let lead_seconds = started.elapsed().as_secs_f64();
+            let mut run = self.start(plan, &minimiser, x0)?;
+            if lead_evaluations > 0 {
+                run.lead_evaluations = lead_evaluations;
+                run.seconds += lead_seconds;
+            }
+            runs.push((kind, run));
+            if self.stopped.get() {
+                break;
+            }
+        }
+        Ok(())
+    }
+
+    /// One start from `x0`: the warm start's subsample stage when the plan has one, then all
+    /// the data.
+    fn start(&mut self, plan: &Plan<'_>, minimiser: &Minimiser, x0: Vec<f64>) -> Result<StartRun> {
+        let started = Instant::now();
+        let mut stages = Vec::new();
+        let mut x = x0;
+        let mut budget = plan.max_evals;
+        if let Some(warm) = &plan.warm {
+            let stage = self.stage(warm, &plan.objective, minimiser, plan.d, &x, plan.max_evals)?;
+            let grow = grow(plan.data.len(), warm.len(), plan.d);
+            x = stage.x.iter().map(|v| v * grow).collect();
+            stages.push((stage, warm.len()));
+            budget = plan.refine_evals;
+        }
+        if budget > 0 && !self.stopped.get() {
+            let stage = self.stage(&plan.data, &plan.objective, minimiser, plan.d, &x, budget)?;
+            stages.push((stage, plan.data.len()));
+        }
+        Ok(StartRun { stages, lead_evaluations: 0, seconds: started.elapsed().as_secs_f64() })
+    }
+
+    /// The search's screen: every planned candidate minimised for the search's evaluations on
+    /// its subsample, ranked by the objective there; the best `keep` are returned, scaled
+    /// ([`grow`]) from the subsample to the batch they are fitted on next (the warm start's
+    /// subsample or all the data). With `judged` (the judge and the paper's `A`) the trace
+    /// carries the verdict ([`row_space_value`] against the best screened value).
+    fn screen(&mut self, plan: &Plan<'_>, screen: &ScreenPlan, judged: Option<(&Judge, &Mat<f64>)>) -> Result<Screen> {
+        let started = Instant::now();
+        let data = screen.sample.as_ref().unwrap_or(&plan.data);
+        let minimiser = Minimiser::of(plan.rows);
+        let mut screened = Vec::with_capacity(screen.candidates.len());
+        let mut stages = Vec::with_capacity(screen.candidates.len());
+        for (kind, a) in &screen.candidates {
+            let x0 = pp_linalg::to_row_major(a.as_ref());
+            let stage = self.stage(data, &plan.objective, &minimiser, plan.d, &x0, screen.search.evals)?;
+            screened.push(ScreenedStart { init: kind.clone(), evaluations: stage.evaluations, value: stage.value });
+            stages.push((kind.clone(), stage));
+            if self.stopped.get() {
+                break;
+            }
+        }
+        let mut order: Vec<usize> = (0..stages.len()).collect();
+        order.sort_by(|&i, &j| stages[i].1.value.total_cmp(&stages[j].1.value).then(i.cmp(&j)));
+        let stopped = self.stopped.get();
+        let paper = match judged {
+            Some((judge, a)) if !stopped => {
+                let value = row_space_value(data, plan.data.len(), &plan.objective, plan.d, judge, a)?;
+                Some(judge.verdict(value, stages[order[0]].1.value, conditioning(a)))
+            }
+            _ => None,
+        };
+        let trace = SearchTrace {
+            samples: data.len(),
+            screened,
+            seconds: started.elapsed().as_secs_f64(),
+            paper,
+            echo: None,
+            without_echo: None,
+        };
         if stopped {
-            break;
+            let (kind, mut stage) = stages.swap_remove(order[0]);
+            stage.stop = FitStop::Stopped;
+            let run = StartRun { stages: vec![(stage, data.len())], lead_evaluations: 0, seconds: trace.seconds };
+            return Ok(Screen { kept: Vec::new(), trace, stopped: Some((kind, run)) });
         }
+        let next = plan.warm.as_ref().map_or(plan.data.len(), Transitions::len);
+        let grow = grow(next, data.len(), plan.d);
+        let kept = order
+            .into_iter()
+            .take(screen.search.keep)
+            .map(|i| (stages[i].0.clone(), stages[i].1.x.iter().map(|v| v * grow).collect()))
+            .collect();
+        Ok(Screen { kept, trace, stopped: None })
     }
-    let mut order: Vec<usize> = (0..stages.len()).collect();
-    order.sort_by(|&i, &j| stages[i].1.value.total_cmp(&stages[j].1.value).then(i.cmp(&j)));
-    let stopped = stages.last().is_some_and(|(_, st)| st.stop == FitStop::Stopped);
-    let paper = match judged {
-        Some(a) if !stopped => {
-            let value = paper_value(data, white.len(), params, a)?;
-            Some(PaperVerdict::judge(value, stages[order[0]].1.value, conditioning(a)))
+
+    /// One minimisation on `data` from `x0` with the fit's rules: the minimiser, the direction
+    /// rule, the caller's observer, the ledger.
+    fn stage(
+        &mut self,
+        data: &Transitions,
+        objective: &ObjectiveParams,
+        minimiser: &Minimiser,
+        d: usize,
+        x0: &[f64],
+        budget: usize,
+    ) -> Result<Stage> {
+        let pp = PpObjective::new(data, objective)?;
+        let mut flat = pp.flat(d);
+        let mut rule = DirectionRule::new(self.direction_tol);
+        let mut watched = Watched::new(&mut flat, &mut *self.observer, &self.stopped, (self.used, self.total));
+        let outcome = minimiser.minimise(&mut watched, d, x0, budget, &mut rule, &self.stopped)?;
+        let evaluations = watched.evaluations;
+        self.used += evaluations;
+        if !outcome.value.is_finite() {
+            // The objective rejects only a zero or non-finite A, which the start is not.
+            return Err(CoreError::DegenerateMatrix { norm: norm(x0) });
         }
-        _ => None,
-    };
-    let trace = SearchTrace {
-        samples: data.len(),
-        screened,
-        seconds: started.elapsed().as_secs_f64(),
-        paper,
-        echo: None,
-        without_echo: None,
-    };
-    if stopped {
-        let (kind, mut stage) = stages.swap_remove(order[0]);
-        stage.stop = FitStop::Stopped;
-        let run = StartRun { stages: vec![(stage, data.len())], lead_evaluations: 0, seconds: trace.seconds };
-        return Ok(Screen { kept: Vec::new(), trace, evaluations: used, stopped: Some((kind, run)) });
+        let stop = fit_stop(self.stopped.get(), &rule, outcome.reason);
+        Ok(Stage {
+            stop,
+            width: outcome.width,
+            ..Stage::new(&flat, outcome.x, outcome.value, outcome.values, evaluations)
+        })
     }
-    let next = warm.map_or(white.len(), Transitions::len);
-    let grow = (next as f64 / data.len() as f64).powf(1.0 / d as f64);
-    let kept = order
-        .into_iter()
-        .take(s.keep)
-        .map(|i| (stages[i].0.clone(), stages[i].1.x.iter().map(|v| v * grow).collect()))
-        .collect();
-    Ok(Screen { kept, trace, evaluations: used, stopped: None })
-}
-
-/// The directions of `white`'s next states that the action alone sets, at
-/// [`PAPER_ECHO_SHARE`]: the trace and the basis `P` of the rows without them; `None` where no
-/// direction reaches the share or fewer than `d` would remain.
-fn echo_basis(white: &Transitions, d: usize) -> Result<Option<(ActionEchoTrace, Mat<f64>)>> {
-    match super::echo::action_echo(white, PAPER_ECHO_SHARE, d) {
-        Ok(echo) => Ok(echo.basis.map(|p| (echo.trace, p))),
-        Err(CoreError::ActionEchoTooWide { .. }) => Ok(None),
-        Err(e) => Err(e),
-    }
-}
-
-/// The second judgement of [`Search::paper_first`](super::Search::paper_first): the paper's
-/// answer has not collapsed, the screen rejected it, and some directions of the next states
-/// are set by the action alone ([`echo_basis`]). A row on such a direction is predicted
-/// exactly within each action, so the multi-action objective charges it nothing, and a search
-/// free to take it can score lower for that alone (a drawn torque arrow in rendered frames).
-/// So the search runs again on the coordinates without them (`s P`, as
-/// [`FitParams::action_echo`] does) and judges the paper's `A P` there: if that verdict keeps
-/// the paper's answer, its `A` is returned whole; otherwise the search's answer there,
-/// `A_P P^T`. The trace's search is the first screen's, with the second search nested in it.
-#[allow(clippy::too_many_arguments)]
-fn judge_without_echo(
-    white: &Transitions,
-    dropped: usize,
-    params: &FitParams,
-    a0: &Mat<f64>,
-    (paper_a, paper_trace): (Mat<f64>, FitTrace),
-    (echo, p): (ActionEchoTrace, Mat<f64>),
-    first: SearchTrace,
-    progress: (usize, usize),
-    observer: &mut dyn FnMut(&FitProgress) -> Control,
-) -> Result<(Mat<f64>, FitTrace)> {
-    use super::echo::{onto, reduce, reduced_params};
-    let paper = Some((onto(paper_a.as_ref(), &p), paper_trace));
-    let (a_p, mut trace) = fit_after_paper(
-        &reduce(white, &p)?,
-        dropped,
-        &reduced_params(params, &p),
-        onto(a0.as_ref(), &p),
-        paper,
-        progress,
-        false,
-        observer,
-    )?;
-    let second = trace.search.take();
-    let kept = second.as_ref().and_then(|s| s.paper).is_some_and(|v| v.kept);
-    trace.seconds += first.seconds;
-    trace.search = Some(SearchTrace { echo: Some(echo.clone()), without_echo: second.map(Box::new), ..first });
-    trace.params = Some(params.clone());
-    if kept {
-        return Ok((paper_a, trace));
-    }
-    trace.action_echo = Some(echo);
-    Ok((super::echo::lift(&a_p, &p), trace))
 }
 
 /// The orthonormal objective on `data` at the row space of `a` (Gram-Schmidt of its rows,
 /// fitted on `n` samples) and its best single width: a golden-section search on `ln w` over
-/// a factor of `e^4` either side of `a`'s own width scaled to `data` as the search scales its
-/// starts, to within 2%. Infinite when `a` lost a direction.
-fn paper_value(data: &Transitions, n: usize, params: &FitParams, a: &Mat<f64>) -> Result<f64> {
-    let d = params.n_components;
+/// the judge's span either side of `a`'s own width scaled to `data` as the search scales its
+/// starts, to within its tolerance. Infinite when `a` lost a direction.
+fn row_space_value(
+    data: &Transitions,
+    n: usize,
+    objective: &ObjectiveParams,
+    d: usize,
+    judge: &Judge,
+    a: &Mat<f64>,
+) -> Result<f64> {
     let Ok(q) = gram_schmidt_rows(a.as_ref()) else {
         return Ok(f64::INFINITY);
     };
     let q = pp_linalg::to_row_major(q.as_ref());
-    let objective = PpObjective::new(data, &params.objective)?;
+    let objective = PpObjective::new(data, objective)?;
     let mut flat = objective.flat(d);
     let mut grad = vec![0.0; q.len()];
     let mut x = vec![0.0; q.len()];
@@ -595,10 +885,10 @@ fn paper_value(data: &Transitions, n: usize, params: &FitParams, a: &Mat<f64>) -
     let a_width = a.norm_l2() / (d as f64).sqrt();
     let centre = a_width.ln() - (n as f64 / data.len() as f64).ln() / d as f64;
     let ratio = (5f64.sqrt() - 1.0) / 2.0;
-    let (mut lo, mut hi) = (centre - 4.0, centre + 4.0);
+    let (mut lo, mut hi) = (centre - judge.width_span, centre + judge.width_span);
     let (mut c, mut e) = (hi - ratio * (hi - lo), lo + ratio * (hi - lo));
     let (mut fc, mut fe) = (f(c), f(e));
-    while hi - lo > 0.02 {
+    while hi - lo > judge.width_tol {
         // A NaN (or infinite) value counts as the worse side.
         if fc < fe || fe.is_nan() {
             (hi, e, fe) = (e, c, fc);
@@ -621,27 +911,6 @@ fn conditioning(a: &Mat<f64>) -> f64 {
         Ok(sv) if sv.first().is_some_and(|&s| s > 0.0) => sv.last().copied().unwrap_or(0.0) / sv[0],
         _ => 0.0,
     }
-}
-
-/// The lead stage's budget in the reward-led start: a third of a start's, rounded up.
-fn lead_budget(params: &FitParams) -> usize {
-    params.max_evals.div_ceil(3)
-}
-
-/// The first start's `A` (`d x k`, on the whitened coordinates).
-fn initial(params: &FitParams, white: &Transitions) -> Result<Mat<f64>> {
-    let (d, k) = (params.n_components, white.n_features());
-    Ok(match &params.init {
-        Init::Linear => crate::baseline::linear_predictive_projection(white, d)?,
-        Init::Identity => identity_start(d, k),
-        Init::Random { seed } => uniform_matrix(&mut Xoshiro256PlusPlus::seed_from_u64(*seed), d, k),
-        Init::Given(a) => {
-            if a.nrows() != d || a.ncols() != k {
-                return Err(CoreError::MatrixShape { rows: d, cols: k, found_rows: a.nrows(), found_cols: a.ncols() });
-            }
-            a.clone()
-        }
-    })
 }
 
 /// `[I_d 0]`, `d x k`: the first `d` whitened coordinates.
@@ -703,7 +972,7 @@ impl Stage {
 }
 
 /// The objective as the minimisers see it during a fit: it reports every evaluation to the
-/// caller's observer ([`fit_with_observer`]) and, once the observer has asked to stop, answers
+/// caller's observer ([`fit_view`]) and, once the observer has asked to stop, answers
 /// every further evaluation with NaN at once, so the minimiser backs off to its best point and
 /// ends within microseconds (its stage then reports [`FitStop::Stopped`]).
 struct Watched<'f, O: ?Sized> {
@@ -767,88 +1036,6 @@ fn fit_stop(stopped: bool, rule: &DirectionRule, reason: StopReason) -> FitStop 
     }
 }
 
-/// Minimises from `x0` with the fit's rules (the minimiser [`FitParams::rows`] asks for, the
-/// direction rule, the caller's observer); `offset` evaluations were used before, of `total`
-/// in all.
-fn run_stage(
-    data: &Transitions,
-    params: &FitParams,
-    x0: &[f64],
-    budget: usize,
-    offsets: (usize, usize),
-    observer: &mut dyn FnMut(&FitProgress) -> Control,
-) -> Result<Stage> {
-    let objective = PpObjective::new(data, &params.objective)?;
-    let mut flat = objective.flat(params.n_components);
-    if params.rows == Rows::Orthonormal {
-        return run_orthonormal_stage(&mut flat, params, x0, budget, offsets, observer);
-    }
-    let cg = CgParams::default().length(Length::Evaluations(budget));
-    let mut rule = DirectionRule::new(params.direction_tol);
-    let stopped = Cell::new(false);
-    let mut watched = Watched::new(&mut flat, observer, &stopped, offsets);
-    let result = minimize_with_observer(&mut watched, x0, &cg, |p: &Progress<'_>| {
-        if stopped.get() {
-            return Control::Stop;
-        }
-        rule.observe(|| direction(p.x), direction_change)
-    })?;
-    let evaluations = watched.evaluations;
-    if !result.value.is_finite() {
-        // The objective rejects only a zero or non-finite A, which the start is not.
-        return Err(CoreError::DegenerateMatrix { norm: norm(x0) });
-    }
-    let stop = fit_stop(stopped.get(), &rule, result.stop);
-    Ok(Stage { stop, ..Stage::new(&flat, result.x, result.value, result.trace, evaluations) })
-}
-
-/// [`run_stage`] for [`Rows::Orthonormal`]: `x0` is taken apart into its row space and the
-/// width `||x0||_F / sqrt(d)`, and the result is put back together as `w Q`.
-fn run_orthonormal_stage(
-    flat: &mut FlatObjective<'_, '_>,
-    params: &FitParams,
-    x0: &[f64],
-    budget: usize,
-    offsets: (usize, usize),
-    observer: &mut dyn FnMut(&FitProgress) -> Control,
-) -> Result<Stage> {
-    let d = params.n_components;
-    let k = x0.len() / d;
-    let norm = norm(x0);
-    let log_width = (norm / (d as f64).sqrt()).ln();
-    let mut rule = DirectionRule::new(params.direction_tol);
-    let stopped = Cell::new(false);
-    let mut watched = Watched::new(flat, observer, &stopped, offsets);
-    let result = minimize_stiefel_with_observer(
-        &mut watched,
-        d,
-        x0,
-        log_width,
-        &StiefelParams::default().length(Length::Evaluations(budget)),
-        |p: &StiefelProgress<'_>| {
-            if stopped.get() {
-                return Control::Stop;
-            }
-            // The direction is the row space of Q.
-            rule.observe(|| p.q.to_vec(), |prev, q| row_space_change(prev, q, d, k))
-        },
-    )?;
-    let evaluations = watched.evaluations;
-    if !result.value.is_finite() {
-        return Err(CoreError::DegenerateMatrix { norm });
-    }
-    let stop = fit_stop(stopped.get(), &rule, result.stop);
-    let w = result.log_width.exp();
-    let x = result.q.iter().map(|v| w * v).collect();
-    Ok(Stage { stop, width: Some(w), ..Stage::new(flat, x, result.value, result.trace, evaluations) })
-}
-
-/// A seeded random subsample for the warm start, or `None` when the data are small enough
-/// (at most twice the subsample) or the subsample would leave an action with one sample.
-fn warm_start_sample(data: &Transitions, w: WarmStart) -> Option<Transitions> {
-    subsample(data, w.samples, &mut Xoshiro256PlusPlus::seed_from_u64(w.seed))
-}
-
 /// `samples` transitions drawn without replacement by `rng` (in the data's order), or `None`
 /// when the data have at most `2 * samples` or the subsample would leave an action with one
 /// sample.
@@ -886,40 +1073,6 @@ impl StartRun {
     fn evaluations(&self) -> usize {
         self.lead_evaluations + self.stages.iter().map(|(s, _)| s.evaluations).sum::<usize>()
     }
-}
-
-/// Runs one start from `x0`: the warm start's subsample stage when it applies, then all the
-/// data. `used` evaluations were spent by earlier starts, of `total`.
-fn run_start(
-    white: &Transitions,
-    sub: Option<&Transitions>,
-    params: &FitParams,
-    x0: Vec<f64>,
-    (used, total): (usize, usize),
-    observer: &mut dyn FnMut(&FitProgress) -> Control,
-) -> Result<StartRun> {
-    let started = Instant::now();
-    let mut stages = Vec::new();
-    let mut x = x0;
-    let mut offset = used;
-    if let Some(sub) = sub {
-        let stage = run_stage(sub, params, &x, params.max_evals, (offset, total), observer)?;
-        offset += stage.evaluations;
-        // With n / m times more points, neighbourhoods of the same population are
-        // (n / m)^(1/d) times smaller: scale A up so that the refinement starts where each
-        // point has as many effective neighbours as it had in the subsample (the objective
-        // falls as A grows, and the state map uses only A's direction).
-        let grow = (white.len() as f64 / sub.len() as f64).powf(1.0 / params.n_components as f64);
-        x = stage.x.iter().map(|v| v * grow).collect();
-        stages.push((stage, sub.len()));
-    }
-    let budget = if stages.is_empty() { params.max_evals } else { params.warm_start.map_or(0, |w| w.refine_evals) };
-    let stopped = stages.last().is_some_and(|(s, _)| s.stop == FitStop::Stopped);
-    if budget > 0 && !stopped {
-        let stage = run_stage(white, params, &x, budget, (offset, total), observer)?;
-        stages.push((stage, white.len()));
-    }
-    Ok(StartRun { stages, lead_evaluations: 0, seconds: started.elapsed().as_secs_f64() })
 }
 
 #[cfg(test)]

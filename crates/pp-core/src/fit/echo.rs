@@ -1,9 +1,9 @@
-//! The directions of the next states that the action alone sets ([`FitParams::action_echo`]):
+//! The directions of the next states that the action alone sets
+//! ([`FitParams::action_echo`](crate::FitParams::action_echo)):
 //! found by a generalised eigenproblem and left out before the fit.
-use super::params::{FitParams, Init};
-use super::trace::ActionEchoTrace;
 use crate::error::{CoreError, Result};
-use crate::minimize::{dot, norm};
+use crate::trace::ActionEchoTrace;
+use crate::vector::{dot, norm};
 use faer::{Mat, MatRef};
 use pp_linalg::{Accum, Transitions, generalized_symmetric_eigen, matmul};
 
@@ -123,13 +123,4 @@ pub(super) fn lift(a_p: &Mat<f64>, basis: &Mat<f64>) -> Mat<f64> {
     let mut a = Mat::zeros(a_p.nrows(), basis.nrows());
     matmul(a.as_mut(), Accum::Replace, a_p.as_ref(), basis.transpose(), 1.0);
     a
-}
-
-/// The settings on the reduced coordinates: a given start `A_0` (`d x k`) becomes `A_0 P`.
-/// A start of the wrong width is left for the fit to report.
-pub(super) fn reduced_params(params: &FitParams, basis: &Mat<f64>) -> FitParams {
-    match &params.init {
-        Init::Given(a0) if a0.ncols() == basis.nrows() => params.clone().init(Init::Given(onto(a0.as_ref(), basis))),
-        _ => params.clone(),
-    }
 }

@@ -2,9 +2,9 @@
 //! optionally orthonormalise, and scale the projected training states to the unit box
 //! (paper §2).
 //!
-//! * [`params`]: the settings as one value, [`FitParams`] (serialisable, checked);
-//! * [`trace`]: what a fit did, [`FitTrace`], recorded in the map it returns;
-//! * the driver ([`fit`], [`fit_with_observer`], [`fit_view`]).
+//! * the driver ([`fit`], [`fit_view`], [`fit_rows`]): one plan, one executor;
+//! * the directions the action alone sets ([`FitParams::action_echo`](crate::FitParams::action_echo));
+//! * the direction stopping rule the fit runs on top of both minimisers.
 //!
 //! ```
 //! use pp_core::{FitParams, fit};
@@ -20,22 +20,13 @@
 //! assert_eq!((z.nrows(), z.ncols()), (n, 2));
 //! let trace = map.trace().expect("a fitted map has a trace");
 //! assert!(trace.final_value <= trace.initial_value);
-//! assert_eq!(trace.params.as_ref(), Some(&params)); // how the map was made
+//! // How the map was made: the settings with every default resolved.
+//! assert_eq!(trace.params.as_ref(), Some(params.check().unwrap().params()));
 //! ```
 mod driver;
 mod echo;
-pub mod params;
+mod stop;
 #[cfg(test)]
 pub(crate) mod tests;
-pub mod trace;
 
-pub use driver::{fit, fit_rows, fit_view, fit_with_observer, fit_with_progress};
-pub use params::{
-    DEFAULT_DIRECTION_TOL, DEFAULT_MAX_EVALS, DEFAULT_RESTARTS, DEFAULT_REWARD_START, DEFAULT_ROWS, DEFAULT_SEARCH,
-    DEFAULT_WHITENING, FitParams, Init, PAPER_CONDITIONING, PAPER_ECHO_SHARE, PAPER_TOLERANCE, REWARD_LEAD_FACTOR,
-    Rows, Search, WarmStart,
-};
-pub use trace::{
-    ActionEchoTrace, FitProgress, FitStart, FitStartSummary, FitStop, FitTrace, PaperVerdict, ScreenedStart,
-    SearchTrace, WarmStartTrace,
-};
+pub use driver::{fit, fit_rows, fit_view};

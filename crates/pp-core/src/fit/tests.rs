@@ -1,9 +1,6 @@
 //! The fit's tests (the driver through its public entry points).
-use super::*;
 use crate::error::CoreError;
-use crate::minimize::Control;
-use crate::objective::ObjectiveParams;
-use crate::state_map::StateMap;
+use crate::*;
 use faer::{Mat, MatRef};
 use pp_linalg::{KeepComponents, Transitions, TransitionsView};
 
@@ -165,7 +162,7 @@ fn restarts_keep_the_lowest_objective_and_list_every_start() {
     assert_eq!(t.starts[0].init, FitStart::Identity);
     assert_eq!(t.starts[0].final_value, single.trace().unwrap().final_value);
     for (r, s) in t.starts.iter().enumerate().skip(1) {
-        assert_eq!(s.init, FitStart::Orthonormal { restart: r });
+        assert_eq!(s.init, FitStart::Restart { index: r });
         assert!(s.evaluations >= 1 && s.evaluations <= 20, "{s:?}");
     }
     let lowest = t.starts.iter().map(|s| s.final_value).fold(f64::INFINITY, f64::min);
@@ -188,7 +185,7 @@ fn an_observer_stop_ends_the_fit_and_skips_the_restarts() {
         let params = FitParams::paper(2).max_evals(50).restarts(2).rows(rows);
         let full = fit(&data, &params.clone().restarts(0)).unwrap();
         let mut seen = Vec::new();
-        let map = fit_with_observer(&data, &params, &mut |p| {
+        let map = fit_view(data.view(), &params, &mut |p| {
             seen.push(*p);
             if seen.len() == 5 { Control::Stop } else { Control::Continue }
         })
@@ -290,7 +287,7 @@ fn reward_weight_zero_is_the_plain_fit() {
 #[test]
 fn the_reward_led_start_runs_second_counts_its_lead_and_the_lower_objective_is_kept() {
     let data = distractor_data(300);
-    let params = FitParams::paper(1).max_evals(25).reward_weight(crate::DEFAULT_REWARD_WEIGHT);
+    let params = FitParams::paper(1).max_evals(25).reward_weight(crate::ObjectiveParams::DEFAULT_REWARD_WEIGHT);
     let map = fit(&data, &params).unwrap();
     let trace = map.trace().unwrap();
     assert_eq!(trace.starts.len(), 2);
@@ -316,7 +313,7 @@ fn the_reward_led_start_runs_second_counts_its_lead_and_the_lower_objective_is_k
 #[test]
 fn reward_aware_fits_are_thread_independent_and_work_orthonormal() {
     let data = distractor_data(400);
-    let params = FitParams::paper(2).max_evals(20).reward_weight(crate::DEFAULT_REWARD_WEIGHT);
+    let params = FitParams::paper(2).max_evals(20).reward_weight(crate::ObjectiveParams::DEFAULT_REWARD_WEIGHT);
     let run = |threads: usize, p: &FitParams| {
         rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(|| fit(&data, p).unwrap())
     };
@@ -350,7 +347,7 @@ fn settings_round_trip_through_json_and_are_checked_when_read() {
             .restarts(4)
             .seed(9)
             .warm_start(None)
-            .reward_weight(crate::DEFAULT_REWARD_WEIGHT)
+            .reward_weight(crate::ObjectiveParams::DEFAULT_REWARD_WEIGHT)
             .reward_start(false),
         FitParams::paper(2).rows(Rows::GramSchmidt).init(given).whitening(None).max_evals(17),
         FitParams::paper(1).init(Init::Linear).whitening(KeepComponents::VarianceFraction(0.9)),
@@ -372,10 +369,10 @@ fn settings_round_trip_through_json_and_are_checked_when_read() {
     assert!(err(r#"{"n_components": 2, "warm_start": {"samples": 1}}"#).contains("warm_start.samples"));
     assert!(err(r#"{"n_components": 2, "rows": "sideways"}"#).contains("unknown variant"));
     // The minimisers' settings are checked the same way.
-    assert!(serde_json::from_str::<crate::CgParams>(r#"{"value_tol": -1.0}"#).is_err());
-    assert!(serde_json::from_str::<crate::StiefelParams>(r#"{"gradient_tol": -1.0}"#).is_err());
-    let cg: crate::CgParams = serde_json::from_str(r#"{"red": 2.0}"#).unwrap();
-    assert_eq!(cg, crate::CgParams::default().red(2.0));
+    assert!(serde_json::from_str::<crate::minimize::CgParams>(r#"{"value_tol": -1.0}"#).is_err());
+    assert!(serde_json::from_str::<crate::minimize::stiefel::StiefelParams>(r#"{"gradient_tol": -1.0}"#).is_err());
+    let cg: crate::minimize::CgParams = serde_json::from_str(r#"{"red": 2.0}"#).unwrap();
+    assert_eq!(cg, crate::minimize::CgParams::default().red(2.0));
 }
 
 #[test]
@@ -383,9 +380,10 @@ fn a_fitted_map_records_its_settings_and_keeps_them_through_json() {
     let data = rotation_data(80, 2);
     let params = FitParams::paper(2).max_evals(8).rows(Rows::GramSchmidt).whitening(KeepComponents::Count(3));
     let map = fit(&data, &params).unwrap();
-    assert_eq!(map.trace().unwrap().params.as_ref(), Some(&params));
+    let valid = params.check().unwrap();
+    assert_eq!(map.trace().unwrap().params.as_ref(), Some(valid.params()));
     let back = StateMap::from_json(&map.to_json()).unwrap();
-    assert_eq!(back.trace().unwrap().params.as_ref(), Some(&params));
+    assert_eq!(back.trace().unwrap().params.as_ref(), Some(valid.params()));
     // A map saved without them still reads.
     let mut v: serde_json::Value = serde_json::from_str(&map.to_json()).unwrap();
     v["trace"].as_object_mut().unwrap().remove("params");
@@ -395,7 +393,7 @@ fn a_fitted_map_records_its_settings_and_keeps_them_through_json() {
 #[test]
 fn the_search_screens_every_start_and_fits_the_lowest_on_all_the_data() {
     let data = rotation_data(400, 3);
-    let search = Search::default().candidates(4).samples(100).evals(6).keep(2).seed(3);
+    let search = Search::default().candidates(4).samples(100).evals(6).keep(2).seed(3).judge(None);
     for rows in [Rows::Free, Rows::Orthonormal] {
         let params = FitParams::paper(2).rows(rows).max_evals(20).search(search);
         let map = fit(&data, &params).unwrap();
@@ -432,7 +430,7 @@ fn the_search_keeps_the_restarts_and_small_data_are_screened_whole() {
     let t = fit(&data, &params).unwrap().trace().unwrap().clone();
     assert_eq!(t.search.as_ref().unwrap().samples, 150, "150 <= 2 x 100: screened on everything");
     assert_eq!(t.starts.len(), 2);
-    assert_eq!(t.starts[1].init, FitStart::Orthonormal { restart: 1 });
+    assert_eq!(t.starts[1].init, FitStart::Restart { index: 1 });
     // Without the search, the same restart from the same seed.
     let plain = fit(&data, &params.clone().search(None)).unwrap();
     assert_eq!(
@@ -444,10 +442,11 @@ fn the_search_keeps_the_restarts_and_small_data_are_screened_whole() {
 #[test]
 fn an_observer_stop_during_the_search_returns_the_best_screened_start() {
     let data = rotation_data(400, 3);
-    let params =
-        FitParams::paper(2).rows(Rows::Orthonormal).search(Search::default().candidates(3).samples(100).evals(4));
+    let params = FitParams::paper(2)
+        .rows(Rows::Orthonormal)
+        .search(Search::default().candidates(3).samples(100).evals(4).judge(None));
     let mut calls = 0;
-    let map = fit_with_observer(&data, &params, &mut |_| {
+    let map = fit_view(data.view(), &params, &mut |_| {
         calls += 1;
         if calls == 10 { Control::Stop } else { Control::Continue }
     })
@@ -465,12 +464,12 @@ fn an_observer_stop_during_the_search_returns_the_best_screened_start() {
 #[test]
 fn the_paper_first_search_keeps_the_paper_fit_or_the_search_bit_for_bit() {
     let data = rotation_data(400, 3);
-    let search = Search::default().candidates(3).samples(100).evals(6);
+    let search = Search::default().candidates(3).samples(100).evals(6).judge(None);
     let orthonormal = FitParams::paper(2).rows(Rows::Orthonormal).max_evals(20);
     let paper = fit(&data, &orthonormal.clone().rows(Rows::Free)).unwrap();
     let searched = fit(&data, &orthonormal.clone().search(search)).unwrap();
     for candidates in [0, 3] {
-        let s = search.candidates(candidates).paper_first(true);
+        let s = search.candidates(candidates).judge(Judge::default());
         let map = fit(&data, &orthonormal.clone().search(s)).unwrap();
         let t = map.trace().unwrap();
         let screen = t.search.as_ref().unwrap();
@@ -478,9 +477,9 @@ fn the_paper_first_search_keeps_the_paper_fit_or_the_search_bit_for_bit() {
         let best = screen.screened.iter().map(|c| c.value).fold(f64::INFINITY, f64::min);
         assert_eq!(verdict.best_screened, best);
         assert!(verdict.value.is_finite() && verdict.value > 0.0, "{verdict:?}");
-        assert_eq!(verdict, PaperVerdict::judge(verdict.value, best, verdict.conditioning));
+        assert_eq!(verdict, Judge::default().verdict(verdict.value, best, verdict.conditioning));
         assert!(verdict.conditioning > 0.0 && verdict.conditioning <= 1.0, "{verdict:?}");
-        assert_eq!(t.params.as_ref().unwrap().search, Some(s));
+        assert_eq!(t.params.as_ref().unwrap().check().unwrap().search(), Some(s));
         let expected = if verdict.kept { &paper } else { &searched };
         if verdict.kept || candidates == 3 {
             assert_eq!(a_bits(&map), a_bits(expected), "kept: {}", verdict.kept);
@@ -496,17 +495,17 @@ fn the_paper_first_search_keeps_the_paper_fit_or_the_search_bit_for_bit() {
 
 #[test]
 fn the_paper_first_search_needs_orthonormal_rows_and_reports_progress_on_one_scale() {
-    let free = FitParams::paper(2).search(Search::default().paper_first(true));
+    let free = FitParams::paper(2).search(Search::default().judge(Judge::default()));
     let e = free.check().unwrap_err().to_string();
-    assert!(e.contains("search.paper_first") && e.contains("orthonormal"), "{e}");
+    assert!(e.contains("search.judge") && e.contains("orthonormal"), "{e}");
     let p = FitParams::paper(2)
         .rows(Rows::Orthonormal)
         .max_evals(10)
-        .search(Search::default().candidates(2).samples(100).evals(3).paper_first(true));
+        .search(Search::default().candidates(2).samples(100).evals(3).judge(Judge::default()));
     assert_eq!(FitParams::from_json(&p.to_json()).unwrap(), p);
     let data = rotation_data(400, 3);
     let mut seen = Vec::new();
-    fit_with_observer(&data, &p, &mut |progress| {
+    fit_view(data.view(), &p, &mut |progress| {
         seen.push((progress.evaluations, progress.max_evals));
         Control::Continue
     })
@@ -523,39 +522,86 @@ fn search_settings_are_checked() {
     }
     let p = FitParams::paper(2).search(Search::default().keep(2));
     assert_eq!(FitParams::from_json(&p.to_json()).unwrap(), p);
-    assert_eq!(FitParams::from_json(r#"{"n_components": 2}"#).unwrap().search, DEFAULT_SEARCH);
+    let default = FitParams::from_json(r#"{"n_components": 2}"#).unwrap().check().unwrap().search();
+    assert_eq!(default, Some(Search::default().judge(Judge::default())));
     let e = FitParams::from_json(r#"{"n_components": 2, "search": {"keep": 0}}"#).unwrap_err().to_string();
     assert!(e.contains("search.keep"), "{e}");
 }
 
 #[test]
-fn the_default_fit_is_the_paper_first_search_with_orthonormal_rows() {
-    let paper_first = Search::default().paper_first(true);
-    assert_eq!(DEFAULT_ROWS, Rows::Orthonormal);
-    assert_eq!(DEFAULT_SEARCH, Some(paper_first));
-    assert_eq!(FitParams::new(2), FitParams::paper(2).rows(Rows::Orthonormal).search(paper_first));
-    FitParams::new(2).check().unwrap();
-    // Read back as the setters build it: other rows drop the default search unless one is given.
-    let read = |json: &str| FitParams::from_json(json);
-    assert_eq!(read(r#"{"n_components": 2}"#).unwrap(), FitParams::new(2));
-    assert_eq!(read(r#"{"n_components": 2, "rows": "free"}"#).unwrap(), FitParams::paper(2));
+fn the_default_fit_is_the_judged_search_with_orthonormal_rows_whatever_the_setters_order() {
+    let judged = Search::default().judge(Judge::default());
+    let valid = |p: &FitParams| p.check().unwrap();
+    assert_eq!(FitParams::DEFAULT_ROWS, Rows::Orthonormal);
+    assert_eq!(valid(&FitParams::new(2)).search(), Some(judged));
+    assert_eq!(valid(&FitParams::new(2)), valid(&FitParams::paper(2).rows(Rows::Orthonormal).search(judged)));
+    // A setter sets one thing: the rows set twice end where they were set last.
+    assert_eq!(FitParams::new(2).rows(Rows::Free).rows(Rows::Orthonormal), FitParams::new(2));
+    assert_eq!(valid(&FitParams::new(2).rows(Rows::Free)), valid(&FitParams::paper(2)));
+    // Read back as the setters build it, resolved the same way.
+    let read = |json: &str| FitParams::from_json(json).unwrap();
+    assert_eq!(read(r#"{"n_components": 2}"#), FitParams::new(2));
+    assert_eq!(valid(&read(r#"{"n_components": 2, "rows": "free"}"#)), valid(&FitParams::paper(2)));
+    assert_eq!(read(r#"{"n_components": 2, "rows": "gram_schmidt"}"#), FitParams::new(2).rows(Rows::GramSchmidt));
+    assert_eq!(valid(&read(r#"{"n_components": 2, "rows": "gram_schmidt"}"#)).search(), None);
+    // A search given with other rows is a plain one; with orthonormal rows it is judged
+    // unless its judge is set to none.
+    let free_search = valid(&read(r#"{"n_components": 2, "rows": "free", "search": {}}"#));
+    assert_eq!(free_search.search(), Some(Search::default().judge(None)));
     assert_eq!(
-        read(r#"{"n_components": 2, "rows": "gram_schmidt"}"#).unwrap(),
-        FitParams::new(2).rows(Rows::GramSchmidt)
+        valid(&read(r#"{"n_components": 2, "search": {"candidates": 3}}"#)).search(),
+        Some(judged.candidates(3))
     );
-    assert_eq!(
-        read(r#"{"n_components": 2, "rows": "free", "search": {}}"#).unwrap(),
-        FitParams::paper(2).search(Search::default())
-    );
-    assert_eq!(read(r#"{"n_components": 2, "search": null}"#).unwrap(), FitParams::new(2).search(None));
-    let e = read(r#"{"n_components": 2, "rows": "free", "search": {"paper_first": true}}"#).unwrap_err().to_string();
-    assert!(e.contains("search.paper_first"), "{e}");
-    // A search set before other rows stays (only the default one goes).
-    let kept = FitParams::new(2).search(Search::default().candidates(3)).rows(Rows::Free);
-    assert_eq!(kept, FitParams::paper(2).search(Search::default().candidates(3)));
-    for p in [FitParams::new(2), FitParams::paper(2), kept] {
-        assert_eq!(read(&p.to_json()).unwrap(), p);
+    let plain = valid(&read(r#"{"n_components": 2, "search": {"judge": null}}"#));
+    assert_eq!(plain.search(), Some(Search::default().judge(None)));
+    assert_eq!(read(r#"{"n_components": 2, "search": null}"#), FitParams::new(2).search(None));
+    let e = FitParams::from_json(r#"{"n_components": 2, "rows": "free", "search": {"paper_first": true}}"#);
+    assert!(e.unwrap_err().to_string().contains("search.judge"));
+    // The settings' earlier form, `paper_first`, reads as the judge it meant.
+    let old = read(r#"{"n_components": 2, "search": {"paper_first": true, "candidates": 16}}"#);
+    assert_eq!(valid(&old).search(), Some(judged));
+    let old_plain = read(r#"{"n_components": 2, "search": {"paper_first": false}}"#);
+    assert_eq!(valid(&old_plain).search(), Some(Search::default().judge(None)));
+    // The resolved settings check to themselves and round-trip.
+    for p in [FitParams::new(2), FitParams::paper(2), FitParams::new(2).rows(Rows::Free).search(Search::default())] {
+        assert_eq!(read(&p.to_json()), p);
+        let v = valid(&p);
+        assert_eq!(valid(v.params()), v);
+        assert_eq!(read(&v.params().to_json()), *v.params());
     }
+}
+
+/// `restarts(n)` runs its `n` restarts once under the default (the paper's fit first): where
+/// the paper's answer is kept, beside its first start with free rows; where it is rejected,
+/// beside the search's start with orthonormal rows (and not also inside the paper's fit, as
+/// before, where the rejected paper's fit had run them too). The evaluations the observer
+/// sees beyond the fit without restarts are exactly the listed restarts'.
+#[test]
+fn the_default_fit_runs_its_restarts_once() {
+    let mut verdicts = Vec::new();
+    let small = Search::default().candidates(3).samples(100).evals(4);
+    for (data, max_evals, search) in [(rotation_data(400, 3), 40, small), (echo_data(300), 10, Search::default())] {
+        let params = FitParams::new(2).max_evals(max_evals).search(search);
+        let run = |p: &FitParams| {
+            let mut seen = 0;
+            let map = fit_view(data.view(), p, &mut |_| {
+                seen += 1;
+                Control::Continue
+            })
+            .unwrap();
+            (map.trace().unwrap().clone(), seen)
+        };
+        let (t, seen) = run(&params.clone().restarts(2));
+        let (single, seen_single) = run(&params);
+        let restarts: Vec<_> = t.starts.iter().filter(|s| matches!(s.init, FitStart::Restart { .. })).collect();
+        assert_eq!((restarts.len(), t.starts.len()), (2, 3), "{:?}", t.starts);
+        let kept = t.search.as_ref().unwrap().paper.unwrap().kept;
+        assert_eq!(single.search.as_ref().unwrap().paper.unwrap().kept, kept);
+        assert_eq!(t.starts[0].final_value.to_bits(), single.starts[0].final_value.to_bits());
+        assert_eq!(seen - seen_single, restarts.iter().map(|s| s.evaluations).sum::<usize>(), "kept: {kept}");
+        verdicts.push(kept);
+    }
+    assert!(verdicts.contains(&false) && verdicts.contains(&true), "{verdicts:?}");
 }
 
 /// Frames of `w` "pixels" (u8): a bright bar drifting over a fixed background, the bar's
@@ -646,18 +692,30 @@ fn fit_rows_whitens_wide_frames_by_the_randomized_solver_and_reports_bad_input()
     assert!(matches!(err, CoreError::Linalg(LinalgError::NonFinite { row: 5, col: 3, .. })), "{err}");
 }
 
-/// The paper-first verdict's rule: no higher than the best screened start, or within
-/// `PAPER_TOLERANCE` of it where `A` is conditioned at least `PAPER_CONDITIONING`; an `A`
-/// that lost a direction (infinite value, conditioning 0) is never kept.
+/// The judge's rule: no higher than the best screened start, or within its tolerance of it
+/// where `A` is conditioned at least its `min_conditioning`; an `A` that lost a direction
+/// (infinite value, conditioning 0) is never kept. Its values are the documented ones, and
+/// they round-trip through JSON.
 #[test]
-fn the_paper_verdict_tolerates_an_uncollapsed_answer_within_its_factor() {
-    let (t, c) = (PAPER_TOLERANCE, PAPER_CONDITIONING);
-    assert!(PaperVerdict::judge(1.0, 1.0, 0.0).kept);
-    assert!(!PaperVerdict::judge(1.01, 1.0, c * 0.99).kept);
-    assert!(PaperVerdict::judge(t, 1.0, c).kept);
-    assert!(!PaperVerdict::judge(t * 1.01, 1.0, 1.0).kept);
-    assert!(!PaperVerdict::judge(f64::INFINITY, 1.0, 0.0).kept);
-    let v = PaperVerdict::judge(2.0, 1.0, 0.5);
+fn the_judge_tolerates_an_uncollapsed_answer_within_its_factor() {
+    let judge = Judge::default();
+    assert_eq!((judge.tolerance, judge.min_conditioning, judge.echo_share), (2.5, 0.03, Some(0.9)));
+    assert_eq!((judge.width_span, judge.width_tol), (4.0, 0.02));
+    let (t, c) = (judge.tolerance, judge.min_conditioning);
+    assert!(judge.verdict(1.0, 1.0, 0.0).kept);
+    assert!(!judge.verdict(1.01, 1.0, c * 0.99).kept);
+    assert!(judge.verdict(t, 1.0, c).kept);
+    assert!(!judge.verdict(t * 1.01, 1.0, 1.0).kept);
+    assert!(!judge.verdict(f64::INFINITY, 1.0, 0.0).kept);
+    let stricter = Judge { tolerance: 1.5, ..judge };
+    assert!(!stricter.verdict(2.0, 1.0, 0.5).kept);
+    assert_eq!(serde_json::from_str::<Judge>(&serde_json::to_string(&stricter).unwrap()).unwrap(), stricter);
+    for bad in
+        [r#"{"tolerance": 0.5}"#, r#"{"min_conditioning": 2.0}"#, r#"{"echo_share": 0.0}"#, r#"{"width_tol": 0.0}"#]
+    {
+        assert!(serde_json::from_str::<Judge>(bad).is_err(), "{bad}");
+    }
+    let v = judge.verdict(2.0, 1.0, 0.5);
     assert_eq!((v.value, v.best_screened, v.conditioning, v.kept), (2.0, 1.0, 0.5, true));
 }
 
@@ -724,7 +782,7 @@ fn the_action_echo_is_left_out_and_the_rows_avoid_it() {
     let e = t.action_echo.as_ref().expect("recorded");
     assert_eq!(e.dropped.len(), 1, "{e:?}");
     assert!(e.dropped[0] > 0.99 && e.largest_kept < 0.2, "{e:?}");
-    assert_eq!(t.params.as_ref(), Some(&params.clone().action_echo(0.5)));
+    assert_eq!(t.params.as_ref(), Some(params.clone().action_echo(0.5).check().unwrap().params()));
     // The rows still orthonormal (on the whitened coordinates), and none reads the echo.
     let a = map.projection();
     let q = pp_linalg::gram_schmidt_rows(a).unwrap();
@@ -776,20 +834,20 @@ fn the_action_echo_changes_nothing_where_no_direction_reaches_the_share_and_is_c
 fn the_paper_first_search_judges_again_without_the_action_echo() {
     let data = echo_data(300);
     // A short budget leaves the paper's answer near `[I 0]`, uncollapsed and beaten.
-    let search = Search::default().paper_first(true);
+    let search = Search::default().judge(Judge::default());
     let params = FitParams::paper(2).rows(Rows::Orthonormal).max_evals(10).search(search);
     let map = fit(&data, &params).unwrap();
     let t = map.trace().unwrap();
     let s = t.search.as_ref().unwrap();
     let first = s.paper.unwrap();
-    assert!(!first.kept && first.conditioning >= PAPER_CONDITIONING, "{first:?}");
+    assert!(!first.kept && first.conditioning >= Judge::default().min_conditioning, "{first:?}");
     let echo = s.echo.as_ref().expect("the echo found");
-    assert_eq!((echo.share, echo.dropped.len()), (PAPER_ECHO_SHARE, 1), "{echo:?}");
+    assert_eq!((Some(echo.share), echo.dropped.len()), (Judge::default().echo_share, 1), "{echo:?}");
     let second = s.without_echo.as_ref().expect("judged again");
     assert!(!second.paper.unwrap().kept, "{second:?}");
     assert!(second.screened.len() >= 4 && second.samples == data.len());
     assert_eq!(t.action_echo.as_ref(), Some(echo));
-    assert_eq!(t.params.as_ref(), Some(&params));
+    assert_eq!(t.params.as_ref(), Some(params.check().unwrap().params()));
     let z2 = map.transform(data.next_states()).unwrap();
     for share in between_action_shares(z2.as_ref(), data.actions()) {
         assert!(share < 0.2, "a row reads the echo: share {share}");

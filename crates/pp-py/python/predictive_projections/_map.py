@@ -168,8 +168,8 @@ def fit_defaults(n_components: int = 2) -> dict:
 
     >>> import predictive_projections as pp
     >>> d = pp.fit_defaults(2)
-    >>> d["max_evals"], d["rows"], d["whitening"], d["objective"]["mass"], d["search"]["paper_first"]
-    (150, 'orthonormal', 'all', 0.999, True)
+    >>> d["max_evals"], d["rows"], d["whitening"], d["objective"]["mass"], d["search"]["judge"]["tolerance"]
+    (150, 'orthonormal', 'all', 0.999, 2.5)
     """
     return json.loads(_native.default_fit_params(_arrays.count(n_components, "n_components", minimum=1)))
 
@@ -233,10 +233,13 @@ def _init(init: Any) -> tuple:
 
 
 def _fit_params(n_components: int, kw: dict) -> tuple:
-    """``FitParams`` as JSON from the keywords of :func:`fit` (``None`` keeps the library's
-    default, read from Rust by :func:`fit_defaults`), and the matrix of a given start."""
-    p = fit_defaults(n_components)
-    obj = p["objective"]
+    """``FitParams`` as JSON from the keywords of :func:`fit`, and the matrix of a given start.
+
+    Only the settings the caller gave travel (``None`` leaves a setting to the Rust library,
+    which fills in its default and resolves those that depend on others, such as the search,
+    which follows the rows: ``FitParams::check``)."""
+    p: dict = {"n_components": n_components}
+    obj: dict = {}
     if kw["mass"] is not None:
         obj["mass"] = _arrays.real(kw["mass"], "mass")
     if kw["method"] is not None:
@@ -247,6 +250,8 @@ def _fit_params(n_components: int, kw: dict) -> tuple:
         obj["tolerance"] = _arrays.real(kw["tolerance"], "tolerance")
     if kw["reward_weight"] is not None:
         obj["reward_weight"] = _arrays.real(kw["reward_weight"], "reward_weight")
+    if obj:
+        p["objective"] = obj
     if kw["whitening"] is not None:
         p["whitening"] = _whitening(kw["whitening"])
     if kw["whitening_solver"] is not None:
@@ -263,10 +268,6 @@ def _fit_params(n_components: int, kw: dict) -> tuple:
                 f"or \"orthonormal\" (orthonormal during the fit); got {kw['rows']!r}"
             )
         p["rows"] = kw["rows"]
-        if kw["rows"] != "orthonormal":
-            # The default search judges by the orthonormal objective: other rows drop it
-            # (FitParams::rows); a search given below still applies.
-            p["search"] = None
     for name in ("restarts", "seed"):
         if kw[name] is not None:
             p[name] = _arrays.count(kw[name], name)
@@ -282,18 +283,17 @@ def _fit_params(n_components: int, kw: dict) -> tuple:
     if sr is False:
         p["search"] = None
     elif sr is True:
-        p["search"] = p["search"] or _search_defaults()
+        p["search"] = {}
     elif sr is not None:
         keys = {"candidates", "samples", "evals", "keep", "seed", "paper_first"}
         if not isinstance(sr, dict) or set(sr) - keys:
             raise PredictiveProjectionError(
                 f"search: expected None, True, False or a dict of {', '.join(sorted(keys))}; got {sr!r}"
             )
-        given = {
+        p["search"] = {
             k: _arrays.flag(v, f"search[{k!r}]") if k == "paper_first" else _arrays.count(v, f"search[{k!r}]")
             for k, v in sr.items()
         }
-        p["search"] = {**(p["search"] or _search_defaults()), **given}
     ws = kw["warm_start"]
     if ws is False:
         p["warm_start"] = None
@@ -305,8 +305,7 @@ def _fit_params(n_components: int, kw: dict) -> tuple:
         unknown = set(ws) - {"samples", "refine_evals", "seed"}
         if unknown:
             raise PredictiveProjectionError(f"warm_start: unknown key(s) {sorted(unknown)}; use samples, refine_evals, seed")
-        base = p["warm_start"]  # the defaults' (a dict: FitParams::new has a warm start)
-        p["warm_start"] = {**base, **{k: _arrays.count(v, f"warm_start[{k!r}]") for k, v in ws.items()}}
+        p["warm_start"] = {k: _arrays.count(v, f"warm_start[{k!r}]") for k, v in ws.items()}
     return json.dumps(p), matrix
 
 

@@ -8,66 +8,135 @@ use faer::Mat;
 use pp_linalg::{KeepComponents, PcaSolver};
 use serde::{Deserialize, Serialize};
 
-/// Default tolerance of the direction stopping rule ([`FitParams::direction_tol`]); how it
-/// was chosen is measured in docs/performance.md, section "The fit's stopping rule".
-pub const DEFAULT_DIRECTION_TOL: f64 = 1e-3;
+/// How the default search judges the paper's fit, which runs first ([`Search::judge`]): the
+/// orthonormal fit's objective on the screen's subsample at the paper's row space
+/// (Gram-Schmidt of its `A`) and its best single width, against the best screened start. One
+/// serialisable value, recorded in every fitted map's settings
+/// ([`FitTrace::params`](crate::FitTrace::params)); docs/results.md measures the thresholds.
+///
+/// ```
+/// use pp_core::Judge;
+/// let j: Judge = serde_json::from_str(r#"{"tolerance": 3.0}"#).unwrap();
+/// assert_eq!(j, Judge { tolerance: 3.0, ..Judge::default() });
+/// assert!(serde_json::from_str::<Judge>(r#"{"tolerance": 0.5}"#).is_err());
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(remote = "Self", deny_unknown_fields, default)]
+pub struct Judge {
+    /// How many times the best screened value the paper's answer may score and still be kept
+    /// when it has not collapsed (default 2.5; at least 1).
+    pub tolerance: f64,
+    /// The smallest ratio of the smallest to the largest singular value of the paper's `A`
+    /// (whitened coordinates) at which [`tolerance`](Self::tolerance) applies; below it the
+    /// answer counts as collapsed and is kept only if it scores no higher than the best
+    /// screened start (default 0.03; in `[0, 1]`).
+    pub min_conditioning: f64,
+    /// Where an uncollapsed answer is rejected: the share of a direction's variance between
+    /// the actions' means at or above which the search runs again without that direction and
+    /// judges the paper's answer there (default `Some(0.9)`; `None` judges once; in `(0, 1]`).
+    pub echo_share: Option<f64>,
+    /// The golden-section search for the paper's row space's best width runs over `ln w`
+    /// this far either side of its own width (default 4; positive).
+    pub width_span: f64,
+    /// ... to within this (on `ln w`; default 0.02; positive).
+    pub width_tol: f64,
+}
+crate::checked_serde!(Judge);
 
-/// How [`FitParams::new`] treats the rows of `A` ([`FitParams::rows`]): [`Rows::Orthonormal`],
-/// which cannot lose a dimension, with [`DEFAULT_SEARCH`]. The paper's unconstrained fit is
-/// [`FitParams::paper`]; docs/results.md measures both on every task.
-pub const DEFAULT_ROWS: Rows = Rows::Orthonormal;
+impl Default for Judge {
+    fn default() -> Self {
+        Self { tolerance: 2.5, min_conditioning: 0.03, echo_share: Some(0.9), width_span: 4.0, width_tol: 0.02 }
+    }
+}
 
-/// Whether [`FitParams::new`] searches over many starts before the fit ([`FitParams::search`]):
-/// the paper's fit first, kept unless a screened start beats it clearly
-/// ([`Search::paper_first`]), with the search's other settings at their defaults
-/// ([`Search::default`]). Where the paper's fit finds the state it stands bit for bit; where it
-/// collapses (CartPole, the velocity cart, the chaotic map: docs/results.md) the search's best
-/// start is fitted instead.
-pub const DEFAULT_SEARCH: Option<Search> = Some(Search { paper_first: true, ..PLAIN_SEARCH });
+impl Judge {
+    /// The verdict on the paper's answer scoring `value` against the best screened start's
+    /// `best_screened`, its `A` conditioned `conditioning`: kept if no higher, or, when
+    /// `conditioning` is at least [`min_conditioning`](Self::min_conditioning), no higher
+    /// than [`tolerance`](Self::tolerance) times it.
+    ///
+    /// ```
+    /// let v = pp_core::Judge::default().verdict(2.0, 1.0, 0.5);
+    /// assert!(v.kept);
+    /// assert!(!pp_core::Judge::default().verdict(2.0, 1.0, 0.01).kept);
+    /// ```
+    pub fn verdict(&self, value: f64, best_screened: f64, conditioning: f64) -> Verdict {
+        let tolerance = if self.uncollapsed(conditioning) { self.tolerance } else { 1.0 };
+        Verdict { value, best_screened, conditioning, kept: value <= tolerance * best_screened }
+    }
+    /// Whether an `A` of this conditioning counts as not collapsed.
+    pub(crate) fn uncollapsed(&self, conditioning: f64) -> bool {
+        conditioning >= self.min_conditioning
+    }
+    /// Checks the settings.
+    ///
+    /// Errors: [`CoreError::InvalidParameter`] naming the field out of its range.
+    pub fn check(&self) -> Result<()> {
+        let bad =
+            |name, value: f64, expected| Err(CoreError::InvalidParameter { name, value: value.to_string(), expected });
+        if !(self.tolerance.is_finite() && self.tolerance >= 1.0) {
+            return bad("search.judge.tolerance", self.tolerance, "finite and at least 1");
+        }
+        if !(0.0..=1.0).contains(&self.min_conditioning) {
+            return bad("search.judge.min_conditioning", self.min_conditioning, "in [0, 1]");
+        }
+        if let Some(share) = self.echo_share
+            && !(share > 0.0 && share <= 1.0)
+        {
+            return bad("search.judge.echo_share", share, "in (0, 1], or None to judge once");
+        }
+        if !(self.width_span.is_finite() && self.width_span > 0.0) {
+            return bad("search.judge.width_span", self.width_span, "finite and positive");
+        }
+        if !(self.width_tol.is_finite() && self.width_tol > 0.0) {
+            return bad("search.judge.width_tol", self.width_tol, "finite and positive");
+        }
+        Ok(())
+    }
+}
 
-/// [`Search::default`]: 16 random starts screened for 20 evaluations on a 1000-sample
-/// subsample, the best one fitted, without the paper's fit first.
-const PLAIN_SEARCH: Search = Search { candidates: 16, samples: 1000, evals: 20, keep: 1, seed: 0, paper_first: false };
+/// The paper's fit judged by the search ([`Judge::verdict`](Judge::verdict)).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+pub struct Verdict {
+    /// The orthonormal objective on the screen's subsample at the paper's row space and its
+    /// best single width (infinite when its `A` lost a direction).
+    pub value: f64,
+    /// The lowest value of the screened starts.
+    pub best_screened: f64,
+    /// The ratio of the smallest to the largest singular value of the paper's `A` (on the
+    /// whitened coordinates; 0 when it lost a direction).
+    #[serde(default)]
+    pub conditioning: f64,
+    /// Whether the paper's answer was kept: `value <= best_screened`, or, when
+    /// `conditioning` is at least the judge's `min_conditioning`, `value <= tolerance *
+    /// best_screened` ([`Judge::verdict`](Judge::verdict)).
+    pub kept: bool,
+}
 
-/// Default evaluation budget of a fit ([`FitParams::max_evals`]), for the library and `pp fit`.
-pub const DEFAULT_MAX_EVALS: usize = 150;
-
-/// Default number of random restarts after the first start ([`FitParams::restarts`]).
-pub const DEFAULT_RESTARTS: usize = 0;
-
-/// Whether a fit with the reward term on also runs the reward-led start
-/// ([`FitParams::reward_start`]): `true`. From `[I 0]` alone a fit can stay at a predictable
-/// but reward-irrelevant part of the observation (docs/extensions.md measures it).
-pub const DEFAULT_REWARD_START: bool = true;
-
-/// The whitening of [`FitParams::new`] ([`FitParams::whitening`]): every non-null principal
-/// direction, as the paper does.
-pub const DEFAULT_WHITENING: Option<KeepComponents> = Some(KeepComponents::All);
-
-/// How many times heavier the reward term weighs in the lead stage of the reward-led start
-/// ([`FitParams::reward_start`]) than in the fit: `10^4`, enough that the reward error
-/// steers that stage wherever the data have any reward signal (at the default weight 100 the
-/// term weighs `10^6` there, the state term `10` to `50`).
-pub const REWARD_LEAD_FACTOR: f64 = 1e4;
-
-/// How far above the best screened start's value the paper's answer may score and still be
-/// kept by [`Search::paper_first`], when it has not collapsed ([`PAPER_CONDITIONING`]): its
-/// row space judged with one width can score up to about twice the best start's and still be
-/// the better state (the camera robot's, where LSPI earns more on it), while the
-/// uncollapsed answers that missed the state scored 3.35 and more (docs/results.md).
-pub const PAPER_TOLERANCE: f64 = 2.5;
-
-/// The smallest ratio of the smallest to the largest singular value of the paper's `A` (on
-/// the whitened coordinates) at which [`PAPER_TOLERANCE`] applies; a lower ratio counts as
-/// collapsed, and then the paper's answer is kept only if it scores no higher than the best
-/// screened start. The answers that held the state scored ratios of 0.017 and more (0.087
-/// and more where the tolerance was needed), the collapsed ones 0.0098 and less.
-pub const PAPER_CONDITIONING: f64 = 0.03;
-
-/// The share of a direction's variance between the actions' means at or above which
-/// [`Search::paper_first`] judges the paper's answer a second time without it (the
-/// documented value of [`FitParams::action_echo`]; docs/algorithm.md).
-pub const PAPER_ECHO_SHARE: f64 = 0.9;
+/// One line: the two values, their ratio, the conditioning and the outcome.
+///
+/// ```
+/// let v = pp_core::Judge::default().verdict(3.0, 2.0, 0.1);
+/// assert_eq!(
+///     v.to_string(),
+///     "its row space scores 3.000000 against the best screened 2.000000 (1.50x; its A's smallest/largest \
+///      singular value 0.1000): its answer is kept"
+/// );
+/// ```
+impl std::fmt::Display for Verdict {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "its row space scores {:.6} against the best screened {:.6} ({:.2}x; its A's smallest/largest singular \
+             value {:.4}): {}",
+            self.value,
+            self.best_screened,
+            self.value / self.best_screened,
+            self.conditioning,
+            if self.kept { "its answer is kept" } else { "the search's answer is fitted" }
+        )
+    }
+}
 
 /// The initial projection.
 ///
@@ -104,7 +173,7 @@ pub enum Rows {
     /// robot task). The state map is the fitted `A`'s row space in another basis.
     GramSchmidt,
     /// Orthonormal rows during the fit, with one learned width: minimise over `A = w Q`,
-    /// `Q Q^T = I`, `w > 0` with [`minimize_stiefel`](crate::minimize_stiefel). It cannot lose
+    /// `Q Q^T = I`, `w > 0` with [`minimize_stiefel`](crate::minimize::stiefel::minimize_stiefel). It cannot lose
     /// a dimension. It starts from the initial `A`'s row space (orthonormalised) and the width
     /// `||A_0||_F / sqrt(d)`, the root-mean-square row norm of the initial `A` (1 for
     /// `[I 0]`, where the start is the plain fit's own). The direction stopping rule then
@@ -115,9 +184,9 @@ pub enum Rows {
 }
 
 impl Default for Rows {
-    /// [`DEFAULT_ROWS`].
+    /// [`FitParams::DEFAULT_ROWS`].
     fn default() -> Self {
-        DEFAULT_ROWS
+        FitParams::DEFAULT_ROWS
     }
 }
 
@@ -189,37 +258,105 @@ impl WarmStart {
 /// a short budget on a small seeded subsample, keep the best few by their objective there, and
 /// fit those on all the data (one round of successive halving). The screened starts are the
 /// one [`FitParams::init`] asks for, `[I 0]`, the linear predictive projection, TICA and
-/// [`candidates`](Self::candidates) random starts with orthonormal rows. Build with
-/// [`Default`] and the setters; read back from JSON, missing fields take their defaults and
-/// the settings are checked.
+/// [`candidates`](Self::candidates) random starts with orthonormal rows. With a
+/// [`judge`](Self::judge) the paper's fit runs first and is kept unless a screened start beats
+/// it clearly. Build with [`Default`] and the setters; read back from JSON, missing fields
+/// take their defaults and the settings are checked.
 ///
 /// ```
-/// use pp_core::Search;
+/// use pp_core::{Judge, Search};
 /// let s: Search = serde_json::from_str(r#"{"candidates": 8}"#).unwrap();
 /// assert_eq!(s, Search::default().candidates(8));
+/// let plain: Search = serde_json::from_str(r#"{"judge": null}"#).unwrap();
+/// assert_eq!(plain, Search::default().judge(None));
+/// // The form of earlier versions: `paper_first` for the judge.
+/// let judged: Search = serde_json::from_str(r#"{"paper_first": true}"#).unwrap();
+/// assert_eq!(judged, Search::default().judge(Judge::default()));
 /// assert!(serde_json::from_str::<Search>(r#"{"keep": 0}"#).is_err());
 /// ```
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(remote = "Self", deny_unknown_fields)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "SearchForm")]
 pub struct Search {
-    #[serde(default = "defaults::search_candidates")]
-    pub(super) candidates: usize,
-    #[serde(default = "defaults::search_samples")]
-    pub(super) samples: usize,
-    #[serde(default = "defaults::search_evals")]
-    pub(super) evals: usize,
-    #[serde(default = "defaults::search_keep")]
-    pub(super) keep: usize,
-    #[serde(default)]
-    pub(super) seed: u64,
-    #[serde(default)]
-    pub(super) paper_first: bool,
+    pub(crate) candidates: usize,
+    pub(crate) samples: usize,
+    pub(crate) evals: usize,
+    pub(crate) keep: usize,
+    pub(crate) seed: u64,
+    /// `None`: not set, resolved by [`FitParams::check`] (the default judge with orthonormal
+    /// rows, none with other rows).
+    #[serde(skip_serializing_if = "Option::is_none", serialize_with = "set_option::serialize")]
+    pub(crate) judge: Option<Option<Judge>>,
 }
-crate::checked_serde!(Search);
+
+/// [`Search`] as read: its fields, and `paper_first` for the judge in the form of earlier
+/// versions (`true`: the default judge, `false`: none).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SearchForm {
+    #[serde(default = "defaults::search_candidates")]
+    candidates: usize,
+    #[serde(default = "defaults::search_samples")]
+    samples: usize,
+    #[serde(default = "defaults::search_evals")]
+    evals: usize,
+    #[serde(default = "defaults::search_keep")]
+    keep: usize,
+    #[serde(default)]
+    seed: u64,
+    #[serde(default, deserialize_with = "set_option::deserialize")]
+    judge: Option<Option<Judge>>,
+    #[serde(default)]
+    paper_first: Option<bool>,
+}
+
+impl TryFrom<SearchForm> for Search {
+    type Error = CoreError;
+    fn try_from(f: SearchForm) -> Result<Self> {
+        let judge = match (f.judge, f.paper_first) {
+            (Some(_), Some(_)) => {
+                return Err(CoreError::InvalidParameter {
+                    name: "search.paper_first",
+                    value: "given with search.judge".into(),
+                    expected: "one of the two (judge replaces paper_first)",
+                });
+            }
+            (judge, None) => judge,
+            (None, Some(first)) => Some(first.then(Judge::default)),
+        };
+        let s =
+            Self { candidates: f.candidates, samples: f.samples, evals: f.evals, keep: f.keep, seed: f.seed, judge };
+        s.check()?;
+        Ok(s)
+    }
+}
+
+/// Serde for a setting that may be left unset (`Option<Option<T>>`): a missing field is
+/// unset (`None`), `null` is `Some(None)`, a value `Some(Some(v))`.
+mod set_option {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+    pub(super) fn serialize<T: Serialize, S: Serializer>(v: &Option<Option<T>>, s: S) -> Result<S::Ok, S::Error> {
+        // Unset fields are skipped before this is called.
+        v.as_ref().and_then(Option::as_ref).serialize(s)
+    }
+    pub(super) fn deserialize<'de, T: Deserialize<'de>, D: Deserializer<'de>>(
+        d: D,
+    ) -> Result<Option<Option<T>>, D::Error> {
+        Option::<T>::deserialize(d).map(Some)
+    }
+}
 
 impl Default for Search {
+    /// 16 random starts screened for 20 evaluations on a 1000-sample subsample, the best one
+    /// fitted; the judge not set ([`judge`](Self::judge)).
     fn default() -> Self {
-        PLAIN_SEARCH
+        Self {
+            candidates: defaults::search_candidates(),
+            samples: defaults::search_samples(),
+            evals: defaults::search_evals(),
+            keep: defaults::search_keep(),
+            seed: 0,
+            judge: None,
+        }
     }
 }
 
@@ -256,28 +393,24 @@ impl Search {
         self.seed = seed;
         self
     }
-    /// Run the paper's fit (the same settings with [`Rows::Free`] and no search) first, and
-    /// keep its answer unless a screened start beats it clearly (`false` in
-    /// [`Search::default`], `true` in the fit's default search, [`DEFAULT_SEARCH`]; needs
-    /// [`Rows::Orthonormal`]). The judge is the orthonormal fit's objective on the screen's
-    /// subsample: the paper's row space (Gram-Schmidt of its `A`) at its best single width,
-    /// against every screened start after its screen; an `A` that has not collapsed (its
-    /// singular values within [`PAPER_CONDITIONING`] of each other) may score up to
-    /// [`PAPER_TOLERANCE`] times the best ([`PaperVerdict::judge`](super::PaperVerdict::judge)).
-    /// Where the paper's fit finds the state it stands, bit for bit, and the search costs one
-    /// screen; where it collapses, its row space scores worse than the best screened start,
-    /// which is fitted as usual. The trace's [`SearchTrace::paper`](super::SearchTrace::paper)
-    /// records the verdict.
+    /// Run the paper's fit (the same settings with [`Rows::Free`], its first and reward-led
+    /// starts) first, and keep its answer unless a screened start beats it clearly, as
+    /// `judge` decides ([`Judge`]; `None`: no paper's fit, the search's best start is fitted).
+    /// Not set, the fit's check resolves it: [`Judge::default`] with [`Rows::Orthonormal`],
+    /// none with other rows (a judge needs orthonormal rows). Where the paper's fit finds the
+    /// state it stands, bit for bit, and the search costs one screen; where it collapses, its
+    /// row space scores worse than the best screened start, which is fitted as usual. The
+    /// trace's [`SearchTrace::paper`](crate::SearchTrace::paper) records the verdict.
     #[must_use]
-    pub fn paper_first(mut self, paper_first: bool) -> Self {
-        self.paper_first = paper_first;
+    pub fn judge(mut self, judge: impl Into<Option<Judge>>) -> Self {
+        self.judge = Some(judge.into());
         self
     }
 
     /// Checks the settings.
     ///
-    /// Errors: [`CoreError::InvalidParameter`] for a subsample of fewer than 2 samples, or
-    /// zero evaluations or kept starts.
+    /// Errors: [`CoreError::InvalidParameter`] for a subsample of fewer than 2 samples, zero
+    /// evaluations or kept starts, or a judge out of range ([`Judge::check`]).
     pub fn check(&self) -> Result<()> {
         let bad = |name, value: usize, expected| {
             Err(CoreError::InvalidParameter { name, value: value.to_string(), expected })
@@ -291,12 +424,10 @@ impl Search {
         if self.keep == 0 {
             return bad("search.keep", self.keep, "at least 1");
         }
+        if let Some(Some(judge)) = &self.judge {
+            judge.check()?;
+        }
         Ok(())
-    }
-    /// The number of screened starts at most: the first, `[I 0]`, the linear and TICA
-    /// projections, and the random ones.
-    pub(super) fn screened(&self) -> usize {
-        4 + self.candidates
     }
 }
 
@@ -310,42 +441,38 @@ mod defaults {
         5
     }
     pub(super) fn max_evals() -> usize {
-        DEFAULT_MAX_EVALS
+        FitParams::DEFAULT_MAX_EVALS
     }
     pub(super) fn direction_tol() -> Option<f64> {
-        Some(DEFAULT_DIRECTION_TOL)
+        Some(FitParams::DEFAULT_DIRECTION_TOL)
     }
     pub(super) fn whitening() -> Option<KeepComponents> {
-        DEFAULT_WHITENING
+        FitParams::DEFAULT_WHITENING
     }
     pub(super) fn warm_start() -> Option<WarmStart> {
         Some(WarmStart::default())
     }
-    pub(super) fn restarts() -> usize {
-        DEFAULT_RESTARTS
-    }
     pub(super) fn reward_start() -> bool {
-        DEFAULT_REWARD_START
-    }
-    pub(super) fn search() -> Option<Search> {
-        DEFAULT_SEARCH
+        true
     }
     pub(super) fn search_candidates() -> usize {
-        PLAIN_SEARCH.candidates
+        16
     }
     pub(super) fn search_samples() -> usize {
-        PLAIN_SEARCH.samples
+        1000
     }
     pub(super) fn search_evals() -> usize {
-        PLAIN_SEARCH.evals
+        20
     }
     pub(super) fn search_keep() -> usize {
-        PLAIN_SEARCH.keep
+        1
     }
 }
 
 /// The settings of [`fit`](crate::fit()), as one value. Build with [`FitParams::new`] and the
-/// consuming setters; the fit checks them ([`FitParams::check`]) before any work.
+/// consuming setters, each of which sets one thing; the fit checks them
+/// ([`FitParams::check`], which resolves the defaults that depend on other settings) before
+/// any work.
 ///
 /// It serialises (the `pp` command, the Python package and a fitted map's trace use that
 /// form); reading it back fills in the default of every field but `n_components`, rejects
@@ -362,77 +489,121 @@ mod defaults {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(remote = "Self", deny_unknown_fields)]
 pub struct FitParams {
-    pub(super) n_components: usize,
+    pub(crate) n_components: usize,
     #[serde(default)]
-    pub(super) init: Init,
+    pub(crate) init: Init,
     #[serde(default)]
-    pub(super) objective: ObjectiveParams,
+    pub(crate) objective: ObjectiveParams,
     #[serde(default = "defaults::max_evals")]
-    pub(super) max_evals: usize,
+    pub(crate) max_evals: usize,
     #[serde(default = "defaults::direction_tol")]
-    pub(super) direction_tol: Option<f64>,
+    pub(crate) direction_tol: Option<f64>,
     #[serde(default)]
-    pub(super) rows: Rows,
+    pub(crate) rows: Rows,
     #[serde(default = "defaults::whitening")]
-    pub(super) whitening: Option<KeepComponents>,
+    pub(crate) whitening: Option<KeepComponents>,
     #[serde(default)]
-    pub(super) whitening_solver: PcaSolver,
+    pub(crate) whitening_solver: PcaSolver,
     #[serde(default = "defaults::warm_start")]
-    pub(super) warm_start: Option<WarmStart>,
-    #[serde(default = "defaults::restarts")]
-    pub(super) restarts: usize,
+    pub(crate) warm_start: Option<WarmStart>,
+    #[serde(default)]
+    pub(crate) restarts: usize,
     #[serde(default = "defaults::reward_start")]
-    pub(super) reward_start: bool,
-    #[serde(default = "defaults::search")]
-    pub(super) search: Option<Search>,
+    pub(crate) reward_start: bool,
+    /// `None`: not set, resolved by [`FitParams::check`] (a search with orthonormal rows,
+    /// none with other rows).
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        serialize_with = "set_option::serialize",
+        deserialize_with = "set_option::deserialize"
+    )]
+    pub(crate) search: Option<Option<Search>>,
     #[serde(default)]
-    pub(super) action_echo: Option<f64>,
+    pub(crate) action_echo: Option<f64>,
     #[serde(default)]
-    pub(super) seed: u64,
+    pub(crate) seed: u64,
 }
+crate::checked_serde!(FitParams);
 
-impl Serialize for FitParams {
-    fn serialize<S: serde::Serializer>(&self, serializer: S) -> std::result::Result<S::Ok, S::Error> {
-        FitParams::serialize(self, serializer)
+/// [`FitParams`] after [`FitParams::check`]: valid, and with every default that depends on
+/// another setting resolved (the search and its judge, which follow the rows). What a fitted
+/// map records ([`FitTrace::params`](crate::FitTrace::params)).
+///
+/// ```
+/// use pp_core::{FitParams, Judge, Rows, Search};
+/// let valid = FitParams::new(2).check().unwrap();
+/// assert_eq!(valid.search(), Some(Search::default().judge(Judge::default())));
+/// // Other rows have no search unless one is set; a judge needs orthonormal rows.
+/// assert_eq!(FitParams::new(2).rows(Rows::Free).check().unwrap().search(), None);
+/// assert!(FitParams::new(2).rows(Rows::Free).search(Search::default().judge(Judge::default())).check().is_err());
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct ValidFitParams(FitParams);
+
+impl ValidFitParams {
+    /// The settings, every default resolved (they check to themselves).
+    pub fn params(&self) -> &FitParams {
+        &self.0
+    }
+    /// The resolved settings, owned.
+    pub fn into_params(self) -> FitParams {
+        self.0
+    }
+    /// The search, resolved (`None`: no search).
+    pub fn search(&self) -> Option<Search> {
+        self.0.search.flatten()
+    }
+    /// The search's judge, resolved (`None`: the paper's fit does not run first).
+    pub fn judge(&self) -> Option<Judge> {
+        self.search().and_then(|s| s.judge.flatten())
     }
 }
 
-/// Read as [`FitParams::new`] and its setters would build it: without a `search` field, rows
-/// other than orthonormal have no search ([`FitParams::rows`]); then checked.
-impl<'de> Deserialize<'de> for FitParams {
-    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> std::result::Result<Self, D::Error> {
-        use serde::de::Error;
-        let value = serde_json::Value::deserialize(deserializer)?;
-        let search_given = value.get("search").is_some();
-        let mut params = FitParams::deserialize(value).map_err(D::Error::custom)?;
-        if !search_given && params.rows != Rows::Orthonormal {
-            params.search = None;
-        }
-        params.check().map_err(D::Error::custom)?;
-        Ok(params)
+impl std::ops::Deref for ValidFitParams {
+    type Target = FitParams;
+    fn deref(&self) -> &FitParams {
+        &self.0
     }
 }
 
 impl FitParams {
+    /// Default tolerance of the direction stopping rule ([`direction_tol`](Self::direction_tol);
+    /// docs/performance.md, section "The fit's stopping rule", measures the choice).
+    pub const DEFAULT_DIRECTION_TOL: f64 = 1e-3;
+    /// The rows of [`new`](Self::new) ([`rows`](Self::rows)): [`Rows::Orthonormal`], which
+    /// cannot lose a dimension. The paper's unconstrained fit is [`paper`](Self::paper).
+    pub const DEFAULT_ROWS: Rows = Rows::Orthonormal;
+    /// The evaluation budget of each start ([`max_evals`](Self::max_evals)), for the library
+    /// and `pp fit`.
+    pub const DEFAULT_MAX_EVALS: usize = 150;
+    /// The whitening of [`new`](Self::new) ([`whitening`](Self::whitening)): every non-null
+    /// principal direction, as the paper does.
+    pub const DEFAULT_WHITENING: Option<KeepComponents> = Some(KeepComponents::All);
+    /// How many times heavier the reward term weighs in the lead stage of the reward-led start
+    /// ([`reward_start`](Self::reward_start)) than in the fit: enough that the reward error
+    /// steers that stage wherever the data have any reward signal.
+    pub const REWARD_LEAD_FACTOR: f64 = 1e4;
+
     /// A fit to `n_components` dimensions (`d`) with every other setting at its default
-    /// (stated on each setter): whitening, orthonormal rows ([`DEFAULT_ROWS`]) and the paper's
-    /// fit first, kept unless a search over starts beats it clearly ([`DEFAULT_SEARCH`]). It
-    /// finds the state where the paper's fit collapses and returns the paper's answer, bit for
-    /// bit, where that holds (docs/results.md); [`paper`](Self::paper) is the paper's fit alone.
+    /// (stated on each setter): whitening, orthonormal rows ([`FitParams::DEFAULT_ROWS`]) and the paper's
+    /// fit first, kept unless a search over starts beats it clearly (the search left unset,
+    /// which [`check`](Self::check) resolves to [`Search::default`] judged by
+    /// [`Judge::default`]). [`paper`](Self::paper) is the paper's fit alone.
     pub fn new(n_components: usize) -> Self {
         Self {
             n_components,
             init: Init::Identity,
             objective: ObjectiveParams::default(),
-            max_evals: DEFAULT_MAX_EVALS,
-            direction_tol: Some(DEFAULT_DIRECTION_TOL),
-            rows: DEFAULT_ROWS,
-            whitening: DEFAULT_WHITENING,
+            max_evals: FitParams::DEFAULT_MAX_EVALS,
+            direction_tol: Some(FitParams::DEFAULT_DIRECTION_TOL),
+            rows: FitParams::DEFAULT_ROWS,
+            whitening: FitParams::DEFAULT_WHITENING,
             whitening_solver: PcaSolver::Auto,
             warm_start: Some(WarmStart::default()),
-            restarts: DEFAULT_RESTARTS,
-            reward_start: DEFAULT_REWARD_START,
-            search: DEFAULT_SEARCH,
+            restarts: 0,
+            reward_start: true,
+            search: None,
             action_echo: None,
             seed: 0,
         }
@@ -486,7 +657,7 @@ impl FitParams {
     /// the data ([`Transitions::rewards`](pp_linalg::Transitions::rewards)), `nu_i` the
     /// expected squared error of predicting sample `i`'s reward from its soft neighbours
     /// (docs/extensions.md). Turn it on with
-    /// [`DEFAULT_REWARD_WEIGHT`](crate::DEFAULT_REWARD_WEIGHT). This sets the objective's
+    /// [`DEFAULT_REWARD_WEIGHT`](crate::ObjectiveParams::DEFAULT_REWARD_WEIGHT). This sets the objective's
     /// [`ObjectiveParams::reward_weight`] (a later [`objective`](Self::objective) call
     /// replaces it).
     #[must_use]
@@ -495,14 +666,14 @@ impl FitParams {
         self
     }
     /// The budget of objective evaluations of each start, at least 1 (default
-    /// [`DEFAULT_MAX_EVALS`]).
+    /// [`FitParams::DEFAULT_MAX_EVALS`]).
     #[must_use]
     pub fn max_evals(mut self, max_evals: usize) -> Self {
         self.max_evals = max_evals;
         self
     }
     /// Stop once the direction `A / ||A||_F` moves by less than `tol` (Frobenius) over three
-    /// line searches in a row (default `Some(`[`DEFAULT_DIRECTION_TOL`]`)`); `None` runs to the
+    /// line searches in a row (default `Some(`[`FitParams::DEFAULT_DIRECTION_TOL`]`)`); `None` runs to the
     /// budget or to convergence of the value. The objective keeps falling as `A` grows
     /// (sharper neighbourhoods) long after the direction, which is all the state map uses
     /// after scaling, has settled (docs/algorithm.md, section "Stopping the fit").
@@ -511,32 +682,30 @@ impl FitParams {
         self.direction_tol = direction_tol;
         self
     }
-    /// What the fit does with the rows of `A` (default [`DEFAULT_ROWS`], [`Rows::Orthonormal`]:
+    /// What the fit does with the rows of `A` (default [`FitParams::DEFAULT_ROWS`], [`Rows::Orthonormal`]:
     /// orthonormal during the fit): leave them free, the paper's unconstrained fit
     /// ([`Rows::Free`]), or orthonormalise them after it ([`Rows::GramSchmidt`]).
     ///
-    /// With the default search ([`DEFAULT_SEARCH`], the paper's fit first) the fitted `A` is
-    /// the paper's, with free rows, wherever the judge keeps it; `.search(None)` fits with
-    /// orthonormal rows always. That search judges by the orthonormal objective, so rows
-    /// other than orthonormal turn it off when it is still the default (a search set before
-    /// or after this call stays):
+    /// With the default search (the paper's fit first, judged) the fitted `A` is the paper's,
+    /// with free rows, wherever the judge keeps it; `.search(None)` fits with orthonormal rows
+    /// always. The judge scores by the orthonormal objective, so with other rows an unset
+    /// search resolves to none ([`check`](Self::check)); the order of the setters does not
+    /// matter:
     ///
     /// ```
     /// use pp_core::{FitParams, Rows, Search};
-    /// assert_eq!(FitParams::new(2).rows(Rows::Free), FitParams::paper(2));
-    /// assert_eq!(FitParams::new(2).rows(Rows::GramSchmidt), FitParams::paper(2).rows(Rows::GramSchmidt));
+    /// let valid = |p: FitParams| p.check().unwrap();
+    /// assert_eq!(valid(FitParams::new(2).rows(Rows::Free)), valid(FitParams::paper(2)));
     /// let searched = FitParams::new(2).rows(Rows::Free).search(Search::default());
-    /// assert_eq!(searched, FitParams::paper(2).search(Search::default()));
+    /// assert_eq!(searched, FitParams::new(2).search(Search::default()).rows(Rows::Free));
+    /// assert_eq!(valid(FitParams::new(2).rows(Rows::Free).rows(Rows::Orthonormal)), valid(FitParams::new(2)));
     /// ```
     #[must_use]
     pub fn rows(mut self, rows: Rows) -> Self {
         self.rows = rows;
-        if rows != Rows::Orthonormal && self.search == DEFAULT_SEARCH {
-            self.search = None;
-        }
         self
     }
-    /// The PCA whitening of the states before the fit (default [`DEFAULT_WHITENING`], every
+    /// The PCA whitening of the states before the fit (default [`FitParams::DEFAULT_WHITENING`], every
     /// non-null direction, as the paper does): `Some(KeepComponents::Count(25))` is the
     /// paper's PCA to 25 dimensions on the robot's images, `None` fits on the raw states.
     /// Takes a [`KeepComponents`] or an `Option` of one.
@@ -576,8 +745,10 @@ impl FitParams {
     /// After the start [`init`](Self::init) asks for, fit again from `restarts` random starts
     /// with orthonormal rows (seeded by [`seed`](Self::seed)) and keep the fit with the lowest
     /// final objective; the trace lists every start's outcome
-    /// ([`FitTrace::starts`](crate::FitTrace::starts)). Default [`DEFAULT_RESTARTS`]; each
-    /// restart costs about as much as the first fit.
+    /// ([`FitTrace::starts`](crate::FitTrace::starts)). Default 0; each restart costs about as
+    /// much as the first fit. They run once, after every other start: with the paper's fit
+    /// first and kept ([`Search::judge`]) with free rows beside its starts, otherwise with the
+    /// fit's rows beside the search's.
     #[must_use]
     pub fn restarts(mut self, restarts: usize) -> Self {
         self.restarts = restarts;
@@ -585,11 +756,11 @@ impl FitParams {
     }
     /// With the reward term on ([`reward_weight`](Self::reward_weight) > 0), fit a second time
     /// by the reward-led start and keep the lower (reward-aware) objective (default
-    /// [`DEFAULT_REWARD_START`], `true`; ignored with the term off). The reward-led start
+    /// `true`; ignored with the term off). The reward-led start
     /// begins where the first start does ([`init`](Self::init)) with a lead stage of a third
     /// of the budget ([`max_evals`](Self::max_evals), rounded up; on the warm start's
-    /// subsample when there is one) in which the reward term weighs [`REWARD_LEAD_FACTOR`]
-    /// times more, so that the fit first moves to directions that predict the reward; then,
+    /// subsample when there is one) in which the reward term weighs
+    /// [`REWARD_LEAD_FACTOR`](Self::REWARD_LEAD_FACTOR) times more, so that the fit first moves to directions that predict the reward; then,
     /// from the lead's direction at the first start's scale (the lead grows `A` to
     /// nearest-neighbour scale, where the fit's own objective is flat), it minimises the fit's
     /// own objective with the usual budget. It runs after the first start and before any
@@ -601,13 +772,14 @@ impl FitParams {
         self.reward_start = reward_start;
         self
     }
-    /// Search over many starts before the fit (default [`DEFAULT_SEARCH`]): screen them on a
-    /// subsample and fit the best on all the data in place of the single start of
-    /// [`init`](Self::init) (see [`Search`]). The reward-led start and the restarts still run
-    /// after it.
+    /// Search over many starts before the fit (not set by default: [`check`](Self::check)
+    /// resolves it to [`Search::default`] with orthonormal rows, none with other rows):
+    /// screen them on a subsample and fit the best on all the data in place of the single
+    /// start of [`init`](Self::init) (see [`Search`]); `None` turns it off. The reward-led
+    /// start and the restarts still run after it.
     #[must_use]
     pub fn search(mut self, search: impl Into<Option<Search>>) -> Self {
-        self.search = search.into();
+        self.search = Some(search.into());
         self
     }
     /// Leave out the directions of the (whitened) states that the action alone sets (default
@@ -620,7 +792,7 @@ impl FitParams {
     /// so a fit with orthonormal rows spends rows on it: Gymnasium's Pendulum-v1 frames draw
     /// the last torque as an arrow. It is also how `pp_envs::tasks::VelocityCart`'s velocity is made,
     /// so there it leaves the velocity out (docs/algorithm.md, "Directions the action alone
-    /// sets"). `share` must be in `(0, 1]`; [`FitTrace::action_echo`](super::FitTrace::action_echo)
+    /// sets"). `share` must be in `(0, 1]`; [`FitTrace::action_echo`](crate::FitTrace::action_echo)
     /// records every share.
     #[must_use]
     pub fn action_echo(mut self, share: impl Into<Option<f64>>) -> Self {
@@ -662,8 +834,12 @@ impl FitParams {
     /// ([`ObjectiveParams::check`]), a zero budget ([`CoreError::InvalidBudget`]), a direction
     /// tolerance that is not finite and positive, an invalid warm start or search, or the
     /// randomized whitening solver without a count of components
-    /// ([`CoreError::InvalidParameter`]).
-    pub fn check(&self) -> Result<()> {
+    /// ([`CoreError::InvalidParameter`]), or a judge with rows other than orthonormal.
+    ///
+    /// On success, the settings with every default resolved ([`ValidFitParams`]): an unset
+    /// search is [`Search::default`] with orthonormal rows and none with other rows; an unset
+    /// judge is [`Judge::default`] with orthonormal rows and none with other rows.
+    pub fn check(&self) -> Result<ValidFitParams> {
         if self.n_components == 0 {
             return Err(CoreError::InvalidParameter {
                 name: "n_components",
@@ -687,16 +863,26 @@ impl FitParams {
         if let Some(w) = &self.warm_start {
             w.check()?;
         }
-        if let Some(s) = &self.search {
-            s.check()?;
-            if s.paper_first && self.rows != Rows::Orthonormal {
-                return Err(CoreError::InvalidParameter {
-                    name: "search.paper_first",
-                    value: "true".into(),
-                    expected: "rows = orthonormal (the paper's fit is judged by the orthonormal objective)",
-                });
+        let orthonormal = self.rows == Rows::Orthonormal;
+        let search = match self.search {
+            None => orthonormal.then(Search::default),
+            Some(search) => search,
+        };
+        let search = match search {
+            Some(s) => {
+                s.check()?;
+                let judge = s.judge.unwrap_or(orthonormal.then(Judge::default));
+                if judge.is_some() && !orthonormal {
+                    return Err(CoreError::InvalidParameter {
+                        name: "search.judge",
+                        value: "set".into(),
+                        expected: "rows = orthonormal (the paper's fit is judged by the orthonormal objective)",
+                    });
+                }
+                Some(Search { judge: Some(judge), ..s })
             }
-        }
+            None => None,
+        };
         if let Some(share) = self.action_echo
             && !(share > 0.0 && share <= 1.0)
         {
@@ -717,17 +903,13 @@ impl FitParams {
                            directions; use \"auto\" or \"exact\" with every direction or a variance fraction)",
             });
         }
-        Ok(())
+        Ok(ValidFitParams(Self { search: Some(search), ..self.clone() }))
     }
     /// Checks `d` against the width the fit works on.
-    pub(super) fn check_width(&self, width: usize) -> Result<()> {
+    pub(crate) fn check_width(&self, width: usize) -> Result<()> {
         if self.n_components == 0 || self.n_components > width {
             return Err(CoreError::InvalidComponents { n_components: self.n_components, n_features: width });
         }
         Ok(())
-    }
-    /// The evaluation budget of one start (both stages of a warm start).
-    pub(super) fn start_budget(&self) -> usize {
-        self.max_evals + self.warm_start.map_or(0, |w| w.refine_evals)
     }
 }

@@ -64,7 +64,7 @@
 //! ## Example
 //!
 //! ```
-//! use pp_core::{CgParams, Length, Objective, StopReason, minimize};
+//! use pp_core::minimize::{CgParams, Length, Objective, StopReason, minimize};
 //!
 //! /// f(x) = (x0 - 1)^2 + 10 (x1 + 2)^2, minimum 0 at (1, -2).
 //! struct Bowl;
@@ -87,7 +87,11 @@
 //! assert!(min.evaluations <= 100);
 //! assert_ne!(min.stop, StopReason::Budget);
 //! ```
+pub mod stiefel;
+
+use crate::Control;
 use crate::error::{CoreError, Result};
+use crate::vector::dot;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -109,7 +113,7 @@ const RHO: f64 = SIG / 2.0;
 /// # Example
 ///
 /// ```
-/// use pp_core::Objective;
+/// use pp_core::minimize::Objective;
 ///
 /// /// f(x) = |x|^2 / 2 in any dimension.
 /// struct HalfSquaredNorm(usize);
@@ -144,7 +148,7 @@ pub trait Objective {
 /// # Example
 ///
 /// ```
-/// use pp_core::{CgParams, Length};
+/// use pp_core::minimize::{CgParams, Length};
 ///
 /// let by_evaluations = CgParams::default().length(Length::Evaluations(500));
 /// let by_line_searches = CgParams::default().length(Length::LineSearches(50));
@@ -165,7 +169,7 @@ pub enum Length {
 /// # Example
 ///
 /// ```
-/// use pp_core::{CgParams, Length};
+/// use pp_core::minimize::{CgParams, Length};
 ///
 /// let params = CgParams::default().length(Length::Evaluations(1000)).gradient_tol(1e-8);
 /// assert!(params.check().is_ok());
@@ -186,7 +190,7 @@ pub struct CgParams {
 crate::checked_serde!(CgParams);
 
 /// The default of both tolerances of both minimisers (`value_tol`, `gradient_tol` of
-/// [`CgParams`] and [`StiefelParams`](crate::StiefelParams)): `1e-12`.
+/// [`CgParams`] and [`StiefelParams`](crate::minimize::stiefel::StiefelParams)): `1e-12`.
 pub const DEFAULT_TOL: f64 = 1e-12;
 
 /// The default budget of [`minimize`]: 500 evaluations.
@@ -273,7 +277,7 @@ pub(crate) fn check_length(length: Length) -> Result<()> {
     }
 }
 
-/// The tolerance rule of both minimisers ([`CgParams`], [`StiefelParams`](crate::StiefelParams)):
+/// The tolerance rule of both minimisers ([`CgParams`], [`StiefelParams`](crate::minimize::stiefel::StiefelParams)):
 /// `value_tol` and `gradient_tol` finite and at least 0 (0 switches the value test off and
 /// keeps only the exact-zero gradient test).
 ///
@@ -296,7 +300,7 @@ pub(crate) fn check_tolerances(value_tol: f64, gradient_tol: f64) -> Result<()> 
 /// # Example
 ///
 /// ```
-/// use pp_core::StopReason;
+/// use pp_core::minimize::StopReason;
 ///
 /// assert_eq!(StopReason::Budget.to_string(), "the budget is used up");
 /// ```
@@ -358,16 +362,6 @@ pub struct Progress<'a> {
     pub gradient: &'a [f64],
 }
 
-/// The observer's answer: go on or stop ([`StopReason::Observer`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Control {
-    /// Go on.
-    #[default]
-    Continue,
-    /// Stop now and return the best point so far.
-    Stop,
-}
-
 /// Minimises `f` from `x0` with nonlinear conjugate gradients (see the
 /// [module documentation](self)).
 ///
@@ -380,7 +374,7 @@ pub enum Control {
 /// # Example
 ///
 /// ```
-/// use pp_core::{CgParams, Objective, minimize};
+/// use pp_core::minimize::{CgParams, Objective, minimize};
 ///
 /// /// f(x) = sum_i i (x_i - 1)^2.
 /// struct Weighted;
@@ -420,8 +414,8 @@ pub fn minimize<O: Objective + ?Sized>(f: &mut O, x0: &[f64], params: &CgParams)
 /// # Example
 ///
 /// ```
-/// use pp_core::minimize::{Control, Progress, minimize_with_observer};
-/// use pp_core::{CgParams, Objective, StopReason};
+/// use pp_core::Control;
+/// use pp_core::minimize::{CgParams, Objective, Progress, StopReason, minimize_with_observer};
 ///
 /// struct Bowl;
 ///
@@ -761,16 +755,6 @@ impl<'f, O: Objective + ?Sized> Cg<'f, O> {
             Search::Failed
         }
     }
-}
-
-/// `a . b`, summed in order.
-pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
-}
-
-/// The Euclidean norm of `x` (of a matrix's entries: its Frobenius norm).
-pub(crate) fn norm(x: &[f64]) -> f64 {
-    dot(x, x).sqrt()
 }
 
 fn is_finite(value: f64, grad: &[f64]) -> bool {

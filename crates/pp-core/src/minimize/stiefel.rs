@@ -43,7 +43,8 @@
 //! ## Example
 //!
 //! ```
-//! use pp_core::{Objective, StiefelParams, StopReason, minimize_stiefel};
+//! use pp_core::minimize::stiefel::{StiefelParams, minimize_stiefel};
+//! use pp_core::minimize::{Objective, StopReason};
 //!
 //! /// f(A) = -(A_00 + A_11) / ||A||_F + (||A||_F - 2)^2 for 2 x 3 matrices A: at A = w Q its
 //! /// minimum puts Q's rows on the first two coordinate axes and w = sqrt(2).
@@ -71,8 +72,10 @@
 //! assert!((min.log_width.exp() - 2f64.sqrt()).abs() < 1e-6);
 //! assert_ne!(min.stop, StopReason::Budget);
 //! ```
+use super::{DEFAULT_TOL, Length, Objective, StopReason, check_length, check_tolerances};
+use crate::Control;
 use crate::error::{CoreError, Result};
-use crate::minimize::{Control, DEFAULT_TOL, Length, Objective, StopReason, check_length, check_tolerances, dot, norm};
+use crate::vector::{dot, norm};
 use serde::{Deserialize, Serialize};
 
 /// Sufficient decrease: `f(t) <= f(0) + RHO t f'(0)`.
@@ -102,7 +105,8 @@ pub const DEFAULT_MAX_STEP: f64 = 0.5;
 /// setters; [`minimize_stiefel`] checks them first.
 ///
 /// ```
-/// use pp_core::{Length, StiefelParams};
+/// use pp_core::minimize::Length;
+/// use pp_core::minimize::stiefel::StiefelParams;
 /// assert!(StiefelParams::default().length(Length::Evaluations(200)).max_log_step(0.5).check().is_ok());
 /// assert!(StiefelParams::default().max_log_step(0.0).check().is_err());
 /// ```
@@ -149,7 +153,7 @@ impl Default for StiefelParams {
 
 impl StiefelParams {
     /// The budget (default `Length::Evaluations(`[`DEFAULT_STIEFEL_EVALS`]`)`), as for
-    /// [`CgParams::length`](crate::CgParams::length): evaluations (the one at the start
+    /// [`CgParams::length`](crate::minimize::CgParams::length): evaluations (the one at the start
     /// included) or line searches (each of at most 20 evaluations); not zero.
     #[must_use]
     pub fn length(mut self, length: Length) -> Self {
@@ -158,7 +162,7 @@ impl StiefelParams {
     }
     /// Relative decrease of an accepted line search at or below which the run counts as
     /// converged, `f_old - f_new <= tol * max(|f_old|, |f_new|)`; as for
-    /// [`CgParams::value_tol`](crate::CgParams::value_tol): at least 0, and 0 switches the test
+    /// [`CgParams::value_tol`](crate::minimize::CgParams::value_tol): at least 0, and 0 switches the test
     /// off (default `1e-12`).
     #[must_use]
     pub fn value_tol(mut self, v: f64) -> Self {
@@ -166,7 +170,7 @@ impl StiefelParams {
         self
     }
     /// Largest absolute entry of the Riemannian gradient (in `Q` and `ln w`) at or below which
-    /// the run counts as converged; as for [`CgParams::gradient_tol`](crate::CgParams::gradient_tol):
+    /// the run counts as converged; as for [`CgParams::gradient_tol`](crate::minimize::CgParams::gradient_tol):
     /// at least 0, and 0 keeps only the test for an exactly zero gradient (default `1e-12`).
     #[must_use]
     pub fn gradient_tol(mut self, v: f64) -> Self {
@@ -191,7 +195,7 @@ impl StiefelParams {
     ///
     /// Errors: [`CoreError::InvalidBudget`] for a zero budget, [`CoreError::InvalidParameter`]
     /// for a tolerance that is negative or not finite (the rule of
-    /// [`CgParams::value_tol`](crate::CgParams::value_tol)), or a step bound that is not
+    /// [`CgParams::value_tol`](crate::minimize::CgParams::value_tol)), or a step bound that is not
     /// positive and finite.
     pub fn check(&self) -> Result<()> {
         check_length(self.length)?;

@@ -1,10 +1,11 @@
 //! The direction stopping rule that the fit runs on top of both minimisers
-//! ([`minimize`](crate::minimize) and [`minimize_stiefel`](crate::minimize_stiefel)): stop once
+//! ([`minimize`](crate::minimize) and [`minimize_stiefel`](crate::minimize::stiefel::minimize_stiefel)): stop once
 //! the direction of `A` (or the row space of `Q`) has moved by less than a tolerance over three
 //! accepted line searches in a row ([`FitParams::direction_tol`](crate::FitParams::direction_tol);
 //! docs/algorithm.md, "Stopping the fit"). It sees only what the minimisers' observers see, so
 //! it depends on them and on nothing of the fit.
-use crate::minimize::{Control, norm};
+use crate::Control;
+use crate::vector::norm;
 
 /// Line searches in a row that must each move the direction by less than the tolerance.
 const CALM_LINE_SEARCHES: usize = 3;

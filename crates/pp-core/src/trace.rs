@@ -1,7 +1,7 @@
 //! What a fit did: [`FitTrace`] (with one [`FitStartSummary`] per start), why it stopped
 //! ([`FitStop`]) and the progress its observer sees ([`FitProgress`]).
-use super::params::{FitParams, PAPER_CONDITIONING, PAPER_TOLERANCE};
 use crate::minimize::StopReason;
+use crate::params::{FitParams, Verdict};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -27,7 +27,7 @@ pub enum FitStop {
         /// The tolerance.
         tol: f64,
     },
-    /// The caller's observer stopped the fit ([`fit_with_observer`](crate::fit_with_observer)); later stages and
+    /// The caller's observer stopped the fit ([`fit_view`](crate::fit_view)); later stages and
     /// restarts did not run.
     Stopped,
 }
@@ -71,15 +71,17 @@ pub enum FitStart {
         /// Which candidate.
         index: usize,
     },
-    /// Restart number `restart` (from 1): random orthonormal rows ([`FitParams::restarts`]).
-    Orthonormal {
+    /// Random restart number `index` (from 1), from random orthonormal rows
+    /// ([`FitParams::restarts`]; read also from the `orthonormal: {restart}` of earlier
+    /// versions).
+    #[serde(alias = "orthonormal")]
+    Restart {
         /// Which restart.
-        restart: usize,
+        #[serde(alias = "restart")]
+        index: usize,
     },
     /// The reward-led start ([`FitParams::reward_start`]): from the first start's matrix, a
-    /// lead stage with the reward term [`REWARD_LEAD_FACTOR`](crate::REWARD_LEAD_FACTOR)
-    /// times heavier, then the fit's
-    /// objective.
+    /// lead stage with the reward term `10^4` times heavier, then the fit's objective.
     RewardLed,
 }
 
@@ -111,7 +113,7 @@ pub struct FitTrace {
     /// `f` at the returned `A` on all the data (before any orthonormalisation).
     pub final_value: f64,
     /// Wall-clock seconds of the minimisation (every start together, the search and the
-    /// paper's fit of `Search::paper_first` included).
+    /// judged paper's fit included).
     pub seconds: f64,
     /// Why the minimiser stopped.
     pub stop: FitStop,
@@ -155,8 +157,9 @@ pub struct FitTrace {
     /// set, and which of them the fit left out.
     #[serde(default)]
     pub action_echo: Option<ActionEchoTrace>,
-    /// The settings the map was fitted with (`None` in maps saved before the trace recorded
-    /// them).
+    /// The settings the map was fitted with, every default resolved
+    /// ([`ValidFitParams::params`](crate::ValidFitParams::params), the judge included;
+    /// `None` in maps saved before the trace recorded them).
     #[serde(default)]
     pub params: Option<FitParams>,
 }
@@ -183,13 +186,13 @@ pub struct SearchTrace {
     pub screened: Vec<ScreenedStart>,
     /// Wall-clock seconds of the screen.
     pub seconds: f64,
-    /// With [`Search::paper_first`](super::Search::paper_first): the paper's fit judged
+    /// With a judge ([`Search::judge`](crate::Search::judge)): the paper's fit judged
     /// against the screened starts.
     #[serde(default)]
-    pub paper: Option<PaperVerdict>,
+    pub paper: Option<Verdict>,
     /// Where `paper` rejected an uncollapsed paper's answer and some directions of the next
-    /// states are set by the action alone (a share of at least
-    /// [`PAPER_ECHO_SHARE`](super::PAPER_ECHO_SHARE)): those directions.
+    /// states are set by the action alone (a share of at least the judge's
+    /// [`echo_share`](crate::Judge::echo_share)): those directions.
     #[serde(default)]
     pub echo: Option<ActionEchoTrace>,
     /// Then the search run again on the coordinates without [`echo`](Self::echo)'s
@@ -198,60 +201,6 @@ pub struct SearchTrace {
     /// [`FitTrace::action_echo`] names the directions its `A` leaves out).
     #[serde(default)]
     pub without_echo: Option<Box<SearchTrace>>,
-}
-
-/// The paper's fit judged by the search ([`Search::paper_first`](super::Search::paper_first)).
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
-pub struct PaperVerdict {
-    /// The orthonormal objective on the screen's subsample at the paper's row space and its
-    /// best single width (infinite when its `A` lost a direction).
-    pub value: f64,
-    /// The lowest value of the screened starts.
-    pub best_screened: f64,
-    /// The ratio of the smallest to the largest singular value of the paper's `A` (on the
-    /// whitened coordinates; 0 when it lost a direction).
-    #[serde(default)]
-    pub conditioning: f64,
-    /// Whether the paper's answer was kept: `value <= best_screened`, or, when
-    /// `conditioning >= PAPER_CONDITIONING`, `value <= PAPER_TOLERANCE * best_screened`
-    /// ([`judge`](Self::judge)).
-    pub kept: bool,
-}
-
-/// One line: the two values, their ratio, the conditioning and the outcome.
-///
-/// ```
-/// let v = pp_core::PaperVerdict::judge(3.0, 2.0, 0.1);
-/// assert_eq!(
-///     v.to_string(),
-///     "its row space scores 3.000000 against the best screened 2.000000 (1.50x; its A's smallest/largest \
-///      singular value 0.1000): its answer is kept"
-/// );
-/// ```
-impl std::fmt::Display for PaperVerdict {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "its row space scores {:.6} against the best screened {:.6} ({:.2}x; its A's smallest/largest singular \
-             value {:.4}): {}",
-            self.value,
-            self.best_screened,
-            self.value / self.best_screened,
-            self.conditioning,
-            if self.kept { "its answer is kept" } else { "the search's answer is fitted" }
-        )
-    }
-}
-
-impl PaperVerdict {
-    /// The verdict on the paper's answer scoring `value` against the best screened start's
-    /// `best_screened`, its `A` conditioned `conditioning`: kept if no higher, or, when
-    /// `conditioning` is at least [`PAPER_CONDITIONING`], no higher than [`PAPER_TOLERANCE`]
-    /// times it.
-    pub fn judge(value: f64, best_screened: f64, conditioning: f64) -> Self {
-        let tolerance = if conditioning >= PAPER_CONDITIONING { PAPER_TOLERANCE } else { 1.0 };
-        Self { value, best_screened, conditioning, kept: value <= tolerance * best_screened }
-    }
 }
 
 /// One screened start of the search.
@@ -278,8 +227,7 @@ pub struct WarmStartTrace {
     pub stop: FitStop,
 }
 
-/// Progress reported to [`fit_with_progress`](crate::fit_with_progress)'s and
-/// [`fit_with_observer`](crate::fit_with_observer)'s callback after each evaluation of the
+/// Progress reported to [`fit_view`](crate::fit_view)'s and [`fit_rows`](crate::fit_rows)'s observer after each evaluation of the
 /// objective.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FitProgress {
