@@ -827,7 +827,7 @@ fn the_action_echo_changes_nothing_where_no_direction_reaches_the_share_and_is_c
     assert_eq!(map.projection().ncols(), 5);
 }
 
-/// `Search::paper_first` where the screen rejects an uncollapsed paper's answer and one
+/// The judge where the screen rejects an uncollapsed paper's answer and one
 /// direction of the next states is the action's echo: the search runs again without it, and
 /// (rejected there too) its answer there is fitted, with no row on the echo.
 #[test]
