@@ -625,9 +625,11 @@ impl<'o> Executor<'o> {
                 }
                 Ok(None) => {}
                 Err(()) => {
-                    // Finding the directions failed when planned: the same call says why.
+                    // Planning the second level failed: the same calls say why.
                     let share = judge.echo_share.unwrap_or(1.0);
-                    echo_basis(&plan.data, share, plan.d)?;
+                    if let Some((_, basis)) = echo_basis(&plan.data, share, plan.d)? {
+                        echo::reduce(&plan.data, &basis)?;
+                    }
                 }
             },
             _ => {}
