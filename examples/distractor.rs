@@ -65,7 +65,7 @@ struct Args {
     #[arg(long)]
     skip_plain: bool,
     /// Fit both rows with the library's default, the paper's fit first (`FitParams::new`:
-    /// `Search::paper_first`, orthonormal rows), instead of the paper's fit
+    /// `Search::judge`, orthonormal rows), instead of the paper's fit
     /// (`FitParams::paper`).
     #[arg(long)]
     paper_first: bool,

@@ -18,14 +18,14 @@
 //!
 //! * `pp`: the paper's fit (`FitParams::paper(d)`: whitening, `A = [I 0]`, free rows);
 //! * `pp_search_orthonormal`: the orthonormal fit after the search over starts
-//!   (`FitParams::paper(d).rows(Rows::Orthonormal).search(Search::default())`);
+//!   (`FitParams::paper(d).rows(Rows::Orthonormal).search(Search::default().judge(None))`);
 //! * `pp_paper_first`: the library's default fit (`FitParams::new(d)`: orthonormal rows, the
 //!   paper's fit first, kept unless a screened start beats it clearly,
-//!   `Search::default().paper_first(true)`);
+//!   `Search::default().judge(Judge::default())`);
 //! * `pp_paper_first_echo`: the same with the directions the action alone sets left out
 //!   (`FitParams::action_echo(0.9)`);
 //! * `pp_reward`, `pp_paper_first_reward`: `pp` and `pp_paper_first` with the reward term
-//!   (`FitParams::reward_weight(DEFAULT_REWARD_WEIGHT)`, with its reward-led start), on the
+//!   (`FitParams::reward_weight(ObjectiveParams::DEFAULT_REWARD_WEIGHT)`, with its reward-led start), on the
 //!   tasks whose reward depends on the state (the pendulum and the distractor);
 //! * `pp_linear_start`: the paper's fit from the linear predictive projection (`Init::Linear`);
 //! * `pp_orthonormal`, `pp_orthonormal_linear_start`: the orthonormal fit from `[I 0]` and from

@@ -38,7 +38,7 @@ fn the_search_recovers_the_chaotic_map_where_one_start_does_not() {
     assert!(matches!(trace.starts[0].init, FitStart::Candidate { .. }), "{:?}", trace.starts[0]);
 }
 
-/// `Search::paper_first` on the same chaotic data: the paper's collapsed answer scores worse
+/// `Search::judge` on the same chaotic data: the paper's collapsed answer scores worse
 /// than the best screened start, so the search's answer is returned, bit for bit.
 #[test]
 fn the_paper_first_search_drops_a_collapsed_paper_fit() {
@@ -68,9 +68,9 @@ fn the_paper_first_search_keeps_the_paper_fit_on_the_pendulum() {
     assert_eq!(judged.projection(), paper.projection());
 }
 
-/// `Search::paper_first` on CartPole behind the noisy mix (the suite's seed 15), where the
+/// `Search::judge` on CartPole behind the noisy mix (the suite's seed 15), where the
 /// paper's fit finds the state without collapsing but its row space, judged with one width,
-/// scores a little above the best screened start: within `PAPER_TOLERANCE`, so its answer
+/// scores a little above the best screened start: within `Judge::tolerance`, so its answer
 /// stands, bit for bit.
 #[test]
 fn the_paper_first_search_tolerates_an_uncollapsed_paper_fit() {
@@ -85,11 +85,11 @@ fn the_paper_first_search_tolerates_an_uncollapsed_paper_fit() {
     assert_eq!(judged.projection(), paper.projection());
 }
 
-/// `Search::paper_first` on the velocity cart behind the noisy mix (the suite's seed 8): the
+/// `Search::judge` on the velocity cart behind the noisy mix (the suite's seed 8): the
 /// paper's answer has not collapsed but scores 3.35x the best screened start, so the first
 /// verdict rejects it; the cart's velocity is set by the action alone (`v' = VELOCITIES[a]`
 /// plus noise), so the search runs again without that direction, where the paper's answer
-/// scores within `PAPER_TOLERANCE` of the best, and its `A` is returned whole, bit for bit.
+/// scores within `Judge::tolerance` of the best, and its `A` is returned whole, bit for bit.
 /// (Here that answer holds `x` but only part of `v`: the smallest canonical correlation is
 /// 0.979, where the search's answer with the velocity held 0.9999; docs/results.md.)
 #[test]

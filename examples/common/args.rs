@@ -34,7 +34,7 @@ pub enum OrthonormalStart {
     /// and random orthonormal starts screened on a subsample, the best fitted on all the data.
     Search,
     /// The paper's fit first, kept unless a screened start of the search beats it clearly
-    /// (`Search::paper_first`).
+    /// (`Search::judge`).
     PaperFirst,
 }
 

@@ -86,7 +86,7 @@ struct Args {
     restarts: Option<usize>,
     /// Start of the orthonormal fit (the `pp_orthonormal` row): `linear` (the linear
     /// predictive projection, `Init::Linear`), `identity` (`[I 0]`, as the plain fit),
-    /// `search` (`FitParams::search`) or `paper-first` (`Search::paper_first`: the paper's fit,
+    /// `search` (`FitParams::search`) or `paper-first` (`Search::judge`: the paper's fit,
     /// kept unless a screened start beats it clearly).
     #[arg(long, value_enum, default_value_t = OrthonormalStart::Linear)]
     orthonormal_start: OrthonormalStart,
