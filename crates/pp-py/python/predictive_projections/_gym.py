@@ -51,6 +51,39 @@ class Transitions:
         """The number of samples."""
         return int(self.actions.shape[0])
 
+    @classmethod
+    def from_minari(cls, dataset: Any) -> "Transitions":
+        """The transitions of a Minari dataset (a ``minari.MinariDataset`` or a local
+        dataset's id), one row per step, episode by episode, no row crossing an episode's
+        end (an episode's ``n + 1`` observations give ``n`` rows). ``terminal`` is the
+        dataset's terminations and ``truncated`` its truncations (an episode that ends with
+        neither, cut off by the recording, gets its last row marked truncated); ``Discrete``
+        actions become ids from 0; observations are flattened, uint8 staying uint8 (else
+        float64); ``infos["true_state"]``, where the dataset recorded it
+        (``DataCollector(env, record_infos=True)``), fills ``true_states``. Needs ``minari``.
+
+        Raises :class:`PredictiveProjectionError` for observations other than a ``Box``
+        (``Dict``, ``Tuple``: flatten them), actions other than ``Discrete`` and a dataset
+        without steps."""
+        from ._minari import from_minari
+
+        return from_minari(cls, dataset)
+
+    def to_minari(self, dataset_id: str, **kwargs: Any) -> Any:
+        """Writes these transitions (whole episodes in order, as :func:`collect` gives them)
+        as the local Minari dataset ``dataset_id`` and returns it (a ``minari.MinariDataset``;
+        :meth:`from_minari` reads it back to the same rows). The observation space is a
+        ``Box`` of the flattened states' width and dtype unless ``observation_space=`` says
+        otherwise (e.g. the environment's own, to store frames in their shape); the action
+        space ``Discrete(max id + 1)`` unless ``action_space=``; ``true_states`` go to
+        ``infos["true_state"]``; other keywords go to
+        ``minari.create_dataset_from_buffers`` (``author``, ``description``, ``env``...;
+        frames are stored as recorded, ``jpeg_encoding=False``, unless it says otherwise).
+        Needs ``minari[create]``."""
+        from ._minari import to_minari
+
+        return to_minari(self, dataset_id, **kwargs)
+
 
 class Evaluation(NamedTuple):
     """What :func:`evaluate` measured: ``mean`` return, its 95% confidence interval ``ci``
