@@ -189,3 +189,15 @@ def test_collected_transitions_go_out_to_minari_and_back():
         pp.Transitions(*[getattr(data, f)[shuffled] for f in ("states", "actions", "rewards", "next_states", "terminal", "truncated")]).to_minari("test/shuffled-v0")
     with pytest.raises(pp.PredictiveProjectionError, match="observation_space"):
         data.to_minari("test/wide-v0", observation_space=spaces.Box(-1, 1, (5,)))
+
+
+def test_the_ecosystem_pages_minari_examples_run(capsys):
+    """docs/ecosystem.md, "Minari in" and "Minari out": the recipe prints the rows and the
+    smallest canonical correlation it states, and the written dataset reads back."""
+    from test_docs import blocks, run
+
+    code = blocks("docs/ecosystem.md")
+    ns = run(code[0] + code[1], "docs/ecosystem.md")
+    rows, smallest = capsys.readouterr().out.split()
+    assert int(rows) == len(ns["data"]) > 2000 and float(smallest) >= 0.9999
+    assert ns["back"].truncated.sum() + ns["back"].terminal.sum() >= 20

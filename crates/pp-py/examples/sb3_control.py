@@ -1,0 +1,235 @@
+"""Stable-Baselines3 agents on a classic-control task seen through frames: on the true state,
+on the frames themselves (SB3's CnnPolicy), and on the predictive projection of the frames.
+
+The frames are docs/pixels.md's (``pixels.pixel_env``: Gymnasium's renderer, grey,
+downsampled, the last two stacked; CartPole-v1 2 x 40 x 60, Pendulum-v1 2 x 40 x 40, sizes
+NatureCNN takes). The agents:
+
+* ``true``: SB3's MlpPolicy on the task's own observation;
+* ``pixels``: SB3's CnnPolicy (NatureCNN) on the frames;
+* ``pp``: a batch of random-action frames (``pp.collect``; Pendulum's random torques -2, 0,
+  2), the fit with the library's defaults on their 30 leading principal components
+  (``pp.fit(S, S2, a, d, whitening=30)``), the map frozen, and MlpPolicy on
+  ``pp.ProjectedObservation`` of the frames, the last ``--pp-stack`` projected states
+  stacked. The batch counts in the environment steps: the agent gets ``--steps`` minus
+  the batch.
+
+The hyperparameters are rl-baselines3-zoo's for the task and algorithm (DQN and PPO on
+CartPole-v1, SAC and PPO on Pendulum-v1), the same for the three agents.
+
+    python crates/pp-py/examples/sb3_control.py --task CartPole-v1 --agent pp --algo dqn --steps 100000 --seed 0 --out results/sb3/cartpole-dqn-pp-0
+
+Writes ``results.json`` under ``--out``: ``curve`` (``[env_steps, mean return]``, the mean
+return of the training episodes finished in each window of ``EVERY`` agent steps),
+``final_mean_return`` (20 evaluation episodes, deterministic actions, seeds of their own),
+``env_steps`` (PP's batch counted), ``seconds`` and the settings. Needs ``stable-baselines3``
+(``pip install "./crates/pp-py[rl]"``) and pygame; set ``SDL_VIDEODRIVER=dummy`` without a
+display.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from typing import Any, Callable, Dict, List, Optional
+
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+
+import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+from gymnasium.wrappers import FlattenObservation, FrameStackObservation  # noqa: E402
+from stable_baselines3 import DQN, PPO, SAC  # noqa: E402
+from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
+from stable_baselines3.common.env_util import make_vec_env  # noqa: E402
+
+from pixels import TASKS, WHITENING, pixel_env  # noqa: E402  (the same directory)
+
+import predictive_projections as pp  # noqa: E402
+
+#: Agent steps between two points of the curve.
+EVERY = 2500
+EVAL_EPISODES = 20
+#: Seeds of the evaluation episodes, apart from training's.
+EVAL_SEED = 1_000_000
+
+
+def linear(start: float) -> Callable[[float], float]:
+    """The zoo's ``lin_<start>`` schedule."""
+    return lambda progress: progress * start
+
+
+#: rl-baselines3-zoo's hyperparameters (hyperparams/{dqn,ppo,sac}.yml), per task and algorithm;
+#: ``n_envs`` is the number of environments the agent steps together.
+ZOO: Dict[str, Dict[str, dict]] = {
+    "CartPole-v1": {
+        "dqn": dict(
+            learning_rate=2.3e-3, batch_size=64, buffer_size=100_000, learning_starts=1000, gamma=0.99,
+            target_update_interval=10, train_freq=256, gradient_steps=128, exploration_fraction=0.16,
+            exploration_final_eps=0.04, policy_kwargs=dict(net_arch=[256, 256]), n_envs=1,
+        ),
+        "ppo": dict(
+            n_steps=32, batch_size=256, gae_lambda=0.8, gamma=0.98, n_epochs=20, ent_coef=0.0,
+            learning_rate=linear(1e-3), clip_range=linear(0.2), n_envs=8,
+        ),
+    },
+    "Pendulum-v1": {
+        "sac": dict(learning_rate=1e-3, n_envs=1),
+        "ppo": dict(
+            n_steps=1024, gae_lambda=0.95, gamma=0.9, n_epochs=10, ent_coef=0.0, learning_rate=1e-3,
+            clip_range=0.2, use_sde=True, sde_sample_freq=4, n_envs=4,
+        ),
+    },
+}
+ALGOS = {"dqn": DQN, "ppo": PPO, "sac": SAC}
+
+
+def frames(task: str) -> gym.Env:
+    """The task's frames with its own action space (Pendulum's continuous torque)."""
+    return pixel_env(task, {**TASKS[task], "torques": None})
+
+
+def fit_map(task: str, seed: int, episodes: Optional[int], d: Optional[int]):
+    """The random batch of frames and the default fit on them: (map, batch size, record)."""
+    cfg = TASKS[task]
+    t = time.perf_counter()
+    data = pp.collect(pixel_env(task, cfg), episodes=episodes or cfg["episodes"], seed=seed)
+    collected = time.perf_counter() - t
+    m = pp.fit(data.states, data.next_states, data.actions, d or cfg["d"], whitening=WHITENING, seed=seed)
+    z = m.transform(data.states)
+    x = data.true_states
+    record = {
+        "batch": len(data), "batch_seconds": collected, "fit_seconds": time.perf_counter() - t - collected,
+        "canonical_correlations": canonical_correlations(z, x),
+        "true_state_range": [x.min(axis=0).tolist(), x.max(axis=0).tolist()],
+    }
+    return m, len(data), record
+
+
+def make_env(task: str, agent: str, state_map: Any, stack: int) -> Callable[[], gym.Env]:
+    def build() -> gym.Env:
+        if agent == "true":
+            return gym.make(task)
+        if agent == "pixels":
+            return frames(task)
+        env: gym.Env = pp.ProjectedObservation(frames(task), state_map)
+        if stack > 1:
+            env = FlattenObservation(FrameStackObservation(env, stack))
+        return env
+
+    return build
+
+
+class Curve(BaseCallback):
+    """``[env_steps, mean return of the training episodes finished in the window]`` every
+    ``EVERY`` agent steps (the monitor's episode records); ``offset`` is PP's batch."""
+
+    def __init__(self, offset: int) -> None:
+        super().__init__()
+        self.offset, self.points, self.window, self.next = offset, [], [], EVERY
+
+    def _on_step(self) -> bool:
+        for info in self.locals.get("infos", []):
+            if "episode" in info:
+                self.window.append(float(info["episode"]["r"]))
+        if self.num_timesteps >= self.next:
+            if self.window:
+                self.points.append([self.offset + self.num_timesteps, float(np.mean(self.window))])
+                print(f"  {self.offset + self.num_timesteps} steps: {self.points[-1][1]:.1f}", flush=True)
+            self.window, self.next = [], self.next + EVERY
+        return True
+
+
+def canonical_correlations(z: np.ndarray, x: np.ndarray) -> List[float]:
+    """How much of the true state ``x`` a linear read-out of ``z`` recovers, largest first."""
+    qz, _ = np.linalg.qr(z - z.mean(axis=0))
+    qx, _ = np.linalg.qr(x - x.mean(axis=0))
+    return [float(v) for v in np.linalg.svd(qz.T @ qx, compute_uv=False)]
+
+
+def evaluate(model: Any, env: gym.Env, episodes: int, seed: int):
+    """The returns of ``episodes`` deterministic episodes, and the observations and
+    ``info["true_state"]`` (where given) of every step."""
+    returns, seen, truth = [], [], []
+    for e in range(episodes):
+        obs, info = env.reset(seed=seed + e)
+        total, done = 0.0, False
+        while not done:
+            seen.append(np.ravel(obs)), truth.append(info.get("true_state"))
+            action, _ = model.predict(obs, deterministic=True)
+            obs, reward, terminated, truncated, info = env.step(action)
+            total += float(reward)
+            done = terminated or truncated
+        returns.append(total)
+    return returns, np.array(seen), None if truth[0] is None else np.array(truth)
+
+
+def run(args) -> dict:
+    if args.algo not in ZOO[args.task]:
+        raise SystemExit(
+            f"--algo {args.algo} does not fit {args.task}'s actions: choose one of {sorted(ZOO[args.task])}"
+        )
+    torch.set_num_threads(1)
+    start = time.perf_counter()
+    state_map, batch, fit_record = None, 0, None
+    if args.agent == "pp":
+        state_map, batch, fit_record = fit_map(args.task, args.seed, args.pp_episodes, args.pp_dims)
+        print(f"  batch {batch} transitions, fit {fit_record['fit_seconds']:.1f} s, canonical correlations "
+              f"{np.round(fit_record['canonical_correlations'], 3).tolist()}", flush=True)
+    agent_steps = args.steps - batch
+    if agent_steps <= 0:
+        raise SystemExit(f"--steps {args.steps} leaves nothing after PP's batch of {batch} transitions")
+    kw = dict(ZOO[args.task][args.algo])
+    n_envs = kw.pop("n_envs")
+    build = make_env(args.task, args.agent, state_map, args.pp_stack)
+    venv = make_vec_env(build, n_envs=n_envs, seed=args.seed)
+    policy = "CnnPolicy" if args.agent == "pixels" else "MlpPolicy"
+    if args.algo == "dqn" and args.agent == "pixels":
+        kw["buffer_size"] = min(kw["buffer_size"], agent_steps)  # frames: 9.6 KB a transition
+    model = ALGOS[args.algo](policy, venv, seed=args.seed, verbose=0, device="cpu", **kw)
+    curve = Curve(batch)
+    model.learn(total_timesteps=agent_steps, callback=curve)
+    trained = time.perf_counter() - start
+    returns, seen, truth = evaluate(model, build(), EVAL_EPISODES, EVAL_SEED + args.seed)
+    if fit_record is not None and truth is not None:
+        # The map on the agent's own states: the newest projected state of each observation.
+        d = state_map.n_components
+        fit_record["eval_canonical_correlations"] = canonical_correlations(seen[:, -d:], truth)
+        fit_record["eval_true_state_range"] = [truth.min(axis=0).tolist(), truth.max(axis=0).tolist()]
+    return {
+        "task": args.task, "agent": args.agent, "algo": args.algo, "seed": args.seed,
+        "steps": args.steps, "env_steps": batch + int(model.num_timesteps), "pp_batch": batch,
+        "pp_stack": args.pp_stack if args.agent == "pp" else None, "pp": fit_record,
+        "curve": curve.points, "final_mean_return": float(np.mean(returns)), "final_returns": returns,
+        "train_seconds": trained, "seconds": time.perf_counter() - start,
+    }
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--task", choices=sorted(ZOO), default="CartPole-v1")
+    p.add_argument("--agent", choices=["true", "pixels", "pp"], default="pp")
+    p.add_argument("--algo", choices=sorted(ALGOS), default="dqn")
+    p.add_argument("--steps", type=int, default=100_000, help="environment steps, PP's batch counted")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", help="directory for results.json")
+    p.add_argument("--pp-stack", type=int, default=2, help="projected states stacked (pp)")
+    p.add_argument("--pp-episodes", type=int, help="episodes of the random batch (pp; default pixels.py's)")
+    p.add_argument("--pp-dims", type=int, help="dimension of the projection (pp; default pixels.py's)")
+    args = p.parse_args()
+    print(f"{args.task} {args.agent} {args.algo} seed {args.seed}, {args.steps} steps", flush=True)
+    result = run(args)
+    print(f"final mean return {result['final_mean_return']:.1f} over {EVAL_EPISODES} episodes, "
+          f"{result['env_steps']} env steps, {result['seconds']:.0f} s", flush=True)
+    if args.out:
+        os.makedirs(args.out, exist_ok=True)
+        with open(os.path.join(args.out, "results.json"), "w") as f:
+            json.dump(result, f, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
