@@ -47,6 +47,7 @@ from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
 from stable_baselines3.common.env_util import make_vec_env  # noqa: E402
 
 from pixels import TASKS, WHITENING, pixel_env  # noqa: E402  (the same directory)
+from sb3_state import canonical_correlations  # noqa: E402
 
 import predictive_projections as pp  # noqa: E402
 
@@ -141,13 +142,6 @@ class Curve(BaseCallback):
                 print(f"  {self.offset + self.num_timesteps} steps: {self.points[-1][1]:.1f}", flush=True)
             self.window, self.next = [], self.next + EVERY
         return True
-
-
-def canonical_correlations(z: np.ndarray, x: np.ndarray) -> List[float]:
-    """How much of the true state ``x`` a linear read-out of ``z`` recovers, largest first."""
-    qz, _ = np.linalg.qr(z - z.mean(axis=0))
-    qx, _ = np.linalg.qr(x - x.mean(axis=0))
-    return [float(v) for v in np.linalg.svd(qz.T @ qx, compute_uv=False)]
 
 
 def evaluate(model: Any, env: gym.Env, episodes: int, seed: int):

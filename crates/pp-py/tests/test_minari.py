@@ -163,6 +163,9 @@ def test_bad_datasets_get_typed_errors():
     assert issubclass(pp.PredictiveProjectionError, ValueError)
 
 
+FIELDS = ("states", "actions", "rewards", "next_states", "terminal", "truncated")
+
+
 def test_collected_transitions_go_out_to_minari_and_back():
     env = pp.NoisyMix(gym.make("CartPole-v1", max_episode_steps=40), noise_dims=2, noise_var=1.0, seed=3)
     data = pp.collect(env, episodes=12, seed=5)
@@ -170,7 +173,7 @@ def test_collected_transitions_go_out_to_minari_and_back():
     assert dataset.total_episodes == 12 and dataset.total_steps == len(data)
     assert dataset.observation_space.shape == (6,) and dataset.action_space == spaces.Discrete(2)
     back = pp.Transitions.from_minari("test/out-v0")
-    for field in ("states", "actions", "rewards", "next_states", "terminal", "truncated", "true_states", "next_true_states"):
+    for field in FIELDS + ("true_states", "next_true_states"):
         np.testing.assert_array_equal(getattr(back, field), getattr(data, field), err_msg=field)
 
     # Frames keep their shape and their bytes.
@@ -183,10 +186,10 @@ def test_collected_transitions_go_out_to_minari_and_back():
 
     # Rows that are not whole episodes in order are refused, saying why.
     with pytest.raises(pp.PredictiveProjectionError, match="last row"):
-        pp.Transitions(*[getattr(data, f)[:-1] for f in ("states", "actions", "rewards", "next_states", "terminal", "truncated")]).to_minari("test/cut-v0")
+        pp.Transitions(*[getattr(data, f)[:-1] for f in FIELDS]).to_minari("test/cut-v0")
     shuffled = np.r_[1, 0, 2 : len(data)]
     with pytest.raises(pp.PredictiveProjectionError, match="next state is not"):
-        pp.Transitions(*[getattr(data, f)[shuffled] for f in ("states", "actions", "rewards", "next_states", "terminal", "truncated")]).to_minari("test/shuffled-v0")
+        pp.Transitions(*[getattr(data, f)[shuffled] for f in FIELDS]).to_minari("test/shuffled-v0")
     with pytest.raises(pp.PredictiveProjectionError, match="observation_space"):
         data.to_minari("test/wide-v0", observation_space=spaces.Box(-1, 1, (5,)))
 

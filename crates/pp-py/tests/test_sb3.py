@@ -66,7 +66,8 @@ def test_projected_observation_runs_in_sb3s_vec_envs(state_map, vec):
 
 def test_sb3_agents_learn_on_the_projected_state(state_map):
     env = Projected(state_map, 2)
-    for algo, kw in [(PPO, dict(n_steps=64, batch_size=32, n_epochs=1)), (DQN, dict(learning_starts=32, train_freq=16))]:
+    settings = [(PPO, dict(n_steps=64, batch_size=32, n_epochs=1)), (DQN, dict(learning_starts=32, train_freq=16))]
+    for algo, kw in settings:
         model = algo("MlpPolicy", DummyVecEnv([env]), seed=0, device="cpu", **kw)
         model.learn(total_timesteps=128)
         action, _ = model.predict(env().reset(seed=0)[0], deterministic=True)
