@@ -196,7 +196,8 @@ def run(args) -> dict:
     return {
         "task": args.task, "agent": args.agent, "algo": args.algo, "seed": args.seed,
         "steps": args.steps, "env_steps": batch + int(model.num_timesteps), "pp_batch": batch,
-        "pp_stack": args.pp_stack if args.agent == "pp" else None, "pp": fit_record,
+        "pp_stack": args.pp_stack if args.agent == "pp" else None,
+        "pp_dims": state_map.n_components if state_map is not None else None, "pp": fit_record,
         "curve": curve.points, "final_mean_return": float(np.mean(returns)), "final_returns": returns,
         "train_seconds": trained, "seconds": time.perf_counter() - start,
     }

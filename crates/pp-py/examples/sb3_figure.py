@@ -14,6 +14,15 @@ from collections import defaultdict
 from typing import Dict, List, Tuple
 
 COLOURS = {"true": "#1b7837", "pixels": "#762a83", "pp": "#e08214"}
+#: Dashes for a pp run whose dimension or stack differs from the defaults.
+VARIANT_DASH = "5,3"
+
+
+def label(r: dict) -> str:
+    """The agent, and for pp any dimension or stack other than the example's defaults."""
+    if r["agent"] != "pp" or (r.get("pp_stack") == 2 and r.get("pp_dims") in (None, 4, 3)):
+        return r["agent"]
+    return f'pp d={r.get("pp_dims")} stack={r.get("pp_stack")}'
 W, H, PAD = 360, 220, 44
 
 
@@ -35,15 +44,18 @@ def panel(out: List[str], x0: int, runs: List[dict]) -> None:
     out.append(f'<text x="{x0 + W / 2}" y="{H - 8}" text-anchor="middle">environment steps (PP\'s batch counted)</text>')
     legend: Dict[str, List[float]] = defaultdict(list)
     for r in runs:
-        c = COLOURS[r["agent"]]
+        name = label(r)
+        c, dash = COLOURS[r["agent"]], VARIANT_DASH if name != r["agent"] else "none"
         path = " ".join(f"{sx(s):.1f},{sy(v):.1f}" for s, v in r["curve"])
-        out.append(f'<polyline points="{path}" fill="none" stroke="{c}" stroke-width="1.5"/>')
-        legend[r["agent"]].append(r["final_mean_return"])
-    for i, (agent, finals) in enumerate(sorted(legend.items())):
+        out.append(f'<polyline points="{path}" fill="none" stroke="{c}" stroke-dasharray="{dash}" stroke-width="1.5"/>')
+        legend[name].append(r["final_mean_return"])
+    for i, (name, finals) in enumerate(sorted(legend.items())):
         y = sy(y_hi) + 14 + 14 * i
         text = ", ".join(f"{v:.0f}" for v in finals)
-        out.append(f'<line x1="{sx(0) + 8:.0f}" x2="{sx(0) + 22:.0f}" y1="{y - 4:.0f}" y2="{y - 4:.0f}" stroke="{COLOURS[agent]}" stroke-width="2"/>')
-        out.append(f'<text x="{sx(0) + 26:.0f}" y="{y:.0f}">{agent}: final {text}</text>')
+        c, dash = COLOURS[name.split()[0]], VARIANT_DASH if " " in name else "none"
+        out.append(f'<line x1="{sx(0) + 8:.0f}" x2="{sx(0) + 22:.0f}" y1="{y - 4:.0f}" y2="{y - 4:.0f}" '
+                   f'stroke="{c}" stroke-dasharray="{dash}" stroke-width="2"/>')
+        out.append(f'<text x="{sx(0) + 26:.0f}" y="{y:.0f}">{name}: final {text}</text>')
 
 
 def main() -> None:
