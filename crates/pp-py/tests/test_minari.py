@@ -158,6 +158,17 @@ def test_bad_datasets_get_typed_errors():
     )
     with pytest.raises(pp.PredictiveProjectionError, match="no steps"):
         pp.Transitions.from_minari(empty)
+    from minari.data_collector import EpisodeBuffer
+
+    early = EpisodeBuffer(
+        id=0, observations=np.zeros((3, 3), np.float32), actions=np.array([0, 1]), rewards=[0.0, 0.0],
+        terminations=[True, False], truncations=[False, True],
+    )
+    broken = minari.create_dataset_from_buffers(
+        "test/early-v0", [early], observation_space=spaces.Box(-1, 1, (3,)), action_space=spaces.Discrete(2)
+    )
+    with pytest.raises(pp.PredictiveProjectionError, match="episode 0 of the dataset ends at step 0"):
+        pp.Transitions.from_minari(broken)
     with pytest.raises(pp.PredictiveProjectionError, match="MinariDataset"):
         pp.Transitions.from_minari(np.zeros(3))
     assert issubclass(pp.PredictiveProjectionError, ValueError)

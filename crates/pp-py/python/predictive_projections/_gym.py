@@ -63,8 +63,8 @@ class Transitions:
         (``DataCollector(env, record_infos=True)``), fills ``true_states``. Needs ``minari``.
 
         Raises :class:`PredictiveProjectionError` for observations other than a ``Box``
-        (``Dict``, ``Tuple``: flatten them), actions other than ``Discrete`` and a dataset
-        without steps."""
+        (``Dict``, ``Tuple``: flatten them), actions other than ``Discrete``, a dataset
+        without steps and an episode that terminates or truncates before its last step."""
         from ._minari import from_minari
 
         return from_minari(cls, dataset)

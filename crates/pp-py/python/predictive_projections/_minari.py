@@ -71,20 +71,22 @@ def from_minari(cls: Any, dataset: Any) -> "Transitions":
         # An episode the recording stopped in the middle of: its last next state is not
         # terminal, as after a time limit.
         trunc[-1] |= not term[-1]
-        # Steps after an episode's end never occur in a Minari episode; if a row ends the
-        # episode early, the rows after it are dropped, so that no row crosses an end.
         ends = np.flatnonzero(term | trunc)
-        n = int(ends[0]) + 1
+        if ends[0] != n - 1:
+            raise PredictiveProjectionError(
+                f"episode {ep.id} of the dataset ends at step {int(ends[0])} (terminated or truncated) but has "
+                f"{n} steps; an episode's steps after its end would be rows across an episode's end"
+            )
         true_state = (ep.infos or {}).get("true_state")
         for part, value in zip(
             parts,
             (
-                obs[:n],
-                np.asarray(ep.actions, dtype=np.int64).reshape(-1)[:n] - start,
-                np.asarray(ep.rewards, dtype=np.float64).reshape(-1)[:n],
-                obs[1 : n + 1],
-                term[:n],
-                trunc[:n],
+                obs[:-1],
+                np.asarray(ep.actions, dtype=np.int64).reshape(n) - start,
+                np.asarray(ep.rewards, dtype=np.float64).reshape(n),
+                obs[1:],
+                term,
+                trunc,
             ),
         ):
             part.append(value)
@@ -93,8 +95,8 @@ def from_minari(cls: Any, dataset: Any) -> "Transitions":
         elif has_state:
             ts = np.asarray(true_state, dtype=np.float64)
             ts = ts.reshape(ts.shape[0], -1)
-            parts[6].append(ts[:n])
-            parts[7].append(ts[1 : n + 1])
+            parts[6].append(ts[:-1])
+            parts[7].append(ts[1:])
     if not parts[0]:
         raise PredictiveProjectionError(
             f"the dataset {dataset.id!r} has no steps (total_episodes={dataset.total_episodes}); "
