@@ -3,6 +3,8 @@
 //! back, so a saved setting is valid or an error, and a fitted map's trace records the
 //! settings it was fitted with ([`FitTrace::params`](crate::FitTrace::params)).
 use crate::error::{CoreError, Result};
+use crate::minimize::stiefel::{DEFAULT_STIEFEL_EVALS, StiefelParams};
+use crate::minimize::{CgParams, DEFAULT_CG_EVALS, Length};
 use crate::objective::ObjectiveParams;
 use faer::Mat;
 use pp_linalg::{KeepComponents, PcaSolver};
@@ -523,6 +525,10 @@ pub struct FitParams {
     pub(crate) action_echo: Option<f64>,
     #[serde(default)]
     pub(crate) seed: u64,
+    #[serde(default)]
+    pub(crate) cg: CgParams,
+    #[serde(default)]
+    pub(crate) stiefel: StiefelParams,
 }
 crate::checked_serde!(FitParams);
 
@@ -606,6 +612,8 @@ impl FitParams {
             search: None,
             action_echo: None,
             seed: 0,
+            cg: CgParams::default(),
+            stiefel: StiefelParams::default(),
         }
     }
     /// The paper's fit (Sprague 2009, §2) to `n_components` dimensions, whatever the
@@ -805,6 +813,24 @@ impl FitParams {
         self.seed = seed;
         self
     }
+    /// The conjugate-gradient minimiser's settings, which every stage with free or
+    /// Gram-Schmidt rows runs with (default [`CgParams::default`]; the paper's fit that the
+    /// judge runs first is one). Its budget is the fit's ([`max_evals`](Self::max_evals), the
+    /// search's and the warm start's evaluations), so its
+    /// [`length`](CgParams::length) stays at the default ([`check`](Self::check) says so).
+    #[must_use]
+    pub fn cg(mut self, cg: CgParams) -> Self {
+        self.cg = cg;
+        self
+    }
+    /// The Riemannian minimiser's settings, which every stage with orthonormal rows runs with
+    /// (default [`StiefelParams::default`]). Its budget is the fit's, as for
+    /// [`cg`](Self::cg), so its [`length`](StiefelParams::length) stays at the default.
+    #[must_use]
+    pub fn stiefel(mut self, stiefel: StiefelParams) -> Self {
+        self.stiefel = stiefel;
+        self
+    }
     /// The output dimension `d`.
     pub fn n_components(&self) -> usize {
         self.n_components
@@ -834,7 +860,9 @@ impl FitParams {
     /// ([`ObjectiveParams::check`]), a zero budget ([`CoreError::InvalidBudget`]), a direction
     /// tolerance that is not finite and positive, an invalid warm start or search, or the
     /// randomized whitening solver without a count of components
-    /// ([`CoreError::InvalidParameter`]), or a judge with rows other than orthonormal.
+    /// ([`CoreError::InvalidParameter`]), invalid minimiser settings ([`CgParams::check`],
+    /// [`StiefelParams::check`]) or a minimiser's length set (the fit sets the budgets), or a
+    /// judge with rows other than orthonormal.
     ///
     /// On success, the settings with every default resolved ([`ValidFitParams`]): an unset
     /// search is [`Search::default`] with orthonormal rows and none with other rows; an unset
@@ -862,6 +890,20 @@ impl FitParams {
         }
         if let Some(w) = &self.warm_start {
             w.check()?;
+        }
+        self.cg.check()?;
+        self.stiefel.check()?;
+        let own_budget =
+            "the default: the fit sets each stage's budget (max_evals, the search's and the warm start's evals)";
+        if self.cg != self.cg.clone().length(Length::Evaluations(DEFAULT_CG_EVALS)) {
+            return Err(CoreError::InvalidParameter { name: "cg.length", value: "set".into(), expected: own_budget });
+        }
+        if self.stiefel != self.stiefel.clone().length(Length::Evaluations(DEFAULT_STIEFEL_EVALS)) {
+            return Err(CoreError::InvalidParameter {
+                name: "stiefel.length",
+                value: "set".into(),
+                expected: own_budget,
+            });
         }
         let orthonormal = self.rows == Rows::Orthonormal;
         let search = match self.search {

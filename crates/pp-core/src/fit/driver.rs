@@ -191,6 +191,9 @@ struct Plan<'d> {
     refine_evals: usize,
     seed: u64,
     direction_tol: Option<f64>,
+    /// The minimisers' settings ([`FitParams::cg`], [`FitParams::stiefel`]).
+    cg: CgParams,
+    stiefel: StiefelParams,
     /// The first start and its `A`.
     first: FitStart,
     a0: Mat<f64>,
@@ -249,6 +252,8 @@ impl<'d> Plan<'d> {
             refine_evals: params.warm_start.map_or(0, |w| w.refine_evals),
             seed: params.seed,
             direction_tol: params.direction_tol,
+            cg: params.cg.clone(),
+            stiefel: params.stiefel.clone(),
             first,
             a0,
             reward_led: params.reward_start && params.objective.rewards_on(),
@@ -436,11 +441,11 @@ struct Outcome {
 }
 
 impl Minimiser {
-    /// The minimiser for `rows`, with its default settings.
-    fn of(rows: Rows) -> Self {
+    /// The minimiser for `rows`, with the plan's settings of it.
+    fn of(plan: &Plan<'_>, rows: Rows) -> Self {
         match rows {
-            Rows::Orthonormal => Self::Riemannian(StiefelParams::default()),
-            Rows::Free | Rows::GramSchmidt => Self::Cg(CgParams::default()),
+            Rows::Orthonormal => Self::Riemannian(plan.stiefel.clone()),
+            Rows::Free | Rows::GramSchmidt => Self::Cg(plan.cg.clone()),
         }
     }
 
@@ -715,7 +720,7 @@ impl<'o> Executor<'o> {
         runs: &mut Vec<Run>,
     ) -> Result<()> {
         let (d, k) = (plan.d, plan.k());
-        let minimiser = Minimiser::of(rows);
+        let minimiser = Minimiser::of(plan, rows);
         let mut rng = seeded(plan.seed);
         for (kind, x) in starts {
             let started = Instant::now();
@@ -783,7 +788,7 @@ impl<'o> Executor<'o> {
     fn screen(&mut self, plan: &Plan<'_>, screen: &ScreenPlan, judged: Option<(&Judge, &Mat<f64>)>) -> Result<Screen> {
         let started = Instant::now();
         let data = screen.sample.as_ref().unwrap_or(&plan.data);
-        let minimiser = Minimiser::of(plan.rows);
+        let minimiser = Minimiser::of(plan, plan.rows);
         let mut screened = Vec::with_capacity(screen.candidates.len());
         let mut stages = Vec::with_capacity(screen.candidates.len());
         for (kind, a) in &screen.candidates {

@@ -391,6 +391,46 @@ fn a_fitted_map_records_its_settings_and_keeps_them_through_json() {
 }
 
 #[test]
+fn the_minimisers_settings_are_recorded_checked_and_used() {
+    use crate::minimize::stiefel::StiefelParams;
+    use crate::minimize::{CgParams, Length};
+    // Settings saved before the minimisers' settings existed read with their defaults.
+    let mut old: serde_json::Value = serde_json::from_str(&FitParams::new(2).to_json()).unwrap();
+    for field in ["cg", "stiefel"] {
+        assert!(old.as_object_mut().unwrap().remove(field).is_some(), "{field} is serialised");
+    }
+    let read = FitParams::from_json(&old.to_string()).unwrap();
+    assert_eq!(read, FitParams::new(2).cg(CgParams::default()).stiefel(StiefelParams::default()));
+    // Set ones round-trip; invalid ones, and a length (the fit sets the budgets), are errors.
+    let set = FitParams::new(2).cg(CgParams::default().red(3.0)).stiefel(StiefelParams::default().max_step(0.25));
+    assert_eq!(FitParams::from_json(&set.to_json()).unwrap(), set);
+    let name = |p: FitParams| match p.check() {
+        Err(CoreError::InvalidParameter { name, .. }) => name,
+        other => panic!("{other:?}"),
+    };
+    assert_eq!(name(FitParams::new(2).cg(CgParams::default().red(0.0))), "red");
+    assert_eq!(name(FitParams::new(2).stiefel(StiefelParams::default().max_log_step(-1.0))), "max_log_step");
+    assert_eq!(name(FitParams::new(2).cg(CgParams::default().length(Length::Evaluations(9)))), "cg.length");
+    assert_eq!(
+        name(FitParams::new(2).stiefel(StiefelParams::default().length(Length::LineSearches(3)))),
+        "stiefel.length"
+    );
+    assert!(FitParams::from_json(r#"{"n_components": 2, "cg": {"red": -1.0}}"#).is_err());
+    // The stages run with them, and the map records them.
+    let data = rotation_data(120, 2);
+    let free = FitParams::paper(2).max_evals(30);
+    let stiefel = FitParams::new(2).search(None).max_evals(30);
+    for (default, changed) in [
+        (free.clone(), free.cg(CgParams::default().red(50.0))),
+        (stiefel.clone(), stiefel.stiefel(StiefelParams::default().max_step(0.05))),
+    ] {
+        let (a, b) = (fit(&data, &default).unwrap(), fit(&data, &changed).unwrap());
+        assert_ne!(a_bits(&a), a_bits(&b));
+        assert_eq!(b.trace().unwrap().params.as_ref(), Some(changed.check().unwrap().params()));
+    }
+}
+
+#[test]
 fn the_search_screens_every_start_and_fits_the_lowest_on_all_the_data() {
     let data = rotation_data(400, 3);
     let search = Search::default().candidates(4).samples(100).evals(6).keep(2).seed(3).judge(None);
