@@ -54,7 +54,8 @@ pub const AUTO_SEED: u64 = 0;
 #[serde(rename_all = "snake_case")]
 pub enum PcaSolver {
     /// Form the `D x D` covariance and decompose it completely: `O(n D^2 + D^3)` time and
-    /// `O(D^2)` memory (32 s on 6383 x 4800 pixels; out of reach at `D = 19,200`).
+    /// `O(D^2)` memory, which camera frames make slow and, at their full size, too large
+    /// (docs/performance.md measures both solvers).
     Exact,
     /// The randomized range finder (see the [module](self) documentation): `O(n D (k + p) q)`
     /// time. Needs [`KeepComponents::Count`]; anything else is

@@ -71,14 +71,13 @@ use std::cell::RefCell;
 use std::collections::HashSet;
 
 /// The default subsample size of [`ProtoValueParams`]: 500 sample points (the graph's dense
-/// eigendecomposition costs `O(m^3)`; 500 points take well under a second).
+/// eigendecomposition costs `O(m^3)`).
 pub const DEFAULT_PVF_SAMPLES: usize = 500;
-/// The default number `k` of nearest neighbours of each sample point in the graph (the best
-/// of 10 and 20 on the pendulum; docs/extensions.md).
+/// The default number `k` of nearest neighbours of each sample point in the graph (chosen on
+/// the pendulum; see docs/extensions.md).
 pub const DEFAULT_PVF_NEIGHBOURS: usize = 20;
 /// The default number of Laplacian eigenvectors kept (the block has one more feature, the
-/// constant): the best of 10, 25, 50 and 100 on the pendulum with 10 neighbours, and with 20
-/// neighbours better still (docs/extensions.md).
+/// constant; chosen on the pendulum, see docs/extensions.md).
 pub const DEFAULT_PVF_EIGENVECTORS: usize = 50;
 /// The default seed of the subsample.
 pub const DEFAULT_PVF_SEED: u64 = 0;
