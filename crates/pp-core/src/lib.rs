@@ -59,7 +59,7 @@ mod vector;
 pub use error::{CoreError, Result};
 pub use fit::{fit, fit_rows, fit_view};
 pub use objective::{Evaluation, FlatObjective, Method, ObjectiveParams, PpObjective};
-pub use params::{FitParams, Init, Judge, Rows, Search, ValidFitParams, Verdict, WarmStart};
+pub use params::{FitParams, Init, InitKind, Judge, Rows, Search, ValidFitParams, Verdict, WarmStart};
 pub use state_map::{AffineMap, StateMap};
 pub use trace::{
     ActionEchoTrace, FitProgress, FitStart, FitStartSummary, FitStop, FitTrace, ScreenedStart, SearchTrace,

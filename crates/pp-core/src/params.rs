@@ -163,6 +163,45 @@ pub enum Init {
     Linear,
 }
 
+impl Init {
+    /// Which start this is, without its matrix: what a fit's trace records
+    /// ([`FitStart::Init`](crate::FitStart::Init)).
+    ///
+    /// ```
+    /// use pp_core::{Init, InitKind};
+    /// assert_eq!(Init::Random { seed: 3 }.kind(), InitKind::Random { seed: 3 });
+    /// assert_eq!(Init::Given(faer::Mat::zeros(1, 2)).kind(), InitKind::Given);
+    /// ```
+    pub fn kind(&self) -> InitKind {
+        match self {
+            Init::Identity => InitKind::Identity,
+            Init::Random { seed } => InitKind::Random { seed: *seed },
+            Init::Given(_) => InitKind::Given,
+            Init::Linear => InitKind::Linear,
+        }
+    }
+}
+
+/// An [`Init`] without its matrix ([`Init::kind`]): a fit's trace records it for a start
+/// made as an [`Init`] makes it ([`FitStart::Init`](crate::FitStart::Init)).
+///
+/// Serialised as [`Init`] is, with `"given"` for a given matrix.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InitKind {
+    /// `[I 0]` ([`Init::Identity`]).
+    Identity,
+    /// [`Init::Random`] with this seed.
+    Random {
+        /// The seed.
+        seed: u64,
+    },
+    /// A given matrix ([`Init::Given`]).
+    Given,
+    /// The linear predictive projection ([`Init::Linear`]).
+    Linear,
+}
+
 /// What the fit does with the rows of `A` ([`FitParams::rows`]).
 ///
 /// Serialised as `"free"`, `"gram_schmidt"` or `"orthonormal"`.

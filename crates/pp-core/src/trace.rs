@@ -1,7 +1,7 @@
 //! What a fit did: [`FitTrace`] (with one [`FitStartSummary`] per start), why it stopped
 //! ([`FitStop`]) and the progress its observer sees ([`FitProgress`]).
 use crate::minimize::StopReason;
-use crate::params::{FitParams, Verdict};
+use crate::params::{FitParams, InitKind, Verdict};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -51,17 +51,6 @@ impl fmt::Display for FitStop {
 #[serde(rename_all = "snake_case")]
 #[non_exhaustive]
 pub enum FitStart {
-    /// `[I 0]` ([`Init::Identity`](crate::Init::Identity)).
-    Identity,
-    /// [`Init::Random`](crate::Init::Random) with this seed.
-    Random {
-        /// The seed.
-        seed: u64,
-    },
-    /// A given matrix ([`Init::Given`](crate::Init::Given)).
-    Given,
-    /// The linear predictive projection ([`Init::Linear`](crate::Init::Linear)).
-    Linear,
     /// TICA's projection ([`StateMap::tica`](crate::StateMap::tica)), a screened start of the
     /// search ([`FitParams::search`]).
     Tica,
@@ -83,6 +72,12 @@ pub enum FitStart {
     /// The reward-led start ([`FitParams::reward_start`]): from the first start's matrix, a
     /// lead stage with the reward term `10^4` times heavier, then the fit's objective.
     RewardLed,
+    /// A start made as an [`Init`](crate::Init) makes it: the one [`FitParams::init`] asks
+    /// for, or `[I 0]` and the linear predictive projection screened by the search.
+    /// Serialised as its [`InitKind`] alone (`"identity"`, `{"random": {"seed": 3}}`,
+    /// `"given"`, `"linear"`), as before this variant existed.
+    #[serde(untagged)]
+    Init(InitKind),
 }
 
 /// The outcome of one start of a fit.

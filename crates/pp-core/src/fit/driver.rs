@@ -20,7 +20,7 @@ use crate::error::{CoreError, Result};
 use crate::minimize::stiefel::{StiefelParams, StiefelProgress, minimize_stiefel_with_observer};
 use crate::minimize::{CgParams, Length, Objective, Progress, StopReason, minimize_with_observer};
 use crate::objective::{FlatObjective, ObjectiveParams, PpObjective};
-use crate::params::{FitParams, Init, Judge, Rows, Search, ValidFitParams};
+use crate::params::{FitParams, Init, InitKind, Judge, Rows, Search, ValidFitParams};
 use crate::state_map::StateMap;
 use crate::trace::{
     ActionEchoTrace, FitProgress, FitStart, FitStartSummary, FitStop, FitTrace, ScreenedStart, SearchTrace,
@@ -236,7 +236,7 @@ impl<'d> Plan<'d> {
         echo_level: bool,
     ) -> Self {
         let d = params.n_components;
-        let first = first_start(&params.init);
+        let first = FitStart::Init(params.init.kind());
         let warm = params.warm_start.and_then(|w| subsample(&data, w.samples, &mut seeded(w.seed)));
         let screen = params.search().map(|search| ScreenPlan::new(search, &data, &first, &a0, d));
         let without_echo = match judge.and_then(|j| j.echo_share) {
@@ -331,13 +331,14 @@ impl ScreenPlan {
         let mut rng = seeded(search.seed);
         let sample = subsample(data, search.samples, &mut rng);
         let mut candidates = vec![(first.clone(), a0.clone())];
-        if *first != FitStart::Identity {
-            candidates.push((FitStart::Identity, identity_start(d, k)));
+        let (identity, linear) = (FitStart::Init(InitKind::Identity), FitStart::Init(InitKind::Linear));
+        if *first != identity {
+            candidates.push((identity, identity_start(d, k)));
         }
-        if *first != FitStart::Linear
+        if *first != linear
             && let Ok(a) = crate::baseline::linear_predictive_projection(data, d)
         {
-            candidates.push((FitStart::Linear, a));
+            candidates.push((linear, a));
         }
         if let Ok(a) = crate::baseline::tica_projection(data, d) {
             candidates.push((FitStart::Tica, a));
@@ -380,16 +381,6 @@ fn echo_basis(data: &Transitions, share: f64, d: usize) -> Result<Option<(Action
         Ok(found) => Ok(found.basis.map(|p| (found.trace, p))),
         Err(CoreError::ActionEchoTooWide { .. }) => Ok(None),
         Err(e) => Err(e),
-    }
-}
-
-/// How the trace names the start of [`FitParams::init`].
-fn first_start(init: &Init) -> FitStart {
-    match init {
-        Init::Identity => FitStart::Identity,
-        Init::Random { seed } => FitStart::Random { seed: *seed },
-        Init::Given(_) => FitStart::Given,
-        Init::Linear => FitStart::Linear,
     }
 }
 

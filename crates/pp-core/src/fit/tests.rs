@@ -159,7 +159,7 @@ fn restarts_keep_the_lowest_objective_and_list_every_start() {
     let map = fit(&data, &params).unwrap();
     let t = map.trace().unwrap();
     assert_eq!(t.starts.len(), 4);
-    assert_eq!(t.starts[0].init, FitStart::Identity);
+    assert_eq!(t.starts[0].init, FitStart::Init(InitKind::Identity));
     assert_eq!(t.starts[0].final_value, single.trace().unwrap().final_value);
     for (r, s) in t.starts.iter().enumerate().skip(1) {
         assert_eq!(s.init, FitStart::Restart { index: r });
@@ -291,7 +291,10 @@ fn the_reward_led_start_runs_second_counts_its_lead_and_the_lower_objective_is_k
     let map = fit(&data, &params).unwrap();
     let trace = map.trace().unwrap();
     assert_eq!(trace.starts.len(), 2);
-    assert_eq!((&trace.starts[0].init, &trace.starts[1].init), (&FitStart::Identity, &FitStart::RewardLed));
+    assert_eq!(
+        (&trace.starts[0].init, &trace.starts[1].init),
+        (&FitStart::Init(InitKind::Identity), &FitStart::RewardLed)
+    );
     let best = trace.starts.iter().map(|s| s.final_value).fold(f64::INFINITY, f64::min);
     assert_eq!(trace.final_value, best);
     assert!(trace.reward_error.is_some_and(|e| e > 0.0 && e < 1.5), "{:?}", trace.reward_error);
@@ -441,7 +444,10 @@ fn the_search_screens_every_start_and_fits_the_lowest_on_all_the_data() {
         let s = t.search.as_ref().expect("the search is traced");
         assert_eq!(s.samples, 100);
         let kinds: Vec<&FitStart> = s.screened.iter().map(|c| &c.init).collect();
-        assert_eq!(kinds[..3], [&FitStart::Identity, &FitStart::Linear, &FitStart::Tica]);
+        assert_eq!(
+            kinds[..3],
+            [&FitStart::Init(InitKind::Identity), &FitStart::Init(InitKind::Linear), &FitStart::Tica]
+        );
         assert_eq!(
             kinds[3..],
             (1..=4).map(|index| FitStart::Candidate { index }).collect::<Vec<_>>().iter().collect::<Vec<_>>()[..]
@@ -901,4 +907,31 @@ fn the_paper_first_search_judges_again_without_the_action_echo() {
     search.remove("without_echo");
     let old: FitTrace = serde_json::from_value(old).unwrap();
     assert!(old.search.unwrap().without_echo.is_none());
+}
+
+#[test]
+fn a_trace_names_its_starts_as_before() {
+    let read = |json: &str| serde_json::from_str::<FitStart>(json).unwrap();
+    let starts = [
+        (FitStart::Init(InitKind::Identity), r#""identity""#),
+        (FitStart::Init(InitKind::Random { seed: 3 }), r#"{"random":{"seed":3}}"#),
+        (FitStart::Init(InitKind::Given), r#""given""#),
+        (FitStart::Init(InitKind::Linear), r#""linear""#),
+        (FitStart::Tica, r#""tica""#),
+        (FitStart::Candidate { index: 2 }, r#"{"candidate":{"index":2}}"#),
+        (FitStart::Restart { index: 4 }, r#"{"restart":{"index":4}}"#),
+        (FitStart::RewardLed, r#""reward_led""#),
+    ];
+    for (start, json) in starts {
+        assert_eq!(serde_json::to_string(&start).unwrap(), json);
+        assert_eq!(read(json), start);
+    }
+    // The restart's form of earlier versions still reads; an unknown start does not.
+    assert_eq!(read(r#"{"orthonormal":{"restart":5}}"#), FitStart::Restart { index: 5 });
+    assert!(serde_json::from_str::<FitStart>(r#""sideways""#).is_err());
+    assert!(serde_json::from_str::<FitStart>(r#"{"random":{"seed":-1}}"#).is_err());
+    // A map's trace names the start of its settings' init.
+    let data = rotation_data(60, 1);
+    let map = fit(&data, &FitParams::paper(1).init(Init::Random { seed: 8 }).max_evals(5)).unwrap();
+    assert_eq!(map.trace().unwrap().starts[0].init, FitStart::Init(Init::Random { seed: 8 }.kind()));
 }
