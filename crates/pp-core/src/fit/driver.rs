@@ -20,7 +20,7 @@ use crate::error::{CoreError, Result};
 use crate::minimize::stiefel::{StiefelParams, StiefelProgress, minimize_stiefel_with_observer};
 use crate::minimize::{CgParams, Length, Objective, Progress, StopReason, minimize_with_observer};
 use crate::objective::{FlatObjective, ObjectiveParams, PpObjective};
-use crate::params::{FitParams, Init, Judge, Rows, Search, ValidFitParams};
+use crate::params::{FitParams, Init, InitKind, Judge, Rows, Search, ValidFitParams};
 use crate::state_map::StateMap;
 use crate::trace::{
     ActionEchoTrace, FitProgress, FitStart, FitStartSummary, FitStop, FitTrace, ScreenedStart, SearchTrace,
@@ -191,6 +191,9 @@ struct Plan<'d> {
     refine_evals: usize,
     seed: u64,
     direction_tol: Option<f64>,
+    /// The minimisers' settings ([`FitParams::cg`], [`FitParams::stiefel`]).
+    cg: CgParams,
+    stiefel: StiefelParams,
     /// The first start and its `A`.
     first: FitStart,
     a0: Mat<f64>,
@@ -233,7 +236,7 @@ impl<'d> Plan<'d> {
         echo_level: bool,
     ) -> Self {
         let d = params.n_components;
-        let first = first_start(&params.init);
+        let first = FitStart::Init(params.init.kind());
         let warm = params.warm_start.and_then(|w| subsample(&data, w.samples, &mut seeded(w.seed)));
         let screen = params.search().map(|search| ScreenPlan::new(search, &data, &first, &a0, d));
         let without_echo = match judge.and_then(|j| j.echo_share) {
@@ -249,6 +252,8 @@ impl<'d> Plan<'d> {
             refine_evals: params.warm_start.map_or(0, |w| w.refine_evals),
             seed: params.seed,
             direction_tol: params.direction_tol,
+            cg: params.cg.clone(),
+            stiefel: params.stiefel.clone(),
             first,
             a0,
             reward_led: params.reward_start && params.objective.rewards_on(),
@@ -326,13 +331,14 @@ impl ScreenPlan {
         let mut rng = seeded(search.seed);
         let sample = subsample(data, search.samples, &mut rng);
         let mut candidates = vec![(first.clone(), a0.clone())];
-        if *first != FitStart::Identity {
-            candidates.push((FitStart::Identity, identity_start(d, k)));
+        let (identity, linear) = (FitStart::Init(InitKind::Identity), FitStart::Init(InitKind::Linear));
+        if *first != identity {
+            candidates.push((identity, identity_start(d, k)));
         }
-        if *first != FitStart::Linear
+        if *first != linear
             && let Ok(a) = crate::baseline::linear_predictive_projection(data, d)
         {
-            candidates.push((FitStart::Linear, a));
+            candidates.push((linear, a));
         }
         if let Ok(a) = crate::baseline::tica_projection(data, d) {
             candidates.push((FitStart::Tica, a));
@@ -375,16 +381,6 @@ fn echo_basis(data: &Transitions, share: f64, d: usize) -> Result<Option<(Action
         Ok(found) => Ok(found.basis.map(|p| (found.trace, p))),
         Err(CoreError::ActionEchoTooWide { .. }) => Ok(None),
         Err(e) => Err(e),
-    }
-}
-
-/// How the trace names the start of [`FitParams::init`].
-fn first_start(init: &Init) -> FitStart {
-    match init {
-        Init::Identity => FitStart::Identity,
-        Init::Random { seed } => FitStart::Random { seed: *seed },
-        Init::Given(_) => FitStart::Given,
-        Init::Linear => FitStart::Linear,
     }
 }
 
@@ -436,11 +432,11 @@ struct Outcome {
 }
 
 impl Minimiser {
-    /// The minimiser for `rows`, with its default settings.
-    fn of(rows: Rows) -> Self {
+    /// The minimiser for `rows`, with the plan's settings of it.
+    fn of(plan: &Plan<'_>, rows: Rows) -> Self {
         match rows {
-            Rows::Orthonormal => Self::Riemannian(StiefelParams::default()),
-            Rows::Free | Rows::GramSchmidt => Self::Cg(CgParams::default()),
+            Rows::Orthonormal => Self::Riemannian(plan.stiefel.clone()),
+            Rows::Free | Rows::GramSchmidt => Self::Cg(plan.cg.clone()),
         }
     }
 
@@ -715,7 +711,7 @@ impl<'o> Executor<'o> {
         runs: &mut Vec<Run>,
     ) -> Result<()> {
         let (d, k) = (plan.d, plan.k());
-        let minimiser = Minimiser::of(rows);
+        let minimiser = Minimiser::of(plan, rows);
         let mut rng = seeded(plan.seed);
         for (kind, x) in starts {
             let started = Instant::now();
@@ -783,7 +779,7 @@ impl<'o> Executor<'o> {
     fn screen(&mut self, plan: &Plan<'_>, screen: &ScreenPlan, judged: Option<(&Judge, &Mat<f64>)>) -> Result<Screen> {
         let started = Instant::now();
         let data = screen.sample.as_ref().unwrap_or(&plan.data);
-        let minimiser = Minimiser::of(plan.rows);
+        let minimiser = Minimiser::of(plan, plan.rows);
         let mut screened = Vec::with_capacity(screen.candidates.len());
         let mut stages = Vec::with_capacity(screen.candidates.len());
         for (kind, a) in &screen.candidates {
