@@ -239,6 +239,36 @@ pub enum LspiError {
         "the LSTDQ system could not be solved ({0}); check the features for huge values or add a ridge (LspiParams::ridge)"
     )]
     SolveFailed(&'static str),
+    /// A forest was asked to try more input dimensions per split than its inputs have, or
+    /// none.
+    #[error(
+        "a forest over {width} inputs cannot try {candidates} of them per split; give between 1 and {width} (the default tries all)"
+    )]
+    InvalidCandidates {
+        /// Dimensions asked for.
+        candidates: usize,
+        /// The input width.
+        width: usize,
+    },
+    /// A regression target (a reward) is NaN or infinite.
+    #[error("target (reward) {row} is not finite; rewards must be finite numbers")]
+    NonFiniteTarget {
+        /// Which sample.
+        row: usize,
+    },
+    /// The sweeps' tolerance is not positive.
+    #[error("tolerance {0} is invalid; it must be positive and finite (default 1e-4)")]
+    InvalidTolerance(f64),
+    /// An action was never taken in the samples, so its action values have no data.
+    #[error(
+        "action {action} of {n_actions} never occurs in the samples, so its action values cannot be fitted; collect data that takes every action (for example some random steps)"
+    )]
+    UnseenAction {
+        /// The action.
+        action: usize,
+        /// The number of actions.
+        n_actions: usize,
+    },
     /// A JSON text (a saved basis, policy or parameter set) is not valid JSON, does not have
     /// the expected fields, or describes an invalid value (the message says which).
     #[error("invalid JSON: {0}")]

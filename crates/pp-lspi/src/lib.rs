@@ -11,7 +11,10 @@
 //! * [`lstdq`](mod@lstdq): the weights of a fixed policy's action-value function from samples, with an
 //!   explicit treatment of singular systems (a ridge, then minimum-norm least squares);
 //! * [`policy`]: the [`GreedyPolicy`] of a weight vector;
-//! * [`lspi`](mod@lspi): policy iteration, [`lspi()`], reporting why it stopped.
+//! * [`lspi`](mod@lspi): policy iteration, [`lspi()`], reporting why it stopped;
+//! * [`trees`] and [`fqi`](mod@fqi): a second batch learner for tasks a linear basis does not
+//!   reach: fitted Q iteration with extremely randomized trees (Ernst et al. 2005), [`fqi()`],
+//!   whose [`ForestPolicy`] acts behind the same [`Policy`] trait as the [`GreedyPolicy`].
 //!
 //! Samples are [`pp_linalg::Transitions`]; terminal transitions (the MDP ended) have no
 //! next-state value. Results are bit-identical for any number of rayon threads.
@@ -53,21 +56,27 @@
 
 pub mod basis;
 pub mod error;
+pub mod fqi;
 pub mod lspi;
 pub mod lstdq;
 pub mod policy;
 pub mod pvf;
 #[cfg(test)]
 mod testing;
+pub mod trees;
 
 pub use basis::{Basis, RbfBasis, TabularBasis, random_cover};
 pub use error::{LspiError, Result};
+pub use fqi::{
+    DEFAULT_MAX_SWEEPS, DEFAULT_REBUILDS, DEFAULT_TOLERANCE, ForestPolicy, FqiParams, FqiResult, FqiStage, fqi,
+};
 pub use lspi::{
     DEFAULT_EPSILON, DEFAULT_MAX_ITERATIONS, InitialPolicy, Iteration, LspiParams, LspiResult, Termination, lspi,
 };
 pub use lstdq::{DEFAULT_RIDGE, LstdqParams, LstdqSolution, PIVOT_TOLERANCE, SolveMethod, lstdq};
-pub use policy::GreedyPolicy;
+pub use policy::{GreedyPolicy, Policy};
 pub use pvf::{
     DEFAULT_PVF_EIGENVECTORS, DEFAULT_PVF_NEIGHBOURS, DEFAULT_PVF_SAMPLES, DEFAULT_PVF_SEED, MIN_PVF_MU,
     ProtoValueBasis, ProtoValueParams,
 };
+pub use trees::{DEFAULT_MIN_LEAF, DEFAULT_TREES, ExtraTreesParams, Forest, Tree};

@@ -4,6 +4,32 @@ use crate::error::{LspiError, Result};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
+/// A policy over states of a fixed width: the seam between a learner ([`lspi`](crate::lspi()),
+/// [`fqi`](crate::fqi())) and whoever runs its answer (an environment loop, the Python
+/// package's `evaluate`).
+pub trait Policy {
+    /// The width of the states it takes.
+    fn n_features(&self) -> usize;
+    /// The number of actions (ids `0..n_actions`).
+    fn n_actions(&self) -> usize;
+    /// The action at `state` (`n_features` finite values; anything else is an error).
+    fn act(&self, state: &[f64]) -> Result<usize>;
+}
+
+impl<B: Basis> Policy for GreedyPolicy<B> {
+    fn n_features(&self) -> usize {
+        self.basis.n_features()
+    }
+
+    fn n_actions(&self) -> usize {
+        self.basis.n_actions()
+    }
+
+    fn act(&self, state: &[f64]) -> Result<usize> {
+        GreedyPolicy::act(self, state)
+    }
+}
+
 /// `pi(s) = argmax_a phi(s, a)^T w`, ties (and NaN values) going to the lowest action index.
 ///
 /// Weight `a * k + j` (with `k = basis.block_len()`) multiplies feature `j` of action `a`'s
