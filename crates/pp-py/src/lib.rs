@@ -12,6 +12,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
 mod envs;
+mod fqi;
 mod map;
 mod rl;
 
@@ -94,9 +95,15 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("DEFAULT_EPSILON", pp_lspi::DEFAULT_EPSILON)?;
     m.add("DEFAULT_MAX_ITERATIONS", pp_lspi::DEFAULT_MAX_ITERATIONS)?;
     m.add("DEFAULT_RIDGE", pp_lspi::DEFAULT_RIDGE)?;
+    m.add("DEFAULT_TREES", pp_lspi::DEFAULT_TREES)?;
+    m.add("DEFAULT_MIN_LEAF", pp_lspi::DEFAULT_MIN_LEAF)?;
+    m.add("DEFAULT_REBUILDS", pp_lspi::DEFAULT_REBUILDS)?;
+    m.add("DEFAULT_MAX_SWEEPS", pp_lspi::DEFAULT_MAX_SWEEPS)?;
+    m.add("DEFAULT_FQI_TOLERANCE", pp_lspi::DEFAULT_TOLERANCE)?;
     m.add("VERSION", env!("CARGO_PKG_VERSION"))?;
     map::register(m)?;
     rl::register(m)?;
+    fqi::register(m)?;
     envs::register(m)?;
     Ok(())
 }

@@ -10,6 +10,8 @@ MODULES = [
     "predictive_projections._rl",
     "predictive_projections._estimator",
     "predictive_projections._gym",
+    "predictive_projections._control",
+    "predictive_projections._learn",
     "predictive_projections.envs",
 ]
 

@@ -4,7 +4,9 @@ learning (LSPI with radial basis functions) works, at the speed of the Rust libr
 
 The pipeline: :func:`fit` (or a closed-form :func:`baseline`) gives a :class:`StateMap`;
 ``StateMap.transform`` maps observations into the unit box; :class:`RbfBasis`,
-:func:`random_cover`, :func:`lstdq` and :func:`lspi` learn a :class:`GreedyPolicy` there.
+:func:`random_cover`, :func:`lstdq` and :func:`lspi` learn a :class:`GreedyPolicy` there;
+:func:`fqi` (fitted Q iteration with extremely randomized trees) learns a
+:class:`ForestPolicy` where a linear basis does not reach.
 Every bad input raises :class:`PredictiveProjectionError` (a ``ValueError``).
 
 :class:`PredictiveProjection` is the fit as a scikit-learn estimator (it derives from
@@ -13,7 +15,9 @@ otherwise; the package imports its module, and so scikit-learn, on first use of 
 
 With ``gymnasium`` installed: :func:`collect`, :class:`NoisyMix`,
 :class:`ProjectedObservation` and :func:`evaluate` take any Gymnasium environment through the
-pipeline, and ``import predictive_projections.envs`` registers the paper's environments
+pipeline, :func:`control` goes from an environment to a policy in one call (rounds of
+collection and :func:`fqi`, optionally through a state map), and
+``import predictive_projections.envs`` registers the paper's environments
 (``pp/Pendulum-v0``, ``pp/NoisyPendulum-v0``, ``pp/Create-v0``). The package imports
 gymnasium only when one of these is used.
 """
@@ -24,6 +28,7 @@ from ._native import VERSION as __version__
 from ._native import PredictiveProjectionError
 from ._map import StateMap, baseline, fit, fit_defaults, objective
 from ._rl import GreedyPolicy, LspiResult, RbfBasis, lspi, lstdq, random_cover
+from ._control import ForestPolicy, FqiResult, FqiStage, fqi
 
 __all__ = [
     "PredictiveProjectionError",
@@ -38,6 +43,10 @@ __all__ = [
     "lspi",
     "LspiResult",
     "GreedyPolicy",
+    "fqi",
+    "FqiResult",
+    "FqiStage",
+    "ForestPolicy",
     "PredictiveProjection",
     "__version__",
     "collect",
@@ -46,9 +55,13 @@ __all__ = [
     "ProjectedObservation",
     "Transitions",
     "Evaluation",
+    "control",
+    "Control",
+    "DiscreteActions",
 ]
 
 _GYM_NAMES = ("collect", "evaluate", "NoisyMix", "ProjectedObservation", "Transitions", "Evaluation")
+_LEARN_NAMES = ("control", "Control", "DiscreteActions")
 
 
 def __getattr__(name: str) -> Any:
@@ -59,16 +72,16 @@ def __getattr__(name: str) -> Any:
 
         globals()["PredictiveProjection"] = PredictiveProjection
         return PredictiveProjection
-    if name in _GYM_NAMES:
+    if name in _GYM_NAMES or name in _LEARN_NAMES:
         try:
-            from . import _gym
+            from . import _gym, _learn
         except ModuleNotFoundError as e:
             if e.name == "gymnasium":
                 raise ImportError(
                     f"predictive_projections.{name} needs gymnasium: pip install gymnasium"
                 ) from None
             raise
-        return getattr(_gym, name)
+        return getattr(_gym if name in _GYM_NAMES else _learn, name)
     raise AttributeError(f"module 'predictive_projections' has no attribute {name!r}")
 
 

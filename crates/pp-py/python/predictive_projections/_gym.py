@@ -14,6 +14,7 @@ from gymnasium import spaces
 
 from ._map import StateMap
 from ._native import PAPER_NOISE_DIMS, PAPER_NOISE_VAR, PredictiveProjectionError
+from ._control import FqiResult
 from ._rl import GreedyPolicy, LspiResult
 
 __all__ = ["Transitions", "Evaluation", "collect", "NoisyMix", "ProjectedObservation", "evaluate"]
@@ -81,7 +82,7 @@ def _flat(obs: Any) -> np.ndarray:
 
 def _as_policy(policy: Any) -> Callable[[np.ndarray], int]:
     """``policy`` as a function from a flattened observation to an action id."""
-    if isinstance(policy, LspiResult):
+    if isinstance(policy, (LspiResult, FqiResult)):
         policy = policy.policy
     if isinstance(policy, tuple) and len(policy) == 2 and isinstance(policy[0], StateMap):
         state_map, inner = policy
@@ -92,7 +93,7 @@ def _as_policy(policy: Any) -> Callable[[np.ndarray], int]:
     if callable(policy):
         return policy
     raise PredictiveProjectionError(
-        f"policy: expected an LspiResult, a GreedyPolicy, a (StateMap, policy) pair or a callable, got {type(policy).__name__}"
+        f"policy: expected an LspiResult, an FqiResult, a GreedyPolicy, a ForestPolicy, a (StateMap, policy) pair or a callable, got {type(policy).__name__}"
     )
 
 
@@ -111,6 +112,8 @@ def collect(
     policy: Any = None,
     *,
     options: Optional[dict] = None,
+    epsilon: float = 0.0,
+    hold: int = 1,
 ) -> Transitions:
     """Runs ``episodes`` episodes of ``env`` (any Gymnasium environment with a ``Discrete``
     action space and array observations) and returns the :class:`Transitions`.
@@ -121,6 +124,9 @@ def collect(
     ``max_steps`` ends an episode (marked ``truncated``) after that many steps; ``None`` runs
     until the environment terminates or truncates (its own time limit). ``options`` goes to
     every ``reset`` (for example MountainCar's ``{"low": -1.2, "high": 0.5}`` start range).
+    With a ``policy``, ``epsilon`` is the chance of exploring at a step: a uniformly random
+    action, then kept for ``hold`` steps in all (random actions are held so too when there is
+    no policy); MountainCar's random walk reaches the goal far more often with ``hold=10``.
 
     >>> import gymnasium as gym, predictive_projections as pp
     >>> data = pp.collect(gym.make("CartPole-v1"), episodes=5, seed=0)
@@ -133,18 +139,29 @@ def collect(
         isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1
     ):
         raise PredictiveProjectionError(f"max_steps: expected a positive integer or None, got {max_steps!r}")
+    if not (isinstance(epsilon, (int, float, np.floating)) and 0.0 <= float(epsilon) <= 1.0):
+        raise PredictiveProjectionError(f"epsilon: expected a probability in [0, 1], got {epsilon!r}")
+    if isinstance(hold, bool) or not isinstance(hold, (int, np.integer)) or hold < 1:
+        raise PredictiveProjectionError(f"hold: expected a positive integer, got {hold!r}")
     n, start = _discrete(env)
     act = None if policy is None else _as_policy(policy)
     rng = np.random.default_rng(seed)
+    explore = 1.0 if act is None else float(epsilon)
     s, a, r, s2, term, trunc, ts, ts2 = [], [], [], [], [], [], [], []
     has_state = True
     for e in range(int(episodes)):
         obs, info = env.reset(seed=seed, options=options) if e == 0 else env.reset(options=options)
         obs = _flat(obs)
         state = info.get("true_state")
-        steps = 0
+        steps, held, random_action = 0, 0, 0
         while True:
-            action = int(rng.integers(n)) if act is None else _action(act(obs), n)
+            if held == 0 and explore > 0.0 and (explore >= 1.0 or rng.random() < explore):
+                held, random_action = int(hold), int(rng.integers(n))
+            if held > 0:
+                held -= 1
+                action = random_action
+            else:
+                action = _action(act(obs), n)
             nxt, reward, terminated, truncated, info = env.step(action + start)
             nxt = _flat(nxt)
             steps += 1
@@ -267,8 +284,8 @@ def evaluate(env: Any, policy: Any, episodes: int, seed: int = 0, max_steps: Opt
     first reset with ``seed``, later ones continuing its stream; each episode runs until the
     environment terminates or truncates, or ``max_steps`` steps).
 
-    ``policy``: an :class:`LspiResult` or :class:`GreedyPolicy` (acting on the observation
-    itself, e.g. under :class:`ProjectedObservation`), a ``(StateMap, policy)`` pair (acting
+    ``policy``: an :class:`LspiResult`, :class:`GreedyPolicy`, :class:`FqiResult` or
+    :class:`ForestPolicy` (acting on the observation itself, e.g. under :class:`ProjectedObservation`), a ``(StateMap, policy)`` pair (acting
     on ``state_map.transform(obs)``), or any callable from the flattened observation to an
     action id.
 

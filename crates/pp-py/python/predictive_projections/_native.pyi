@@ -33,6 +33,14 @@ __all__ = [
     "lspi",
     "rbf_basis_from_json",
     "policy_from_json",
+    "NativeForestPolicy",
+    "fqi",
+    "forest_policy_from_json",
+    "DEFAULT_TREES",
+    "DEFAULT_MIN_LEAF",
+    "DEFAULT_REBUILDS",
+    "DEFAULT_MAX_SWEEPS",
+    "DEFAULT_FQI_TOLERANCE",
     "NativeEnv",
     "PAPER_NOISE_DIMS",
     "PAPER_NOISE_VAR",
@@ -52,6 +60,11 @@ DEFAULT_OVERSAMPLING: int
 DEFAULT_EPSILON: float
 DEFAULT_MAX_ITERATIONS: int
 DEFAULT_RIDGE: float
+DEFAULT_TREES: int
+DEFAULT_MIN_LEAF: int
+DEFAULT_REBUILDS: int
+DEFAULT_MAX_SWEEPS: int
+DEFAULT_FQI_TOLERANCE: float
 PAPER_NOISE_DIMS: int
 PAPER_NOISE_VAR: float
 
@@ -139,6 +152,37 @@ class NativeGreedyPolicy:
     def q_values(self, z: np.ndarray) -> np.ndarray: ...
 
 def policy_from_json(s: str) -> NativeGreedyPolicy: ...
+
+@final
+class NativeForestPolicy:
+    @property
+    def n_actions(self) -> int: ...
+    @property
+    def n_features(self) -> int: ...
+    @property
+    def n_trees(self) -> int: ...
+    def to_json(self) -> str: ...
+    def act(self, z: np.ndarray) -> int: ...
+    def act_batch(self, z: np.ndarray) -> np.ndarray: ...
+    def q_values(self, z: np.ndarray) -> np.ndarray: ...
+
+def forest_policy_from_json(s: str) -> NativeForestPolicy: ...
+def fqi(
+    z: np.ndarray,
+    actions: np.ndarray,
+    rewards: np.ndarray,
+    z_next: np.ndarray,
+    terminal: np.ndarray,
+    n_actions: Optional[int],
+    gamma: float,
+    *,
+    trees: int,
+    min_leaf: int,
+    rebuilds: int,
+    max_sweeps: int,
+    tolerance: float,
+    seed: int,
+) -> Tuple[NativeForestPolicy, List[Tuple[int, float, bool, float]]]: ...
 def lstdq(
     z: np.ndarray,
     actions: np.ndarray,

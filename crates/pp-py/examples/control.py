@@ -1,0 +1,166 @@
+"""Control of Gymnasium's classic tasks with ``pp.control``: fitted Q iteration with extremely
+randomized trees (``pp.fqi``) on rounds of the policy's own data, from the task's own
+observation (``true``), from it hidden behind ``pp.NoisyMix`` with the default ``pp.fit`` as
+the state map (``noisy``), or from two stacked grey frames (``frames``, docs/pixels.md's
+pipeline, the map fitted with 30 whitening components).
+
+    python crates/pp-py/examples/control.py --task CartPole-v1 --observation true --seed 1 --out results/control
+    python crates/pp-py/examples/control.py --quick --out results/control-quick   # the CI smoke run
+    python crates/pp-py/examples/control.py --task Acrobot-v1 --learner lspi --seed 1   # the paper's LSPI
+
+Writes ``DIR/results.json``: the task, observation, seed and learner settings; ``mean_return``
+of the greedy policy over 20 episodes on reset seeds the training never used and
+``random_return``, the uniformly random policy's on the same episodes; ``env_steps`` (every
+step of every round of collection, evaluation not); ``seconds`` (collection and learning,
+with ``stages``: collect, map, fqi); ``curve``: the greedy return after each round against the
+steps so far (evaluation seconds not counted). Pendulum-v1's torque is discrete: -2, 0, +2.
+Needs ``gymnasium`` (and pygame and OpenCV for ``frames``; SDL_VIDEODRIVER=dummy).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from typing import Any, Dict
+
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+
+import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
+
+import predictive_projections as pp  # noqa: E402
+
+#: Per task: the state's dimension, the torques of a continuous action, and the settings of
+#: ``pp.control`` (tuned on seed 0 only).
+TASKS: Dict[str, Dict[str, Any]] = {
+    "CartPole-v1": {
+        "d": 4, "torques": None,
+        "control": {"gamma": 0.99, "episodes": 200, "rounds": 6, "round_episodes": 20, "epsilon": 0.1,
+                    "min_leaf": 2, "max_env_steps": 50_000, "options": {"low": -0.2, "high": 0.2}},
+    },
+    "Acrobot-v1": {
+        "d": 6, "torques": None,
+        "control": {"gamma": 0.99, "episodes": 40, "rounds": 5, "round_episodes": 20, "epsilon": 0.1,
+                    "options": {"low": -1.0, "high": 1.0}},
+    },
+    "MountainCar-v0": {
+        "d": 2, "torques": None,
+        "control": {"gamma": 0.99, "episodes": 100, "rounds": 4, "round_episodes": 20, "epsilon": 0.1, "hold": 10,
+                    "options": {"low": -1.2, "high": 0.5}, "round_options": {"low": -1.2, "high": 0.5}},
+    },
+    "Pendulum-v1": {
+        "d": 3, "torques": [-2.0, 0.0, 2.0],
+        "control": {"gamma": 0.98, "episodes": 50, "rounds": 4, "round_episodes": 20, "epsilon": 0.1,
+                    "options": {"x_init": float(np.pi), "y_init": 8.0}},
+    },
+}
+#: The quick form: a tenth of the data, small forests.
+QUICK = {"episodes": 10, "rounds": 1, "round_episodes": 3, "trees": 5, "max_sweeps": 200}
+EVAL_EPISODES = 20
+NOISE_DIMS, NOISE_VAR, FRAME_SHAPE, WHITENING = 6, 10.0, (40, 60), 30
+
+
+def make_env(task: str, observation: str, seed: int) -> gym.Env:
+    cfg = TASKS[task]
+    if observation == "frames":
+        from gymnasium.wrappers import AddRenderObservation, FrameStackObservation, GrayscaleObservation, ResizeObservation
+
+        env = gym.make(task, render_mode="rgb_array")
+    else:
+        env = gym.make(task)
+    if cfg["torques"]:
+        env = pp.DiscreteActions(env, cfg["torques"])
+    if observation == "noisy":
+        env = pp.NoisyMix(env, NOISE_DIMS, NOISE_VAR, seed=seed)
+    elif observation == "frames":
+        env = AddRenderObservation(env, render_only=True)
+        env = FrameStackObservation(ResizeObservation(GrayscaleObservation(env), FRAME_SHAPE), 2)
+    return env
+
+
+def random_policy(n: int, seed: int):
+    rng = np.random.default_rng([seed, 99])
+    return lambda obs: int(rng.integers(n))
+
+
+def lspi_policy(env: gym.Env, task: str, seed: int, settings: Dict[str, Any]):
+    """The paper's learner as docs/gymnasium.md runs it: one batch of random episodes, the
+    observation scaled to the unit box, a random RBF cover (radius = width 0.3), LSPI."""
+    data = pp.collect(env, settings["episodes"], seed=seed, options=settings["options"])
+    lo, hi = data.states.min(axis=0), data.states.max(axis=0)
+    span = np.where(hi > lo, hi - lo, 1.0)
+    box = lambda x: (np.asarray(x, np.float64) - lo) / span  # noqa: E731
+    z, z2 = box(data.states), box(data.next_states)
+    basis = pp.RbfBasis(pp.random_cover(z, 0.3, seed=seed), sigma=0.3, n_actions=int(env.action_space.n))
+    res = pp.lspi(z, data.actions, data.rewards, z2, data.terminal, basis, settings["gamma"], ridge=1e-6)
+    policy = res.policy
+    return (lambda obs: policy.act(box(obs))), len(data)
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--task", choices=list(TASKS), default="CartPole-v1")
+    p.add_argument("--observation", choices=["true", "noisy", "frames"], default="true")
+    p.add_argument("--learner", choices=["fqi", "lspi"], default="fqi", help="fqi: pp.control; lspi: the paper's LSPI")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--out", default="results/control")
+    p.add_argument("--quick", action="store_true", help="the smoke run: seconds, not minutes")
+    p.add_argument("--no-curve", action="store_true", help="skip the per-round evaluation")
+    args = p.parse_args()
+    cfg = TASKS[args.task]
+    settings: Dict[str, Any] = {**cfg["control"], **(QUICK if args.quick else {})}
+    if args.observation == "noisy":
+        settings.update(state_map="fit", n_components=cfg["d"])
+    recorded = dict(settings)
+    if args.observation == "frames":
+        d, seed = cfg["d"], args.seed
+        settings["state_map"] = lambda data: pp.fit(data.states, data.next_states, data.actions, d, whitening=WHITENING, seed=seed)
+        recorded.update(state_map=f"pp.fit(whitening={WHITENING})", n_components=d, frame_shape=FRAME_SHAPE)
+    env = make_env(args.task, args.observation, args.seed)
+    eval_seed = 2**40 + 1000 * args.seed  # training resets use seeds below seed * 100_000 + 100_000
+    curve = []
+    eval_seconds = 0.0
+
+    def evaluate(policy: Any) -> float:
+        return float(pp.evaluate(env, policy, EVAL_EPISODES, seed=eval_seed).mean)
+
+    def on_round(r: int, res: Any) -> None:
+        nonlocal eval_seconds
+        if args.no_curve or args.quick:
+            return
+        t = time.perf_counter()
+        curve.append([res.env_steps, evaluate(res.policy)])
+        eval_seconds += time.perf_counter() - t
+        print(f"  round {r}: {res.env_steps} steps, return {curve[-1][1]:.1f}", file=sys.stderr, flush=True)
+
+    t0 = time.perf_counter()
+    if args.learner == "lspi":
+        policy, env_steps = lspi_policy(env, args.task, args.seed, settings)
+        rounds, stages = [], []
+    else:
+        res = pp.control(env, seed=args.seed, callback=on_round, **settings)
+        policy, env_steps, rounds = res.policy, res.env_steps, res.rounds
+        stages = [s._asdict() for s in res.stages]
+    seconds = time.perf_counter() - t0 - eval_seconds
+    mean_return = evaluate(policy)
+    random_return = float(pp.evaluate(env, random_policy(int(env.action_space.n), args.seed), EVAL_EPISODES, seed=eval_seed).mean)
+    out = {
+        "task": args.task, "observation": args.observation, "seed": args.seed, "learner": args.learner,
+        "settings": recorded, "quick": args.quick, "torques": cfg["torques"],
+        "mean_return": mean_return, "random_return": random_return, "eval_episodes": EVAL_EPISODES,
+        "eval_seed": eval_seed, "env_steps": int(env_steps), "seconds": round(seconds, 2),
+        "rounds": rounds, "fqi_stages": stages, "curve": curve,
+    }
+    os.makedirs(args.out, exist_ok=True)
+    with open(os.path.join(args.out, "results.json"), "w", encoding="utf-8") as f:
+        json.dump(out, f, indent=1)
+    print(f"{args.task} {args.observation} {args.learner} seed {args.seed}: return {mean_return:.1f} "
+          f"(random {random_return:.1f}), {env_steps} steps, {seconds:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
