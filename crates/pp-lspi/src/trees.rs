@@ -113,7 +113,7 @@ pub struct ExtraTreesParams {
     pub width: usize,
     /// Trees in the forest (default 30; Ernst et al. use 50).
     pub trees: usize,
-    /// The fewest training samples a leaf holds (default 5).
+    /// The fewest training samples a leaf holds (default 2).
     pub min_leaf: usize,
     /// Input dimensions tried at each split (default: all of them, Ernst et al.'s choice for
     /// regression).
@@ -125,7 +125,7 @@ pub struct ExtraTreesParams {
 /// The default number of trees of [`ExtraTreesParams`] and [`FqiParams`](crate::FqiParams).
 pub const DEFAULT_TREES: usize = 30;
 /// The default smallest leaf of [`ExtraTreesParams`] and [`FqiParams`](crate::FqiParams).
-pub const DEFAULT_MIN_LEAF: usize = 5;
+pub const DEFAULT_MIN_LEAF: usize = 2;
 
 impl ExtraTreesParams {
     /// The defaults for inputs of `width` values.

@@ -38,23 +38,24 @@ import predictive_projections as pp  # noqa: E402
 TASKS: Dict[str, Dict[str, Any]] = {
     "CartPole-v1": {
         "d": 4, "torques": None,
-        "control": {"gamma": 0.99, "episodes": 200, "rounds": 6, "round_episodes": 20, "epsilon": 0.1,
+        "control": {"gamma": 0.99, "episodes": 200, "rounds": 12, "round_episodes": 20, "epsilon": 0.1,
                     "min_leaf": 2, "max_env_steps": 50_000, "options": {"low": -0.2, "high": 0.2}},
     },
     "Acrobot-v1": {
         "d": 6, "torques": None,
-        "control": {"gamma": 0.99, "episodes": 40, "rounds": 5, "round_episodes": 20, "epsilon": 0.1,
-                    "options": {"low": -1.0, "high": 1.0}},
+        "control": {"gamma": 0.99, "episodes": 40, "rounds": 6, "round_episodes": 50, "epsilon": 0.1,
+                    "min_leaf": 2, "trees": 50, "options": {"low": -1.0, "high": 1.0}},
     },
     "MountainCar-v0": {
         "d": 2, "torques": None,
         "control": {"gamma": 0.99, "episodes": 100, "rounds": 4, "round_episodes": 20, "epsilon": 0.1, "hold": 10,
+                    "min_leaf": 2,
                     "options": {"low": -1.2, "high": 0.5}, "round_options": {"low": -1.2, "high": 0.5}},
     },
     "Pendulum-v1": {
         "d": 3, "torques": [-2.0, 0.0, 2.0],
         "control": {"gamma": 0.98, "episodes": 50, "rounds": 4, "round_episodes": 20, "epsilon": 0.1,
-                    "options": {"x_init": float(np.pi), "y_init": 8.0}},
+                    "min_leaf": 2, "options": {"x_init": float(np.pi), "y_init": 8.0}},
     },
 }
 #: The quick form: a tenth of the data, small forests.
@@ -113,10 +114,13 @@ def main() -> int:
     cfg = TASKS[args.task]
     settings: Dict[str, Any] = {**cfg["control"], **(QUICK if args.quick else {})}
     if args.observation == "noisy":
-        settings.update(state_map="fit", n_components=cfg["d"])
+        # One fit on the random batch from spread starts: refitting each round moved the
+        # learned coordinates under the trees (Pendulum-v1, seed 0: -1497 to -186 round to round).
+        settings.update(state_map="fit", n_components=cfg["d"], refit=False)
     recorded = dict(settings)
     if args.observation == "frames":
         d, seed = cfg["d"], args.seed
+        settings["refit"] = False
         settings["state_map"] = lambda data: pp.fit(data.states, data.next_states, data.actions, d, whitening=WHITENING, seed=seed)
         recorded.update(state_map=f"pp.fit(whitening={WHITENING})", n_components=d, frame_shape=FRAME_SHAPE)
     env = make_env(args.task, args.observation, args.seed)
