@@ -8,11 +8,11 @@ import numpy as np
 
 from . import _arrays, _native
 from ._native import PredictiveProjectionError
-from ._rl import _samples
+from ._rl import Acting, _samples
 from ._saved import JsonBacked
 
 
-class ForestPolicy(JsonBacked):
+class ForestPolicy(Acting, JsonBacked):
     """The greedy policy of action values given by one forest of extremely randomized trees
     per action, as :func:`fqi` learns it: ``act(z) = argmax_a Q_a(z)``, ties to the lowest
     id. Calling it is :meth:`act`; :func:`evaluate` takes it as it takes a
@@ -27,23 +27,6 @@ class ForestPolicy(JsonBacked):
         if not isinstance(s, str):
             raise PredictiveProjectionError(f"from_json: expected a JSON string, got {type(s).__name__}")
         return cls._wrap(_native.forest_policy_from_json(s))
-
-    def act(self, z: Any) -> int:
-        """The greedy action at one state ``z`` (``(d,)``)."""
-        return self._native.act(_arrays.vector(z, "z"))
-
-    __call__ = act
-
-    def act_batch(self, Z: Any) -> np.ndarray:
-        """The greedy action of every row of ``Z`` (``(n, d)``) as ``(n,)`` int64."""
-        return self._native.act_batch(_arrays.matrix(Z, "Z"))
-
-    def q_values(self, Z: Any) -> np.ndarray:
-        """Action values: ``(n, n_actions)`` for ``(n, d)``, ``(n_actions,)`` for one row."""
-        arr = _arrays.floats(Z, "Z")
-        if arr.ndim == 1:
-            return self._native.q_values(np.ascontiguousarray(arr.reshape(1, -1)))[0]
-        return self._native.q_values(_arrays.matrix(arr, "Z"))
 
     @property
     def n_actions(self) -> int:

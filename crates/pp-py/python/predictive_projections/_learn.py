@@ -68,7 +68,7 @@ def _concat(a: Transitions, b: Transitions) -> Transitions:
     def cat(x: Optional[np.ndarray], y: Optional[np.ndarray]) -> Optional[np.ndarray]:
         return None if x is None or y is None else np.concatenate([x, y])
 
-    return Transitions(*(cat(getattr(a, f.name), getattr(b, f.name)) for f in dataclasses.fields(Transitions)))
+    return Transitions(*(cat(getattr(a, f.name), getattr(b, f.name)) for f in dataclasses.fields(Transitions)))  # type: ignore[arg-type]
 
 
 def control(

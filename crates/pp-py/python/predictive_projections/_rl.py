@@ -107,7 +107,32 @@ def random_cover(points: Any, radius: float, seed: int = 0) -> np.ndarray:
     )
 
 
-class GreedyPolicy(JsonBacked):
+class Acting:
+    """What the package's policies share over their Rust value: :meth:`act` (also calling
+    the policy), :meth:`act_batch` and :meth:`q_values`."""
+
+    __slots__ = ()
+    _native: Any
+
+    def act(self, z: Any) -> int:
+        """The greedy action at one state ``z`` (``(d,)``); ties go to the lowest id."""
+        return self._native.act(_arrays.vector(z, "z"))
+
+    __call__ = act
+
+    def act_batch(self, Z: Any) -> np.ndarray:
+        """The greedy action of every row of ``Z`` (``(n, d)``) as ``(n,)`` int64."""
+        return self._native.act_batch(_arrays.matrix(Z, "Z"))
+
+    def q_values(self, Z: Any) -> np.ndarray:
+        """Action values: ``(n, n_actions)`` for ``(n, d)``, ``(n_actions,)`` for one row."""
+        arr = _arrays.floats(Z, "Z")
+        if arr.ndim == 1:
+            return self._native.q_values(np.ascontiguousarray(arr.reshape(1, -1)))[0]
+        return self._native.q_values(_arrays.matrix(arr, "Z"))
+
+
+class GreedyPolicy(Acting, JsonBacked):
     """The greedy policy of linear action values ``Q(z, a) = w . phi(z, a)`` over an
     :class:`RbfBasis`. Calling it is :meth:`act`.
 
@@ -133,23 +158,6 @@ class GreedyPolicy(JsonBacked):
     def from_json(cls, s: str) -> "GreedyPolicy":
         """Reads a policy saved by :meth:`to_json` (or by the Rust library), validating it."""
         return cls._wrap(_native.policy_from_json(s))
-
-    def act(self, z: Any) -> int:
-        """The greedy action at one state ``z`` (``(d,)``); ties go to the lowest id."""
-        return self._native.act(_arrays.vector(z, "z"))
-
-    __call__ = act
-
-    def act_batch(self, Z: Any) -> np.ndarray:
-        """The greedy action of every row of ``Z`` (``(n, d)``) as ``(n,)`` int64."""
-        return self._native.act_batch(_arrays.matrix(Z, "Z"))
-
-    def q_values(self, Z: Any) -> np.ndarray:
-        """Action values: ``(n, n_actions)`` for ``(n, d)``, ``(n_actions,)`` for one row."""
-        arr = _arrays.floats(Z, "Z")
-        if arr.ndim == 1:
-            return self._native.q_values(np.ascontiguousarray(arr.reshape(1, -1)))[0]
-        return self._native.q_values(_arrays.matrix(arr, "Z"))
 
     @property
     def weights(self) -> np.ndarray:
