@@ -39,7 +39,10 @@ TASKS: Dict[str, Dict[str, Any]] = {
     "CartPole-v1": {
         "d": 4, "torques": None,
         "control": {"gamma": 0.99, "episodes": 200, "rounds": 12, "round_episodes": 20, "epsilon": 0.1,
-                    "min_leaf": 2, "max_env_steps": 50_000, "options": {"low": -0.2, "high": 0.2}},
+                    "min_leaf": 2, "max_env_steps": 50_000, "options": {"low": -0.2, "high": 0.2},
+                    # The trees cut along the random batch's principal directions (found on seed 1:
+                    # 500 from the first batch, against 383 after 33k steps on the raw state).
+                    "state_map": "pca", "refit": False},
     },
     "Acrobot-v1": {
         "d": 6, "torques": None,

@@ -111,7 +111,9 @@ def control(
     (as in :func:`collect`). Truncation (a time limit) is not terminal.
 
     ``state_map``: ``None`` learns on the observation itself; a :class:`StateMap` maps every
-    observation first; ``"fit"`` fits the default :func:`fit` with ``n_components`` on the
+    observation first; ``"pca"`` takes the principal components of the random batch
+    (``n_components`` of them, default all: the trees then cut along the data's own
+    directions, which on CartPole-v1 balances from the first batch); ``"fit"`` fits the default :func:`fit` with ``n_components`` on the
     collected data (again each round when ``refit``); a callable ``f(Transitions) ->
     StateMap`` is called the same way. ``trees``, ``min_leaf``, ``rebuilds`` and
     ``max_sweeps`` go to :func:`fqi`. The same ``seed`` gives the same policy. ``callback(i,
@@ -127,8 +129,8 @@ def control(
     """
     if state_map == "fit" and n_components is None:
         raise PredictiveProjectionError('state_map="fit" needs n_components (the dimension of the learned state)')
-    if isinstance(state_map, str) and state_map != "fit":
-        raise PredictiveProjectionError(f'state_map: expected None, "fit", a StateMap or a callable, got {state_map!r}')
+    if isinstance(state_map, str) and state_map not in ("fit", "pca"):
+        raise PredictiveProjectionError(f'state_map: expected None, "fit", "pca", a StateMap or a callable, got {state_map!r}')
     if not (state_map is None or isinstance(state_map, (str, StateMap)) or callable(state_map)):
         raise PredictiveProjectionError(f"state_map: expected None, \"fit\", a StateMap or a callable, got {type(state_map).__name__}")
     for name, v in (("rounds", rounds), ("round_episodes", round_episodes)):
@@ -139,6 +141,8 @@ def control(
     def make_map(data: Transitions) -> Optional[StateMap]:
         if state_map is None or isinstance(state_map, StateMap):
             return state_map
+        if state_map == "pca":
+            return StateMap.principal_components(data.states, n_components or data.states.shape[1])
         if state_map == "fit":
             return fit(data.states, data.next_states, data.actions, int(n_components), seed=seed)  # type: ignore[arg-type]
         m = state_map(data)  # type: ignore[operator]
