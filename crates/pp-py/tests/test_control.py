@@ -101,7 +101,7 @@ def test_control_with_a_fitted_state_map():
     with pytest.raises(pp.PredictiveProjectionError, match="state_map"):
         pp.control(env, state_map="tica")
     pca = pp.control(env, episodes=5, rounds=0, trees=2, max_sweeps=5, state_map="pca", seed=0)
-    assert pca.state_map.n_components == 10 and pca.policy[1].n_features == 10
+    assert pca.state_map.n_components == 6 and pca.policy[1].n_features == 6
 
 
 def test_discrete_actions():
