@@ -1,6 +1,6 @@
 //! Fitted Q iteration with extremely randomized trees and its forest policy.
 use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
-use pp_lspi::{FqiParams, ForestPolicy, Policy};
+use pp_lspi::{ForestPolicy, FqiParams, Policy};
 use pyo3::prelude::*;
 
 use crate::map::transitions;
