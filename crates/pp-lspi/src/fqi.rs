@@ -155,7 +155,7 @@ impl FqiParams {
     }
 
     fn forest(&self, width: usize, seed: u64) -> ExtraTreesParams {
-        ExtraTreesParams::new(width).trees(self.trees).min_leaf(self.min_leaf).seed(seed)
+        ExtraTreesParams { trees: self.trees, min_leaf: self.min_leaf, seed, ..ExtraTreesParams::new(width) }
     }
 }
 

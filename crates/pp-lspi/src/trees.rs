@@ -98,13 +98,14 @@ impl Tree {
     }
 }
 
-/// Settings of a forest of extremely randomized trees.
+/// Settings of a forest of extremely randomized trees (public fields; start from
+/// [`new`](Self::new)).
 ///
 /// ```
 /// use pp_lspi::ExtraTreesParams;
-/// let p = ExtraTreesParams::new(4).trees(30).min_leaf(5).seed(1);
+/// let p = ExtraTreesParams { trees: 50, seed: 1, ..ExtraTreesParams::new(4) };
 /// assert!(p.check().is_ok());
-/// assert!(ExtraTreesParams::new(4).trees(0).check().is_err());
+/// assert!(ExtraTreesParams { trees: 0, ..p }.check().is_err());
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -133,30 +134,6 @@ impl ExtraTreesParams {
         Self { width, trees: DEFAULT_TREES, min_leaf: DEFAULT_MIN_LEAF, candidates: width, seed: 0 }
     }
 
-    /// Sets the number of trees.
-    pub fn trees(mut self, trees: usize) -> Self {
-        self.trees = trees;
-        self
-    }
-
-    /// Sets the smallest leaf.
-    pub fn min_leaf(mut self, min_leaf: usize) -> Self {
-        self.min_leaf = min_leaf;
-        self
-    }
-
-    /// Sets the dimensions tried per split.
-    pub fn candidates(mut self, candidates: usize) -> Self {
-        self.candidates = candidates;
-        self
-    }
-
-    /// Sets the seed.
-    pub fn seed(mut self, seed: u64) -> Self {
-        self.seed = seed;
-        self
-    }
-
     /// Checks the settings: at least one input, tree and sample per leaf, and between 1 and
     /// `width` candidates.
     pub fn check(&self) -> Result<()> {
@@ -182,7 +159,7 @@ impl ExtraTreesParams {
 /// use pp_lspi::{ExtraTreesParams, Forest};
 /// // y = x0 on [0, 1]: the forest's prediction follows it to within a leaf's width.
 /// let x: Vec<f64> = (0..200).map(|i| i as f64 / 199.0).collect();
-/// let (forest, _) = Forest::fit(&x, &x, &ExtraTreesParams::new(1).min_leaf(2))?;
+/// let (forest, _) = Forest::fit(&x, &x, &ExtraTreesParams::new(1))?;
 /// assert!((forest.predict(&[0.25])? - 0.25).abs() < 0.05);
 /// # Ok::<(), pp_lspi::LspiError>(())
 /// ```
@@ -444,7 +421,7 @@ mod tests {
     #[test]
     fn fits_a_step_and_a_slope() {
         let (x, y) = grid(30);
-        let (forest, leaves) = Forest::fit(&x, &y, &ExtraTreesParams::new(2).min_leaf(2).seed(3)).unwrap();
+        let (forest, leaves) = Forest::fit(&x, &y, &ExtraTreesParams { seed: 3, ..ExtraTreesParams::new(2) }).unwrap();
         assert_eq!(leaves.len(), DEFAULT_TREES);
         for (p, want) in [([0.2, 0.2], 0.2), ([0.8, 0.2], 1.2), ([0.3, 0.9], 0.9), ([0.9, 0.7], 1.7)] {
             let got = forest.predict(&p).unwrap();
@@ -464,7 +441,7 @@ mod tests {
     fn constant_targets_still_split() {
         let (x, _) = grid(20);
         let y = vec![1.0; 400];
-        let (forest, _) = Forest::fit(&x, &y, &ExtraTreesParams::new(2).min_leaf(5)).unwrap();
+        let (forest, _) = Forest::fit(&x, &y, &ExtraTreesParams { min_leaf: 5, ..ExtraTreesParams::new(2) }).unwrap();
         assert!(forest.trees().iter().all(|t| t.n_leaves() > 20));
         assert_eq!(forest.predict(&[0.3, 0.3]).unwrap(), 1.0);
     }
@@ -472,7 +449,8 @@ mod tests {
     #[test]
     fn refit_keeps_the_structure() {
         let (x, y) = grid(20);
-        let (mut forest, leaves) = Forest::fit(&x, &y, &ExtraTreesParams::new(2).trees(5)).unwrap();
+        let (mut forest, leaves) =
+            Forest::fit(&x, &y, &ExtraTreesParams { trees: 5, ..ExtraTreesParams::new(2) }).unwrap();
         let doubled: Vec<f64> = y.iter().map(|v| 2.0 * v).collect();
         let before = forest.predict(&[0.7, 0.4]).unwrap();
         forest.refit(&leaves, &doubled);
@@ -482,12 +460,12 @@ mod tests {
     #[test]
     fn the_same_seed_gives_the_same_forest_on_any_pool() {
         let (x, y) = grid(15);
-        let p = ExtraTreesParams::new(2).seed(9);
+        let p = ExtraTreesParams { seed: 9, ..ExtraTreesParams::new(2) };
         let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
         let (a, la) = one.install(|| Forest::fit(&x, &y, &p)).unwrap();
         let (b, lb) = Forest::fit(&x, &y, &p).unwrap();
         assert_eq!((a.clone(), la), (b, lb));
-        let (c, _) = Forest::fit(&x, &y, &p.seed(10)).unwrap();
+        let (c, _) = Forest::fit(&x, &y, &ExtraTreesParams { seed: 10, ..p }).unwrap();
         assert_ne!(a, c);
         let json = serde_json::to_string(&a).unwrap();
         assert_eq!(serde_json::from_str::<Forest>(&json).unwrap(), a);
@@ -500,8 +478,11 @@ mod tests {
         assert!(matches!(Forest::fit(&[0.0; 3], &[0.0, 1.0], &p), Err(LspiError::StateWidth { .. })));
         assert_eq!(Forest::fit(&[0.0, f64::NAN], &[1.0], &p).unwrap_err(), LspiError::NonFinitePoint { row: 0 });
         assert_eq!(Forest::fit(&[0.0, 0.0], &[f64::NAN], &p).unwrap_err(), LspiError::NonFiniteTarget { row: 0 });
-        assert_eq!(p.candidates(3).check(), Err(LspiError::InvalidCandidates { candidates: 3, width: 2 }));
-        assert_eq!(p.min_leaf(0).check(), Err(LspiError::ZeroCount("min_leaf")));
+        assert_eq!(
+            ExtraTreesParams { candidates: 3, ..p }.check(),
+            Err(LspiError::InvalidCandidates { candidates: 3, width: 2 })
+        );
+        assert_eq!(ExtraTreesParams { min_leaf: 0, ..p }.check(), Err(LspiError::ZeroCount("min_leaf")));
         let (forest, _) = Forest::fit(&[0.0, 0.0, 1.0, 1.0], &[0.0, 1.0], &p).unwrap();
         assert_eq!(forest.predict(&[0.0]), Err(LspiError::StateLength { expected: 2, found: 1 }));
         assert_eq!(forest.predict(&[0.0, f64::INFINITY]), Err(LspiError::NonFiniteState { index: 1 }));
