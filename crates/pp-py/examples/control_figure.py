@@ -77,7 +77,7 @@ def main() -> int:
         if runs[task]:
             rnd = sum(r["random_return"] for r in runs[task]) / len(runs[task])
             out.append(f'<line x1="{x0}" x2="{x0 + pw}" y1="{sy(rnd):.1f}" y2="{sy(rnd):.1f}" stroke="#d62728" stroke-dasharray="1 3"/>')
-    out.append(f'<text x="{m}" y="{height - 8}">solid: true state; dashed: noisy (pp.NoisyMix, then pp.fit); red dotted: random policy</text>')
+    out.append(f'<text x="{m}" y="{height - 8}">solid: true state; dashed: noisy (pp.NoisyMix, then pp.fit); blue dotted: frames; red dotted: random policy</text>')
     out.append("</svg>")
     with open(args.out, "w", encoding="utf-8") as f:
         f.write("\n".join(out) + "\n")
