@@ -4,7 +4,8 @@ use pp_lspi::{ForestPolicy, FqiParams, Policy};
 use pyo3::prelude::*;
 
 use crate::map::transitions;
-use crate::{error, matrix, to_numpy, values};
+use crate::rl::per_row;
+use crate::{error, matrix, values};
 
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyForestPolicy>()?;
@@ -57,16 +58,8 @@ impl PyForestPolicy {
 
     /// `(n, n_actions)` action values of every row, without the GIL.
     fn q_values<'py>(&self, py: Python<'py>, z: PyReadonlyArray2<'py, f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let (n, c, v) = matrix(&z, "Z")?;
         let policy = &self.inner;
-        let out = py.detach(|| -> pp_lspi::Result<Vec<f64>> {
-            let mut out = Vec::with_capacity(n * policy.n_actions());
-            for i in 0..n {
-                out.extend(policy.q_values(&v[i * c..(i + 1) * c])?);
-            }
-            Ok(out)
-        });
-        to_numpy(py, n, self.inner.n_actions(), out.map_err(error)?)
+        per_row(py, &z, policy.n_actions(), |_, row| policy.q_values(row))
     }
 }
 

@@ -97,7 +97,7 @@ impl PyRbfBasis {
 }
 
 /// `f(i, row i)` for every row of `z`, without the GIL, stacked into an `(n, width)` array.
-fn per_row<'py>(
+pub(crate) fn per_row<'py>(
     py: Python<'py>,
     z: &PyReadonlyArray2<'py, f64>,
     width: usize,
