@@ -346,6 +346,61 @@ impl StateMap {
     pub fn transform_transitions(&self, data: &Transitions) -> Result<Transitions> {
         data.try_map_states(|m| self.transform(m))
     }
+
+    /// The same state space turned to its principal axes: `mapped` is this map's
+    /// [`transform`](Self::transform) of the training states, and the new map's coordinates
+    /// are their principal components (in order of decreasing variance, signs fixed as
+    /// [`pp_linalg::Pca`] fixes them), scaled to the unit box of the turned points. The map
+    /// is `V^T` times this one, up to the box: distances change, the information does not.
+    /// For learners that cut along coordinates (the trees of [`fqi`](../pp_lspi/fn.fqi.html)),
+    /// whose cuts are then along the directions the data spread most. The new map has no
+    /// [`trace`](Self::trace): its projection is not what a fit returned.
+    ///
+    /// ```
+    /// use pp_core::StateMap;
+    /// use pp_linalg::Mat;
+    /// // A map of (x, x + small y): its two coordinates are nearly one.
+    /// let s = Mat::from_fn(50, 2, |i, j| if j == 0 { (i % 7) as f64 } else { (i % 7) as f64 + 0.1 * (i % 5) as f64 });
+    /// let a = Mat::from_fn(2, 2, |i, j| if i == j { 1.0 } else { 0.0 });
+    /// let map = StateMap::from_projection(None, a, s.as_ref()).unwrap();
+    /// let turned = map.principal_axes(map.transform(s.as_ref()).unwrap().as_ref()).unwrap();
+    /// let z = turned.transform(s.as_ref()).unwrap();
+    /// // Its second axis holds what the first does not: the small y.
+    /// let y: Vec<f64> = (0..50).map(|i| (i % 5) as f64).collect();
+    /// let zy: Vec<f64> = (0..50).map(|i| z[(i, 1)]).collect();
+    /// let corr = |a: &[f64], b: &[f64]| {
+    ///     let (ma, mb) = (a.iter().sum::<f64>() / 50.0, b.iter().sum::<f64>() / 50.0);
+    ///     let c: f64 = a.iter().zip(b).map(|(x, y)| (x - ma) * (y - mb)).sum();
+    ///     c / (a.iter().map(|x| (x - ma).powi(2)).sum::<f64>() * b.iter().map(|y| (y - mb).powi(2)).sum::<f64>()).sqrt()
+    /// };
+    /// assert!(corr(&zy, &y).abs() > 0.99);
+    /// ```
+    ///
+    /// Errors: `mapped` without `d` columns, empty, not finite, or spanning fewer than `d`
+    /// directions (a coordinate that never varies, or two that always move together).
+    pub fn principal_axes(&self, mapped: MatRef<'_, f64>) -> Result<Self> {
+        let d = self.n_components();
+        if mapped.ncols() != d {
+            return Err(pp_linalg::LinalgError::ColumnMismatch {
+                what: "mapped training states",
+                expected: d,
+                found: mapped.ncols(),
+            }
+            .into());
+        }
+        let pca = pp_linalg::Pca::fit(mapped, KeepComponents::Count(d))?;
+        let v = pca.components();
+        // z = D (p - lo) with D the box's inverse widths, so V^T z + V^T D lo = V^T D A w.
+        let (lo, hi) = self.scaling.bounds();
+        let inv: Vec<f64> = lo.iter().zip(hi).map(|(l, h)| if h > l { 1.0 / (h - l) } else { 0.0 }).collect();
+        let k = self.projection.ncols();
+        let a = Mat::from_fn(d, k, |i, j| (0..d).map(|c| v[(i, c)] * inv[c] * self.projection[(c, j)]).sum());
+        let shift: Vec<f64> = (0..d).map(|i| (0..d).map(|c| v[(i, c)] * inv[c] * lo[c]).sum()).collect();
+        let turned =
+            Mat::from_fn(mapped.nrows(), d, |r, i| (0..d).map(|c| v[(i, c)] * mapped[(r, c)]).sum::<f64>() + shift[i]);
+        let scaling = UnitBox::fit(turned.as_ref())?;
+        Ok(Self { whitening: self.whitening.clone(), projection: a, scaling, trace: None })
+    }
     /// Maps one observation.
     pub fn transform_one(&self, x: &[f64]) -> Result<Vec<f64>> {
         let m = pp_linalg::from_row_major(1, x.len(), x);
@@ -427,6 +482,31 @@ mod tests {
     use super::*;
     use crate::fit::tests::rotation_data;
     use crate::{FitParams, Rows, fit};
+
+    #[test]
+    fn principal_axes_are_the_mapped_points_principal_components() {
+        let data = rotation_data(200, 3);
+        let map = fit(&data, &FitParams::new(2).max_evals(20)).unwrap();
+        let z = map.transform(data.states()).unwrap();
+        let turned = map.principal_axes(z.as_ref()).unwrap();
+        assert!(turned.trace().is_none());
+        // The turned map's points are the principal components of z, scaled to the box.
+        let pca = pp_linalg::Pca::fit(z.as_ref(), KeepComponents::Count(2)).unwrap();
+        let want = UnitBox::fit(pca.project(z.as_ref()).unwrap().as_ref()).unwrap();
+        let want = want.apply(pca.project(z.as_ref()).unwrap().as_ref()).unwrap();
+        let got = turned.transform(data.states()).unwrap();
+        for i in 0..z.nrows() {
+            for j in 0..2 {
+                assert!((got[(i, j)] - want[(i, j)]).abs() < 1e-9, "{i} {j}");
+            }
+        }
+        // And it survives its JSON.
+        assert_eq!(StateMap::from_json(&turned.to_json()).unwrap().to_json(), turned.to_json());
+        // Bad input: the wrong width, and points on a line.
+        assert!(map.principal_axes(data.states()).is_err());
+        let line = Mat::from_fn(10, 2, |i, _| i as f64);
+        assert!(map.principal_axes(line.as_ref()).is_err());
+    }
 
     #[test]
     fn non_finite_observations_are_errors_not_nan_states() {

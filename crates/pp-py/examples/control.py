@@ -2,7 +2,8 @@
 randomized trees (``pp.fqi``) on rounds of the policy's own data, from the task's own
 observation (``true``), from it hidden behind ``pp.NoisyMix`` with the default ``pp.fit`` as
 the state map (``noisy``), or from two stacked grey frames (``frames``, docs/pixels.md's
-pipeline, the map fitted with 30 whitening components).
+pipeline; the map fitted with 60 whitening components, or on CartPole-v1 its 30 principal
+components with the previous action).
 
     python crates/pp-py/examples/control.py --task CartPole-v1 --observation true --seed 1 --out results/control
     python crates/pp-py/examples/control.py --quick --out results/control-quick   # the CI smoke run
@@ -33,8 +34,10 @@ import numpy as np  # noqa: E402
 
 import predictive_projections as pp  # noqa: E402
 
-#: Per task: the state's dimension, the torques of a continuous action, and the settings of
-#: ``pp.control`` (tuned on seed 0 only).
+#: Per task: the state's dimension ``d``, the torques of a continuous action, the settings of
+#: ``pp.control`` (tuned on seed 0 only), and what changes from frames (``frames``: the map's
+#: dimension ``d``, ``pca`` for principal components instead of the fit, ``previous_action``
+#: to show the last action in the observation, and settings of ``pp.control``).
 TASKS: Dict[str, Dict[str, Any]] = {
     "CartPole-v1": {
         "d": 4, "torques": None,
@@ -43,6 +46,10 @@ TASKS: Dict[str, Dict[str, Any]] = {
                     # The trees cut along the random batch's principal directions (found on seed 1:
                     # 500 from the first batch, against 383 after 33k steps on the raw state).
                     "state_map": "pca", "refit": False},
+        # The fit loses the pole's angle on these frames (docs/pixels.md); the principal
+        # components keep it, and the previous action gives the velocities the push the
+        # frames do not show. 24 rounds: the data grow slowly while the episodes are short.
+        "frames": {"d": 30, "pca": True, "previous_action": True, "control": {"rounds": 24}},
     },
     "Acrobot-v1": {
         "d": 6, "torques": None,
@@ -59,12 +66,18 @@ TASKS: Dict[str, Dict[str, Any]] = {
         "d": 3, "torques": [-2.0, 0.0, 2.0],
         "control": {"gamma": 0.98, "episodes": 50, "rounds": 4, "round_episodes": 20, "epsilon": 0.1,
                     "min_leaf": 2, "options": {"x_init": float(np.pi), "y_init": 8.0}},
+        # From frames, 4 dimensions: two frames show the angle's velocity as the change of its
+        # cosine and sine, which a linear map keeps in two coordinates, not one.
+        "frames": {"d": 4},
     },
 }
 #: The quick form: a tenth of the data, small forests.
 QUICK = {"episodes": 10, "rounds": 1, "round_episodes": 3, "trees": 5, "max_sweeps": 200}
 EVAL_EPISODES = 20
-NOISE_DIMS, NOISE_VAR, FRAME_SHAPE, WHITENING = 6, 10.0, (40, 60), 30
+NOISE_DIMS, NOISE_VAR, FRAME_SHAPE, WHITENING = 6, 10.0, (40, 60), 60
+#: The previous action's pixels (``PreviousAction``), and the polish after the default fit (``fitted``).
+PREVIOUS_ACTION_PIXELS = 20
+POLISH_TOL, POLISH_EVALS = 1e-6, 100
 
 
 def make_env(task: str, observation: str, seed: int) -> gym.Env:
@@ -82,7 +95,48 @@ def make_env(task: str, observation: str, seed: int) -> gym.Env:
     elif observation == "frames":
         env = AddRenderObservation(env, render_only=True)
         env = FrameStackObservation(ResizeObservation(GrayscaleObservation(env), FRAME_SHAPE), 2)
+        if cfg.get("frames", {}).get("previous_action"):
+            env = PreviousAction(env)
     return env
+
+
+class PreviousAction(gym.ObservationWrapper):
+    """The frames, flattened, and the previous action after them: ``PREVIOUS_ACTION_PIXELS``
+    values of brightness ``255 a / (n - 1)`` (128 before the first step), as many as make it
+    one of the principal components' leading directions."""
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self.n = int(env.action_space.n)
+        width = int(np.prod(env.observation_space.shape)) + PREVIOUS_ACTION_PIXELS
+        self.observation_space = gym.spaces.Box(0, 255, (width,), np.uint8)
+        self.previous: Any = None
+
+    def reset(self, **kwargs: Any) -> Any:
+        self.previous = None
+        return super().reset(**kwargs)
+
+    def step(self, action: Any) -> Any:
+        self.previous = int(action)
+        return super().step(action)
+
+    def observation(self, obs: Any) -> np.ndarray:
+        shown = 128 if self.previous is None else round(255 * self.previous / max(self.n - 1, 1))
+        return np.concatenate([np.asarray(obs, np.uint8).ravel(), np.full(PREVIOUS_ACTION_PIXELS, shown, np.uint8)])
+
+
+def fitted(d: int, seed: int, whitening: Any = None):
+    """The state map of ``noisy`` and ``frames``: the default fit, then the same objective
+    minimised on to a tight tolerance from its answer (no warm start, no search). The trees
+    act on the velocity's sign and size, and the default's stop leaves a little of the noise
+    in it (MountainCar-v0 behind NoisyMix, seed 5: the smallest canonical correlation with
+    the true state 1 - 8e-4, return -152 from the random batch; polished 1 - 2e-5, -103)."""
+    def make(data: Any) -> pp.StateMap:
+        s, s2, a = data.states, data.next_states, data.actions
+        m = pp.fit(s, s2, a, d, whitening=whitening, seed=seed)
+        return pp.fit(s, s2, a, d, whitening=whitening, seed=seed, init=m.projection, warm_start=False,
+                      search=False, direction_tol=POLISH_TOL, max_evals=POLISH_EVALS)
+    return make
 
 
 def random_policy(n: int, seed: int):
@@ -119,13 +173,26 @@ def main() -> int:
     if args.observation == "noisy":
         # One fit on the random batch from spread starts: refitting each round moved the
         # learned coordinates under the trees (Pendulum-v1, seed 0: -1497 to -186 round to round).
-        settings.update(state_map="fit", n_components=cfg["d"], refit=False)
+        # The trees cut along the fitted state's principal axes, not along its coordinates (any
+        # linear mix of the true state's).
+        settings.update(state_map=fitted(cfg["d"], args.seed), refit=False, axes="principal")
     recorded = dict(settings)
+    if args.observation == "noisy":
+        recorded.update(state_map=f"pp.fit, polished (direction_tol={POLISH_TOL}, max_evals={POLISH_EVALS})",
+                        n_components=cfg["d"])
     if args.observation == "frames":
-        d, seed = cfg["d"], args.seed
-        settings["refit"] = False
-        settings["state_map"] = lambda data: pp.fit(data.states, data.next_states, data.actions, d, whitening=WHITENING, seed=seed)
-        recorded.update(state_map=f"pp.fit(whitening={WHITENING})", n_components=d, frame_shape=FRAME_SHAPE)
+        fr = cfg.get("frames", {})
+        d = fr.get("d", cfg["d"])
+        if not args.quick:
+            settings.update(fr.get("control", {}))
+        if fr.get("pca"):
+            settings.update(state_map="pca", n_components=d, refit=False)
+            recorded.update(settings)
+        else:
+            settings.update(state_map=fitted(d, args.seed, WHITENING), refit=False, axes="principal")
+            recorded.update(settings, state_map=f"pp.fit(whitening={WHITENING}), polished (direction_tol={POLISH_TOL}, "
+                            f"max_evals={POLISH_EVALS})", n_components=d)
+        recorded.update(frame_shape=FRAME_SHAPE, previous_action=bool(fr.get("previous_action")))
     env = make_env(args.task, args.observation, args.seed)
     eval_seed = 2**40 + 1000 * args.seed  # training resets use seeds below seed * 100_000 + 100_000
     curve = []

@@ -8,8 +8,9 @@ NatureCNN takes). The agents:
 * ``true``: SB3's MlpPolicy on the task's own observation;
 * ``pixels``: SB3's CnnPolicy (NatureCNN) on the frames;
 * ``pp``: a batch of random-action frames (``pp.collect``; Pendulum's random torques -2, 0,
-  2), the fit with the library's defaults on their 30 leading principal components
-  (``pp.fit(S, S2, a, d, whitening=30)``), the map frozen, and MlpPolicy on
+  2), the fit with the library's defaults on their leading principal components (``PP``:
+  CartPole-v1 ``pp.fit(S, S2, a, 4, whitening=30)``; Pendulum-v1 from spread starts, 4
+  dimensions of 60 components, polished as control.py polishes), the map frozen, and MlpPolicy on
   ``pp.ProjectedObservation`` of the frames, the last ``--pp-stack`` projected states
   stacked. The batch counts in the environment steps: the agent gets ``--steps`` minus
   the batch.
@@ -46,7 +47,8 @@ from stable_baselines3 import DQN, PPO, SAC  # noqa: E402
 from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
 from stable_baselines3.common.env_util import make_vec_env  # noqa: E402
 
-from pixels import TASKS, WHITENING, pixel_env  # noqa: E402  (the same directory)
+from control import fitted  # noqa: E402  (the same directory)
+from pixels import TASKS, WHITENING, pixel_env  # noqa: E402
 from sb3_state import canonical_correlations  # noqa: E402
 
 import predictive_projections as pp  # noqa: E402
@@ -93,13 +95,27 @@ def frames(task: str) -> gym.Env:
     return pixel_env(task, {**TASKS[task], "torques": None})
 
 
-def fit_map(task: str, seed: int, episodes: Optional[int], d: Optional[int]):
-    """The random batch of frames and the default fit on them: (map, batch size, record)."""
-    cfg = TASKS[task]
+#: PP's batch and fit per task (``--pp-episodes``, ``--pp-dims`` and ``--pp-whitening`` override
+#: them). Pendulum-v1 as control.py's frames: random episodes from spread starts (any angle,
+#: velocities to +-8, where a swinging agent goes), 4 dimensions (two frames show the velocity
+#: as the change of the angle's cosine and sine) of 60 whitening components, polished.
+PP: Dict[str, dict] = {
+    "CartPole-v1": dict(episodes=TASKS["CartPole-v1"]["episodes"], d=4, whitening=WHITENING, options=None, polish=False),
+    "Pendulum-v1": dict(episodes=50, d=4, whitening=60, options={"x_init": float(np.pi), "y_init": 8.0}, polish=True),
+}
+
+
+def fit_map(task: str, seed: int, episodes: Optional[int], d: Optional[int], whitening: Optional[int]):
+    """The random batch of frames and the fit on them (``PP``): (map, batch size, record)."""
+    cfg, recipe = TASKS[task], PP[task]
+    d, whitening = d or recipe["d"], whitening or recipe["whitening"]
     t = time.perf_counter()
-    data = pp.collect(pixel_env(task, cfg), episodes=episodes or cfg["episodes"], seed=seed)
+    data = pp.collect(pixel_env(task, cfg), episodes=episodes or recipe["episodes"], seed=seed, options=recipe["options"])
     collected = time.perf_counter() - t
-    m = pp.fit(data.states, data.next_states, data.actions, d or cfg["d"], whitening=WHITENING, seed=seed)
+    if recipe["polish"]:
+        m = fitted(d, seed, whitening)(data)
+    else:
+        m = pp.fit(data.states, data.next_states, data.actions, d, whitening=whitening, seed=seed)
     z = m.transform(data.states)
     x = data.true_states
     record = {
@@ -170,7 +186,7 @@ def run(args) -> dict:
     start = time.perf_counter()
     state_map, batch, fit_record = None, 0, None
     if args.agent == "pp":
-        state_map, batch, fit_record = fit_map(args.task, args.seed, args.pp_episodes, args.pp_dims)
+        state_map, batch, fit_record = fit_map(args.task, args.seed, args.pp_episodes, args.pp_dims, args.pp_whitening)
         print(f"  batch {batch} transitions, fit {fit_record['fit_seconds']:.1f} s, canonical correlations "
               f"{np.round(fit_record['canonical_correlations'], 3).tolist()}", flush=True)
     agent_steps = args.steps - batch
@@ -212,8 +228,9 @@ def main() -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", help="directory for results.json")
     p.add_argument("--pp-stack", type=int, default=2, help="projected states stacked (pp)")
-    p.add_argument("--pp-episodes", type=int, help="episodes of the random batch (pp; default pixels.py's)")
-    p.add_argument("--pp-dims", type=int, help="dimension of the projection (pp; default pixels.py's)")
+    p.add_argument("--pp-episodes", type=int, help="episodes of the random batch (pp; default PP's)")
+    p.add_argument("--pp-dims", type=int, help="dimension of the projection (pp; default PP's)")
+    p.add_argument("--pp-whitening", type=int, help="principal components the fit keeps first (pp; default PP's)")
     args = p.parse_args()
     print(f"{args.task} {args.agent} {args.algo} seed {args.seed}, {args.steps} steps", flush=True)
     result = run(args)

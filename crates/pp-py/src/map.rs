@@ -110,6 +110,14 @@ impl PyStateMap {
         mat_to_numpy(py, z.as_ref())
     }
 
+    /// The same state space turned to the principal axes of `mapped` (this map's transform
+    /// of its training states).
+    fn principal_axes(&self, py: Python<'_>, mapped: PyReadonlyArray2<'_, f64>) -> PyResult<PyStateMap> {
+        let (n, c, v) = matrix(&mapped, "mapped")?;
+        let inner = py.detach(|| self.inner.principal_axes(MatRef::from_row_major_slice(v, n, c))).map_err(error)?;
+        Ok(PyStateMap { inner })
+    }
+
     /// One row.
     fn transform_one<'py>(
         &self,

@@ -104,6 +104,28 @@ def test_control_with_a_fitted_state_map():
     assert pca.state_map.n_components == 6 and pca.policy[1].n_features == 6
 
 
+def test_control_on_principal_axes():
+    env = pp.NoisyMix(gym.make("CartPole-v1"), 2, 1.0, seed=0)
+    kw = dict(episodes=20, rounds=1, round_episodes=3, trees=3, max_sweeps=50, seed=0)
+    res = pp.control(env, state_map="fit", n_components=4, refit=False, axes="principal", **kw)
+    m = res.policy[0]
+    assert m.trace is None
+    # The trees' inputs are uncorrelated: the principal axes of the mapped random batch.
+    first = res.data.states[: res.rounds[0]["env_steps"]]
+    c = np.corrcoef(m.transform(first), rowvar=False)
+    np.testing.assert_allclose(c, np.eye(4), atol=1e-9)
+    # The same information as the fitted coordinates: one is a linear map of the other.
+    fitted = pp.control(env, state_map="fit", n_components=4, refit=False, **kw).policy[0]
+    z, w = fitted.transform(first), m.transform(first)
+    x = np.c_[z, np.ones(len(z))]
+    np.testing.assert_allclose(x @ np.linalg.lstsq(x, w, rcond=None)[0], w, atol=1e-9)
+    # With no map, the observation's own principal components.
+    raw = pp.control(env, axes="principal", **kw).state_map
+    assert raw.n_components == 6
+    with pytest.raises(pp.PredictiveProjectionError, match="axes"):
+        pp.control(env, axes="pca")
+
+
 def test_discrete_actions():
     env = pp.DiscreteActions(gym.make("Pendulum-v1"), [-2.0, 2.0])
     assert env.action_space.n == 2

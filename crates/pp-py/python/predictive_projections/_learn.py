@@ -87,6 +87,7 @@ def control(
     state_map: StateMapSpec = None,
     n_components: Optional[int] = None,
     refit: bool = True,
+    axes: Optional[str] = None,
     trees: int = DEFAULT_TREES,
     min_leaf: int = DEFAULT_MIN_LEAF,
     rebuilds: int = DEFAULT_REBUILDS,
@@ -115,7 +116,12 @@ def control(
     (``n_components`` of them, default all: the trees then cut along the data's own
     directions, which on CartPole-v1 balances from the first batch); ``"fit"`` fits the default :func:`fit` with ``n_components`` on the
     collected data (again each round when ``refit``); a callable ``f(Transitions) ->
-    StateMap`` is called the same way. ``trees``, ``min_leaf``, ``rebuilds`` and
+    StateMap`` is called the same way. ``axes="principal"`` turns the map (each time it is
+    made) to the principal axes of the mapped batch (:meth:`StateMap.principal_axes`; with no
+    map, the observation's own principal components): the trees cut along coordinates, and a
+    fitted map's coordinates are any linear mix of the state's (MountainCar-v0 behind
+    :class:`NoisyMix`, seeds 1-2: -144 and -151 on the fitted coordinates, -102 and -103 on
+    their principal axes, -99 and -103 on the true state). ``trees``, ``min_leaf``, ``rebuilds`` and
     ``max_sweeps`` go to :func:`fqi`. The same ``seed`` gives the same policy. ``callback(i,
     result)`` is called after solve ``i`` (0 after the random batch) with the result so far,
     for example to evaluate each round.
@@ -133,6 +139,8 @@ def control(
         raise PredictiveProjectionError(f'state_map: expected None, "fit", "pca", a StateMap or a callable, got {state_map!r}')
     if not (state_map is None or isinstance(state_map, (str, StateMap)) or callable(state_map)):
         raise PredictiveProjectionError(f"state_map: expected None, \"fit\", a StateMap or a callable, got {type(state_map).__name__}")
+    if axes not in (None, "principal"):
+        raise PredictiveProjectionError(f'axes: expected None or "principal", got {axes!r}')
     for name, v in (("rounds", rounds), ("round_episodes", round_episodes)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
             raise PredictiveProjectionError(f"{name}: expected an integer >= 0, got {v!r}")
@@ -181,6 +189,9 @@ def control(
         t = time.perf_counter()
         if m is None or refit:
             m = make_map(data)
+            if axes == "principal":
+                m = (StateMap.principal_components(data.states, data.states.shape[1]) if m is None
+                     else m.principal_axes(data.states))
         seconds["map"] = time.perf_counter() - t
         z, z2 = (data.states, data.next_states) if m is None else (m.transform(data.states), m.transform(data.next_states))
         t = time.perf_counter()

@@ -71,6 +71,26 @@ class StateMap(JsonBacked):
             return self._native.transform_one(np.ascontiguousarray(_arrays.floats(arr, "X")))
         return self._native.transform(_arrays.frames(arr, "X"))
 
+    def principal_axes(self, states: Any) -> "StateMap":
+        """The same state space turned to its principal axes: the new coordinates are the
+        principal components of ``self.transform(states)`` (decreasing variance, signs
+        fixed), scaled to the unit box. Distances change, the information does not. For
+        learners that cut along coordinates, such as :func:`fqi`'s trees, which then cut
+        along the directions the data spread most (:func:`control`'s ``axes``). The turned
+        map has no :attr:`trace` (keep the fitted map for it).
+
+        >>> import numpy as np, predictive_projections as pp
+        >>> s = np.random.default_rng(0).normal(size=(300, 2)) * [3.0, 0.1]
+        >>> x = s @ [[1.0, 1.0], [0.0, 1.0]]      # the columns s0 and s0 + s1: nearly one
+        >>> m = pp.fit(x[:-1], x[1:], np.zeros(299, int), 2, whitening=False, init="identity", max_evals=1)
+        >>> z = m.principal_axes(x).transform(x)
+        >>> bool(abs(np.corrcoef(z[:, 1], s[:, 1])[0, 1]) > 0.99)   # the second axis is s1
+        True
+        >>> m.principal_axes(x).trace is None
+        True
+        """
+        return type(self)(self._native.principal_axes(np.ascontiguousarray(self.transform(states), dtype=np.float64)))
+
     @property
     def projection(self) -> np.ndarray:
         """``A`` as a ``(d, D')`` array (``D'`` the width after whitening)."""
