@@ -5,7 +5,7 @@ use crate::baseline::{linear_predictive_projection, tica_projection};
 use crate::error::{CoreError, Result};
 use crate::trace::FitTrace;
 use crate::vector::norm;
-use faer::{Mat, MatRef};
+use faer::{ColRef, Mat, MatRef};
 use pp_linalg::{KeepComponents, Transitions, UnitBox, Whitening};
 use serde::{Deserialize, Serialize};
 
@@ -393,11 +393,13 @@ impl StateMap {
         // z = D (p - lo) with D the box's inverse widths, so V^T z + V^T D lo = V^T D A w.
         let (lo, hi) = self.scaling.bounds();
         let inv: Vec<f64> = lo.iter().zip(hi).map(|(l, h)| if h > l { 1.0 / (h - l) } else { 0.0 }).collect();
-        let k = self.projection.ncols();
-        let a = Mat::from_fn(d, k, |i, j| (0..d).map(|c| v[(i, c)] * inv[c] * self.projection[(c, j)]).sum());
-        let shift: Vec<f64> = (0..d).map(|i| (0..d).map(|c| v[(i, c)] * inv[c] * lo[c]).sum()).collect();
-        let turned =
-            Mat::from_fn(mapped.nrows(), d, |r, i| (0..d).map(|c| v[(i, c)] * mapped[(r, c)]).sum::<f64>() + shift[i]);
+        let vd = Mat::from_fn(d, d, |i, c| v[(i, c)] * inv[c]);
+        let a = &vd * &self.projection;
+        let shift = &vd * ColRef::from_slice(lo);
+        let mut turned = mapped * v.transpose();
+        for i in 0..d {
+            turned.col_mut(i).iter_mut().for_each(|t| *t += shift[i]);
+        }
         let scaling = UnitBox::fit(turned.as_ref())?;
         Ok(Self { whitening: self.whitening.clone(), projection: a, scaling, trace: None })
     }

@@ -170,29 +170,28 @@ def main() -> int:
     args = p.parse_args()
     cfg = TASKS[args.task]
     settings: Dict[str, Any] = {**cfg["control"], **(QUICK if args.quick else {})}
+    label: Dict[str, Any] = {}  # what results.json says of a map that is a function
     if args.observation == "noisy":
         # One fit on the random batch from spread starts: refitting each round moved the
         # learned coordinates under the trees (Pendulum-v1, seed 0: -1497 to -186 round to round).
         # The trees cut along the fitted state's principal axes, not along its coordinates (any
         # linear mix of the true state's).
         settings.update(state_map=fitted(cfg["d"], args.seed), refit=False, axes="principal")
-    recorded = dict(settings)
-    if args.observation == "noisy":
-        recorded.update(state_map=f"pp.fit, polished (direction_tol={POLISH_TOL}, max_evals={POLISH_EVALS})",
-                        n_components=cfg["d"])
-    if args.observation == "frames":
+        label = {"state_map": f"pp.fit, polished (direction_tol={POLISH_TOL}, max_evals={POLISH_EVALS})",
+                 "n_components": cfg["d"]}
+    elif args.observation == "frames":
         fr = cfg.get("frames", {})
         d = fr.get("d", cfg["d"])
         if not args.quick:
             settings.update(fr.get("control", {}))
         if fr.get("pca"):
             settings.update(state_map="pca", n_components=d, refit=False)
-            recorded.update(settings)
         else:
             settings.update(state_map=fitted(d, args.seed, WHITENING), refit=False, axes="principal")
-            recorded.update(settings, state_map=f"pp.fit(whitening={WHITENING}), polished (direction_tol={POLISH_TOL}, "
-                            f"max_evals={POLISH_EVALS})", n_components=d)
-        recorded.update(frame_shape=FRAME_SHAPE, previous_action=bool(fr.get("previous_action")))
+            label = {"state_map": f"pp.fit(whitening={WHITENING}), polished (direction_tol={POLISH_TOL}, "
+                     f"max_evals={POLISH_EVALS})", "n_components": d}
+        label.update(frame_shape=FRAME_SHAPE, previous_action=bool(fr.get("previous_action")))
+    recorded = {**settings, **label}
     env = make_env(args.task, args.observation, args.seed)
     eval_seed = 2**40 + 1000 * args.seed  # training resets use seeds below seed * 100_000 + 100_000
     curve = []
