@@ -53,7 +53,10 @@ TASKS: Dict[str, Dict[str, Any]] = {
     },
     "Acrobot-v1": {
         "d": 6, "torques": None,
-        "control": {"gamma": 0.99, "episodes": 40, "rounds": 6, "round_episodes": 50, "epsilon": 0.1,
+        # Random actions held 4 steps: the random batch then reaches the goal (seeds 1-20: 18-28
+        # of its 40 episodes; one at a time, none on seeds 7 and 19, where the trees saw no goal
+        # and never left -500).
+        "control": {"gamma": 0.99, "episodes": 40, "rounds": 6, "round_episodes": 50, "epsilon": 0.1, "hold": 4,
                     "min_leaf": 2, "trees": 50, "options": {"low": -1.0, "high": 1.0}},
     },
     "MountainCar-v0": {
