@@ -14,7 +14,9 @@ of the greedy policy over 20 episodes on reset seeds the training never used and
 ``random_return``, the uniformly random policy's on the same episodes; ``env_steps`` (every
 step of every round of collection, evaluation not); ``seconds`` (collection and learning,
 with ``stages``: collect, map, fqi); ``curve``: the greedy return after each round against the
-steps so far (evaluation seconds not counted). Pendulum-v1's torque is discrete: -2, 0, +2.
+steps so far (evaluation seconds not counted); ``kept``: the solve whose policy
+``mean_return`` measures (``keep="best"``: the one whose own round returned most; its point
+of ``curve`` is ``mean_return``). Pendulum-v1's torque is discrete: -2, 0, +2.
 Needs ``gymnasium`` (and pygame and OpenCV for ``frames``; SDL_VIDEODRIVER=dummy).
 """
 
@@ -48,8 +50,10 @@ TASKS: Dict[str, Dict[str, Any]] = {
                     "state_map": "pca", "refit": False},
         # The fit loses the pole's angle on these frames (docs/pixels.md); the principal
         # components keep it, and the previous action gives the velocities the push the
-        # frames do not show. 24 rounds: the data grow slowly while the episodes are short.
-        "frames": {"d": 30, "pca": True, "previous_action": True, "control": {"rounds": 24}},
+        # frames do not show. 24 rounds: the data grow slowly while the episodes are short. The
+        # policy kept is the one whose own round returned most (seed 1: the last solve's 181.9
+        # is one draw of a curve that wanders between 155 and 203; the kept solve's 194.8).
+        "frames": {"d": 30, "pca": True, "previous_action": True, "control": {"rounds": 24, "keep": "best"}},
     },
     "Acrobot-v1": {
         "d": 6, "torques": None,
@@ -215,10 +219,10 @@ def main() -> int:
     t0 = time.perf_counter()
     if args.learner == "lspi":
         policy, env_steps = lspi_policy(env, args.task, args.seed, settings)
-        rounds, stages = [], []
+        rounds, stages, kept = [], [], None
     else:
         res = pp.control(env, seed=args.seed, callback=on_round, **settings)
-        policy, env_steps, rounds = res.policy, res.env_steps, res.rounds
+        policy, env_steps, rounds, kept = res.policy, res.env_steps, res.rounds, res.kept
         stages = [s._asdict() for s in res.stages]
     seconds = time.perf_counter() - t0 - eval_seconds
     mean_return = evaluate(policy)
@@ -228,7 +232,7 @@ def main() -> int:
         "settings": recorded, "quick": args.quick, "torques": cfg["torques"],
         "mean_return": mean_return, "random_return": random_return, "eval_episodes": EVAL_EPISODES,
         "eval_seed": eval_seed, "env_steps": int(env_steps), "seconds": round(seconds, 2),
-        "rounds": rounds, "fqi_stages": stages, "curve": curve,
+        "rounds": rounds, "kept": kept, "fqi_stages": stages, "curve": curve,
     }
     os.makedirs(args.out, exist_ok=True)
     with open(os.path.join(args.out, "results.json"), "w", encoding="utf-8") as f:

@@ -74,6 +74,30 @@ def test_collect_holds_random_actions():
         pp.collect(env, 1, epsilon=1.5)
 
 
+def test_control_keeps_the_policy_whose_round_returned_most():
+    env = gym.make("CartPole-v1")
+    kw = dict(episodes=20, rounds=3, round_episodes=5, trees=5, options={"low": -0.2, "high": 0.2}, seed=0)
+    last = pp.control(env, **kw)
+    assert last.kept == 3 and "round_return" not in last.rounds[-1]
+    returns = [r["round_return"] for r in last.rounds[:-1]]
+    # Each round's return is its episodes' mean: the rewards it collected over its episodes.
+    ends = np.flatnonzero(last.data.terminal | last.data.truncated)
+    assert len(ends) == 20 + 3 * 5
+    for i in range(3):
+        lo, hi = last.rounds[i]["env_steps"], last.rounds[i + 1]["env_steps"]
+        assert returns[i] == pytest.approx(last.data.rewards[lo:hi].sum() / 5)
+    best = pp.control(env, keep="best", **kw)
+    want = max(range(3), key=lambda i: (returns[i], i))
+    assert best.kept == want and best.data.actions.tolist() == last.data.actions.tolist()
+    # The kept policy is that solve's: the callback saw it.
+    seen = []
+    pp.control(env, callback=lambda i, res: seen.append(res.policy), **kw)
+    obs = last.data.states[::50]
+    assert [best.policy.act(o) for o in obs] == [seen[want].act(o) for o in obs]
+    with pytest.raises(pp.PredictiveProjectionError, match="keep"):
+        pp.control(env, keep="first", **kw)
+
+
 def test_control_learns_cartpole_from_a_small_budget():
     env = gym.make("CartPole-v1")
     res = pp.control(env, episodes=60, rounds=2, round_episodes=10, trees=10,

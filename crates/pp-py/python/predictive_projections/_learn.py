@@ -52,9 +52,11 @@ class Control:
     """What :func:`control` learned: ``policy``, what :func:`evaluate` takes (a
     :class:`ForestPolicy` on the observation, or a ``(StateMap, ForestPolicy)`` pair when a
     state map was used); ``state_map`` (or ``None``); ``data``, every transition collected;
-    ``env_steps``, their number; ``rounds``, one dict per round (``env_steps`` so far,
-    ``samples``, and the seconds of ``collect``, ``map`` and ``fqi``); ``stages``, the last
-    solve's :class:`FqiStage` list."""
+    ``env_steps``, their number; ``rounds``, one dict per solve (``env_steps`` so far,
+    ``samples``, the seconds of ``collect``, ``map`` and ``fqi``, and, where the solve's policy
+    collected a round, ``round_return``, the mean return of that round's episodes);
+    ``stages``, the kept solve's :class:`FqiStage` list; ``kept``, the solve whose policy
+    this is (the last, unless ``keep="best"``)."""
 
     policy: Any
     state_map: Optional[StateMap]
@@ -62,6 +64,7 @@ class Control:
     env_steps: int
     rounds: List[Dict[str, Any]]
     stages: list
+    kept: int = -1
 
 
 def _concat(a: Transitions, b: Transitions) -> Transitions:
@@ -92,6 +95,7 @@ def control(
     min_leaf: int = DEFAULT_MIN_LEAF,
     rebuilds: int = DEFAULT_REBUILDS,
     max_sweeps: int = DEFAULT_MAX_SWEEPS,
+    keep: str = "last",
     seed: int = 0,
     callback: Optional[Callable[[int, "Control"], None]] = None,
 ) -> Control:
@@ -122,7 +126,13 @@ def control(
     fitted map's coordinates are any linear mix of the state's (MountainCar-v0 behind
     :class:`NoisyMix`, seeds 1-2: -144 and -151 on the fitted coordinates, -102 and -103 on
     their principal axes, -99 and -103 on the true state). ``trees``, ``min_leaf``, ``rebuilds`` and
-    ``max_sweeps`` go to :func:`fqi`. The same ``seed`` gives the same policy. ``callback(i,
+    ``max_sweeps`` go to :func:`fqi`. ``keep="best"`` returns, instead of the last solve's
+    policy, the policy of the solve whose own round of collection returned the most per
+    episode (exploration included; the later solve on a tie; the last solve, which collects
+    no round, is not a candidate unless no round was collected): the returns of a greedy
+    policy wander from solve to solve once it is near its best (Acrobot-v1: between -92 and
+    -124), and the round each policy collects measures it at no extra step. The same
+    ``seed`` gives the same policy. ``callback(i,
     result)`` is called after solve ``i`` (0 after the random batch) with the result so far,
     for example to evaluate each round.
 
@@ -139,6 +149,8 @@ def control(
         raise PredictiveProjectionError(f'state_map: expected None, "fit", "pca", a StateMap or a callable, got {state_map!r}')
     if not (state_map is None or isinstance(state_map, (str, StateMap)) or callable(state_map)):
         raise PredictiveProjectionError(f"state_map: expected None, \"fit\", a StateMap or a callable, got {type(state_map).__name__}")
+    if keep not in ("last", "best"):
+        raise PredictiveProjectionError(f'keep: expected "last" or "best", got {keep!r}')
     if axes not in (None, "principal"):
         raise PredictiveProjectionError(f'axes: expected None or "principal", got {axes!r}')
     for name, v in (("rounds", rounds), ("round_episodes", round_episodes)):
@@ -184,6 +196,7 @@ def control(
     seconds = {"collect": time.perf_counter() - t}
     history: List[Dict[str, Any]] = []
     result: Optional[Control] = None
+    best: Optional[Control] = None
     m: Optional[StateMap] = None
     for r in range(int(rounds) + 1):
         t = time.perf_counter()
@@ -200,7 +213,7 @@ def control(
         seconds["fqi"] = time.perf_counter() - t
         policy: Any = res.policy if m is None else (m, res.policy)
         history.append({"round": r, "env_steps": len(data), "samples": len(data), **{k: round(v, 3) for k, v in seconds.items()}})
-        result = Control(policy, m, data, len(data), history, res.stages)
+        result = Control(policy, m, data, len(data), history, res.stages, r)
         if callback is not None:
             callback(r, result)
         if r == rounds or (budget[0] is not None and budget[0] <= 0):
@@ -209,6 +222,12 @@ def control(
         new = gather(r + 1, round_episodes, policy, round_options, epsilon)
         if new is not None:
             data = _concat(data, new)
+            episodes_seen = max(int((new.terminal | new.truncated).sum()), 1)
+            history[-1]["round_return"] = float(new.rewards.sum()) / episodes_seen
+            if best is None or history[-1]["round_return"] >= best.rounds[best.kept]["round_return"]:
+                best = result
         seconds = {"collect": time.perf_counter() - t}
     assert result is not None
+    if keep == "best" and best is not None:
+        return dataclasses.replace(result, policy=best.policy, state_map=best.state_map, stages=best.stages, kept=best.kept)
     return result
