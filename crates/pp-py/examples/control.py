@@ -90,7 +90,7 @@ POLISH_TOL, POLISH_EVALS = 1e-6, 100
 def make_env(task: str, observation: str, seed: int) -> gym.Env:
     cfg = TASKS[task]
     if observation == "frames":
-        from gymnasium.wrappers import AddRenderObservation, FrameStackObservation, GrayscaleObservation, ResizeObservation
+        from gymnasium.wrappers import AddRenderObservation, FrameStackObservation, ResizeObservation
 
         env = gym.make(task, render_mode="rgb_array")
     else:
@@ -101,7 +101,7 @@ def make_env(task: str, observation: str, seed: int) -> gym.Env:
         env = pp.NoisyMix(env, NOISE_DIMS, NOISE_VAR, seed=seed)
     elif observation == "frames":
         env = AddRenderObservation(env, render_only=True)
-        env = FrameStackObservation(ResizeObservation(GrayscaleObservation(env), FRAME_SHAPE), 2)
+        env = FrameStackObservation(ResizeObservation(pp.Grayscale(env), FRAME_SHAPE), 2)
         if cfg.get("frames", {}).get("previous_action"):
             env = PreviousAction(env)
     return env

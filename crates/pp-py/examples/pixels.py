@@ -3,7 +3,7 @@ frames their own renderer (pygame) draws, chained from Gymnasium's wrappers as a
 
     gym.make(task, render_mode="rgb_array")
       -> AddRenderObservation(render_only=True)   # the observation is the RGB frame
-      -> GrayscaleObservation                     # (H, W) uint8
+      -> pp.Grayscale                             # (H, W) uint8: GrayscaleObservation's pixels
       -> ResizeObservation((h, w))                # e.g. 40 x 60
       -> FrameStackObservation(2)                 # (2, h, w): the last two frames
 
@@ -49,7 +49,6 @@ import numpy as np  # noqa: E402
 from gymnasium.wrappers import (  # noqa: E402
     AddRenderObservation,
     FrameStackObservation,
-    GrayscaleObservation,
     ResizeObservation,
 )
 from sklearn.neighbors import KNeighborsRegressor  # noqa: E402
@@ -141,7 +140,7 @@ def pixel_env(task: str, cfg: dict) -> gym.Env:
     """The task as a user sees it through Gymnasium's wrappers: two stacked grey frames
     of ``cfg["shape"]``."""
     env = AddRenderObservation(base_env(task, cfg, render=True), render_only=True)
-    env = GrayscaleObservation(env)
+    env = pp.Grayscale(env)
     env = ResizeObservation(env, cfg["shape"])
     return FrameStackObservation(env, 2)
 

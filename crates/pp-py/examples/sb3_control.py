@@ -13,7 +13,8 @@ NatureCNN takes). The agents:
   dimensions of 60 components, polished as control.py polishes), the map frozen, and MlpPolicy on
   ``pp.ProjectedObservation`` of the frames, the last ``--pp-stack`` projected states
   stacked. The batch counts in the environment steps: the agent gets ``--steps`` minus
-  the batch.
+  the batch. On Pendulum-v1 each projected state also carries the map's velocity made even
+  (``EvenVelocity``; ``--pp-velocity`` / ``--no-pp-velocity``).
 
 The hyperparameters are rl-baselines3-zoo's for the task and algorithm (DQN and PPO on
 CartPole-v1, SAC and PPO on Pendulum-v1), the same for the three agents.
@@ -100,13 +101,59 @@ def frames(task: str) -> gym.Env:
 #: velocities to +-8, where a swinging agent goes), 4 dimensions (two frames show the velocity
 #: as the change of the angle's cosine and sine) of 60 whitening components, polished.
 PP: Dict[str, dict] = {
-    "CartPole-v1": dict(episodes=TASKS["CartPole-v1"]["episodes"], d=4, whitening=WHITENING, options=None, polish=False),
-    "Pendulum-v1": dict(episodes=50, d=4, whitening=60, options={"x_init": float(np.pi), "y_init": 8.0}, polish=True),
+    "CartPole-v1": dict(
+        episodes=TASKS["CartPole-v1"]["episodes"], d=4, whitening=WHITENING, options=None, polish=False, velocity=False,
+    ),
+    "Pendulum-v1": dict(
+        episodes=50, d=4, whitening=60, options={"x_init": float(np.pi), "y_init": 8.0}, polish=True, velocity=True,
+    ),
 }
+#: ``EvenVelocity``'s neighbourhood (the batch's transitions nearest in the newest frame's
+#: part of the map) and the scale of ``v`` (the batch's typical step there shows as 1/3).
+NEIGHBOURS, VELOCITY_SCALE = 50, 3.0
+
+
+def newest_frame(state_map: Any, states: np.ndarray):
+    """Of stacked two-frame states ``[f_prev, f_new]`` (flattened): the map's part of the newest
+    frame, ``c = map([0, f_new])``, and its change over the step, ``c - map([0, f_prev])``
+    (the map is affine, so ``map(s) = map([f_prev, 0]) + c - map(0)``)."""
+    n = states.shape[1] // 2
+    zero = np.zeros((len(states), n), states.dtype)
+    c = state_map.transform(np.hstack([zero, states[:, n:]]))
+    return c, c - state_map.transform(np.hstack([zero, states[:, :n]]))
+
+
+class EvenVelocity(gym.ObservationWrapper):
+    """Two stacked frames -> ``[map(s), v]``: the projected state and the map's velocity made
+    even across the state space. The map shows a velocity as the step ``dc`` of the newest
+    frame's part ``c`` (``newest_frame``), with a gain that changes with the state (on
+    Pendulum-v1's frames 1 rad/s moves it by 0.10 to 0.67 of the batch's spread depending on
+    the angle, least near the top, where balancing happens). ``v`` is ``dc`` divided by
+    ``VELOCITY_SCALE`` times the root mean square of ``dc`` over the random batch's
+    ``NEIGHBOURS`` transitions nearest in ``c``: the batch's own step size where the
+    state is. Learned from the batch alone, no true state."""
+
+    def __init__(self, env: gym.Env, state_map: Any, batch_states: np.ndarray) -> None:
+        super().__init__(env)
+        self.state_map = state_map
+        self.c, dc = newest_frame(state_map, batch_states)
+        self.step_sq = (dc**2).sum(axis=1)
+        d = state_map.n_components
+        self.observation_space = gym.spaces.Box(-10.0, 10.0, (2 * d,), np.float64)
+
+    def observation(self, observation: Any) -> np.ndarray:
+        s = np.asarray(observation, np.uint8).reshape(1, -1)
+        z = np.clip(self.state_map.transform(s)[0], 0.0, 1.0)
+        c, dc = newest_frame(self.state_map, s)
+        near = np.argpartition(((self.c - c) ** 2).sum(axis=1), NEIGHBOURS)[:NEIGHBOURS]
+        scale = VELOCITY_SCALE * np.sqrt(self.step_sq[near].mean())
+        v = dc[0] / scale if scale > 0 else np.zeros_like(dc[0])
+        return np.concatenate([z, np.clip(v, -10.0, 10.0)])
 
 
 def fit_map(task: str, seed: int, episodes: Optional[int], d: Optional[int], whitening: Optional[int]):
-    """The random batch of frames and the fit on them (``PP``): (map, batch size, record)."""
+    """The random batch of frames and the fit on them (``PP``): (map, batch size, record, the
+    batch's states)."""
     cfg, recipe = TASKS[task], PP[task]
     d, whitening = d or recipe["d"], whitening or recipe["whitening"]
     t = time.perf_counter()
@@ -123,16 +170,22 @@ def fit_map(task: str, seed: int, episodes: Optional[int], d: Optional[int], whi
         "canonical_correlations": canonical_correlations(z, x),
         "true_state_range": [x.min(axis=0).tolist(), x.max(axis=0).tolist()],
     }
-    return m, len(data), record
+    return m, len(data), record, data.states
 
 
-def make_env(task: str, agent: str, state_map: Any, stack: int) -> Callable[[], gym.Env]:
+def make_env(task: str, agent: str, state_map: Any, stack: int, batch_states: Any = None) -> Callable[[], gym.Env]:
+    """The agent's environment; ``batch_states`` (PP's batch) adds ``EvenVelocity``."""
+
     def build() -> gym.Env:
         if agent == "true":
             return gym.make(task)
         if agent == "pixels":
             return frames(task)
-        env: gym.Env = pp.ProjectedObservation(frames(task), state_map)
+        env: gym.Env
+        if batch_states is not None:
+            env = EvenVelocity(frames(task), state_map, batch_states)
+        else:
+            env = pp.ProjectedObservation(frames(task), state_map)
         if stack > 1:
             env = FlattenObservation(FrameStackObservation(env, stack))
         return env
@@ -184,9 +237,13 @@ def run(args) -> dict:
         )
     torch.set_num_threads(1)
     start = time.perf_counter()
-    state_map, batch, fit_record = None, 0, None
+    state_map, batch, fit_record, batch_states = None, 0, None, None
+    velocity = PP[args.task]["velocity"] if args.pp_velocity is None else args.pp_velocity
     if args.agent == "pp":
-        state_map, batch, fit_record = fit_map(args.task, args.seed, args.pp_episodes, args.pp_dims, args.pp_whitening)
+        state_map, batch, fit_record, states = fit_map(
+            args.task, args.seed, args.pp_episodes, args.pp_dims, args.pp_whitening
+        )
+        batch_states = states if velocity else None
         print(f"  batch {batch} transitions, fit {fit_record['fit_seconds']:.1f} s, canonical correlations "
               f"{np.round(fit_record['canonical_correlations'], 3).tolist()}", flush=True)
     agent_steps = args.steps - batch
@@ -194,7 +251,7 @@ def run(args) -> dict:
         raise SystemExit(f"--steps {args.steps} leaves nothing after PP's batch of {batch} transitions")
     kw = dict(ZOO[args.task][args.algo])
     n_envs = kw.pop("n_envs")
-    build = make_env(args.task, args.agent, state_map, args.pp_stack)
+    build = make_env(args.task, args.agent, state_map, args.pp_stack, batch_states)
     venv = make_vec_env(build, n_envs=n_envs, seed=args.seed)
     policy = "CnnPolicy" if args.agent == "pixels" else "MlpPolicy"
     if args.algo == "dqn" and args.agent == "pixels":
@@ -207,12 +264,14 @@ def run(args) -> dict:
     if fit_record is not None and truth is not None:
         # The map on the agent's own states: the newest projected state of each observation.
         d = state_map.n_components
-        fit_record["eval_canonical_correlations"] = canonical_correlations(seen[:, -d:], truth)
+        newest = seen[:, -2 * d : -d] if batch_states is not None else seen[:, -d:]
+        fit_record["eval_canonical_correlations"] = canonical_correlations(newest, truth)
         fit_record["eval_true_state_range"] = [truth.min(axis=0).tolist(), truth.max(axis=0).tolist()]
     return {
         "task": args.task, "agent": args.agent, "algo": args.algo, "seed": args.seed,
         "steps": args.steps, "env_steps": batch + int(model.num_timesteps), "pp_batch": batch,
         "pp_stack": args.pp_stack if args.agent == "pp" else None,
+        "pp_velocity": velocity if args.agent == "pp" else None,
         "pp_dims": state_map.n_components if state_map is not None else None, "pp": fit_record,
         "curve": curve.points, "final_mean_return": float(np.mean(returns)), "final_returns": returns,
         "train_seconds": trained, "seconds": time.perf_counter() - start,
@@ -231,6 +290,8 @@ def main() -> int:
     p.add_argument("--pp-episodes", type=int, help="episodes of the random batch (pp; default PP's)")
     p.add_argument("--pp-dims", type=int, help="dimension of the projection (pp; default PP's)")
     p.add_argument("--pp-whitening", type=int, help="principal components the fit keeps first (pp; default PP's)")
+    p.add_argument("--pp-velocity", action=argparse.BooleanOptionalAction, default=None,
+                   help="add the map's velocity made even, EvenVelocity (pp; default PP's: on for Pendulum-v1)")
     args = p.parse_args()
     print(f"{args.task} {args.agent} {args.algo} seed {args.seed}, {args.steps} steps", flush=True)
     result = run(args)

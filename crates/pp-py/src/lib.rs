@@ -13,6 +13,7 @@ use pyo3::prelude::*;
 
 mod envs;
 mod fqi;
+mod frames;
 mod map;
 mod rl;
 
@@ -33,7 +34,9 @@ pub(crate) fn values<'a, T: numpy::Element, D: numpy::ndarray::Dimension>(
     a: &'a numpy::PyReadonlyArray<'_, T, D>,
     what: &str,
 ) -> PyResult<&'a [T]> {
-    a.as_slice().map_err(|_| error(format!("{what}: expected a C-contiguous array")))
+    // `as_slice` also takes a Fortran-ordered array, whose values it would give in column order.
+    let c_ordered = a.is_c_contiguous().then(|| a.as_slice().ok()).flatten();
+    c_ordered.ok_or_else(|| error(format!("{what}: expected a C-contiguous array")))
 }
 
 /// `(rows, cols)` and the row-major values of a 2-D array.
@@ -109,5 +112,6 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     rl::register(m)?;
     fqi::register(m)?;
     envs::register(m)?;
+    frames::register(m)?;
     Ok(())
 }

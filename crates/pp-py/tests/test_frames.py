@@ -162,3 +162,35 @@ def test_gymnasium_pixel_wrappers_through_the_pipeline(monkeypatch):
     ev = pp.evaluate(env, (m, res), episodes=2, seed=100)
     assert len(ev.returns) == 2 and np.all(ev.lengths >= 1)
     env.close()
+
+
+def test_grayscale_gives_gymnasiums_pixels_on_every_colour():
+    """``pp.Grayscale`` against Gymnasium's ``GrayscaleObservation`` itself on all 2^24 RGB
+    colours (one 4096 x 4096 frame, compared in bands), on a rendered frame, and on
+    frames that are not C-ordered."""
+    gym = pytest.importorskip("gymnasium")
+    from gymnasium.wrappers import GrayscaleObservation
+
+    class Rgb(gym.Env):
+        observation_space = gym.spaces.Box(0, 255, (256, 4096, 3), np.uint8)
+        action_space = gym.spaces.Discrete(1)
+
+    theirs, ours = GrayscaleObservation(Rgb()), pp.Grayscale(Rgb())
+    assert ours.observation_space == theirs.observation_space
+    c = np.arange(1 << 24, dtype=np.uint32).reshape(4096, 4096)
+    rgb = np.stack([(c >> 16) & 255, (c >> 8) & 255, c & 255], axis=-1).astype(np.uint8)
+    for band in np.split(rgb, 16):
+        assert np.array_equal(ours.observation(band), theirs.observation(band))
+    tile = rgb[:40, :60]
+    for frame in (np.asfortranarray(tile), tile[::2, ::3], tile.transpose(1, 0, 2)):
+        assert np.array_equal(ours.observation(frame), theirs.observation(frame))
+
+
+def test_grayscale_rejects_what_is_not_an_rgb_frame():
+    gym = pytest.importorskip("gymnasium")
+    with pytest.raises(pp.PredictiveProjectionError, match="AddRenderObservation"):
+        pp.Grayscale(gym.make("CartPole-v1"))
+    from predictive_projections._native import grayscale
+
+    with pytest.raises(pp.PredictiveProjectionError, match=r"\(height, width, 3\)"):
+        grayscale(np.zeros((4, 5, 4), np.uint8))

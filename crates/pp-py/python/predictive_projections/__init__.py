@@ -14,9 +14,9 @@ scikit-learn's ``BaseEstimator`` when scikit-learn is installed, which is not ne
 otherwise; the package imports its module, and so scikit-learn, on first use of the name).
 
 With ``gymnasium`` installed: :func:`collect`, :class:`NoisyMix`,
-:class:`ProjectedObservation` and :func:`evaluate` take any Gymnasium environment through the
-pipeline, :func:`control` goes from an environment to a policy in one call (rounds of
-collection and :func:`fqi`, optionally through a state map), and
+:class:`ProjectedObservation`, :class:`Grayscale` and :func:`evaluate` take any Gymnasium
+environment through the pipeline, :func:`control` goes from an environment to a policy in
+one call (rounds of collection and :func:`fqi`, optionally through a state map), and
 ``import predictive_projections.envs`` registers the paper's environments
 (``pp/Pendulum-v0``, ``pp/NoisyPendulum-v0``, ``pp/Create-v0``). The package imports
 gymnasium only when one of these is used.
@@ -53,6 +53,7 @@ __all__ = [
     "evaluate",
     "NoisyMix",
     "ProjectedObservation",
+    "Grayscale",
     "Transitions",
     "Evaluation",
     "control",
@@ -60,7 +61,7 @@ __all__ = [
     "DiscreteActions",
 ]
 
-_GYM_NAMES = ("collect", "evaluate", "NoisyMix", "ProjectedObservation", "Transitions", "Evaluation")
+_GYM_NAMES = ("collect", "evaluate", "NoisyMix", "ProjectedObservation", "Grayscale", "Transitions", "Evaluation")
 _LEARN_NAMES = ("control", "Control", "DiscreteActions")
 
 

@@ -13,11 +13,11 @@ import numpy as np
 from gymnasium import spaces
 
 from ._map import StateMap
-from ._native import PAPER_NOISE_DIMS, PAPER_NOISE_VAR, PredictiveProjectionError
+from ._native import PAPER_NOISE_DIMS, PAPER_NOISE_VAR, PredictiveProjectionError, grayscale
 from ._control import FqiResult
 from ._rl import GreedyPolicy, LspiResult
 
-__all__ = ["Transitions", "Evaluation", "collect", "NoisyMix", "ProjectedObservation", "evaluate"]
+__all__ = ["Transitions", "Evaluation", "collect", "NoisyMix", "ProjectedObservation", "Grayscale", "evaluate"]
 
 #: The largest finite float64, the bound of a mixed observation (Gaussian noise is unbounded;
 #: infinite bounds draw warnings from Gymnasium's checker).
@@ -310,6 +310,41 @@ class ProjectedObservation(gym.ObservationWrapper):
 
     def observation(self, observation: Any) -> np.ndarray:
         return np.clip(self.state_map.transform(_flat(observation)), 0.0, 1.0)
+
+
+class Grayscale(gym.ObservationWrapper):
+    """Gymnasium's ``GrayscaleObservation`` (``keep_dim=False``): an ``(H, W, 3)`` ``uint8``
+    RGB observation becomes ``(H, W)`` grey, ``0.2125 R + 0.7154 G + 0.0721 B`` in ``float64``
+    truncated to ``uint8``, the same pixels to the bit (the tests compare all 2^24 colours),
+    computed in Rust a pixel at a time: about 0.3 ms for a 400 x 600 frame where Gymnasium's
+    three frame-sized ``float64`` arrays take about 6 ms, the larger part of a rendered step.
+
+    >>> import gymnasium as gym, predictive_projections as pp
+    >>> from gymnasium.wrappers import AddRenderObservation
+    >>> env = pp.Grayscale(AddRenderObservation(gym.make("CartPole-v1", render_mode="rgb_array"), render_only=True))
+    >>> obs, _ = env.reset(seed=0)
+    >>> obs.shape, obs.dtype
+    ((400, 600), dtype('uint8'))
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        space = env.observation_space
+        if not (
+            isinstance(space, spaces.Box)
+            and len(space.shape) == 3
+            and space.shape[-1] == 3
+            and space.dtype == np.uint8
+        ):
+            raise PredictiveProjectionError(
+                f"Grayscale needs an RGB frame observation (a uint8 Box of shape (height, width, 3)), "
+                f"got {space}; wrap a render_mode='rgb_array' environment in "
+                f"gymnasium.wrappers.AddRenderObservation first"
+            )
+        self.observation_space = spaces.Box(0, 255, space.shape[:2], np.uint8)
+
+    def observation(self, observation: Any) -> np.ndarray:
+        return grayscale(np.asarray(observation, np.uint8))
 
 
 def evaluate(env: Any, policy: Any, episodes: int, seed: int = 0, max_steps: Optional[int] = None) -> Evaluation:

@@ -45,6 +45,7 @@ __all__ = [
     "PAPER_NOISE_DIMS",
     "PAPER_NOISE_VAR",
     "rust_rollout",
+    "grayscale",
 ]
 
 VERSION: str
@@ -242,3 +243,4 @@ def rust_rollout(
     noise_var: float = PAPER_NOISE_VAR,
     mix_seed: int = 0,
 ) -> Tuple[np.ndarray, List[float], List[bool]]: ...
+def grayscale(frame: np.ndarray) -> np.ndarray: ...
