@@ -166,8 +166,8 @@ def test_gymnasium_pixel_wrappers_through_the_pipeline(monkeypatch):
 
 def test_grayscale_gives_gymnasiums_pixels_on_every_colour():
     """``pp.Grayscale`` against Gymnasium's ``GrayscaleObservation`` itself on all 2^24 RGB
-    colours (one 4096 x 4096 frame, compared in bands), on a rendered frame, and on
-    frames that are not C-ordered."""
+    colours (one 4096 x 4096 frame, compared in bands), and on frames that are not
+    C-ordered (Fortran-ordered, strided, transposed)."""
     gym = pytest.importorskip("gymnasium")
     from gymnasium.wrappers import GrayscaleObservation
 

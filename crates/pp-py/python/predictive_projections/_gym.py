@@ -316,8 +316,8 @@ class Grayscale(gym.ObservationWrapper):
     """Gymnasium's ``GrayscaleObservation`` (``keep_dim=False``): an ``(H, W, 3)`` ``uint8``
     RGB observation becomes ``(H, W)`` grey, ``0.2125 R + 0.7154 G + 0.0721 B`` in ``float64``
     truncated to ``uint8``, the same pixels to the bit (the tests compare all 2^24 colours),
-    computed in Rust a pixel at a time: about 0.3 ms for a 400 x 600 frame where Gymnasium's
-    three frame-sized ``float64`` arrays take about 6 ms, the larger part of a rendered step.
+    computed in Rust a pixel at a time: about 0.6 ms for a 400 x 600 frame where Gymnasium's
+    three frame-sized ``float64`` arrays take about 6.5 ms, the larger part of a rendered step.
 
     >>> import gymnasium as gym, predictive_projections as pp
     >>> from gymnasium.wrappers import AddRenderObservation
