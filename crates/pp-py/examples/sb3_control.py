@@ -9,12 +9,13 @@ NatureCNN takes). The agents:
 * ``pixels``: SB3's CnnPolicy (NatureCNN) on the frames;
 * ``pp``: a batch of random-action frames (``pp.collect``; Pendulum's random torques -2, 0,
   2), the fit with the library's defaults on their leading principal components (``PP``:
-  CartPole-v1 ``pp.fit(S, S2, a, 4, whitening=30)``; Pendulum-v1 from spread starts, 4
+  CartPole-v1 ``pp.fit(S, S2, a, 8, whitening=30)``; Pendulum-v1 from spread starts, 4
   dimensions of 60 components, polished as control.py polishes), the map frozen, and MlpPolicy on
-  ``pp.ProjectedObservation`` of the frames, the last ``--pp-stack`` projected states
-  stacked. The batch counts in the environment steps: the agent gets ``--steps`` minus
-  the batch. On Pendulum-v1 each projected state also carries the map's velocity made even
-  (``EvenVelocity``; ``--pp-velocity`` / ``--no-pp-velocity``).
+  the projected state with the map's velocity made even beside it (``EvenVelocity``;
+  ``--no-pp-velocity`` gives ``pp.ProjectedObservation`` alone), the last ``--pp-stack``
+  such states stacked (CartPole-v1 8, Pendulum-v1 2), on CartPole-v1 each with the previous
+  action (``LastAction``). The batch counts in the environment steps: the agent gets
+  ``--steps`` minus the batch.
 
 The hyperparameters are rl-baselines3-zoo's for the task and algorithm (DQN and PPO on
 CartPole-v1, SAC and PPO on Pendulum-v1), the same for the three agents.
@@ -96,16 +97,21 @@ def frames(task: str) -> gym.Env:
     return pixel_env(task, {**TASKS[task], "torques": None})
 
 
-#: PP's batch and fit per task (``--pp-episodes``, ``--pp-dims`` and ``--pp-whitening`` override
-#: them). Pendulum-v1 as control.py's frames: random episodes from spread starts (any angle,
+#: PP's batch, fit and agent's state per task (``--pp-episodes``, ``--pp-dims``,
+#: ``--pp-whitening``, ``--pp-velocity``, ``--pp-stack`` and ``--pp-last-action`` override
+#: them). CartPole-v1: 8 dimensions (4 lose a direction of the state, docs/ecosystem.md),
+#: eight states stacked, each with the previous action.
+#: Pendulum-v1 as control.py's frames: random episodes from spread starts (any angle,
 #: velocities to +-8, where a swinging agent goes), 4 dimensions (two frames show the velocity
 #: as the change of the angle's cosine and sine) of 60 whitening components, polished.
 PP: Dict[str, dict] = {
     "CartPole-v1": dict(
-        episodes=TASKS["CartPole-v1"]["episodes"], d=4, whitening=WHITENING, options=None, polish=False, velocity=False,
+        episodes=TASKS["CartPole-v1"]["episodes"], d=8, whitening=WHITENING, options=None, polish=False, velocity=True,
+        stack=8, last_action=True,
     ),
     "Pendulum-v1": dict(
         episodes=50, d=4, whitening=60, options={"x_init": float(np.pi), "y_init": 8.0}, polish=True, velocity=True,
+        stack=2, last_action=False,
     ),
 }
 #: ``EvenVelocity``'s neighbourhood (the batch's transitions nearest in the newest frame's
@@ -151,6 +157,27 @@ class EvenVelocity(gym.ObservationWrapper):
         return np.concatenate([z, np.clip(v, -10.0, 10.0)])
 
 
+class LastAction(gym.Wrapper):
+    """The observation (a flat Box) and the previous action after it, one-hot (zeros after a
+    reset): what the agent last did, which two frames show only through the velocity."""
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self.n = int(env.action_space.n)
+        box = env.observation_space
+        self.observation_space = gym.spaces.Box(
+            np.r_[box.low, np.zeros(self.n)], np.r_[box.high, np.ones(self.n)], dtype=np.float64
+        )
+
+    def reset(self, **kwargs: Any) -> Any:
+        obs, info = self.env.reset(**kwargs)
+        return np.r_[obs, np.zeros(self.n)], info
+
+    def step(self, action: Any) -> Any:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return np.r_[obs, np.eye(self.n)[int(action)]], reward, terminated, truncated, info
+
+
 def fit_map(task: str, seed: int, episodes: Optional[int], d: Optional[int], whitening: Optional[int]):
     """The random batch of frames and the fit on them (``PP``): (map, batch size, record, the
     batch's states)."""
@@ -173,8 +200,11 @@ def fit_map(task: str, seed: int, episodes: Optional[int], d: Optional[int], whi
     return m, len(data), record, data.states
 
 
-def make_env(task: str, agent: str, state_map: Any, stack: int, batch_states: Any = None) -> Callable[[], gym.Env]:
-    """The agent's environment; ``batch_states`` (PP's batch) adds ``EvenVelocity``."""
+def make_env(
+    task: str, agent: str, state_map: Any, stack: int, batch_states: Any = None, last_action: bool = False
+) -> Callable[[], gym.Env]:
+    """The agent's environment; ``batch_states`` (PP's batch) adds ``EvenVelocity``,
+    ``last_action`` ``LastAction``."""
 
     def build() -> gym.Env:
         if agent == "true":
@@ -186,6 +216,8 @@ def make_env(task: str, agent: str, state_map: Any, stack: int, batch_states: An
             env = EvenVelocity(frames(task), state_map, batch_states)
         else:
             env = pp.ProjectedObservation(frames(task), state_map)
+        if last_action:
+            env = LastAction(env)
         if stack > 1:
             env = FlattenObservation(FrameStackObservation(env, stack))
         return env
@@ -239,6 +271,12 @@ def run(args) -> dict:
     start = time.perf_counter()
     state_map, batch, fit_record, batch_states = None, 0, None, None
     velocity = PP[args.task]["velocity"] if args.pp_velocity is None else args.pp_velocity
+    stack = args.pp_stack or PP[args.task]["stack"]
+    last_action = args.agent == "pp" and (
+        PP[args.task]["last_action"] if args.pp_last_action is None else args.pp_last_action
+    )
+    if last_action and not isinstance(gym.make(args.task).action_space, gym.spaces.Discrete):
+        raise SystemExit(f"--pp-last-action needs discrete actions; {args.task}'s are continuous")
     if args.agent == "pp":
         state_map, batch, fit_record, states = fit_map(
             args.task, args.seed, args.pp_episodes, args.pp_dims, args.pp_whitening
@@ -251,7 +289,7 @@ def run(args) -> dict:
         raise SystemExit(f"--steps {args.steps} leaves nothing after PP's batch of {batch} transitions")
     kw = dict(ZOO[args.task][args.algo])
     n_envs = kw.pop("n_envs")
-    build = make_env(args.task, args.agent, state_map, args.pp_stack, batch_states)
+    build = make_env(args.task, args.agent, state_map, stack, batch_states, last_action)
     venv = make_vec_env(build, n_envs=n_envs, seed=args.seed)
     policy = "CnnPolicy" if args.agent == "pixels" else "MlpPolicy"
     if args.algo == "dqn" and args.agent == "pixels":
@@ -264,14 +302,16 @@ def run(args) -> dict:
     if fit_record is not None and truth is not None:
         # The map on the agent's own states: the newest projected state of each observation.
         d = state_map.n_components
-        newest = seen[:, -2 * d : -d] if batch_states is not None else seen[:, -d:]
+        width = (2 * d if batch_states is not None else d) + (int(venv.action_space.n) if last_action else 0)
+        newest = seen[:, -width : -width + d]
         fit_record["eval_canonical_correlations"] = canonical_correlations(newest, truth)
         fit_record["eval_true_state_range"] = [truth.min(axis=0).tolist(), truth.max(axis=0).tolist()]
     return {
         "task": args.task, "agent": args.agent, "algo": args.algo, "seed": args.seed,
         "steps": args.steps, "env_steps": batch + int(model.num_timesteps), "pp_batch": batch,
-        "pp_stack": args.pp_stack if args.agent == "pp" else None,
+        "pp_stack": stack if args.agent == "pp" else None,
         "pp_velocity": velocity if args.agent == "pp" else None,
+        "pp_last_action": last_action if args.agent == "pp" else None,
         "pp_dims": state_map.n_components if state_map is not None else None, "pp": fit_record,
         "curve": curve.points, "final_mean_return": float(np.mean(returns)), "final_returns": returns,
         "train_seconds": trained, "seconds": time.perf_counter() - start,
@@ -286,12 +326,14 @@ def main() -> int:
     p.add_argument("--steps", type=int, default=100_000, help="environment steps, PP's batch counted")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", help="directory for results.json")
-    p.add_argument("--pp-stack", type=int, default=2, help="projected states stacked (pp)")
+    p.add_argument("--pp-stack", type=int, help="projected states stacked (pp; default PP's)")
     p.add_argument("--pp-episodes", type=int, help="episodes of the random batch (pp; default PP's)")
     p.add_argument("--pp-dims", type=int, help="dimension of the projection (pp; default PP's)")
     p.add_argument("--pp-whitening", type=int, help="principal components the fit keeps first (pp; default PP's)")
     p.add_argument("--pp-velocity", action=argparse.BooleanOptionalAction, default=None,
-                   help="add the map's velocity made even, EvenVelocity (pp; default PP's: on for Pendulum-v1)")
+                   help="add the map's velocity made even, EvenVelocity (pp; default on)")
+    p.add_argument("--pp-last-action", action=argparse.BooleanOptionalAction, default=None,
+                   help="add the previous action, one-hot (pp, discrete actions; default PP's: on for CartPole-v1)")
     args = p.parse_args()
     print(f"{args.task} {args.agent} {args.algo} seed {args.seed}, {args.steps} steps", flush=True)
     result = run(args)

@@ -134,3 +134,24 @@ def test_sb3_control_even_velocity_reads_the_newest_frames_step():
     obs = env.observation(s[k].reshape(2, 16))
     assert np.allclose(obs[:2], np.clip(m.transform(s[k : k + 1])[0], 0, 1))
     assert np.allclose(obs[2:], dc[k] / scale) and np.linalg.norm(obs[2:]) > 0
+
+
+def test_sb3_control_last_action_appends_the_previous_action_one_hot():
+    """``sb3_control.LastAction``: zeros after a reset, then the action just taken, one-hot,
+    after the observation; it passes SB3's ``check_env``."""
+    import os
+    import sys
+
+    pytest.importorskip("sklearn")
+    sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "examples"))
+    import sb3_control
+
+    env = sb3_control.LastAction(FlattenObservation(Bar()))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (34,) and np.array_equal(obs[32:], [0, 0])
+    for action in (1, 0, 1):
+        obs, *_ = env.step(action)
+        assert np.array_equal(obs[32:], np.eye(2)[action])
