@@ -37,7 +37,7 @@ import json
 import os
 import sys
 import time
-from typing import Any, Callable, Dict, List, Optional
+from typing import Any, Callable, Dict, List
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 
@@ -50,6 +50,7 @@ from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
 from stable_baselines3.common.env_util import make_vec_env  # noqa: E402
 
 from control import fitted  # noqa: E402  (the same directory)
+from frames_state import EvenVelocity, LastAction  # noqa: E402
 from pixels import TASKS, WHITENING, pixel_env  # noqa: E402
 from sb3_state import canonical_correlations  # noqa: E402
 
@@ -97,96 +98,53 @@ def frames(task: str) -> gym.Env:
     return pixel_env(task, {**TASKS[task], "torques": None})
 
 
-#: PP's batch, fit and agent's state per task (``--pp-episodes``, ``--pp-dims``,
-#: ``--pp-whitening``, ``--pp-velocity``, ``--pp-stack`` and ``--pp-last-action`` override
-#: them). CartPole-v1: 8 dimensions (4 lose a direction of the state, docs/ecosystem.md),
-#: eight states stacked, each with the previous action.
+#: PP's batch, fit and agent's state per task (``--pp-episodes``, ``--pp-episode-steps``
+#: (``max_steps``; ``None``: the task's own limit), ``--pp-dims``, ``--pp-whitening``,
+#: ``--pp-velocity``, ``--pp-stack`` and ``--pp-last-action`` override them). CartPole-v1:
+#: 8 dimensions (4 lose a direction of the state, docs/ecosystem.md), eight states stacked,
+#: each with the previous action.
 #: Pendulum-v1 as control.py's frames: random episodes from spread starts (any angle,
 #: velocities to +-8, where a swinging agent goes), 4 dimensions (two frames show the velocity
 #: as the change of the angle's cosine and sine) of 60 whitening components, polished.
 PP: Dict[str, dict] = {
     "CartPole-v1": dict(
-        episodes=TASKS["CartPole-v1"]["episodes"], d=8, whitening=WHITENING, options=None, polish=False, velocity=True,
-        stack=8, last_action=True,
+        episodes=TASKS["CartPole-v1"]["episodes"], max_steps=None, d=8, whitening=WHITENING, options=None,
+        polish=False, velocity=True, stack=8, last_action=True,
     ),
     "Pendulum-v1": dict(
-        episodes=50, d=4, whitening=60, options={"x_init": float(np.pi), "y_init": 8.0}, polish=True, velocity=True,
-        stack=2, last_action=False,
+        episodes=50, max_steps=None, d=4, whitening=60, options={"x_init": float(np.pi), "y_init": 8.0},
+        polish=True, velocity=True, stack=2, last_action=False,
     ),
 }
-#: ``EvenVelocity``'s neighbourhood (the batch's transitions nearest in the newest frame's
-#: part of the map) and the scale of ``v`` (the batch's typical step there shows as 1/3).
-NEIGHBOURS, VELOCITY_SCALE = 50, 3.0
 
 
-def newest_frame(state_map: Any, states: np.ndarray):
-    """Of stacked two-frame states ``[f_prev, f_new]`` (flattened): the map's part of the newest
-    frame, ``c = map([0, f_new])``, and its change over the step, ``c - map([0, f_prev])``
-    (the map is affine, so ``map(s) = map([f_prev, 0]) + c - map(0)``)."""
-    n = states.shape[1] // 2
-    zero = np.zeros((len(states), n), states.dtype)
-    c = state_map.transform(np.hstack([zero, states[:, n:]]))
-    return c, c - state_map.transform(np.hstack([zero, states[:, :n]]))
+def pp_settings(args) -> Dict[str, Any]:
+    """The pp agent's batch, fit and state: the task's ``PP``, with the ``--pp-*`` flags given
+    (a number flag of 0 keeps the default, but ``--pp-episode-steps 0`` is the task's own
+    limit). ``pp_defaults`` in results.json is whether this equals ``PP[task]``."""
+    recipe = PP[args.task]
+    s = dict(recipe)
+    for key, flag in (("episodes", args.pp_episodes), ("d", args.pp_dims), ("whitening", args.pp_whitening),
+                      ("stack", args.pp_stack)):
+        s[key] = flag or recipe[key]
+    for key, value in (("max_steps", args.pp_episode_steps), ("velocity", args.pp_velocity),
+                       ("last_action", args.pp_last_action)):
+        if value is not None:
+            s[key] = (value or None) if key == "max_steps" else value
+    return s
 
 
-class EvenVelocity(gym.ObservationWrapper):
-    """Two stacked frames -> ``[map(s), v]``: the projected state and the map's velocity made
-    even across the state space. The map shows a velocity as the step ``dc`` of the newest
-    frame's part ``c`` (``newest_frame``), with a gain that changes with the state (on
-    Pendulum-v1's frames 1 rad/s moves it by 0.10 to 0.67 of the batch's spread depending on
-    the angle, least near the top, where balancing happens). ``v`` is ``dc`` divided by
-    ``VELOCITY_SCALE`` times the root mean square of ``dc`` over the random batch's
-    ``NEIGHBOURS`` transitions nearest in ``c``: the batch's own step size where the
-    state is. Learned from the batch alone, no true state."""
-
-    def __init__(self, env: gym.Env, state_map: Any, batch_states: np.ndarray) -> None:
-        super().__init__(env)
-        self.state_map = state_map
-        self.c, dc = newest_frame(state_map, batch_states)
-        self.step_sq = (dc**2).sum(axis=1)
-        d = state_map.n_components
-        self.observation_space = gym.spaces.Box(-10.0, 10.0, (2 * d,), np.float64)
-
-    def observation(self, observation: Any) -> np.ndarray:
-        s = np.asarray(observation, np.uint8).reshape(1, -1)
-        z = np.clip(self.state_map.transform(s)[0], 0.0, 1.0)
-        c, dc = newest_frame(self.state_map, s)
-        near = np.argpartition(((self.c - c) ** 2).sum(axis=1), NEIGHBOURS)[:NEIGHBOURS]
-        scale = VELOCITY_SCALE * np.sqrt(self.step_sq[near].mean())
-        v = dc[0] / scale if scale > 0 else np.zeros_like(dc[0])
-        return np.concatenate([z, np.clip(v, -10.0, 10.0)])
-
-
-class LastAction(gym.Wrapper):
-    """The observation (a flat Box) and the previous action after it, one-hot (zeros after a
-    reset): what the agent last did, which two frames show only through the velocity."""
-
-    def __init__(self, env: gym.Env) -> None:
-        super().__init__(env)
-        self.n = int(env.action_space.n)
-        box = env.observation_space
-        self.observation_space = gym.spaces.Box(
-            np.r_[box.low, np.zeros(self.n)], np.r_[box.high, np.ones(self.n)], dtype=np.float64
-        )
-
-    def reset(self, **kwargs: Any) -> Any:
-        obs, info = self.env.reset(**kwargs)
-        return np.r_[obs, np.zeros(self.n)], info
-
-    def step(self, action: Any) -> Any:
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        return np.r_[obs, np.eye(self.n)[int(action)]], reward, terminated, truncated, info
-
-
-def fit_map(task: str, seed: int, episodes: Optional[int], d: Optional[int], whitening: Optional[int]):
-    """The random batch of frames and the fit on them (``PP``): (map, batch size, record, the
-    batch's states)."""
-    cfg, recipe = TASKS[task], PP[task]
-    d, whitening = d or recipe["d"], whitening or recipe["whitening"]
+def fit_map(task: str, seed: int, settings: Dict[str, Any]):
+    """The random batch of frames and the fit on them (``settings``, from ``pp_settings``):
+    (map, batch size, record, the batch's states)."""
+    d, whitening = settings["d"], settings["whitening"]
     t = time.perf_counter()
-    data = pp.collect(pixel_env(task, cfg), episodes=episodes or recipe["episodes"], seed=seed, options=recipe["options"])
+    data = pp.collect(
+        pixel_env(task, TASKS[task]), episodes=settings["episodes"], max_steps=settings["max_steps"], seed=seed,
+        options=settings["options"],
+    )
     collected = time.perf_counter() - t
-    if recipe["polish"]:
+    if settings["polish"]:
         m = fitted(d, seed, whitening)(data)
     else:
         m = pp.fit(data.states, data.next_states, data.actions, d, whitening=whitening, seed=seed)
@@ -270,17 +228,13 @@ def run(args) -> dict:
     torch.set_num_threads(1)
     start = time.perf_counter()
     state_map, batch, fit_record, batch_states = None, 0, None, None
-    velocity = PP[args.task]["velocity"] if args.pp_velocity is None else args.pp_velocity
-    stack = args.pp_stack or PP[args.task]["stack"]
-    last_action = args.agent == "pp" and (
-        PP[args.task]["last_action"] if args.pp_last_action is None else args.pp_last_action
-    )
+    settings = pp_settings(args)
+    velocity, stack = settings["velocity"], settings["stack"]
+    last_action = args.agent == "pp" and settings["last_action"]
     if last_action and not isinstance(gym.make(args.task).action_space, gym.spaces.Discrete):
         raise SystemExit(f"--pp-last-action needs discrete actions; {args.task}'s are continuous")
     if args.agent == "pp":
-        state_map, batch, fit_record, states = fit_map(
-            args.task, args.seed, args.pp_episodes, args.pp_dims, args.pp_whitening
-        )
+        state_map, batch, fit_record, states = fit_map(args.task, args.seed, settings)
         batch_states = states if velocity else None
         print(f"  batch {batch} transitions, fit {fit_record['fit_seconds']:.1f} s, canonical correlations "
               f"{np.round(fit_record['canonical_correlations'], 3).tolist()}", flush=True)
@@ -301,9 +255,8 @@ def run(args) -> dict:
     returns, seen, truth = evaluate(model, build(), EVAL_EPISODES, EVAL_SEED + args.seed)
     if fit_record is not None and truth is not None:
         # The map on the agent's own states: the newest projected state of each observation.
-        d = state_map.n_components
-        width = (2 * d if batch_states is not None else d) + (int(venv.action_space.n) if last_action else 0)
-        newest = seen[:, -width : -width + d]
+        width = make_env(args.task, args.agent, state_map, 1, batch_states, last_action)().observation_space.shape[0]
+        newest = seen[:, -width : -width + state_map.n_components]
         fit_record["eval_canonical_correlations"] = canonical_correlations(newest, truth)
         fit_record["eval_true_state_range"] = [truth.min(axis=0).tolist(), truth.max(axis=0).tolist()]
     return {
@@ -312,7 +265,8 @@ def run(args) -> dict:
         "pp_stack": stack if args.agent == "pp" else None,
         "pp_velocity": velocity if args.agent == "pp" else None,
         "pp_last_action": last_action if args.agent == "pp" else None,
-        "pp_dims": state_map.n_components if state_map is not None else None, "pp": fit_record,
+        "pp_dims": state_map.n_components if state_map is not None else None,
+        "pp_defaults": args.agent == "pp" and settings == PP[args.task], "pp": fit_record,
         "curve": curve.points, "final_mean_return": float(np.mean(returns)), "final_returns": returns,
         "train_seconds": trained, "seconds": time.perf_counter() - start,
     }
@@ -328,6 +282,8 @@ def main() -> int:
     p.add_argument("--out", help="directory for results.json")
     p.add_argument("--pp-stack", type=int, help="projected states stacked (pp; default PP's)")
     p.add_argument("--pp-episodes", type=int, help="episodes of the random batch (pp; default PP's)")
+    p.add_argument("--pp-episode-steps", type=int,
+                   help="steps of each episode of the random batch, 0 for the task's own limit (pp; default PP's)")
     p.add_argument("--pp-dims", type=int, help="dimension of the projection (pp; default PP's)")
     p.add_argument("--pp-whitening", type=int, help="principal components the fit keeps first (pp; default PP's)")
     p.add_argument("--pp-velocity", action=argparse.BooleanOptionalAction, default=None,

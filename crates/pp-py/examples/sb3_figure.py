@@ -16,19 +16,15 @@ from typing import Dict, List, Tuple
 COLOURS = {"true": "#1b7837", "pixels": "#762a83", "pp": "#e08214"}
 #: Dashes for a pp run whose settings differ from the example's defaults.
 VARIANT_DASH = "5,3"
-#: sb3_control.py's defaults for the pp agent per task: (dimension, stack, even velocity,
-#: previous action).
-PP_DEFAULTS = {"CartPole-v1": (8, 8, True, True), "Pendulum-v1": (4, 2, True, False)}
 
 
 def label(r: dict) -> str:
-    """The agent, and for pp the settings where they differ from the example's defaults."""
-    settings = (r.get("pp_dims"), r.get("pp_stack"), bool(r.get("pp_velocity")), bool(r.get("pp_last_action")))
-    if r["agent"] != "pp" or settings == PP_DEFAULTS.get(r["task"]):
+    """The agent, and for pp the settings where they differ from the example's defaults
+    (``pp_defaults`` in results.json)."""
+    if r["agent"] != "pp" or r.get("pp_defaults"):
         return r["agent"]
-    d, stack, velocity, last_action = settings
-    extra = ("" if velocity else " no velocity") + (" last action" if last_action else "")
-    return f"pp d={d} stack={stack}{extra}"
+    extra = ("" if r.get("pp_velocity") else " no velocity") + (" last action" if r.get("pp_last_action") else "")
+    return f"pp d={r.get('pp_dims')} stack={r.get('pp_stack')}{extra}"
 
 
 W, H, PAD = 360, 220, 44

@@ -83,75 +83,30 @@ def test_the_ecosystem_pages_sb3_recipe_runs():
     assert ns["agent"].num_timesteps >= 2000 and ns["projected"]().observation_space.shape == (8,)
 
 
-class Bar(gym.Env):
-    """A bright bar moving left or right on a 16-pixel line, observed as the last two frames."""
-
-    observation_space = gym.spaces.Box(0, 255, (2, 16), np.uint8)
-    action_space = gym.spaces.Discrete(2)
-
-    def _frame(self, x: int) -> np.ndarray:
-        f = np.full(16, 30, np.uint8)
-        f[x] = 220
-        return f
-
-    def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
-        self.x = self.prev = int(self.np_random.integers(4, 12))
-        self.t = 0
-        return np.stack([self._frame(self.prev), self._frame(self.x)]), {}
-
-    def step(self, action):
-        self.prev, self.x, self.t = self.x, int(np.clip(self.x + (1 if action else -1), 0, 15)), self.t + 1
-        return np.stack([self._frame(self.prev), self._frame(self.x)]), 0.0, False, self.t >= 30, {}
-
-
-def test_sb3_control_even_velocity_reads_the_newest_frames_step():
-    """``sb3_control.EvenVelocity``: the map of two stacked frames splits into the older
-    frame's part and the newest's (the map is affine), ``v`` is the newest part's step over
-    the batch's step size near it, and the wrapper passes SB3's ``check_env``."""
+def test_sb3_control_settles_the_pp_settings_from_the_tasks_defaults_and_the_flags():
+    """``sb3_control.pp_settings``: the task's ``PP`` with no flag, or with flags equal to it
+    (a number flag of 0 keeps the default; ``--pp-episode-steps 0`` is the task's own limit,
+    Pendulum-v1's default); any other flag changes it (``pp_defaults`` false, what
+    sb3_figure.py labels a variant)."""
+    import argparse
     import os
     import sys
 
-    pytest.importorskip("sklearn")
     sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "examples"))
     import sb3_control
 
-    data = pp.collect(Bar(), episodes=20, seed=0)
-    m = pp.fit(data.states, data.next_states, data.actions, 2, whitening=8, max_evals=10)
-    s = data.states
-    c, dc = sb3_control.newest_frame(m, s)
-    older = m.transform(np.hstack([s[:, :16], np.zeros_like(s[:, 16:])]))
-    assert np.allclose(m.transform(s), older + c - m.transform(np.zeros((1, 32), np.uint8)), atol=1e-9)
-    env = sb3_control.EvenVelocity(Bar(), m, s)
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        check_env(env)
-    obs, _ = env.reset(seed=3)
-    assert obs.shape == (4,) and np.array_equal(obs[2:], np.zeros(2))  # the two frames are the same
-    k = int(np.argmax((dc**2).sum(axis=1)))  # a batch state with a step
-    near = np.argsort(((c - c[k]) ** 2).sum(axis=1), kind="stable")[: sb3_control.NEIGHBOURS]
-    scale = sb3_control.VELOCITY_SCALE * np.sqrt((dc[near] ** 2).sum(axis=1).mean())
-    obs = env.observation(s[k].reshape(2, 16))
-    assert np.allclose(obs[:2], np.clip(m.transform(s[k : k + 1])[0], 0, 1))
-    assert np.allclose(obs[2:], dc[k] / scale) and np.linalg.norm(obs[2:]) > 0
+    recipe = sb3_control.PP["Pendulum-v1"]
+    none = dict(task="Pendulum-v1", pp_episodes=None, pp_dims=None, pp_whitening=None, pp_stack=None,
+                pp_episode_steps=None, pp_velocity=None, pp_last_action=None)
 
+    def settings(**flags):
+        return sb3_control.pp_settings(argparse.Namespace(**{**none, **flags}))
 
-def test_sb3_control_last_action_appends_the_previous_action_one_hot():
-    """``sb3_control.LastAction``: zeros after a reset, then the action just taken, one-hot,
-    after the observation; it passes SB3's ``check_env``."""
-    import os
-    import sys
-
-    pytest.importorskip("sklearn")
-    sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "examples"))
-    import sb3_control
-
-    env = sb3_control.LastAction(FlattenObservation(Bar()))
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        check_env(env)
-    obs, _ = env.reset(seed=0)
-    assert obs.shape == (34,) and np.array_equal(obs[32:], [0, 0])
-    for action in (1, 0, 1):
-        obs, *_ = env.step(action)
-        assert np.array_equal(obs[32:], np.eye(2)[action])
+    for same in ({}, {"pp_dims": recipe["d"]}, {"pp_episodes": 0}, {"pp_episode_steps": 0},
+                 {"pp_velocity": recipe["velocity"]}):
+        assert settings(**same) == recipe, same
+    for other in ({"pp_dims": 6}, {"pp_episode_steps": 20}, {"pp_velocity": not recipe["velocity"]},
+                  {"pp_stack": recipe["stack"] + 1}, {"pp_last_action": True}):
+        assert settings(**other) != recipe, other
+    assert settings(pp_episodes=500, pp_episode_steps=20)["max_steps"] == 20
+    assert recipe == {**sb3_control.PP["Pendulum-v1"]}  # not changed in place

@@ -1,6 +1,6 @@
 """``examples/sb3_figure.py`` draws sb3_control.py's curves without SB3 installed: a panel
 per task and algorithm, and a legend that names a ``pp`` run by the settings where they
-differ from the example's defaults for its task."""
+differ from the example's defaults for its task (``pp_defaults`` in results.json)."""
 
 import json
 import os
@@ -14,13 +14,13 @@ def result(agent, final, **pp):
     r = {"task": "CartPole-v1", "algo": "ppo", "agent": agent, "steps": 100_000, "final_mean_return": final,
          "curve": [[10_000, 20.0], [100_000, final]]}
     if agent == "pp":
-        r.update({"pp_dims": 8, "pp_stack": 8, "pp_velocity": True, "pp_last_action": True, **pp})
+        r.update({"pp_dims": 8, "pp_stack": 8, "pp_velocity": True, "pp_last_action": True, "pp_defaults": True, **pp})
     return r
 
 
 def test_sb3_figure_labels_the_pp_runs_by_their_settings(tmp_path):
     runs = [result("true", 500.0), result("pp", 457.0), result("pp", 99.0, pp_stack=4, pp_velocity=False,
-                                                                pp_last_action=False)]
+                                                                pp_last_action=False, pp_defaults=False)]
     paths = []
     for i, r in enumerate(runs):
         paths.append(str(tmp_path / f"{i}.json"))
