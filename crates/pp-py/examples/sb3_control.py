@@ -127,10 +127,11 @@ def pp_settings(args) -> Dict[str, Any]:
     for key, flag in (("episodes", args.pp_episodes), ("d", args.pp_dims), ("whitening", args.pp_whitening),
                       ("stack", args.pp_stack)):
         s[key] = flag or recipe[key]
-    for key, value in (("max_steps", args.pp_episode_steps), ("velocity", args.pp_velocity),
-                       ("last_action", args.pp_last_action)):
-        if value is not None:
-            s[key] = (value or None) if key == "max_steps" else value
+    if args.pp_episode_steps is not None:
+        s["max_steps"] = args.pp_episode_steps or None
+    for key, flag in (("velocity", args.pp_velocity), ("last_action", args.pp_last_action)):
+        if flag is not None:
+            s[key] = flag
     return s
 
 
@@ -255,7 +256,7 @@ def run(args) -> dict:
     returns, seen, truth = evaluate(model, build(), EVAL_EPISODES, EVAL_SEED + args.seed)
     if fit_record is not None and truth is not None:
         # The map on the agent's own states: the newest projected state of each observation.
-        width = make_env(args.task, args.agent, state_map, 1, batch_states, last_action)().observation_space.shape[0]
+        width = seen.shape[1] // stack  # the stacked states are flattened, the newest last
         newest = seen[:, -width : -width + state_map.n_components]
         fit_record["eval_canonical_correlations"] = canonical_correlations(newest, truth)
         fit_record["eval_true_state_range"] = [truth.min(axis=0).tolist(), truth.max(axis=0).tolist()]
