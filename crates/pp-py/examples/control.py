@@ -8,6 +8,7 @@ components with the previous action).
     python crates/pp-py/examples/control.py --task CartPole-v1 --observation true --seed 1 --out results/control
     python crates/pp-py/examples/control.py --quick --out results/control-quick   # the CI smoke run
     python crates/pp-py/examples/control.py --task Acrobot-v1 --learner lspi --seed 1   # the paper's LSPI
+    python crates/pp-py/examples/control.py --task Acrobot-v1 --rounds 14 --seed 1      # more rounds (docs/control.md)
 
 Writes ``DIR/results.json``: the task, observation, seed and learner settings; ``mean_return``
 of the greedy policy over 20 episodes on reset seeds the training never used and
@@ -174,6 +175,7 @@ def main() -> int:
     p.add_argument("--out", default="results/control")
     p.add_argument("--quick", action="store_true", help="the smoke run: seconds, not minutes")
     p.add_argument("--no-curve", action="store_true", help="skip the per-round evaluation")
+    p.add_argument("--rounds", type=int, help="rounds of collection and solving (default the task's)")
     args = p.parse_args()
     cfg = TASKS[args.task]
     settings: Dict[str, Any] = {**cfg["control"], **(QUICK if args.quick else {})}
@@ -198,6 +200,8 @@ def main() -> int:
             label = {"state_map": f"pp.fit(whitening={WHITENING}), polished (direction_tol={POLISH_TOL}, "
                      f"max_evals={POLISH_EVALS})", "n_components": d}
         label.update(frame_shape=FRAME_SHAPE, previous_action=bool(fr.get("previous_action")))
+    if args.rounds is not None:
+        settings["rounds"] = args.rounds
     recorded = {**settings, **label}
     env = make_env(args.task, args.observation, args.seed)
     eval_seed = 2**40 + 1000 * args.seed  # training resets use seeds below seed * 100_000 + 100_000

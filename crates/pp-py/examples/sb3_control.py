@@ -14,7 +14,8 @@ NatureCNN takes). The agents:
   the projected state with the map's velocity made even beside it (``EvenVelocity``;
   ``--no-pp-velocity`` gives ``pp.ProjectedObservation`` alone), the last ``--pp-stack``
   such states stacked (CartPole-v1 8, Pendulum-v1 2), on CartPole-v1 each with the previous
-  action (``LastAction``). The batch counts in the environment steps: the agent gets
+  action (``LastAction``) and the agent's observations normalised (SB3's ``VecNormalize``,
+  ``--pp-normalize``). The batch counts in the environment steps: the agent gets
   ``--steps`` minus the batch.
 
 The hyperparameters are rl-baselines3-zoo's for the task and algorithm (DQN and PPO on
@@ -48,6 +49,7 @@ from gymnasium.wrappers import FlattenObservation, FrameStackObservation  # noqa
 from stable_baselines3 import DQN, PPO, SAC  # noqa: E402
 from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
 from stable_baselines3.common.env_util import make_vec_env  # noqa: E402
+from stable_baselines3.common.vec_env import VecNormalize  # noqa: E402
 
 from control import fitted  # noqa: E402  (the same directory)
 from frames_state import EvenVelocity, LastAction  # noqa: E402
@@ -100,20 +102,21 @@ def frames(task: str) -> gym.Env:
 
 #: PP's batch, fit and agent's state per task (``--pp-episodes``, ``--pp-episode-steps``
 #: (``max_steps``; ``None``: the task's own limit), ``--pp-dims``, ``--pp-whitening``,
-#: ``--pp-velocity``, ``--pp-stack`` and ``--pp-last-action`` override them). CartPole-v1:
-#: 8 dimensions (4 lose a direction of the state, docs/ecosystem.md), eight states stacked,
-#: each with the previous action.
+#: ``--pp-velocity``, ``--pp-stack``, ``--pp-last-action`` and ``--pp-normalize`` override
+#: them). CartPole-v1: 8 dimensions (4 lose a direction of the state, docs/ecosystem.md),
+#: eight states stacked, each with the previous action, normalised by their running
+#: statistics (without, seed 5 of 0-8 never learned to balance).
 #: Pendulum-v1 as control.py's frames: random episodes from spread starts (any angle,
 #: velocities to +-8, where a swinging agent goes), 4 dimensions (two frames show the velocity
 #: as the change of the angle's cosine and sine) of 60 whitening components, polished.
 PP: Dict[str, dict] = {
     "CartPole-v1": dict(
         episodes=TASKS["CartPole-v1"]["episodes"], max_steps=None, d=8, whitening=WHITENING, options=None,
-        polish=False, velocity=True, stack=8, last_action=True,
+        polish=False, velocity=True, stack=8, last_action=True, normalize=True,
     ),
     "Pendulum-v1": dict(
         episodes=50, max_steps=None, d=4, whitening=60, options={"x_init": float(np.pi), "y_init": 8.0},
-        polish=True, velocity=True, stack=2, last_action=False,
+        polish=True, velocity=True, stack=2, last_action=False, normalize=False,
     ),
 }
 
@@ -129,7 +132,8 @@ def pp_settings(args) -> Dict[str, Any]:
         s[key] = flag or recipe[key]
     if args.pp_episode_steps is not None:
         s["max_steps"] = args.pp_episode_steps or None
-    for key, flag in (("velocity", args.pp_velocity), ("last_action", args.pp_last_action)):
+    for key, flag in (("velocity", args.pp_velocity), ("last_action", args.pp_last_action),
+                      ("normalize", args.pp_normalize)):
         if flag is not None:
             s[key] = flag
     return s
@@ -204,16 +208,17 @@ class Curve(BaseCallback):
         return True
 
 
-def evaluate(model: Any, env: gym.Env, episodes: int, seed: int):
-    """The returns of ``episodes`` deterministic episodes, and the observations and
-    ``info["true_state"]`` (where given) of every step."""
+def evaluate(model: Any, env: gym.Env, episodes: int, seed: int, scale: Any = None):
+    """The returns of ``episodes`` deterministic episodes, and the observations (before
+    ``scale``, the agent's normalisation where it has one) and ``info["true_state"]`` (where
+    given) of every step."""
     returns, seen, truth = [], [], []
     for e in range(episodes):
         obs, info = env.reset(seed=seed + e)
         total, done = 0.0, False
         while not done:
             seen.append(np.ravel(obs)), truth.append(info.get("true_state"))
-            action, _ = model.predict(obs, deterministic=True)
+            action, _ = model.predict(obs if scale is None else scale(obs), deterministic=True)
             obs, reward, terminated, truncated, info = env.step(action)
             total += float(reward)
             done = terminated or truncated
@@ -246,6 +251,10 @@ def run(args) -> dict:
     n_envs = kw.pop("n_envs")
     build = make_env(args.task, args.agent, state_map, stack, batch_states, last_action)
     venv = make_vec_env(build, n_envs=n_envs, seed=args.seed)
+    normalize = args.agent == "pp" and settings["normalize"]
+    if normalize:
+        # Running means and variances of the agent's own observations (rewards as they are).
+        venv = VecNormalize(venv, norm_obs=True, norm_reward=False, gamma=kw.get("gamma", 0.99))
     policy = "CnnPolicy" if args.agent == "pixels" else "MlpPolicy"
     if args.algo == "dqn" and args.agent == "pixels":
         kw["buffer_size"] = min(kw["buffer_size"], agent_steps)  # frames: 9.6 KB a transition
@@ -253,7 +262,10 @@ def run(args) -> dict:
     curve = Curve(batch)
     model.learn(total_timesteps=agent_steps, callback=curve)
     trained = time.perf_counter() - start
-    returns, seen, truth = evaluate(model, build(), EVAL_EPISODES, EVAL_SEED + args.seed)
+    if normalize:
+        venv.training = False  # the statistics training ended with, frozen
+    scale = venv.normalize_obs if normalize else None
+    returns, seen, truth = evaluate(model, build(), EVAL_EPISODES, EVAL_SEED + args.seed, scale)
     if fit_record is not None and truth is not None:
         # The map on the agent's own states: the newest projected state of each observation.
         width = seen.shape[1] // stack  # the stacked states are flattened, the newest last
@@ -266,6 +278,7 @@ def run(args) -> dict:
         "pp_stack": stack if args.agent == "pp" else None,
         "pp_velocity": velocity if args.agent == "pp" else None,
         "pp_last_action": last_action if args.agent == "pp" else None,
+        "pp_normalize": normalize if args.agent == "pp" else None,
         "pp_dims": state_map.n_components if state_map is not None else None,
         "pp_defaults": args.agent == "pp" and settings == PP[args.task], "pp": fit_record,
         "curve": curve.points, "final_mean_return": float(np.mean(returns)), "final_returns": returns,
@@ -291,6 +304,9 @@ def main() -> int:
                    help="add the map's velocity made even, EvenVelocity (pp; default on)")
     p.add_argument("--pp-last-action", action=argparse.BooleanOptionalAction, default=None,
                    help="add the previous action, one-hot (pp, discrete actions; default PP's: on for CartPole-v1)")
+    p.add_argument("--pp-normalize", action=argparse.BooleanOptionalAction, default=None,
+                   help="normalise the agent's observations by their running statistics, SB3's VecNormalize "
+                        "(pp; default PP's: on for CartPole-v1)")
     args = p.parse_args()
     print(f"{args.task} {args.agent} {args.algo} seed {args.seed}, {args.steps} steps", flush=True)
     result = run(args)

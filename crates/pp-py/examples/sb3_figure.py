@@ -24,6 +24,7 @@ def label(r: dict) -> str:
     if r["agent"] != "pp" or r.get("pp_defaults"):
         return r["agent"]
     extra = ("" if r.get("pp_velocity") else " no velocity") + (" last action" if r.get("pp_last_action") else "")
+    extra += " normalised" if r.get("pp_normalize") else ""
     return f"pp d={r.get('pp_dims')} stack={r.get('pp_stack')}{extra}"
 
 

@@ -97,16 +97,16 @@ def test_sb3_control_settles_the_pp_settings_from_the_tasks_defaults_and_the_fla
 
     recipe = sb3_control.PP["Pendulum-v1"]
     none = dict(task="Pendulum-v1", pp_episodes=None, pp_dims=None, pp_whitening=None, pp_stack=None,
-                pp_episode_steps=None, pp_velocity=None, pp_last_action=None)
+                pp_episode_steps=None, pp_velocity=None, pp_last_action=None, pp_normalize=None)
 
     def settings(**flags):
         return sb3_control.pp_settings(argparse.Namespace(**{**none, **flags}))
 
     for same in ({}, {"pp_dims": recipe["d"]}, {"pp_episodes": 0}, {"pp_episode_steps": 0},
-                 {"pp_velocity": recipe["velocity"]}):
+                 {"pp_velocity": recipe["velocity"]}, {"pp_normalize": recipe["normalize"]}):
         assert settings(**same) == recipe, same
     for other in ({"pp_dims": 6}, {"pp_episode_steps": 20}, {"pp_velocity": not recipe["velocity"]},
-                  {"pp_stack": recipe["stack"] + 1}, {"pp_last_action": True}):
+                  {"pp_stack": recipe["stack"] + 1}, {"pp_last_action": True}, {"pp_normalize": True}):
         assert settings(**other) != recipe, other
     assert settings(pp_episodes=500, pp_episode_steps=20)["max_steps"] == 20
     assert recipe == {**sb3_control.PP["Pendulum-v1"]}  # not changed in place
