@@ -269,6 +269,22 @@ pub enum LspiError {
         /// The number of actions.
         n_actions: usize,
     },
+    /// Forests or policies to join differ in what they take.
+    #[error(
+        "{what} {index} takes {found} {unit} but the first takes {expected}; join only forests or policies learned on the same states and actions"
+    )]
+    JoinMismatch {
+        /// `"forest"` or `"policy"`.
+        what: &'static str,
+        /// Which one (in the order given).
+        index: usize,
+        /// `"state values"` or `"actions"`.
+        unit: &'static str,
+        /// What the first takes.
+        expected: usize,
+        /// What this one takes.
+        found: usize,
+    },
     /// A JSON text (a saved basis, policy or parameter set) is not valid JSON, does not have
     /// the expected fields, or describes an invalid value (the message says which).
     #[error("invalid JSON: {0}")]

@@ -227,6 +227,32 @@ impl ForestPolicy {
         &self.forests
     }
 
+    /// One policy whose forest for each action holds the trees of every policy's forest for
+    /// it, in order: its `Q_a` is the mean over all those trees, which for policies of equal
+    /// tree counts is the mean of their `Q_a`. FQI's solves on growing data differ by the
+    /// noise of their trees and samples; their joined values average it out.
+    ///
+    /// Errors: no policy, or policies of other widths or action counts than the first.
+    pub fn join(policies: &[ForestPolicy]) -> Result<Self> {
+        let Some(first) = policies.first() else {
+            return Err(LspiError::ZeroCount("the number of policies to join"));
+        };
+        for (index, p) in policies.iter().enumerate().skip(1) {
+            let mismatch =
+                |unit, expected, found| LspiError::JoinMismatch { what: "policy", index, unit, expected, found };
+            if p.n_actions() != first.n_actions() {
+                return Err(mismatch("actions", first.n_actions(), p.n_actions()));
+            }
+            if p.n_features() != first.n_features() {
+                return Err(mismatch("state values", first.n_features(), p.n_features()));
+            }
+        }
+        let forests = (0..first.n_actions())
+            .map(|a| Forest::join(policies.iter().map(|p| &p.forests[a])))
+            .collect::<Result<Vec<_>>>()?;
+        Self::new(forests)
+    }
+
     /// `Q(state, a)` for every action `a`.
     pub fn q_values(&self, state: &[f64]) -> Result<Vec<f64>> {
         check_input(state, self.n_features())?;
@@ -381,6 +407,35 @@ mod tests {
         }
         let policy: Vec<usize> = (0..4).map(|s| result.policy.act(&[s as f64]).unwrap()).collect();
         assert_eq!(policy, vec![1, 1, 0, 0]);
+    }
+
+    #[test]
+    fn joined_policies_average_their_values() {
+        let data = testing::chain_samples(&[0, 1]);
+        let solve = |seed| fqi(&data, &FqiParams::new(0.9).trees(3).seed(seed)).unwrap().policy;
+        let (p, q) = (solve(1), solve(2));
+        let joined = ForestPolicy::join(&[p.clone(), q.clone()]).unwrap();
+        assert_eq!(joined.forests()[0].trees().len(), 6);
+        for s in 0..4 {
+            let x = [s as f64];
+            let (a, b, j) = (p.q_values(&x).unwrap(), q.q_values(&x).unwrap(), joined.q_values(&x).unwrap());
+            for k in 0..2 {
+                approx::assert_relative_eq!(j[k], (a[k] + b[k]) / 2.0, epsilon = 1e-12);
+            }
+        }
+        assert_eq!(ForestPolicy::join(std::slice::from_ref(&p)).unwrap(), p);
+        assert!(matches!(ForestPolicy::join(&[]), Err(LspiError::ZeroCount(_))));
+        let three = ForestPolicy::new(vec![p.forests()[0].clone(); 3]).unwrap();
+        assert!(matches!(
+            ForestPolicy::join(&[p.clone(), three]),
+            Err(LspiError::JoinMismatch { index: 1, expected: 2, found: 3, .. })
+        ));
+        let (plane, _) = Forest::fit(&[0.0, 0.0, 1.0, 1.0], &[0.0, 1.0], &ExtraTreesParams::new(2)).unwrap();
+        let wide = ForestPolicy::new(vec![plane; 2]).unwrap();
+        assert!(matches!(
+            ForestPolicy::join(&[p, wide]),
+            Err(LspiError::JoinMismatch { index: 1, expected: 1, found: 2, .. })
+        ));
     }
 
     #[test]

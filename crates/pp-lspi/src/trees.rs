@@ -220,6 +220,32 @@ impl Forest {
         Ok((Self { width: w, trees }, leaves))
     }
 
+    /// One forest of all the trees of `forests`, in order (their predictions' mean, weighted
+    /// by their tree counts).
+    ///
+    /// Errors: no forest, or forests of other widths than the first.
+    pub fn join<'a>(forests: impl IntoIterator<Item = &'a Forest>) -> Result<Self> {
+        let mut forests = forests.into_iter();
+        let Some(first) = forests.next() else {
+            return Err(LspiError::ZeroCount("the number of forests to join"));
+        };
+        let mut trees = first.trees.clone();
+        for (i, f) in forests.enumerate() {
+            if f.width != first.width {
+                let (expected, found) = (first.width, f.width);
+                return Err(LspiError::JoinMismatch {
+                    what: "forest",
+                    index: i + 1,
+                    unit: "state values",
+                    expected,
+                    found,
+                });
+            }
+            trees.extend_from_slice(&f.trees);
+        }
+        Ok(Self { width: first.width, trees })
+    }
+
     /// The input width.
     pub fn width(&self) -> usize {
         self.width

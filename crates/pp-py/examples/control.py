@@ -60,9 +60,10 @@ TASKS: Dict[str, Dict[str, Any]] = {
         "d": 6, "torques": None,
         # Random actions held 4 steps: the random batch then reaches the goal (seeds 1-20: 18-28
         # of its 40 episodes; one at a time, none on seeds 7 and 19, where the trees saw no goal
-        # and never left -500).
+        # and never left -500). The policy acts on the values of the last two solves averaged
+        # (chosen from 1-4 on seeds 1-5: a single solve's return wanders between -92 and -124).
         "control": {"gamma": 0.99, "episodes": 40, "rounds": 6, "round_episodes": 50, "epsilon": 0.1, "hold": 4,
-                    "min_leaf": 2, "trees": 50, "options": {"low": -1.0, "high": 1.0}},
+                    "min_leaf": 2, "trees": 50, "options": {"low": -1.0, "high": 1.0}, "average": 2},
     },
     "MountainCar-v0": {
         "d": 2, "torques": None,

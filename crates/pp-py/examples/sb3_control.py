@@ -254,7 +254,7 @@ def run(args) -> dict:
     normalize = args.agent == "pp" and settings["normalize"]
     if normalize:
         # Running means and variances of the agent's own observations (rewards as they are).
-        venv = VecNormalize(venv, norm_obs=True, norm_reward=False, gamma=kw.get("gamma", 0.99))
+        venv = VecNormalize(venv, norm_obs=True, norm_reward=False)
     policy = "CnnPolicy" if args.agent == "pixels" else "MlpPolicy"
     if args.algo == "dqn" and args.agent == "pixels":
         kw["buffer_size"] = min(kw["buffer_size"], agent_steps)  # frames: 9.6 KB a transition
@@ -262,9 +262,10 @@ def run(args) -> dict:
     curve = Curve(batch)
     model.learn(total_timesteps=agent_steps, callback=curve)
     trained = time.perf_counter() - start
+    scale = None
     if normalize:
         venv.training = False  # the statistics training ended with, frozen
-    scale = venv.normalize_obs if normalize else None
+        scale = venv.normalize_obs
     returns, seen, truth = evaluate(model, build(), EVAL_EPISODES, EVAL_SEED + args.seed, scale)
     if fit_record is not None and truth is not None:
         # The map on the agent's own states: the newest projected state of each observation.

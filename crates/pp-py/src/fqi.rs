@@ -11,6 +11,7 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyForestPolicy>()?;
     m.add_function(wrap_pyfunction!(fqi, m)?)?;
     m.add_function(wrap_pyfunction!(forest_policy_from_json, m)?)?;
+    m.add_function(wrap_pyfunction!(forest_policy_join, m)?)?;
     Ok(())
 }
 
@@ -66,6 +67,13 @@ impl PyForestPolicy {
 #[pyfunction]
 fn forest_policy_from_json(s: &str) -> PyResult<PyForestPolicy> {
     Ok(PyForestPolicy { inner: ForestPolicy::from_json(s).map_err(error)? })
+}
+
+/// The policies' forests joined, action by action (`ForestPolicy::join`).
+#[pyfunction]
+fn forest_policy_join(policies: Vec<PyRef<'_, PyForestPolicy>>) -> PyResult<PyForestPolicy> {
+    let all: Vec<ForestPolicy> = policies.iter().map(|p| p.inner.clone()).collect();
+    Ok(PyForestPolicy { inner: ForestPolicy::join(&all).map_err(error)? })
 }
 
 /// One build's record: `(sweeps, change, converged, mean_leaves)`.

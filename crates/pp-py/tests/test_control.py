@@ -98,6 +98,33 @@ def test_control_keeps_the_policy_whose_round_returned_most():
         pp.control(env, keep="first", **kw)
 
 
+def test_control_averages_the_values_of_the_last_solves():
+    env = gym.make("CartPole-v1")
+    kw = dict(episodes=20, rounds=3, round_episodes=5, trees=5, options={"low": -0.2, "high": 0.2}, seed=0)
+    own = []
+    last = pp.control(env, callback=lambda i, res: own.append(res.policy), **kw)
+    avg = pp.control(env, average=2, **kw)
+    # The rounds collect with their own solve's policy: the data do not change.
+    assert avg.data.actions.tolist() == last.data.actions.tolist()
+    joined = pp.ForestPolicy.join(own[-2:])
+    assert avg.policy == joined and joined.n_trees == 10
+    z = last.data.states[::25]
+    np.testing.assert_allclose(joined.q_values(z), (own[-1].q_values(z) + own[-2].q_values(z)) / 2, atol=1e-12)
+    assert pp.ForestPolicy.join([own[0]]) == own[0]
+    for bad in (0, True, 1.5):
+        with pytest.raises(pp.PredictiveProjectionError, match="average"):
+            pp.control(env, average=bad, **kw)
+    with pytest.raises(pp.PredictiveProjectionError, match="refit=False"):
+        pp.control(env, average=2, state_map="pca", **kw)
+    with pytest.raises(pp.PredictiveProjectionError, match="at least 1"):
+        pp.ForestPolicy.join([])
+    with pytest.raises(pp.PredictiveProjectionError, match="ForestPolicy"):
+        pp.ForestPolicy.join([own[0], 3])
+    other = pp.fqi(*corridor(), 0.9, trees=2).policy
+    with pytest.raises(pp.PredictiveProjectionError, match="policy 1 takes 1 state values but the first takes 4"):
+        pp.ForestPolicy.join([own[0], other])
+
+
 def test_control_learns_cartpole_from_a_small_budget():
     env = gym.make("CartPole-v1")
     res = pp.control(env, episodes=60, rounds=2, round_episodes=10, trees=10,

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any, List, NamedTuple, Optional
+from typing import Any, List, NamedTuple, Optional, Sequence
 
 import numpy as np
 
@@ -27,6 +27,18 @@ class ForestPolicy(Acting, JsonBacked):
         if not isinstance(s, str):
             raise PredictiveProjectionError(f"from_json: expected a JSON string, got {type(s).__name__}")
         return cls._wrap(_native.forest_policy_from_json(s))
+
+    @classmethod
+    def join(cls, policies: Sequence["ForestPolicy"]) -> "ForestPolicy":
+        """One policy whose forest for each action holds the trees of every policy's forest
+        for it: its action values are the mean over all those trees, for policies of equal
+        tree counts the mean of their action values (what :func:`control`'s ``average``
+        returns). The policies must take the same width and actions."""
+        items = list(policies) if not isinstance(policies, ForestPolicy) else [policies]
+        bad = [type(p).__name__ for p in items if not isinstance(p, ForestPolicy)]
+        if bad:
+            raise PredictiveProjectionError(f"join: expected ForestPolicy values, got {bad[0]}")
+        return cls._wrap(_native.forest_policy_join([p._native for p in items]))
 
     @property
     def n_actions(self) -> int:

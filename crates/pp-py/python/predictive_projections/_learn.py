@@ -96,6 +96,7 @@ def control(
     rebuilds: int = DEFAULT_REBUILDS,
     max_sweeps: int = DEFAULT_MAX_SWEEPS,
     keep: str = "last",
+    average: int = 1,
     seed: int = 0,
     callback: Optional[Callable[[int, "Control"], None]] = None,
 ) -> Control:
@@ -131,8 +132,12 @@ def control(
     episode (exploration included; the later solve on a tie; the last solve, which collects
     no round, is not a candidate unless no round was collected): the returns of a greedy
     policy wander from solve to solve once it is near its best (Acrobot-v1: between -92 and
-    -124), and the round each policy collects measures it at no extra step. The same
-    ``seed`` gives the same policy. ``callback(i,
+    -124), and the round each policy collects measures it at no extra step. ``average=k``
+    returns, for each solve, the greedy policy of the action values averaged over it and the
+    ``k - 1`` solves before it (their forests joined: :meth:`ForestPolicy.join`), which
+    averages out the noise that makes the returns wander; each round still collects with its
+    own solve's policy, so the data do not change (a joined policy needs one state map for all
+    its solves: ``refit=False``, or no map). The same ``seed`` gives the same policy. ``callback(i,
     result)`` is called after solve ``i`` (0 after the random batch) with the result so far,
     for example to evaluate each round.
 
@@ -151,6 +156,13 @@ def control(
         raise PredictiveProjectionError(f"state_map: expected None, \"fit\", a StateMap or a callable, got {type(state_map).__name__}")
     if keep not in ("last", "best"):
         raise PredictiveProjectionError(f'keep: expected "last" or "best", got {keep!r}')
+    if isinstance(average, bool) or not isinstance(average, (int, np.integer)) or average < 1:
+        raise PredictiveProjectionError(f"average: expected an integer >= 1 (the solves whose values are averaged), got {average!r}")
+    if average > 1 and refit and (isinstance(state_map, str) or callable(state_map) or axes == "principal"):
+        raise PredictiveProjectionError(
+            "average > 1 joins the forests of several solves, which needs one state map for all of them; "
+            "pass refit=False (the map made once, from the random batch)"
+        )
     if axes not in (None, "principal"):
         raise PredictiveProjectionError(f'axes: expected None or "principal", got {axes!r}')
     for name, v in (("rounds", rounds), ("round_episodes", round_episodes)):
@@ -198,6 +210,7 @@ def control(
     result: Optional[Control] = None
     best: Optional[Control] = None
     m: Optional[StateMap] = None
+    solved: List[ForestPolicy] = []
     for r in range(int(rounds) + 1):
         t = time.perf_counter()
         if m is None or refit:
@@ -211,7 +224,11 @@ def control(
         res = fqi(z, data.actions, data.rewards, z2, data.terminal, gamma, n_actions=n_actions, trees=trees,
                   min_leaf=min_leaf, rebuilds=rebuilds, max_sweeps=max_sweeps, seed=seed + r)
         seconds["fqi"] = time.perf_counter() - t
-        policy: Any = res.policy if m is None else (m, res.policy)
+        solved.append(res.policy)
+        del solved[: -int(average)]  # only the solves a later join takes stay in memory
+        joined = res.policy if average == 1 else ForestPolicy.join(solved)
+        own: Any = res.policy if m is None else (m, res.policy)
+        policy: Any = joined if m is None else (m, joined)
         history.append({"round": r, "env_steps": len(data), "samples": len(data), **{k: round(v, 3) for k, v in seconds.items()}})
         result = Control(policy, m, data, len(data), history, res.stages, r)
         if callback is not None:
@@ -219,7 +236,7 @@ def control(
         if r == rounds or (budget[0] is not None and budget[0] <= 0):
             break
         t = time.perf_counter()
-        new = gather(r + 1, round_episodes, policy, round_options, epsilon)
+        new = gather(r + 1, round_episodes, own, round_options, epsilon)
         if new is not None:
             data = _concat(data, new)
             episodes_seen = max(int((new.terminal | new.truncated).sum()), 1)

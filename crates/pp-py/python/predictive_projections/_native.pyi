@@ -36,6 +36,7 @@ __all__ = [
     "NativeForestPolicy",
     "fqi",
     "forest_policy_from_json",
+    "forest_policy_join",
     "DEFAULT_TREES",
     "DEFAULT_MIN_LEAF",
     "DEFAULT_REBUILDS",
@@ -169,6 +170,7 @@ class NativeForestPolicy:
     def q_values(self, z: np.ndarray) -> np.ndarray: ...
 
 def forest_policy_from_json(s: str) -> NativeForestPolicy: ...
+def forest_policy_join(policies: List[NativeForestPolicy]) -> NativeForestPolicy: ...
 def fqi(
     z: np.ndarray,
     actions: np.ndarray,
