@@ -53,6 +53,7 @@ use crate::trees::{DEFAULT_MIN_LEAF, DEFAULT_TREES, ExtraTreesParams, Forest, Le
 use pp_linalg::Transitions;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::borrow::Borrow;
 
 /// The default number of builds of [`FqiParams`].
 pub const DEFAULT_REBUILDS: usize = 4;
@@ -232,12 +233,14 @@ impl ForestPolicy {
     /// tree counts is the mean of their `Q_a`. FQI's solves on growing data differ by the
     /// noise of their trees and samples; their joined values average it out.
     ///
+    /// Takes the policies or references to them (no copy is made before the join's own).
+    ///
     /// Errors: no policy, or policies of other widths or action counts than the first.
-    pub fn join(policies: &[ForestPolicy]) -> Result<Self> {
-        let Some(first) = policies.first() else {
+    pub fn join<P: Borrow<ForestPolicy>>(policies: &[P]) -> Result<Self> {
+        let Some(first) = policies.first().map(Borrow::borrow) else {
             return Err(LspiError::ZeroCount("the number of policies to join"));
         };
-        for (index, p) in policies.iter().enumerate().skip(1) {
+        for (index, p) in policies.iter().map(Borrow::borrow).enumerate().skip(1) {
             let mismatch =
                 |unit, expected, found| LspiError::JoinMismatch { what: "policy", index, unit, expected, found };
             if p.n_actions() != first.n_actions() {
@@ -248,7 +251,7 @@ impl ForestPolicy {
             }
         }
         let forests = (0..first.n_actions())
-            .map(|a| Forest::join(policies.iter().map(|p| &p.forests[a])))
+            .map(|a| Forest::join(policies.iter().map(|p| &p.borrow().forests[a])))
             .collect::<Result<Vec<_>>>()?;
         Self::new(forests)
     }
@@ -424,7 +427,7 @@ mod tests {
             }
         }
         assert_eq!(ForestPolicy::join(std::slice::from_ref(&p)).unwrap(), p);
-        assert!(matches!(ForestPolicy::join(&[]), Err(LspiError::ZeroCount(_))));
+        assert!(matches!(ForestPolicy::join::<ForestPolicy>(&[]), Err(LspiError::ZeroCount(_))));
         let three = ForestPolicy::new(vec![p.forests()[0].clone(); 3]).unwrap();
         assert!(matches!(
             ForestPolicy::join(&[p.clone(), three]),

@@ -72,7 +72,7 @@ fn forest_policy_from_json(s: &str) -> PyResult<PyForestPolicy> {
 /// The policies' forests joined, action by action (`ForestPolicy::join`).
 #[pyfunction]
 fn forest_policy_join(policies: Vec<PyRef<'_, PyForestPolicy>>) -> PyResult<PyForestPolicy> {
-    let all: Vec<ForestPolicy> = policies.iter().map(|p| p.inner.clone()).collect();
+    let all: Vec<&ForestPolicy> = policies.iter().map(|p| &p.inner).collect();
     Ok(PyForestPolicy { inner: ForestPolicy::join(&all).map_err(error)? })
 }
 
